@@ -61,8 +61,8 @@ def _channels(value: str) -> tuple[int, ...]:
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
 @click.option("--amp", type=click.Choice(["auto", "on", "off"]), default="auto", show_default=True,
               help="Mixed precision: auto = bf16 on a CPU with native bf16 units (AMX-BF16/AVX512-BF16), else "
-                   "fp32; bf16 (or fp16) on GPU; on = bf16 on any CPU too; off = fp32. The pick and why go to "
-                   "config.json.")
+                   "fp32; bf16 (or fp16) on GPU; on = bf16 on the CPU too (refused where the CPU has no native bf16 "
+                   "units: V2C_NO_BF16=1 makes the probe say so); off = fp32. The pick and why go to config.json.")
 @click.option("--in-memory", type=click.Choice(["auto", "yes", "no"]), default="auto", show_default=True,
               help="Copy the features into (GPU) memory once, or read each batch from the memory-mapped shards.")
 @click.option("--threads", default=None, type=click.IntRange(min=1), help="CPU threads for torch. [default: torch's]")

@@ -135,14 +135,35 @@ def test_initial_state_is_used_and_saved(ds):
     torch.manual_seed(0)
     m = V2CNet(model_cfg())
     x, mask, w, _ = batch()
-    out = m(x, mask, w).word_logits
-    # the same weights from a zero state give other outputs: the drawn state is really read
-    h = {k: v.clone() for k, v in m.named_buffers()}
-    for k in h:
-        getattr(m, k).zero_()
-    assert not torch.allclose(m(x, mask, w).word_logits, out)
+    # the drawn state is the first hx of both LSTMs (captured where they are called), for every clip:
+    # over 30 frames its effect on the word logits decays to rounding noise, so it is checked at the source
+    seen: dict[str, list] = {"rnn1": [], "rnn2": []}
+    hooks = [getattr(m, name).register_forward_pre_hook(lambda mod, args, name=name: seen[name].append(args[1]))
+             for name in seen]
+    m(x, mask, w)
+    for name, layer in (("rnn1", 1), ("rnn2", 2)):
+        h0, c0 = seen[name][0]  # the first call of the layer: its first hidden and cell state
+        assert h0.shape == c0.shape == (1, 3, 16)
+        for clip in range(3):
+            assert torch.equal(h0[0, clip], getattr(m, f"h0_{layer}")[0, 0])
+            assert torch.equal(c0[0, clip], getattr(m, f"c0_{layer}")[0, 0])
+    # ... and it is read: one step from it differs from one step from zeros far above rounding
+    one_step = x[:, :1]
+    with torch.no_grad():
+        drawn, _ = m.rnn1(one_step, m.initial_state(1, 3))
+        from_zero, _ = m.rnn1(one_step, None)
+    assert float((drawn - from_zero).abs().max()) > 1e-3
     zeros = V2CNet(model_cfg(init_state="zeros"))
+    h = [k for k, _ in m.named_buffers()]
     zeros.load_state_dict({k: v for k, v in m.state_dict().items() if k not in h})
+    for hook in hooks:
+        hook.remove()
+    hooks = [zeros.rnn1.register_forward_pre_hook(lambda mod, args: seen["rnn1"].append(args[1]))]
+    zeros(x, mask, w)
+    assert seen["rnn1"][-1] is None  # init_state="zeros": torch's zero state
+    hooks[0].remove()
+    for k in h:  # the same weights with the drawn state zeroed give the zeros model's outputs
+        getattr(m, k).zero_()
     assert torch.allclose(zeros(x, mask, w).word_logits, m(x, mask, w).word_logits, atol=1e-6)
     # a trained run keeps its state in the checkpoint (not trained: buffers, not parameters)
     r = train_baseline(ds, TrainConfig("synth", run="state", seed=3, **TINY))

@@ -14,12 +14,14 @@ from v2c_data.annotations.importer import import_annotations
 from v2c_data.errors import ConfigError
 from v2c_data.features.backbones import RANDOM_WARNING, Backbone
 from v2c_data.features.extract import extract_features
-from v2c_data.hardware import Capabilities, choose_precision, cpu_info, probe_capabilities
+from v2c_data.hardware import NO_BF16_ENV, Capabilities, bf16_forced_off, choose_precision, cpu_info, probe_capabilities
 from v2c_data.notices import Notice, severity_of
 from v2c_data.synthetic.videos import make_synthetic
 
 NO_UNITS = Capabilities(cpu_bf16_units=(), source="test: a CPU with AVX-512 only")
 AMX = Capabilities(cpu_bf16_units=("AMX-BF16", "AVX512-BF16"), source="test: an AMX CPU")
+
+pytestmark = pytest.mark.bf16  # .ci/run runs this file again with V2C_NO_BF16=1
 
 
 # -- the rule -------------------------------------------------------------------------------
@@ -53,10 +55,22 @@ def test_cpu_info_reads_flags_and_the_real_probe_agrees_with_them(tmp_path):
     c = cpu_info(f)
     assert c.model == "Test CPU 9000" and {"AVX2", "AVX-512", "AMX", "AMX-BF16"} <= set(c.notable)
     assert "AVX512-BF16" not in c.notable
-    # on this machine: torch's view of the bf16 units matches the OS's flags
+    # on this machine: torch's view of the bf16 units matches the OS's flags (unless told to report none)
     here, caps = cpu_info(), probe_capabilities(cuda=False)
-    assert ("AMX-BF16" in caps.cpu_bf16_units) == ("amx_bf16" in here.flags)
-    assert ("AVX512-BF16" in caps.cpu_bf16_units) == ("avx512_bf16" in here.flags)
+    if bf16_forced_off():
+        assert caps.cpu_bf16_units == () and NO_BF16_ENV in caps.source
+    else:
+        assert ("AMX-BF16" in caps.cpu_bf16_units) == ("amx_bf16" in here.flags)
+        assert ("AVX512-BF16" in caps.cpu_bf16_units) == ("avx512_bf16" in here.flags)
+
+
+def test_the_probe_can_be_told_there_are_no_bf16_units(monkeypatch):
+    monkeypatch.setenv(NO_BF16_ENV, "1")
+    caps = probe_capabilities(cuda=False)
+    assert caps.cpu_bf16_units == () and NO_BF16_ENV in caps.source
+    assert choose_precision("auto", "cpu").precision == "fp32"  # auto on an AMX CPU too
+    monkeypatch.setenv(NO_BF16_ENV, "0")
+    assert NO_BF16_ENV not in probe_capabilities(cuda=False).source
 
 
 # -- extract-features records the choice -------------------------------------------------------
@@ -121,8 +135,10 @@ def test_train_amp_auto_by_probe_and_recorded(tmp_path):
     cpu = torch.device("cpu")
     assert amp_dtype(cpu, "auto", caps=NO_UNITS) is None and amp_dtype(cpu, "auto", caps=AMX) == torch.bfloat16
     assert amp_dtype(cpu, "off", caps=AMX) is None
-    on = amp_choice(cpu, "on", caps=NO_UNITS)
-    assert on.precision == "bf16" and on.warning is not None
+    with pytest.raises(ConfigError, match="this CPU cannot train in bf16"):  # no bf16 LSTM there: refused
+        amp_choice(cpu, "on", caps=NO_UNITS)
+    on = amp_choice(cpu, "on", caps=AMX)
+    assert on.precision == "bf16" and on.warning is None
     ds = make_command_dataset(tmp_path / "d", n_train=20, n_test=4)
     write_synthetic_features(ds, "synth", frames=4, dim=8)
     r = train_baseline(ds, TrainConfig("synth", epochs=1, hidden=8, tcn_channels=(8, 8, 8), fc=8, val="none"))
@@ -138,6 +154,7 @@ def test_doctor_json_has_the_fields_and_really_tries_codecs():
     for key in ("cpu", "torch", "gpus", "precision_auto", "codecs", "java", "taggers", "cnn_weights", "notes"):
         assert key in r
     assert r["cpu"]["cores"] >= 1 and isinstance(r["cpu"]["flags"], list) and r["torch"]["version"] == torch.__version__
+    assert r["cpu"]["bf16_units"] == list(probe_capabilities(cuda=False).cpu_bf16_units)  # [] with V2C_NO_BF16=1
     assert r["precision_auto"][0] == {"device": "cpu", **{k: v for k, v in choose_precision("auto", "cpu").to_json().items()
                                                           if k in ("precision", "reason")}}
     codecs = {c["name"]: c for c in r["codecs"]}

@@ -16,6 +16,7 @@ from v2c_data.model.evaluate import evaluate_run, most_frequent_baseline
 from v2c_data.model.train import TrainConfig, load_checkpoint, load_run_model, train_baseline
 from v2c_data.model.v2cnet import ModelConfig
 from v2c_data.features.store import open_features
+from v2c_data.hardware import probe_capabilities
 from v2c_data.synthetic.features import make_command_dataset, write_synthetic_features
 
 from conftest import run_cli
@@ -162,14 +163,31 @@ def test_one_trainer_per_run(small_ds):
     assert train_baseline(small_ds, TrainConfig("synth", run="busy", epochs=1, **SMALL)).epochs_done == 1
 
 
-def test_cpu_bfloat16_autocast_trains(small_ds):
-    r = train_baseline(small_ds, TrainConfig("synth", run="bf16", epochs=2, amp="on", val="holdout", **SMALL))
-    assert all(np.isfinite(m["train_loss"]) and np.isfinite(m["val_loss"]) for m in r.history)
-    assert r.history[-1]["train_loss"] < r.history[0]["train_loss"]
-    model = load_run_model(r.run_dir)[0]
-    assert all(p.dtype == torch.float32 for p in model.parameters())  # weights stay float32
+@pytest.mark.bf16
+def test_cpu_bfloat16_autocast_trains(small_ds, monkeypatch):
+    """amp on: bf16 training where the CPU has native bf16 units; one clear line where it has not."""
+    cfg = TrainConfig("synth", run="bf16", epochs=2, amp="on", val="holdout", **SMALL)
+    if not probe_capabilities(cuda=False).cpu_bf16_units:  # this CPU (or V2C_NO_BF16=1): refused before training
+        with pytest.raises(ConfigError, match="this CPU cannot train in bf16") as e:
+            train_baseline(small_ds, cfg)
+        assert "\n" not in str(e.value) and "fp32" in str(e.value) and "amp auto or off" in str(e.value)
+        assert not (small_ds.root / "runs" / "bf16").exists()  # nothing written
+    else:
+        r = train_baseline(small_ds, cfg)
+        assert all(np.isfinite(m["train_loss"]) and np.isfinite(m["val_loss"]) for m in r.history)
+        assert r.history[-1]["train_loss"] < r.history[0]["train_loss"]
+        model = load_run_model(r.run_dir)[0]
+        assert all(p.dtype == torch.float32 for p in model.parameters())  # weights stay float32
+        assert json.loads((r.run_dir / "config.json").read_text())["precision"]["precision"] == "bf16"
     with pytest.raises(ConfigError, match="--amp"):
         TrainConfig("synth", amp="yes")
+    # the CLI, told the CPU has no bf16 units (on every machine): one line, exit 1, no traceback, no run
+    monkeypatch.setenv("V2C_NO_BF16", "1")
+    p = run_cli("train-baseline", small_ds.root, "--features", "synth", "--run", "cli-bf16", "--amp", "on")
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    lines = [ln for ln in (p.stdout + p.stderr).splitlines() if ln.strip()]
+    assert len(lines) == 1 and "this CPU cannot train in bf16" in lines[0], lines
+    assert not (small_ds.root / "runs" / "cli-bf16").exists()
 
 
 def test_clear_errors(tmp_path):

@@ -18,7 +18,9 @@ AVX-512 CPU without AMX/AVX512-BF16, ResNet50 ran at 5.7 frames/s in fp32 and 3.
 (0.6×); on the AMX machine of ``bench/RESULTS.md`` bf16 is 2-4× fp32.
 
 The probe is injectable: pass ``caps=`` (a :class:`Capabilities`) to test a choice for
-another machine.
+another machine. The environment variable ``V2C_NO_BF16=1`` makes :func:`probe_capabilities`
+report no native bf16 units (whatever the CPU has): a machine with AMX then behaves, and
+is tested, as a CPU without bf16 (``.ci/run`` runs the precision tests once that way).
 
 >>> no_units = Capabilities(cpu_bf16_units=())
 >>> c = choose_precision("auto", "cpu", caps=no_units)
@@ -54,6 +56,21 @@ FLAGS_THAT_MATTER: dict[str, str] = {
 #: names of the CPU units that run bfloat16 matrix products natively, keyed by the
 #: torch capability / cpuinfo flag that reports them.
 BF16_UNITS: dict[str, str] = {"amx_bf16": "AMX-BF16", "avx512_bf16": "AVX512-BF16"}
+#: set to 1 (or yes/true/on) and the probe reports no native bf16 units (a CPU without them).
+NO_BF16_ENV = "V2C_NO_BF16"
+
+
+def bf16_forced_off() -> bool:
+    """Whether ``$V2C_NO_BF16`` tells the probe to report no native bf16 units.
+
+    >>> import os; old = os.environ.pop(NO_BF16_ENV, None)
+    >>> os.environ[NO_BF16_ENV] = "1"; bf16_forced_off()
+    True
+    >>> os.environ[NO_BF16_ENV] = "0"; bf16_forced_off()
+    False
+    >>> _ = os.environ.pop(NO_BF16_ENV) if old is None else os.environ.update({NO_BF16_ENV: old})
+    """
+    return os.environ.get(NO_BF16_ENV, "").strip().lower() in ("1", "yes", "true", "on")
 
 
 # -- the CPU -----------------------------------------------------------------------------
@@ -149,7 +166,8 @@ def _torch_cpu_caps() -> tuple[dict[str, Any], str] | None:
 def probe_capabilities(cuda: bool = True) -> Capabilities:
     """Probe this machine: native bf16 CPU units (torch's view, else cpuinfo) and CUDA bf16.
 
-    ``cuda=False`` skips the GPU (no CUDA initialisation).
+    ``cuda=False`` skips the GPU (no CUDA initialisation). With ``$V2C_NO_BF16`` set
+    (:func:`bf16_forced_off`) the CPU is reported without native bf16 units.
 
     >>> isinstance(probe_capabilities(cuda=False).cpu_bf16_units, tuple)
     True
@@ -160,6 +178,8 @@ def probe_capabilities(cuda: bool = True) -> Capabilities:
     else:
         caps, source = {f: True for f in cpu_info().flags}, "/proc/cpuinfo"
     units = tuple(name for key, name in BF16_UNITS.items() if caps.get(key))
+    if bf16_forced_off():
+        units, source = (), f"{NO_BF16_ENV} is set: told to report no native bf16 units"
     cuda_bf16 = cuda_name = None
     if cuda:
         try:
@@ -309,5 +329,5 @@ def machine_summary(caps: Capabilities | None = None) -> dict[str, Any]:
             "auto_precision_cpu": choose_precision("auto", "cpu", caps=caps).precision}
 
 
-__all__ = ["Capabilities", "CpuInfo", "PrecisionChoice", "choose_precision", "cpu_info", "probe_capabilities",
+__all__ = ["Capabilities", "bf16_forced_off", "NO_BF16_ENV", "CpuInfo", "PrecisionChoice", "choose_precision", "cpu_info", "probe_capabilities",
            "torch_build", "gpus", "machine_summary", "usable_cores", "PRECISIONS", "PRECISION_CHOICES"]

@@ -52,7 +52,7 @@ from ..constants import AMP_CHOICES, CHECKPOINT_DEFAULT, INIT_STATE_CHOICES, VAL
 from ..errors import ConfigError, DatasetError
 from ..features.store import open_features
 from ..fsutil import atomic_path, atomic_write_bytes, dataset_lock
-from ..hardware import Capabilities, PrecisionChoice, choose_precision
+from ..hardware import Capabilities, PrecisionChoice, choose_precision, probe_capabilities
 from ..ids import id_problem
 from ..progress import ProgressFn, reporter
 from ..torch import ClipDataset
@@ -196,18 +196,39 @@ def resolve_device(device: str = "auto") -> torch.device:
     return dev
 
 
+#: the refusal of bf16 training on a CPU without native bf16 units (one line).
+CPU_CANNOT_TRAIN_BF16 = ("this CPU cannot train in bf16: it has no native bf16 units (AMX-BF16 or AVX512-BF16), "
+                         "so oneDNN's bf16 LSTM is missing or emulated (slower than fp32); train with amp auto or "
+                         "off (fp32 on this CPU)")
+
+
 def amp_choice(device: torch.device, amp: str = "auto", *, caps: Capabilities | None = None) -> PrecisionChoice:
     """The training precision and why (:func:`v2c_data.hardware.choose_precision`).
 
     ``auto``: on CPU bf16 only with native bf16 units (AMX-BF16/AVX512-BF16), else fp32; on
-    GPU bf16 where supported, else fp16. ``on``: as auto on GPU, bf16 on any CPU (warned
-    without native units). ``off``: fp32. ``caps``: the machine's facts (default: probed).
+    GPU bf16 where supported, else fp16. ``on``: as auto on GPU, bf16 on a CPU; a CPU
+    without native bf16 units (AMX-BF16, AVX512-BF16) is refused before training, in one
+    line (:data:`CPU_CANNOT_TRAIN_BF16`): oneDNN has no (or only an emulated) bf16 LSTM there; the run would
+    end in a traceback. ``off``: fp32. ``caps``: the machine's facts (default: probed, which
+    ``$V2C_NO_BF16`` turns into "no units").
+
+    >>> from v2c_data.hardware import Capabilities
+    >>> amp_choice(torch.device("cpu"), "on", caps=Capabilities(cpu_bf16_units=("AMX-BF16",))).precision
+    'bf16'
+    >>> amp_choice(torch.device("cpu"), "on", caps=Capabilities())
+    Traceback (most recent call last):
+    ...
+    v2c_data.errors.ConfigError: this CPU cannot train in bf16: ...
     """
     if amp not in ("auto", "on", "off"):
         raise ConfigError(f"amp must be auto, on or off, not {amp!r}")
     if amp == "off":
         return choose_precision("fp32", device.type, caps=caps)
     if amp == "on" and device.type == "cpu":
+        if caps is None:
+            caps = probe_capabilities(cuda=False)
+        if not caps.cpu_bf16_units:
+            raise ConfigError(CPU_CANNOT_TRAIN_BF16)
         return choose_precision("bf16", "cpu", caps=caps)
     return choose_precision("auto", device.type, caps=caps)
 
@@ -434,6 +455,7 @@ def train_baseline(dataset: Dataset | str | os.PathLike, config: TrainConfig, re
     Rerunning a finished run with the same settings does nothing.
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    amp_choice(resolve_device(config.device), config.amp)  # a precision this machine cannot train: before any file
     store = open_features(ds, config.features)
     run_dir = run_dir_of(ds, config.run_name)
     run_dir.mkdir(parents=True, exist_ok=True)
