@@ -141,6 +141,10 @@ def run_demo(out: str | os.PathLike, *, plan: DemoPlan | None = None, seed: int 
     res = DemoResult(root, root / "dataset")
     dev = "cuda" if device == "cuda" or (device == "auto" and torch.cuda.is_available()) else "cpu"
     choice = choose_precision(precision, dev, caps=hardware)
+    if precision == "bf16" and dev == "cpu":  # trains with amp="on": a CPU that cannot is refused before any work
+        from ..model.train import amp_choice
+
+        amp_choice(torch.device("cpu"), "on", caps=hardware)
     res.precision = choice.to_json()
     wchoice = resolve_weights("resnet50", weights, seed=seed)
     backbone = build_backbone("resnet50", wchoice)
