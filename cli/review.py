@@ -16,8 +16,9 @@ from .common import console, dataset_arg, err_console
 @click.option("--port", default=0, show_default=True, type=click.IntRange(0, 65535),
               help="TCP port; 0 picks a free one.")
 @click.option("--host", default="127.0.0.1", show_default=True,
-              help="Address to listen on. Anything but loopback lets other machines reach the page (token still "
-                   "needed); a warning is printed.")
+              help="Address to listen on (resolved first). Loopback (127.0.0.1, ::1, localhost) is for this "
+                   "machine only; a wildcard (0.0.0.0, 0, ::) is refused; any other address lets other machines "
+                   "reach the page (token still needed) and a warning is printed.")
 @click.option("--queue", "queue", default="unreviewed", show_default=True, metavar="SPEC",
               help="First queue: unreviewed|accepted|rejected|fixed|uncertain|flagged|all, and/or "
                    "action:NAME, verb:V, person:P, camera:C, activity:A, video:ID, split:S, since:TAG, "
@@ -43,16 +44,17 @@ def review_cmd(dataset, port, host, queue, actor, context, prepare, as_json):
     from v2c_data.review.queues import parse_queue
 
     try:
-        from v2c_data.review.server import serve
+        from v2c_data.review.server import listen_address, serve
     except ImportError as e:  # the server stack is an optional extra
         raise ConfigError(f"the review page needs Starlette and uvicorn ({e.name} is missing): "
                           "pip install 'v2c-data[review]'") from None
     from v2c_data.review.service import ReviewService
 
     parse_queue(queue)  # a bad spec stops here, before anything listens
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        err_console.print(f"[bold yellow]warning:[/] listening on {escape(host)}: other machines can reach this "
-                          "page; anyone with the printed URL can edit the dataset", highlight=False)
+    where = listen_address(host)  # resolved first: a wildcard is refused before any warning
+    if not where.loopback:
+        err_console.print(f"[bold yellow]warning:[/] listening on {escape(where.address)}: other machines can reach "
+                          "this page; anyone with the printed URL can edit the dataset", highlight=False)
     svc = ReviewService(dataset, actor=actor, context=context, default_queue=queue)
     if prepare:
         _prepare(svc, queue)

@@ -166,8 +166,8 @@ def test_cli_warns_for_another_host_and_rejects_bad_queue(ds):
 
     p = run_cli("review", str(ds), "--queue", "colour:red")
     assert p.returncode == 1 and "unknown key 'colour'" in p.stderr
-    p = run_cli("review", str(ds), "--host", "0.0.0.0")
-    assert p.returncode == 1 and "warning" in p.stderr and "wildcard" in p.stderr
+    p = run_cli("review", str(ds), "--host", "0.0.0.0")  # refused before any warning (tests/test_review_probes.py)
+    assert p.returncode == 1 and "wildcard" in p.stderr and "warning" not in p.stderr
 
 
 def test_changed_since_and_uncertain_queues(tmp_path):

@@ -97,6 +97,10 @@ def _apply_command(ds: Dataset, new: dict[str, Any], command: str, action: str |
     if action is None:
         tags = retag(ds, [new["command"]]).get(new["command"])
         if tags:
+            if tags.get("action") is not None and tags.get("action_id") is None:  # not a class: refused
+                raise EditRefused(f"the command {new['command']!r} implies the action {tags['action']!r}, which is not "
+                                  "an action class of this dataset; give one of its classes as the action too, or "
+                                  "add the class with tag-actions --override", new["clip_id"])
             new.update(tags)
 
 

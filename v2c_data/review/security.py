@@ -4,7 +4,8 @@ The server is meant for one person on one machine, so the rules are strict and s
 
 - **Token.** Every run makes a fresh random token. It travels once in the printed URL
   (``/?token=...``); the server answers with an ``HttpOnly; SameSite=Strict`` cookie and a
-  redirect to the same page without it, so the token leaves the address bar and history.
+  redirect to ``/`` (never to the request's path: no open redirect) without it, so the
+  token leaves the address bar and history.
   Any request without the right cookie (or ``?token=``) gets 403. Cookies are not
   port-scoped, so the cookie's name carries the port (two servers at once do not log
   each other out); for the same reason another server on 127.0.0.1 that the browser
@@ -120,8 +121,8 @@ ASGIApp = Callable[[dict, Callable[[], Awaitable[dict]], Callable[[dict], Awaita
 class GuardMiddleware:
     """ASGI middleware applying :class:`Guard` to every HTTP request and adding security headers.
 
-    A GET with a valid ``?token=`` sets the cookie and redirects to the same path without
-    the token.
+    A GET with a valid ``?token=`` sets the cookie and redirects to ``/`` without the token
+    (:func:`login_location`).
     """
 
     def __init__(self, app: ASGIApp, guard: Guard):
@@ -160,9 +161,20 @@ async def _send_plain(send: Callable, status: int, text: str) -> None:
     await send({"type": "http.response.body", "body": body})
 
 
-async def _send_login_redirect(send: Callable, path: str, query: str, token: str, name: str) -> None:
+def login_location(path: str, query: str) -> str:
+    """Where the token login redirects: always this server's page ``/`` (the browser keeps the
+    page's own ``#hash``), never the request's path: ``//evil.example/?token=T`` must not
+    become ``Location: //evil.example/`` (an open redirect). Other query fields are kept.
+
+    >>> login_location("//evil.example/", "token=T"), login_location("/%2F%2Fevil.example", "token=T&q=1")
+    ('/', '/?q=1')
+    """
     rest = {k: v for k, v in parse_qs(query).items() if k != "token"}
-    location = path + (("?" + urlencode(rest, doseq=True)) if rest else "")
+    return "/" + (("?" + urlencode(rest, doseq=True)) if rest else "")
+
+
+async def _send_login_redirect(send: Callable, path: str, query: str, token: str, name: str) -> None:
+    location = login_location(path, query)
     cookie = f"{name}={token}; HttpOnly; SameSite=Strict; Path=/"
     await send({"type": "http.response.start", "status": 303,
                 "headers": [(b"location", location.encode()), (b"set-cookie", cookie.encode()),

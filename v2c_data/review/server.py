@@ -19,11 +19,14 @@ unless told otherwise and prints the one URL that carries the token.
 """
 from __future__ import annotations
 
+import errno
+import ipaddress
 import json
 import os
 import socket
 import sys
 import time
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
@@ -69,25 +72,59 @@ def _error(e: Exception, conflicts: Callable[[], list[dict[str, Any]]] | None = 
     return _json({"error": str(e)}, 400)
 
 
-def _endpoint(fn: Callable[..., Any], svc: ReviewService | None = None) -> Callable[[Request], Any]:
-    """Wrap a handler: JSON out, the project's errors as JSON with a status, and its time."""
+async def read_body(request: Request, limit: int) -> bytes | None:
+    """The request body, or None when it is larger than ``limit`` bytes: refused by its
+    ``Content-Length`` unread, and a chunked (or lying) body is not read past the limit."""
+    declared = request.headers.get("content-length")
+    if declared is not None:
+        try:
+            if int(declared) > limit:
+                return None
+        except ValueError:
+            return None
+    parts, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            return None
+        parts.append(chunk)
+    return b"".join(parts)
+
+
+def preview_workers() -> int:
+    """How many previews are made at once: half the usable cores (at least 1, at most 4), so
+    that API calls, which run in their own threads, always find a core and a thread."""
+    from ..hardware import usable_cores
+
+    return max(1, min(4, usable_cores() // 2))
+
+
+def _endpoint(fn: Callable[..., Any], svc: ReviewService | None = None,
+              limiter: Any = None) -> Callable[[Request], Any]:
+    """Wrap a handler: JSON out, the project's errors as JSON with a status, and its time.
+    ``limiter`` (an ``anyio.CapacityLimiter``): the handler runs in threads of its own
+    bounded pool (previews), not in the pool the other API calls use."""
     async def run(request: Request) -> Response:
+        import anyio.to_thread
         from starlette.concurrency import run_in_threadpool
 
         body: dict[str, Any] = {}
         if request.method == "POST":
-            raw = await request.body()
-            if len(raw) > MAX_BODY:
-                return _json({"error": "request body too large"}, 413)
+            raw = await read_body(request, MAX_BODY)
+            if raw is None:
+                return _json({"error": f"request body too large (the limit is {MAX_BODY} bytes)"}, 413)
             try:
                 body = json.loads(raw or b"{}")
-            except ValueError:
-                return _json({"error": "request body is not JSON"}, 400)
+            except (ValueError, RecursionError):  # RecursionError: JSON nested too deep to parse
+                return _json({"error": "request body is not JSON (or nested too deep)"}, 400)
             if not isinstance(body, dict):
                 return _json({"error": "request body must be a JSON object"}, 400)
         t0 = time.perf_counter()
         try:
-            out = await run_in_threadpool(fn, request, body)
+            if limiter is not None:
+                out = await anyio.to_thread.run_sync(fn, request, body, limiter=limiter)
+            else:
+                out = await run_in_threadpool(fn, request, body)
         except V2CError as e:
             return await run_in_threadpool(_error, e, _conflicts(svc, request, body) if svc is not None else None)
         except (TypeError, ValueError, KeyError) as e:  # a malformed field from the page
@@ -192,13 +229,16 @@ def _routes(svc: ReviewService) -> list[Any]:
             return _json({"error": "no such preview"}, 404)
         return FileResponse(p, media_type="video/webm", headers={"cache-control": "private, max-age=3600"})
 
+    import anyio
+
+    previews = anyio.CapacityLimiter(preview_workers())  # previews wait for each other, never the API
     R = Route
     return [
         R("/", _endpoint(index)),
         R("/api/session", _endpoint(session)),
         R("/api/queue", _endpoint(queue)),
         R("/api/clip/{clip_id}", _endpoint(clip)),
-        R("/api/preview/{clip_id}", _endpoint(preview)),
+        R("/api/preview/{clip_id}", _endpoint(preview, limiter=previews)),
         R("/api/clip/{clip_id}/history", _endpoint(history)),
         R("/api/clip/{clip_id}/edit", _endpoint(edit, svc), methods=["POST"]),
         R("/api/clip/{clip_id}/review", _endpoint(review, svc), methods=["POST"]),
@@ -217,6 +257,50 @@ def create_app(svc: ReviewService, *, token: str, hosts: set[str], cookie: str =
     return GuardMiddleware(app, Guard(token=token, hosts=hosts, cookie=cookie))
 
 
+@dataclass(frozen=True)
+class ListenAddress:
+    """Where the server listens: the ``host`` as given, the numeric ``address`` it resolved
+    to, and whether that is a loopback address (only this machine can connect)."""
+
+    host: str
+    address: str
+    loopback: bool
+
+
+def listen_address(host: str) -> ListenAddress:
+    """Resolve ``host`` first, then decide: loopback is fine, a wildcard (every interface,
+    however it is spelled: ``0``, ``0.0.0.0``, ``::0``, ``0x0`` …) is refused, and any other
+    address is allowed (the caller warns that other machines can reach it).
+
+    >>> listen_address("127.1")
+    ListenAddress(host='127.1', address='127.0.0.1', loopback=True)
+    >>> listen_address("::0")
+    Traceback (most recent call last):
+    ...
+    v2c_data.errors.ConfigError: host '::0' is a wildcard address (::, every interface): ...
+    """
+    name = host.strip()
+    name = name[1:-1] if name.startswith("[") and name.endswith("]") else name
+    if not name:
+        raise ConfigError(f"host {host!r} is a wildcard address (every interface): give the one address to listen "
+                          "on (127.0.0.1, or this machine's LAN address)")
+    try:
+        infos = socket.getaddrinfo(name, None, 0, socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as e:
+        raise ConfigError(f"host {host!r} is not an address this machine can listen on ({e})") from None
+    addrs = []
+    for info in infos:
+        ip = ipaddress.ip_address(str(info[4][0]).split("%")[0])
+        mapped = getattr(ip, "ipv4_mapped", None)
+        addrs.append((str(info[4][0]), mapped or ip))
+    for raw, ip in addrs:
+        if ip.is_unspecified:
+            raise ConfigError(f"host {host!r} is a wildcard address ({raw}, every interface): the page checks the one "
+                              "name it is reached by, so give that address (127.0.0.1, or this machine's LAN "
+                              "address)")
+    return ListenAddress(host, addrs[0][0], all(ip.is_loopback for _, ip in addrs))
+
+
 def bind(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
     """A listening TCP socket on ``host:port`` (port 0: any free one); ConfigError when taken."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
@@ -227,7 +311,8 @@ def bind(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
         s.bind((host, port))
     except OSError as e:
         s.close()
-        raise ConfigError(f"cannot listen on {host}:{port} ({e.strerror or e}); choose another port") from None
+        hint = "; choose another port" if e.errno == errno.EADDRINUSE else ""
+        raise ConfigError(f"cannot listen on {host}:{port} ({e.strerror or e}){hint}") from None
     s.listen(64)
     s.set_inheritable(True)
     return s
@@ -238,15 +323,13 @@ def serve(svc: ReviewService, *, host: str = "127.0.0.1", port: int = 0, token: 
     """Run the server until interrupted; ``on_ready`` gets the URL (with the token) once it listens."""
     import uvicorn
 
-    if host in ("0.0.0.0", "::", ""):
-        # The Host check needs the one name the page is reached by; a wildcard has none.
-        raise ConfigError(f"--host {host!r}: give the address to listen on (e.g. this machine's LAN address), "
-                          "not a wildcard")
-    sock = bind(host, port)
+    where = listen_address(host)  # a wildcard is refused here (the Host check needs the page's one name)
+    sock = bind(where.address, port)
     real_port = sock.getsockname()[1]
     token = token or new_token()
-    app = create_app(svc, token=token, hosts=allowed_hosts(host, real_port), cookie=f"{COOKIE}_{real_port}")
-    shown = f"[{host}]" if ":" in host else host
+    hosts = allowed_hosts(where.address, real_port) | allowed_hosts(where.host.strip("[]"), real_port)
+    app = create_app(svc, token=token, hosts=hosts, cookie=f"{COOKIE}_{real_port}")
+    shown = f"[{where.address}]" if ":" in where.address else where.address
     url = f"http://{shown}:{real_port}/?token={token}"
     svc.warm_up()
     config = uvicorn.Config(app, log_level=os.environ.get("V2C_REVIEW_LOG", "warning"), access_log=False,
@@ -264,4 +347,4 @@ def serve(svc: ReviewService, *, host: str = "127.0.0.1", port: int = 0, token: 
         sys.stdout.flush()
 
 
-__all__ = ["create_app", "serve", "bind", "static_dir"]
+__all__ = ["create_app", "serve", "bind", "static_dir", "listen_address", "ListenAddress"]

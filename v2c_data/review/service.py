@@ -40,8 +40,12 @@ CLIP_FIELDS = ("clip_id", "video_id", "start_frame", "end_frame", "command", "ac
                "camera", "activity", "clip_status")
 #: Fields a stale-edit message shows (the others follow from them: verb, pos_tags, clip_status ...).
 SHOWN_FIELDS = ("start_frame", "end_frame", "command", "action", "status", "comment")
-#: Operations the page's undo never takes back (undoing an import would delete the clip).
-NOT_UNDOABLE = ("import",)
+#: The commands whose batches the page's undo may take back: what a person did on this page
+#: or with the edit commands, one clip at a time. Pipeline batches (import, segment,
+#: tag-actions, split, relabel, revert …) change many clips: ``v2c-data revert`` undoes them.
+#: The reason logged for an edit that gives none.
+DEFAULT_REASON = "review page: edit"
+PAGE_UNDOABLE = ("edit", "accept", "reject", "review", "add", "delete", "split-clip", "merge-clips")
 
 
 class ReviewService:
@@ -64,6 +68,7 @@ class ReviewService:
         self._tagger_error: str | None = None
         self._tagger_lock = threading.Lock()
         self._prefetch = ThreadPoolExecutor(max_workers=1, thread_name_prefix="v2c-preview")
+        self._batch_cache: dict[str, set[str]] = {}
 
     # -- reads -----------------------------------------------------------------------------
     def state(self) -> State:
@@ -120,7 +125,9 @@ class ReviewService:
         return {
             "version": st.version,
             "clip": {k: row.get(k) for k in CLIP_FIELDS},
-            "review": {"status": row["status"], "reviewer": rv.get("reviewer"), "comment": rv.get("comment")},
+            # a comment alone is no review: the reviewer is shown for a status someone set
+            "review": {"status": row["status"], "comment": rv.get("comment"),
+                       "reviewer": rv.get("reviewer") if row["status"] != "unreviewed" else None},
             "neighbours": neighbours,
             "video": {"frames": self._video_frames(row["video_id"])},
             "flags": self.validate_flags(st).get(clip_id, []),
@@ -154,9 +161,42 @@ class ReviewService:
             pass  # the page shows the error when the reviewer opens that clip
 
     def history(self, clip_id: str) -> dict[str, Any]:
-        """The clip's audit events, oldest first, and the batch ``undo`` would take back."""
+        """The clip's audit events, oldest first, and what ``U`` would undo: ``undo`` describes
+        the newest batch that touched the clip (``batch``, ``command``, ``clips`` it changed,
+        ``undoable`` and ``why`` not); ``last_batch`` is its id only when it is undoable here."""
         events = [e.to_json() for e in an.history(self.ds, clip_id)]
-        return {"clip_id": clip_id, "events": events, "last_batch": _last_undoable(events)}
+        undo = self._undo_target(clip_id, events)
+        return {"clip_id": clip_id, "events": events, "undo": undo,
+                "last_batch": undo["batch"] if undo and undo["undoable"] else None}
+
+    def _undo_target(self, clip_id: str, events: list[dict[str, Any]]) -> dict[str, Any] | None:
+        """The newest batch of ``clip_id`` and whether the page may undo it (see :data:`PAGE_UNDOABLE`)."""
+        if not events:
+            return None
+        last = events[-1]
+        batch, command = last["batch_id"], last.get("command") or last["operation"]
+        out = {"batch": batch, "command": command, "version": last["version"], "clips": None, "undoable": False,
+               "why": None}
+        if command not in PAGE_UNDOABLE:
+            out["why"] = (f"the newest change of this clip is {command}'s batch {batch} (version {last['version']}), "
+                          f"not an edit made here: undo it for the whole dataset with v2c-data revert --batch {batch}")
+            return out
+        clips = self._batch_clips(batch)
+        out["clips"] = len(clips)
+        others = len(clips - {clip_id})
+        if others:
+            out["why"] = (f"batch {batch} ({command}) also changed {others} other clip(s): undo it with "
+                          f"v2c-data revert --batch {batch}")
+            return out
+        out["undoable"] = True
+        return out
+
+    def _batch_clips(self, batch: str) -> set[str]:
+        """The clips one batch changed (batches never change once written: read once)."""
+        got = self._batch_cache.get(batch)
+        if got is None:
+            got = self._batch_cache[batch] = {e.clip_id for e in an.history(self.ds, batch=batch)}
+        return got
 
     # -- the implied action ------------------------------------------------------------------
     def tagger(self) -> Tagger | None:
@@ -186,6 +226,10 @@ class ReviewService:
         if self.ds.meta.get("tagging"):
             action = actions_for_commands(self.ds, [text], tagger=tagger)[0]
             note = None
+            classes = set(self.session()["actions"])
+            if action is not None and classes and action not in classes:  # an edit to it is refused
+                note = (f"{action} is not an action class of this dataset: saving this command needs one of its "
+                        "classes as the action (O), or tag-actions --override to add the class")
         else:
             v = r.phrase("drop")
             action, note = (GARBAGE if v is None else v), "dataset not tagged yet: default rules"
@@ -194,11 +238,13 @@ class ReviewService:
     # -- writes (all through the annotation API) ---------------------------------------------
     def edit(self, clip_id: str, *, base_version: int, reason: str | None, start: int | None = None,
              end: int | None = None, command: str | None = None, action: str | None = None) -> dict[str, Any]:
-        """Change a clip's range, command or action as one batch; refused edits raise and change nothing."""
+        """Change a clip's range, command or action as one batch; refused edits raise and change nothing.
+        No ``reason`` (None) logs :data:`DEFAULT_REASON`."""
         kw = {k: v for k, v in (("start", start), ("end", end), ("command", command), ("action", action)) if v is not None}
         if not kw:
             raise ConfigError("nothing to change: give start, end, command or action")
-        res = an.edit_clip(self.ds, clip_id, base_version=int(base_version), actor=self.actor, reason=reason, **kw)
+        res = an.edit_clip(self.ds, clip_id, base_version=int(base_version), actor=self.actor,
+                           reason=DEFAULT_REASON if reason is None else reason, **kw)
         return self._written(clip_id, res)
 
     def review(self, clip_id: str, *, status: str, base_version: int, comment: str | None = None) -> dict[str, Any]:
@@ -215,15 +261,21 @@ class ReviewService:
         return self._written(clip_id, res)
 
     def undo_last(self, clip_id: str, *, base_version: int, reason: str | None = None) -> dict[str, Any]:
-        """Undo the newest batch that touched this clip (an inverse batch; the log keeps both)."""
+        """Undo the newest batch that touched this clip (an inverse batch; the log keeps both),
+        only when a person made it here or with the edit commands and it changed this clip
+        alone; a pipeline batch (tag-actions …) or one that changed other clips is refused,
+        with the ``v2c-data revert`` that undoes it."""
         h = self.history(clip_id)
-        batch = h["last_batch"]
-        if batch is None:
-            raise ConfigError(f"clip {clip_id}: nothing to undo")
+        undo = h["undo"]
+        if undo is None:
+            raise an.EditRefused(f"clip {clip_id}: nothing to undo", clip_id)
         newest = max(e["version"] for e in h["events"])
         if int(base_version) < newest:
             raise _stale_undo(clip_id, int(base_version), newest)
-        res = an.undo_batch(self.ds, batch, actor=self.actor, reason=reason)
+        if not undo["undoable"]:
+            raise an.EditRefused(f"clip {clip_id}: not undone: {undo['why']}", clip_id)
+        batch = undo["batch"]
+        res = an.undo_batch(self.ds, batch, actor=self.actor, reason=reason or "review page: undo")
         out = self._written(clip_id, res)
         out["undone"] = batch
         return out
@@ -249,13 +301,6 @@ class ReviewService:
 
     def close(self) -> None:
         self._prefetch.shutdown(wait=False, cancel_futures=True)
-
-
-def _last_undoable(events: list[dict[str, Any]]) -> str | None:
-    for e in reversed(events):
-        if e["operation"] not in NOT_UNDOABLE:
-            return e["batch_id"]
-    return None
 
 
 def _stale_undo(clip_id: str, base: int, newest: int) -> V2CError:

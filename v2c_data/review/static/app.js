@@ -47,6 +47,7 @@ const S = {
   swapTarget: null,    // the source frame to show once it has
   timings: [],
   loadToken: 0,
+  undo: null,          // what U would undo (the history's undo: batch, command, undoable, why)
 };
 window.__v2c = S;  // for the browser tests and the benchmark (read only)
 
@@ -139,16 +140,34 @@ async function loadQueue(spec, wantClip) {
 async function refreshCounts() {
   try {
     const q = await api("GET", `/api/queue?spec=${encodeURIComponent(S.queue.spec)}`);
-    const ids = S.queue.ids;  // the queue itself stays as it was opened: positions do not jump
-    renderFilters({ ...q, ids });
+    if (q.spec === S.queue.spec) mergeQueue(q.ids);
+    renderFilters(q);
+    renderQueuePos();
   } catch (_) { /* counts are a convenience; the next queue load shows them */ }
+}
+
+// The queue after a write: a clip that left it (accepted, say) is shown off-queue, and J / K
+// go on from where it was, so header, menu and position count the same clips.
+function mergeQueue(fresh) {
+  const q = S.queue, cur = S.view ? S.view.clip.clip_id : null;
+  const at = cur ? q.ids.indexOf(cur) : -1;
+  if (cur && at >= 0 && fresh.indexOf(cur) < 0) {
+    const index = new Map(fresh.map((id, k) => [id, k]));
+    const next = q.ids.slice(at + 1).find((id) => index.has(id));
+    q.pos = next === undefined ? fresh.length : index.get(next);
+  }
+  q.ids = fresh;
 }
 
 function renderQueuePos() {
   const q = S.queue;
   const inq = S.view ? q.ids.indexOf(S.view.clip.clip_id) : -1;
   if (inq >= 0) q.pos = inq;
-  $("queue-pos").textContent = q.ids.length ? `${inq >= 0 ? inq + 1 : "–"} / ${q.ids.length}` : "queue empty";
+  const el = $("queue-pos");
+  el.dataset.inQueue = inq >= 0 ? "1" : "0";
+  if (inq >= 0) el.textContent = `${inq + 1} / ${q.ids.length}`;
+  else if (S.view) el.textContent = `not in this queue (${S.view.review.status}) · ${q.ids.length} in queue`;
+  else el.textContent = q.ids.length ? `${q.ids.length} in queue` : "queue empty";
 }
 
 function rememberPosition() {
@@ -527,6 +546,7 @@ function saveComment() {
 
 function undoLast() {
   if (!S.view) return null;
+  if ($("btn-undo").disabled) { setSave(`not undone: ${$("btn-undo").title}`); return null; }
   const reason = reasonFor("undo");
   return enqueueWrite(S.view.clip.clip_id, (r) => `undid batch ${r.undone} → version ${r.version}`,
                       { path: "undo", body: () => ({ reason }) });
@@ -596,7 +616,10 @@ async function loadHistory() {
     if (e0.reason) { const why = document.createElement("div"); why.className = "muted"; why.textContent = e0.reason; li.append(why); }
     ol.append(li);
   }
-  $("btn-undo").disabled = !h.last_batch;
+  const u = $("btn-undo");
+  u.disabled = !h.last_batch;
+  u.title = h.last_batch ? `undo batch ${h.last_batch} (${h.undo.command}) of this clip` : (h.undo ? h.undo.why : "nothing to undo");
+  S.undo = h.undo;
 }
 
 // ---------------------------------------------------------------- timelines
@@ -664,7 +687,10 @@ function pending(c) {
 function coverage(clips, from, to) {
   const ev = new Map();
   const add = (f, d) => ev.set(f, (ev.get(f) || 0) + d);
-  for (const c of clips) { add(Math.max(from, c.start_frame), 1); add(Math.min(to, c.end_frame), -1); }
+  for (const c of clips) {
+    if (c.end_frame <= from || c.start_frame >= to) continue;  // outside the window: covers none of it
+    add(Math.max(from, c.start_frame), 1); add(Math.min(to, c.end_frame), -1);
+  }
   add(from, 0); add(to, 0);
   const keys = [...ev.keys()].filter((k) => k >= from && k <= to).sort((a, b) => a - b);
   const out = [];
@@ -731,7 +757,8 @@ function neighbour(d) {
 function queueStep(d) {
   const q = S.queue;
   if (!q.ids.length) return;
-  const p = Math.max(0, Math.min(q.ids.length - 1, q.pos + d));
+  const off = !S.view || q.ids.indexOf(S.view.clip.clip_id) < 0;  // off-queue: pos is where the clip was
+  const p = Math.max(0, Math.min(q.ids.length - 1, off ? (d > 0 ? q.pos : q.pos - 1) : q.pos + d));
   if (p === q.pos && S.view && q.ids[p] === S.view.clip.clip_id) { setSave(d > 0 ? "end of the queue" : "start of the queue"); return; }
   q.pos = p;
   openClip(q.ids[p]).catch((e) => showError(e.message));
