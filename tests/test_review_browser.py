@@ -344,3 +344,125 @@ def test_queue_menu_from_the_keyboard(browser, server, review_ds):
     pg.keyboard.press("Escape")
     pg.keyboard.press("j")
     pg.wait_for_function("() => document.getElementById('queue-pos').textContent.startsWith('2 /')")
+
+
+# -- what probes found (issue 21): undo of a pipeline batch, the detail timeline, queue counts --------
+@pytest.fixture(scope="module")
+def probe_ds(tmp_path_factory) -> Path:
+    """Two videos of three clips each, tagged (tag-actions' batch touched every clip)."""
+    return make_review_dataset(tmp_path_factory.mktemp("review-probes"), clips=(20, 30, 25))
+
+
+@pytest.fixture(scope="module")
+def probe_server(probe_ds):
+    srv = start_server(probe_ds, "--queue", "all", actor=ACTOR)
+    yield srv
+    srv.kill()
+
+
+def history_loaded(pg, clip_id: str) -> None:
+    pg.wait_for_function("(id) => window.__v2c.undo !== null && window.__v2c.view.clip.clip_id === id && "
+                         "document.querySelector('#history li') !== null", arg=clip_id, timeout=15000)
+
+
+def test_undo_key_never_reverts_the_pipelines_batch(browser, probe_server, probe_ds):
+    cid = "P04_cam01_P04_coffee_1"
+    before = {r["clip_id"]: r for r in an.read_clips(probe_ds).to_pylist()}
+    pg = open_page(browser, probe_server.url + f"#q=all&clip={cid}")
+    history_loaded(pg, cid)
+    assert pg.is_disabled("#btn-undo")  # unedited: its newest batch is tag-actions'
+    assert "v2c-data revert" in pg.get_attribute("#btn-undo", "title")
+    pg.keyboard.press("u")
+    settle(pg)
+    assert "not undone" in text(pg, "#t-save")
+    assert {r["clip_id"]: r for r in an.read_clips(probe_ds).to_pylist()} == before  # 0 clips changed
+    # an edit made on the page is what U takes back, and nothing else
+    start = before[cid]["start_frame"]
+    for _ in range(4):
+        pg.keyboard.press("ArrowRight")
+    wait_frame(pg, start + 4)
+    pg.keyboard.press("]")
+    settle(pg)
+    assert clip_row(probe_ds, cid)["end_frame"] == start + 5
+    pg.wait_for_function("() => !document.getElementById('btn-undo').disabled", timeout=15000)
+    pg.keyboard.press("u")
+    settle(pg)
+    assert "undid batch" in text(pg, "#t-save")
+    after = {r["clip_id"]: r for r in an.read_clips(probe_ds).to_pylist()}
+    assert after[cid]["end_frame"] == before[cid]["end_frame"]
+    assert {k: v for k, v in after.items() if k != cid} == {k: v for k, v in before.items() if k != cid}
+    assert not pg.errors
+
+
+def truth(clips: list[dict], a: int, b: int) -> list[int]:
+    """How many clips cover each frame of [a, b)."""
+    return [sum(c["start_frame"] <= f < c["end_frame"] for c in clips) for f in range(a, b)]
+
+
+def test_detail_timeline_shows_the_same_gaps_and_overlaps_as_the_clips(browser, probe_server, probe_ds):
+    # a gap at frames 46-49 between clip 2 and clip 3; clip 1 ends before the detail window of clip 3
+    c2 = clip_row(probe_ds, "P03_cam01_P03_coffee_2")
+    an.edit_clip(probe_ds, c2["clip_id"], end=c2["end_frame"] - 4, base_version=an.current_version(probe_ds),
+                 reason="gap", actor="test")
+    cid = "P03_cam01_P03_coffee_3"
+    pg = open_page(browser, probe_server.url + f"#q=all&clip={cid}")
+    pg.wait_for_function("() => window.__v2c.preview !== null && window.__v2c.view.clip.clip_id === "
+                         f"'{cid}'", timeout=20000)
+    got = pg.evaluate("""() => { const S = window.__v2c, a = S.preview.frames[0], b = S.preview.frames.at(-1) + 1;
+        const runs = (x, y) => coverage(S.view.neighbours, x, y);
+        return { a, b, detail: runs(a, b), whole: runs(0, S.view.video.frames), clips: S.view.neighbours }; }""")
+    a, b = got["a"], got["b"]
+    first = next(c for c in got["clips"] if c["clip_id"].endswith("_1"))
+    assert first["end_frame"] <= a  # the clip that made the whole bar orange: ends before the window
+
+    def per_frame(runs, x, y):
+        out = [None] * (y - x)
+        for s, e, n in runs:
+            for f in range(s, e):
+                out[f - x] = n
+        return out
+
+    detail = per_frame(got["detail"], a, b)
+    assert detail == truth(got["clips"], a, b)
+    assert 0 in detail and max(detail) == 1  # the gap is a gap; no frame is covered twice
+    whole = per_frame(got["whole"], 0, got["whole"][-1][1])
+    assert whole[a:b] == detail  # both bars agree on the frames they share
+    assert not pg.errors
+
+
+def test_position_counts_and_reviewer_agree_after_accept_reload_and_comment(browser, probe_server, probe_ds):
+    pg = open_page(browser, probe_server.url + "#q=unreviewed")
+    first = text(pg, "#s-clip")
+    import httpx
+
+    n = len(httpx.get(f"{probe_server.base}/api/queue", params={"spec": "unreviewed"},
+                      cookies=probe_server.cookies).json()["ids"])
+    assert text(pg, "#queue-pos") == f"1 / {n}"
+    pg.keyboard.press("a")
+    settle(pg)
+    pg.wait_for_function("(n) => document.getElementById('counts').textContent.startsWith(`${n} in queue`)",
+                         arg=n - 1, timeout=10000)
+
+    def agree(pg, m: int) -> None:
+        menu = pg.evaluate("() => document.querySelector('#queue-status option:checked').textContent")
+        assert menu.endswith(f"({m})") and text(pg, "#counts").startswith(f"{m} in queue"), (menu, text(pg, "#counts"))
+        assert text(pg, "#queue-pos").endswith(f"{m} in queue") and "–" not in text(pg, "#queue-pos")
+
+    agree(pg, n - 1)
+    assert text(pg, "#queue-pos").startswith("not in this queue (accepted)")
+    pg.reload()
+    ready(pg)
+    assert text(pg, "#s-clip") == first
+    agree(pg, n - 1)
+    pg.keyboard.press("j")  # goes on with the clip after it, first of the queue now
+    pg.wait_for_function("() => document.getElementById('queue-pos').textContent.startsWith('1 /')", timeout=10000)
+    second = text(pg, "#s-clip")
+    assert second != first and text(pg, "#queue-pos") == f"1 / {n - 1}"
+    # a comment is no review: the page does not say "unreviewed by ..."
+    pg.keyboard.press("c")
+    pg.keyboard.type("looks fine")
+    pg.keyboard.press("Enter")
+    settle(pg)
+    pg.wait_for_function("() => document.querySelector('#review-info div').textContent === 'status: unreviewed'",
+                         timeout=10000)
+    assert not pg.errors
