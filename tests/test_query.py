@@ -74,6 +74,15 @@ def test_statements_that_write_are_refused(ds, sql):
     assert snapshot(ds.root) == before
 
 
+@pytest.mark.parametrize("sql,name", [("INSTALL httpfs", "INSTALL"), ("USE system", "USE"), ("CHECKPOINT", "CHECKPOINT"),
+                                      ("  -- note\n force checkpoint", "FORCE CHECKPOINT"), ("reset threads", "RESET"),
+                                      ("LOAD httpfs", "LOAD"), ("SET threads = 1", "SET"), ("ANALYZE", "ANALYZE")])
+def test_a_refusal_names_the_statement_as_written(ds, sql, name):
+    with pytest.raises(QueryError) as e:
+        query(ds, sql)
+    assert f"{name} statements are refused" in str(e.value)
+
+
 @pytest.mark.parametrize("sql", [
     "SELECT * FROM read_csv('/etc/passwd')",
     "SELECT * FROM read_parquet('{root}/clips.parquet')",

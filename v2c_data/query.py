@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -107,6 +108,28 @@ def connect(dataset: Dataset | str | os.PathLike) -> Any:
     return con
 
 
+_LEADING = re.compile(r"\s+|--[^\n]*(\n|$)|/\*.*?\*/|\(", re.S)
+
+
+def statement_name(sql: str) -> str | None:
+    """The statement's own keyword, as written (DuckDB files ``INSTALL`` under LOAD, ``USE``
+    under SET, ``CHECKPOINT`` under CALL): the refusal names what the user typed.
+
+    >>> [statement_name(q) for q in ("INSTALL httpfs", " use system", "-- x\\nCHECKPOINT", "force checkpoint")]
+    ['INSTALL', 'USE', 'CHECKPOINT', 'FORCE CHECKPOINT']
+    """
+    i = 0
+    while True:
+        m = _LEADING.match(sql, i)
+        if not m or m.end() == i:
+            break
+        i = m.end()
+    words = re.findall(r"[A-Za-z_]+", sql[i:i + 40])[:2]
+    if not words:
+        return None
+    return " ".join(words).upper() if words[0].upper() == "FORCE" and len(words) > 1 else words[0].upper()
+
+
 def query(dataset: Dataset | str | os.PathLike, sql: str, *, con: Any = None) -> QueryResult:
     """Run one read-only SQL statement over the dataset's views (see the module docs)."""
     duckdb = require("duckdb")
@@ -119,7 +142,8 @@ def query(dataset: Dataset | str | os.PathLike, sql: str, *, con: Any = None) ->
         raise QueryError(f"give exactly one SQL statement, not {len(stmts)}")
     kind = stmts[0].type.name
     if kind not in ALLOWED:
-        raise QueryError(f"query is read-only: {kind} statements are refused (only SELECT / EXPLAIN run)")
+        name = statement_name(getattr(stmts[0], "query", sql)) or kind
+        raise QueryError(f"query is read-only: {name} statements are refused (only SELECT / EXPLAIN run)")
     try:
         rel = con.execute(sql)
         cols = [d[0] for d in rel.description]
