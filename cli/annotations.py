@@ -56,7 +56,15 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
 @click.option("--features", default=None, help="hf: include this feature set (features/NAME) as Array2D.")
 @click.option("--version", "version", default=None, help="Export the clips as they were at this version or tag.")
-def export_cmd(dataset, fmt, out, features, version):
+@click.option("--media-url", default=None, metavar="PREFIX",
+              help="label-studio, elan: the URL the tool loads each video from is PREFIX + its path (relative to "
+                   "the video root, or to --out with --playable), e.g. http://host:8081 or "
+                   "/data/local-files/?d= (Label Studio's local files).")
+@click.option("--playable", is_flag=True,
+              help="label-studio, elan: also write browser-playable VP8 WebM copies of the videos to OUT/media/ "
+                   "(the review page's encoder; frame offsets in OUT/media/<video>.json and the task's "
+                   "frame_offset) and point the export at them.")
+def export_cmd(dataset, fmt, out, features, version, media_url, playable):
     """Export the clips of DATASET.
 
     iit-v2c writes one <split>.txt per split in the original record order (an unchanged
@@ -68,6 +76,7 @@ def export_cmd(dataset, fmt, out, features, version):
     Example:
       v2c-data export mydata --format iit-v2c --out exported/
       v2c-data export mydata --format label-studio --out review/
+      v2c-data export mydata --format label-studio --out review/ --playable --media-url http://host:8081
       v2c-data export mydata --format hf --features resnet50 --out exported/
       v2c-data export mydata --format iit-v2c --out v1/ --version v1-fixed
     """
@@ -75,7 +84,8 @@ def export_cmd(dataset, fmt, out, features, version):
         from v2c_data.annotate.versions import at_version
 
         dataset = at_version(dataset, version)
-    for p in export_dataset(dataset, fmt, out, **({"features": features} if features else {})):
+    options = {"features": features, "media_url": media_url, "playable": playable}
+    for p in export_dataset(dataset, fmt, out, **{k: v for k, v in options.items() if v}):
         console.print(f"wrote {p}")
     for what in NOT_EXPORTED.get(fmt, ()):
         err_console.print(f"[yellow]not in a {fmt} export:[/] {escape(what)}", highlight=False)

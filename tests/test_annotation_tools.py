@@ -358,3 +358,92 @@ via_rows = st.builds(lambda k, vid, a, b, cmd, cid: f'"1_{k}","[""{vid}.mp4""]",
 @given(lines=st.lists(st.one_of(via_rows, via_lines), max_size=8), raw=st.binary(max_size=200), as_raw=st.booleans())
 def test_fuzz_via(lines, raw, as_raw):
     _check("via", "clips.csv", raw if as_raw else "\n".join(lines).encode())
+
+
+# -- Label Studio's own export of a project that holds only our pre-annotations (issue 21) -------------
+def ls_1_23_export_of_predictions_only() -> list[dict]:
+    """What ``GET /api/projects/ID/export?exportType=JSON`` of Label Studio 1.23.2 returns for a
+    project whose tasks hold only the pre-annotations we exported: every field of a task, and
+    ``predictions`` as ids (no results)."""
+    def task(tid: int, vid: str, path: str) -> dict:
+        return {"id": tid, "annotations": [], "file_upload": "tasks.json", "drafts": [], "predictions": [tid],
+                "data": {"video": path, "video_id": vid, "fps": 15.0}, "meta": {},
+                "created_at": "2026-12-16T10:04:31.512331Z", "updated_at": "2026-12-16T10:04:31.512360Z",
+                "inner_id": tid, "total_annotations": 0, "cancelled_annotations": 0, "total_predictions": 1,
+                "comment_count": 0, "unresolved_comment_count": 0, "last_comment_updated_at": None, "project": 3,
+                "updated_by": None, "comment_authors": []}
+    return [task(1, "P03_cam01_P03_coffee", "BreakfastII_15fps_qvga_sync/P03/cam01/P03_coffee.avi"),
+            task(2, "P04_webcam02_P04_tea", "BreakfastII_15fps_qvga_sync/P04/webcam02/P04_tea.avi")]
+
+
+def test_a_predictions_only_label_studio_export_is_refused_with_what_to_do(tmp_path):
+    e = tmp_path / "e.json"
+    e.write_text(json.dumps(ls_1_23_export_of_predictions_only()))
+    p = run_cli("import", tmp_path / "RT", "--format", "label-studio", e)
+    assert p.returncode == 1 and "imported 0" not in p.stdout + p.stderr
+    assert "predictions are ids only" in p.stderr and "only_id" in p.stderr and "annotate" in p.stderr
+    assert "task 1 (id 1)" in p.stderr and "task 2 (id 2)" in p.stderr
+    assert not (tmp_path / "RT" / "dataset.json").exists()  # no empty dataset left behind
+    with pytest.raises(AnnotationError, match="ids only"):  # skip_bad too: nothing would be imported
+        import_annotations(tmp_path / "RT", [e], "label-studio", skip_bad=True)
+
+
+def test_an_import_that_makes_no_clip_says_so_and_fails(tmp_path):
+    empty = [{"id": 7, "annotations": [], "predictions": [], "data": {"video": "v/P03_coffee.avi", "fps": 15}}]
+    e = tmp_path / "empty.json"
+    e.write_text(json.dumps(empty))
+    p = run_cli("import", tmp_path / "RT", "--format", "label-studio", e)
+    assert p.returncode == 1 and "no clips found" in p.stderr and "empty.json" in p.stderr
+    assert not (tmp_path / "RT" / "dataset.json").exists()
+    # every record bad, with skip_bad: 0 clips is still a failure, with the reasons
+    bad = write_iit(tmp_path / "bad.txt", [("v_1", 9, 3, "wait")])
+    with pytest.raises(AnnotationError, match="v_1|start"):
+        import_annotations(tmp_path / "RT", [bad], "iit-v2c", skip_bad=True)
+
+
+# -- a Label Studio / ELAN export that the tool can play (issue 21) ------------------------------------
+def test_export_points_the_tools_at_playable_videos(tmp_path):
+    import cv2
+
+    from review_helpers import make_review_dataset
+    from v2c_data.synthetic.indexed import decode_index
+
+    ds = Dataset.open(make_review_dataset(tmp_path, clips=(12, 18), n_videos=1, tag=False))
+    root = Path(ds.meta["video_root"])
+    vid, path = next((v["video_id"], v["path"]) for v in ds.read("videos").to_pylist())
+    # the original videos, served from the video root at PREFIX
+    p = run_cli("export", ds.root, "--format", "label-studio", "--out", tmp_path / "a", "--media-url",
+                "http://media.example:8081/videos")
+    assert p.returncode == 0, p.stderr
+    task = json.loads((tmp_path / "a" / "label-studio" / "tasks.json").read_text())[0]
+    assert task["data"]["video"] == f"http://media.example:8081/videos/{path}" and (root / path).is_file()
+    # browser-playable copies (VP8 WebM), their frames the source's, the offsets recorded
+    out = tmp_path / "b"
+    files = export_dataset(ds, "label-studio", out, media_url="/data/local-files/?d=", playable=True)
+    task = json.loads((out / "label-studio" / "tasks.json").read_text())[0]
+    copy = out / "media" / f"{vid}.webm"
+    assert task["data"]["video"] == f"/data/local-files/?d=media/{vid}.webm" and copy.is_file()
+    side = json.loads(copy.with_suffix(".json").read_text())
+    assert task["data"]["frame_offset"] == side["frames"][0] == 0
+    cap = cv2.VideoCapture(str(copy))
+    seen = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        seen.append(decode_index(img))
+    cap.release()
+    assert seen == side["frames"] == list(range(len(seen))) and len(seen) >= 30  # frame i of the copy = source i
+    assert files and all(f.is_file() for f in files)
+    # ELAN: MEDIA_URL is the URL, RELATIVE_MEDIA_URL reaches the copy from the .eaf
+    export_dataset(ds, "elan", out, media_url="http://media.example/x", playable=True)
+    doc = xml.dom.minidom.parse(str(out / "elan" / f"{vid}.eaf"))
+    md = doc.getElementsByTagName("MEDIA_DESCRIPTOR")[0]
+    assert md.getAttribute("MEDIA_URL") == f"http://media.example/x/media/{vid}.webm"
+    assert md.getAttribute("MIME_TYPE") == "video/webm"
+    assert (out / "elan" / md.getAttribute("RELATIVE_MEDIA_URL")).resolve() == copy.resolve()
+    # the export still imports as the same clips
+    back = parse_file(out / "label-studio" / "tasks.json", "label-studio")
+    assert not back.problems and len(back.records) == 2
+    with pytest.raises(ConfigError, match="media_url"):
+        export_dataset(ds, "via", out, media_url="http://x")

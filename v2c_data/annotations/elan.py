@@ -69,14 +69,16 @@ def eaf_document(video_id: str, rows: list[dict[str, Any]], video: dict[str, Any
     for i, r in enumerate(rows, start=1):
         tiers.setdefault(agent_of(r["command"]), []).append((f"a{i}", r))
     ref_no = len(rows)
-    media = video.get("path") or f"{video_id}.avi"
+    media = video.get("media_url") or video.get("path") or f"{video_id}.avi"
+    relative = video.get("relative_media") or "./" + PurePosixPath(video.get("path") or media).name
+    mime = video.get("mime") or "video/x-msvideo"
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            '<ANNOTATION_DOCUMENT AUTHOR="v2c-data" DATE=' + quoteattr(date or _now()) + ' FORMAT="3.0" VERSION="3.0" '
            'xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
            'xsi:noNamespaceSchemaLocation="http://www.mpi.nl/tools/elan/EAFv3.0.xsd">',
            '  <HEADER MEDIA_FILE="" TIME_UNITS="milliseconds">',
-           f'    <MEDIA_DESCRIPTOR MEDIA_URL={quoteattr(media)} MIME_TYPE="video/x-msvideo" '
-           f'RELATIVE_MEDIA_URL={quoteattr("./" + PurePosixPath(media).name)}/>',
+           f'    <MEDIA_DESCRIPTOR MEDIA_URL={quoteattr(media)} MIME_TYPE={quoteattr(mime)} '
+           f'RELATIVE_MEDIA_URL={quoteattr(relative)}/>',
            f'    <PROPERTY NAME="v2c_data.video_id">{escape(video_id)}</PROPERTY>',
            f'    <PROPERTY NAME="v2c_data.fps">{fps!r}</PROPERTY>',
            f'    <PROPERTY NAME="lastUsedAnnotationId">{2 * len(rows) + ref_no}</PROPERTY>',

@@ -20,7 +20,7 @@ from ..fsutil import atomic_write_bytes
 from ..records import ClipRecord
 
 EXPORT_FORMATS = ("iit-v2c", "csv", "jsonl", "coco-captions")
-from .tools import EXPORTERS as TOOL_EXPORTERS  # noqa: E402  (label-studio, elan, via, hf)
+from .tools import EXPORTERS as TOOL_EXPORTERS, MEDIA_OPTIONS  # noqa: E402  (label-studio, elan, via, hf)
 EXPORT_FORMATS += tuple(TOOL_EXPORTERS)
 TABULAR_COLUMNS = ("clip_id", "video_id", "start_frame", "end_frame", "command", "split", "verb", "action", "action_id")
 
@@ -42,7 +42,10 @@ def export_dataset(dataset: Dataset | str | os.PathLike, fmt: str, out: str | os
                    **options: Any) -> list[Path]:
     """Export ``dataset``'s clips in format ``fmt`` into directory ``out``; returns files written.
 
-    ``options`` go to the tool formats (``hf``: ``features=NAME``, ``license``, ``citation``).
+    ``options`` go to the tool formats (``hf``: ``features=NAME``, ``license``, ``citation``;
+    ``label-studio`` and ``elan``: ``media_url=PREFIX`` (the URL the tool loads each video
+    from: PREFIX + its path) and ``playable=True`` (VP8 WebM copies in ``out/media/``, see
+    :func:`v2c_data.annotations.tools.media_videos`)).
 
     >>> from v2c_data.examples import example_dataset
     >>> root = example_dataset("v_1\\n0 9\\nwait\\n\\n", split="test")
@@ -52,8 +55,11 @@ def export_dataset(dataset: Dataset | str | os.PathLike, fmt: str, out: str | os
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     if fmt not in EXPORT_FORMATS:
         raise ConfigError(f"unknown export format {fmt!r}; choose one of {', '.join(EXPORT_FORMATS)}")
-    if options and fmt != "hf":
-        raise ConfigError(f"the {fmt} export takes no options ({', '.join(options)} given)")
+    allowed = {"hf": None, "label-studio": MEDIA_OPTIONS, "elan": MEDIA_OPTIONS}.get(fmt, ())
+    extra = [k for k, v in options.items() if v not in (None, False) and allowed is not None and k not in allowed]
+    if extra:
+        raise ConfigError(f"the {fmt} export takes no option {', '.join(extra)}")
+    options = {k: v for k, v in options.items() if v not in (None, False)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = _ordered_rows(ds)

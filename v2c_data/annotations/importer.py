@@ -49,6 +49,8 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
     """Import annotation ``files`` of format ``fmt`` into ``dataset`` (created if missing).
 
     ``fps``: the videos' frame rate, for formats that count time (ELAN, VIA, Label Studio).
+    Files that give no clip at all (every record bad, even with ``skip_bad``, or none in
+    them) raise :class:`~v2c_data.errors.AnnotationError`: an import never "succeeds" empty.
     """
     if isinstance(dataset, Dataset):
         ds: Dataset | None = dataset
@@ -66,6 +68,9 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
         for loc, msg in parsed.problems:
             rejects.append({"file": loc.file, "line": loc.line, "reason": msg, "text": parsed.rejected_text.get(loc)})
 
+    if not new_records:  # records or tasks found but no clip made (all bad, or nothing to import): said, exit 1
+        raise AnnotationError(result.problems or [(Location(str(f)), f"no clips found in this {fmt} file: nothing "
+                                                   "was imported") for f in files])
     if ds is None:
         if result.problems and not skip_bad:
             raise AnnotationError(result.problems)

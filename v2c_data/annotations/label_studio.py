@@ -64,9 +64,11 @@ def export_label_studio(rows: list[dict[str, Any]], out: Path, videos: dict[str,
             result.append({**base, "from_name": "command", "type": "textarea", "value": {"text": [r["command"]]}})
             if r.get("split"):
                 result.append({**base, "from_name": "split", "type": "choices", "value": {"choices": [r["split"]]}})
-        tasks.append({"data": {"video": v.get("path") or f"{vid}.avi", "video_id": vid,
-                               "fps": float(v.get("fps") or DEFAULT_FPS)},
-                      "predictions": [{"model_version": model_version, "result": result}]})
+        data = {"video": v.get("media_url") or v.get("path") or f"{vid}.avi", "video_id": vid,
+                "fps": float(v.get("fps") or DEFAULT_FPS)}
+        if v.get("frame_offset") is not None:  # a playable copy: the source frame of its first frame
+            data["frame_offset"] = int(v["frame_offset"])
+        tasks.append({"data": data, "predictions": [{"model_version": model_version, "result": result}]})
     labels = sorted({r.get("action") or "unlabelled" for r in rows})
     splits = sorted({r["split"] for r in rows if r.get("split")})
     p_tasks, p_conf = d / "tasks.json", d / "label_config.xml"
@@ -163,6 +165,14 @@ def _task_segments(task: dict[str, Any], where: str, fps: float | None, name: st
     return segs
 
 
+#: A task of Label Studio's JSON export that holds only pre-annotations: ``"predictions": [1]``.
+IDS_ONLY = ("it holds no annotations, and its predictions are ids only ('predictions': [1], as Label Studio's "
+            "JSON export lists the pre-annotations of a task nobody annotated), so there are no segments to "
+            "import: annotate (or accept the predictions of) the tasks in Label Studio first, or export a "
+            "snapshot whose predictions are whole (POST /api/projects/ID/exports with serialization_options "
+            "{\"predictions\": {\"only_id\": false}}) to import the predictions themselves")
+
+
 def _pick_result(task: dict[str, Any]) -> list[Any] | str:
     anns = task.get("annotations") or []
     preds = task.get("predictions") or []
@@ -170,6 +180,8 @@ def _pick_result(task: dict[str, Any]) -> list[Any] | str:
         return "'annotations' and 'predictions' must be lists"
     live = [a for a in anns if isinstance(a, dict) and not a.get("was_cancelled")]
     pool = live or [p for p in preds if isinstance(p, dict)]
+    if not pool and preds and all(isinstance(p, int) and not isinstance(p, bool) for p in preds):
+        return IDS_ONLY
     if not pool:
         return []
     pick = max(enumerate(pool), key=lambda ia: (_num(ia[1].get("id")), ia[0]))[1]

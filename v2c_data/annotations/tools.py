@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import Any, Callable
+from urllib.parse import quote
 
 from .. import __version__
 from ..fsutil import atomic_write_bytes
@@ -25,12 +26,57 @@ def _dicts(rows: list[Any]) -> list[dict[str, Any]]:
     return [r.to_row() if hasattr(r, "to_row") else dict(r) for r in rows]
 
 
-def _export_ls(ds: Any, rows: list[Any], out: Path, **_: Any) -> list[Path]:
-    return label_studio.export_label_studio(_dicts(rows), out, _videos(ds), f"v2c-data {__version__}")
+#: Options of the tool exports that point the tool at the videos (see :func:`media_videos`).
+MEDIA_OPTIONS = ("media_url", "playable")
 
 
-def _export_elan(ds: Any, rows: list[Any], out: Path, **_: Any) -> list[Path]:
-    return elan.export_elan(_dicts(rows), out, _videos(ds), ds.meta.get("created"))
+def media_url(prefix: str, path: str) -> str:
+    """``prefix`` and a relative media ``path`` joined (a ``/`` added unless ``prefix`` ends in
+    ``/`` or ``=``, as Label Studio's ``/data/local-files/?d=`` does).
+
+    >>> media_url("http://host/videos", "P03/cam01/P03 coffee.avi"), media_url("/data/local-files/?d=", "a/b.webm")
+    ('http://host/videos/P03/cam01/P03%20coffee.avi', '/data/local-files/?d=a/b.webm')
+    """
+    sep = "" if prefix.endswith(("/", "=")) else "/"
+    return prefix + sep + quote(path)
+
+
+def media_videos(ds: Any, rows: list[Any], out: Path, media_url_prefix: str | None = None,
+                 playable: bool = False) -> dict[str, dict[str, Any]]:
+    """``video id -> {path, fps, ...}`` for a tool export, with where the tool finds the video.
+
+    ``playable``: each video of ``rows`` is copied as VP8 WebM to ``out/media/<id>.webm``
+    (:func:`v2c_data.review.previews.playable_copy`; ``frame_offset``: the source frame of
+    the copy's first frame, the frames in ``<id>.json``), and ``path`` is that copy,
+    relative to ``out``. ``media_url_prefix``: ``media_url`` is the prefix joined with
+    ``path`` (relative to the video root, or to ``out`` for copies).
+    """
+    vids = _videos(ds)
+    if playable:
+        from ..review.previews import playable_copy
+
+        for vid in sorted({r["video_id"] for r in _dicts(rows)}):
+            meta = playable_copy(ds, vid, out / "media" / f"{vid}.webm")
+            vids.setdefault(vid, {"video_id": vid}).update(
+                path=f"media/{vid}.webm", fps=meta["fps"], mime="video/webm", frame_offset=meta["frames"][0],
+                relative_media=f"../media/{vid}.webm")
+    if media_url_prefix:
+        for v in vids.values():
+            if v.get("path"):
+                v["media_url"] = media_url(media_url_prefix, v["path"])
+    return vids
+
+
+def _export_ls(ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False,
+               **_: Any) -> list[Path]:
+    return label_studio.export_label_studio(_dicts(rows), out, media_videos(ds, rows, out, media_url, playable),
+                                            f"v2c-data {__version__}")
+
+
+def _export_elan(ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False,
+                 **_: Any) -> list[Path]:
+    return elan.export_elan(_dicts(rows), out, media_videos(ds, rows, out, media_url, playable),
+                            ds.meta.get("created"))
 
 
 def _export_via(ds: Any, rows: list[Any], out: Path, **_: Any) -> list[Path]:

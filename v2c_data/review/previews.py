@@ -137,6 +137,31 @@ def ensure_preview(dataset: Dataset | str | os.PathLike, clip_id: str, *, contex
         return p
 
 
+def playable_copy(dataset: Dataset | str | os.PathLike, video_id: str, webm: Path) -> dict[str, Any]:
+    """The whole source video of ``video_id`` as a browser-playable VP8 WebM at ``webm`` (the
+    preview encoder), with a JSON sidecar beside it: ``frames`` (the source frame number of
+    each frame of the copy, so the frame offset is ``frames[0]``), ``pts``, ``fps``. A copy
+    whose source is unchanged (size, mtime) is kept: rerunning an export does not encode again.
+    """
+    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    src = _source_for(ds, {"video_id": video_id, "clip_id": video_id})
+    if src.kind != "video":
+        raise VideoError(f"video {video_id}: no source video to copy ({src.note})")
+    sidecar, stat = webm.with_suffix(".json"), src.path.stat()
+    meta = _read_sidecar(sidecar)
+    if meta and meta.get("source_size") == stat.st_size and meta.get("source_mtime_ns") == stat.st_mtime_ns \
+            and webm.is_file():
+        return meta
+    row = video_rows(ds).get(video_id) or {}
+    stop = int(src.length or row.get("frames_reported") or 10**9)
+    webm.parent.mkdir(parents=True, exist_ok=True)
+    meta = _build(src, 0, stop, webm)
+    meta.update({"version": SIDECAR_VERSION, "video_id": video_id, "first_frame": meta["frames"][0],
+                 "source_size": stat.st_size, "source_mtime_ns": stat.st_mtime_ns})
+    atomic_write_bytes(sidecar, (json.dumps(meta) + "\n").encode())
+    return meta
+
+
 def _clip_row(ds: Dataset, clip_id: str) -> dict[str, Any]:
     import pyarrow.compute as pc
 
@@ -284,4 +309,4 @@ def _read_pts(path: Path, expected: int) -> list[float]:
     return out
 
 
-__all__ = ["Preview", "ensure_preview", "preview_paths", "video_rows", "PREVIEW_DIR", "DEFAULT_CONTEXT"]
+__all__ = ["Preview", "ensure_preview", "playable_copy", "preview_paths", "video_rows", "PREVIEW_DIR", "DEFAULT_CONTEXT"]
