@@ -403,8 +403,7 @@ def test_an_import_that_makes_no_clip_says_so_and_fails(tmp_path):
 
 # -- a Label Studio / ELAN export that the tool can play (issue 21) ------------------------------------
 def test_export_points_the_tools_at_playable_videos(tmp_path):
-    import cv2
-
+    from conftest import read_video_frames
     from review_helpers import make_review_dataset
     from v2c_data.synthetic.indexed import decode_index
 
@@ -425,14 +424,7 @@ def test_export_points_the_tools_at_playable_videos(tmp_path):
     assert task["data"]["video"] == f"/data/local-files/?d=media/{vid}.webm" and copy.is_file()
     side = json.loads(copy.with_suffix(".json").read_text())
     assert task["data"]["frame_offset"] == side["frames"][0] == 0
-    cap = cv2.VideoCapture(str(copy))
-    seen = []
-    while True:
-        ok, img = cap.read()
-        if not ok:
-            break
-        seen.append(decode_index(img))
-    cap.release()
+    seen = [decode_index(img) for img in read_video_frames(copy)]
     assert seen == side["frames"] == list(range(len(seen))) and len(seen) >= 30  # frame i of the copy = source i
     assert files and all(f.is_file() for f in files)
     # ELAN: MEDIA_URL is the URL, RELATIVE_MEDIA_URL reaches the copy from the .eaf

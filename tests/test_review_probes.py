@@ -3,6 +3,7 @@ bodies too big or too deep, the login redirect, edits to a non-class, preview bu
 starved the page, undo of a pipeline batch, an edit without a reason."""
 from __future__ import annotations
 
+import contextlib
 import resource
 import socket
 import threading
@@ -79,26 +80,35 @@ def test_cli_refuses_the_wildcard_before_any_warning_and_127_1_is_not_warned(tag
 
 
 # -- 4, 5, 6: bodies and the login redirect, against a real uvicorn server ------------------------------
-@pytest.fixture(scope="module")
-def live_server(tagged):
-    """The app in a real uvicorn server (in this process: its memory can be measured)."""
+@contextlib.contextmanager
+def serving(svc: ReviewService):
+    """The app in a real uvicorn server, in a thread of this process (its memory can be
+    measured, its service looked at); yields the base URL (the token is ``tok``)."""
     import uvicorn
 
-    svc = ReviewService(tagged, actor="probe")
     sock = bind("127.0.0.1", 0)
     port = sock.getsockname()[1]
     app = create_app(svc, token="tok", hosts={f"127.0.0.1:{port}"})
     server = uvicorn.Server(uvicorn.Config(app, log_level="error", access_log=False, lifespan="off"))
     t = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     t.start()
-    base = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 20
     while not server.started and time.monotonic() < deadline:
         time.sleep(0.05)
-    yield svc, base, {"cookie": "v2c_review=tok", "origin": base, "content-type": "application/json"}
-    server.should_exit = True
-    t.join(10)
-    sock.close()
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        t.join(10)
+        sock.close()
+        svc.close()
+
+
+@pytest.fixture(scope="module")
+def live_server(tagged):
+    svc = ReviewService(tagged, actor="probe")
+    with serving(svc) as base:
+        yield svc, base, {"cookie": "v2c_review=tok", "origin": base, "content-type": "application/json"}
 
 
 def _peak_rss_mb() -> float:
@@ -251,22 +261,11 @@ class CountingService(ReviewService):
 
 
 def test_preview_builds_are_bounded_and_the_api_answers_meanwhile(tmp_path):
-    import uvicorn
-
     ds = make_review_dataset(tmp_path, clips=(30, 40, 35, 30, 40, 35), n_videos=3, tag=False)
     svc = CountingService(ds, actor="probe", context=60)
-    sock = bind("127.0.0.1", 0)
-    port = sock.getsockname()[1]
-    base = f"http://127.0.0.1:{port}"
-    app = create_app(svc, token="tok", hosts={f"127.0.0.1:{port}"})
-    server = uvicorn.Server(uvicorn.Config(app, log_level="error", access_log=False, lifespan="off"))
-    t = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    t.start()
-    while not server.started:
-        time.sleep(0.05)
     hdr = {"cookie": "v2c_review=tok"}
     ids = svc.queue("all")["ids"]
-    try:
+    with serving(svc) as base:
         with ThreadPoolExecutor(48) as pool:
             futs = [pool.submit(httpx.get, f"{base}/api/preview/{ids[i % len(ids)]}", headers=hdr, timeout=300)
                     for i in range(48)]
@@ -280,8 +279,3 @@ def test_preview_builds_are_bounded_and_the_api_answers_meanwhile(tmp_path):
         assert r.status_code == 200
         assert svc.most <= preview_workers(), svc.most  # bounded: not one thread per request
         assert busy and waited < 2.0, waited  # answered while previews were still being made
-    finally:
-        server.should_exit = True
-        t.join(10)
-        sock.close()
-        svc.close()
