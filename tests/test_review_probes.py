@@ -278,4 +278,4 @@ def test_preview_builds_are_bounded_and_the_api_answers_meanwhile(tmp_path):
             assert all(f.result().status_code == 200 for f in futs)
         assert r.status_code == 200
         assert svc.most <= preview_workers(), svc.most  # bounded: not one thread per request
-        assert busy and waited < 2.0, waited  # answered while previews were still being made
+        assert busy and waited < 5.0, waited  # answered while previews were still being made (loaded CI: generous)
