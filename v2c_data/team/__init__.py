@@ -1,0 +1,12 @@
+"""The team server: accounts, roles, sessions and assignment over the review page.
+
+Layers (nothing imports upwards): ``names``, ``passwords``, ``roles``, ``errors`` →
+``db`` (``DS/team.sqlite``) → ``users``, ``sessions``, ``throttle``, ``assignments`` →
+``policy`` → ``service`` (the review service, actor = logged-in user) → ``app`` (ASGI:
+login, cookies, CSRF, roles) → ``server`` (uvicorn, TLS). The review page itself
+(:mod:`v2c_data.review`) knows nothing of teams beyond reading its permissions from
+``/api/session``.
+"""
+from .errors import AccessDenied, TeamError
+
+__all__ = ["AccessDenied", "TeamError"]

@@ -1,0 +1,69 @@
+"""Which permission each request of the review page needs, and the check itself.
+
+Reads (GET, HEAD) need ``view``. Every write route is listed with its permission and
+whether it acts on one clip (``{clip_id}`` in the path): an annotator's clip-scoped write
+needs that clip, or its video, assigned to them. A write route missing from the list is
+refused to everyone but admins (a route added to the page later stays closed until it is
+given a permission here).
+
+>>> rule_for("POST", "/api/clip/v_1/review")
+('review', 'v_1')
+>>> rule_for("POST", "/api/clip/v_1/edit"), rule_for("GET", "/api/clip/v_1")
+(('edit', 'v_1'), ('view', None))
+>>> rule_for("POST", "/api/something-new")
+('admin-only', None)
+"""
+from __future__ import annotations
+
+import re
+from typing import Callable
+from urllib.parse import unquote
+
+from .assignments import is_assigned
+from .db import TeamDB
+from .roles import allowed, needs_assignment, refusal
+from .sessions import Session
+
+SAFE = ("GET", "HEAD")
+#: (path pattern, permission); ``(?P<clip>...)`` marks the clip the request acts on.
+WRITE_ROUTES: list[tuple[re.Pattern, str]] = [
+    (re.compile(r"/api/clip/(?P<clip>[^/]+)/edit"), "edit"),
+    (re.compile(r"/api/clip/(?P<clip>[^/]+)/undo"), "undo"),
+    (re.compile(r"/api/clip/(?P<clip>[^/]+)/review"), "review"),
+    (re.compile(r"/api/clip/(?P<clip>[^/]+)/comment"), "comment"),
+    (re.compile(r"/api/implied-action"), "view"),
+    (re.compile(r"/api/prefetch"), "view"),
+]
+
+
+def rule_for(method: str, path: str) -> tuple[str, str | None]:
+    """``(permission, clip id or None)`` a request needs; ``admin-only`` for an unlisted write."""
+    if method in SAFE:
+        return "view", None
+    for pat, perm in WRITE_ROUTES:
+        m = pat.fullmatch(path)
+        if m:
+            clip = m.groupdict().get("clip")
+            return perm, unquote(clip) if clip else None
+    return "admin-only", None
+
+
+def check_request(db: TeamDB, session: Session, method: str, path: str,
+                  video_of: Callable[[str], str | None]) -> str | None:
+    """None when the session's user may make this request, else the reason for a 403.
+
+    ``video_of`` maps a clip id to its video id (None for an unknown clip).
+    """
+    perm, clip = rule_for(method, path)
+    role = session.user.role
+    if perm == "admin-only":
+        return None if role == "admin" else f"{role}s may not do this: the team server opens this action to admins only"
+    if not allowed(role, perm):
+        return refusal(role, perm)
+    if clip is not None and needs_assignment(role, perm):
+        if not is_assigned(db, session.user.id, clip_id=clip, video_id=video_of(clip)):
+            return f"clip {clip} is not assigned to {session.user.name}; ask an admin to assign it"
+    return None
+
+
+__all__ = ["rule_for", "check_request", "WRITE_ROUTES"]

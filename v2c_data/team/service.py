@@ -1,0 +1,121 @@
+"""The review service for a team: the actor is whoever is logged in, per request.
+
+:class:`TeamService` is the review page's :class:`~v2c_data.review.service.ReviewService`
+(one shared set of caches for every user) whose ``actor`` is the user of the request being
+served (a context variable the team middleware sets), never a name from the request. On
+top of the review service it answers ``/api/session`` with the user's role, permissions
+and CSRF token, lets people undo only their own batches (admins anyone's), marks a clip
+``fixed`` when a reviewer edits it, and knows the queue ``mine``.
+
+>>> from v2c_data.examples import example_dataset
+>>> import tempfile
+>>> from .db import TeamDB
+>>> from .sessions import Session
+>>> from .users import add_user
+>>> root = example_dataset("v_1\\n0 9\\nwait\\n\\n")
+>>> db = TeamDB(root)
+>>> rev = add_user(db, "rita", "reviewer", "pa55word!")
+>>> svc = TeamService(root, db)
+>>> with as_user(Session("h", rev, "tok", 0.0)):
+...     v = svc.clip_view("v_1")["version"]
+...     svc.edit("v_1", base_version=v, reason="late end", end=8)["view"]["review"]["status"]
+'fixed'
+>>> [e["actor"] for e in svc.history("v_1")["events"]][-2:]
+['rita', 'rita']
+"""
+from __future__ import annotations
+
+import contextvars
+import os
+from contextlib import contextmanager
+from typing import Any, Iterator
+
+from .. import annotate as an
+from ..dataset import Dataset
+from ..review.service import ReviewService
+from .assignments import assigned_clips
+from .db import TeamDB
+from .errors import AccessDenied
+from .roles import PERMISSIONS, allowed
+from .sessions import Session
+
+_CURRENT: contextvars.ContextVar[Session | None] = contextvars.ContextVar("v2c_team_session", default=None)
+
+
+@contextmanager
+def as_user(session: Session) -> Iterator[Session]:
+    """Serve what happens inside as ``session``'s user (the middleware wraps every request in it)."""
+    token = _CURRENT.set(session)
+    try:
+        yield session
+    finally:
+        _CURRENT.reset(token)
+
+
+def current() -> Session:
+    """The session of the request being served; :class:`AccessDenied` outside of one."""
+    s = _CURRENT.get()
+    if s is None:
+        raise AccessDenied("not logged in")
+    return s
+
+
+class TeamService(ReviewService):
+    """A :class:`ReviewService` shared by a team; see the module docs."""
+
+    def __init__(self, dataset: Dataset | str | os.PathLike, db: TeamDB, **kw: Any):
+        super().__init__(dataset, actor="team-server", **kw)
+        self.db = db
+
+    @property  # type: ignore[override]
+    def actor(self) -> str:
+        """The logged-in user's name (what the audit log records as the actor)."""
+        return current().user.name
+
+    @actor.setter
+    def actor(self, value: str) -> None:  # ReviewService.__init__ sets a default; a team has none
+        pass
+
+    def session(self) -> dict[str, Any]:
+        """The review page's session, plus the user, their role, permissions and CSRF token."""
+        s = current()
+        out = super().session()
+        out.update(user=s.user.name, role=s.user.role, permissions=sorted(PERMISSIONS[s.user.role]), csrf=s.csrf,
+                   team=True)
+        return out
+
+    def queue(self, spec: str | None) -> dict[str, Any]:
+        """The review queues, plus ``mine`` (alone or first in a spec): only clips assigned to the user."""
+        parts = [p for p in (spec or "").split(",") if p.strip()]
+        if "mine" not in parts:
+            return super().queue(spec)
+        rest = ",".join(p for p in parts if p != "mine") or "all"
+        out = super().queue(rest)
+        st = self.state()
+        mine = assigned_clips(self.db, current().user.id, {r["clip_id"]: r["video_id"] for r in st.rows})
+        out["ids"] = [c for c in out["ids"] if c in mine]
+        out["spec"] = ",".join(["mine"] + ([rest] if rest != "all" else []))
+        return out
+
+    def edit(self, clip_id: str, **kw: Any) -> dict[str, Any]:
+        """The review service's edit; a reviewer's edit also marks the clip ``fixed``."""
+        out = super().edit(clip_id, **kw)
+        if current().user.role == "reviewer" and out["view"]["review"]["status"] != "fixed":
+            an.set_review(self.ds, clip_id, "fixed", base_version=out["version"], actor=self.actor,
+                          comment=out["view"]["review"].get("comment"))
+            out = self._written(clip_id, None) | {"batch_id": out["batch_id"], "events": out["events"]}
+        return out
+
+    def undo_last(self, clip_id: str, *, base_version: int, reason: str | None = None) -> dict[str, Any]:
+        """Undo the clip's newest batch, when it is the user's own (admins: anyone's)."""
+        s = current()
+        if not allowed(s.user.role, "undo_any"):
+            h = self.history(clip_id)
+            who = {e["actor"] for e in h["events"] if e["batch_id"] == h["last_batch"]}
+            if h["last_batch"] is not None and who != {s.user.name}:
+                raise AccessDenied(f"the last change of clip {clip_id} was made by {', '.join(sorted(who))}; "
+                                   "you can undo only your own changes")
+        return super().undo_last(clip_id, base_version=base_version, reason=reason)
+
+
+__all__ = ["TeamService", "as_user", "current"]
