@@ -43,6 +43,9 @@ COMMANDS = [
     ("annotate", "compact_cmd"),
     ("annotate", "agree_cmd"),
     ("review", "review_cmd"),
+    ("team", "users_cmd"),
+    ("team", "serve_cmd"),
+    ("team", "assign_cmd"),
     ("doctor", "doctor_cmd"),
 ]
 

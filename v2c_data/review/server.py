@@ -64,6 +64,8 @@ def _error(e: Exception, conflicts: Callable[[], list[dict[str, Any]]] | None = 
                       "current_version": e.current_version, "conflicts": rows}, 409)
     if isinstance(e, an.EditRefused):
         return _json({"error": str(e)}, 422)
+    if getattr(e, "http_status", None):  # e.g. the team server's AccessDenied: 403
+        return _json({"error": str(e), "forbidden": e.http_status == 403}, e.http_status)
     if isinstance(e, DatasetError) and "no clip" in str(e):
         return _json({"error": str(e)}, 404)
     return _json({"error": str(e)}, 400)
@@ -211,10 +213,17 @@ def _routes(svc: ReviewService) -> list[Any]:
     ]
 
 
-def create_app(svc: ReviewService, *, token: str, hosts: set[str], cookie: str = COOKIE) -> Any:
-    """The ASGI app: the routes behind the guard (token ``token``, Host one of ``hosts``)."""
+def create_app(svc: ReviewService, *, token: str = "", hosts: set[str] | None = None, cookie: str = COOKIE,
+               guard: Callable[[Any], Any] | None = None) -> Any:
+    """The ASGI app: the routes behind the guard (token ``token``, Host one of ``hosts``).
+
+    ``guard`` replaces the one-person token guard: it gets the bare routes app and returns
+    the app to serve (the team server puts its login, sessions and roles there).
+    """
     app = Starlette(routes=_routes(svc))
-    return GuardMiddleware(app, Guard(token=token, hosts=hosts, cookie=cookie))
+    if guard is not None:
+        return guard(app)
+    return GuardMiddleware(app, Guard(token=token, hosts=hosts or set(), cookie=cookie))
 
 
 def bind(host: str = "127.0.0.1", port: int = 0) -> socket.socket:

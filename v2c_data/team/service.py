@@ -35,7 +35,7 @@ from ..dataset import Dataset
 from ..review.service import ReviewService
 from .assignments import assigned_clips
 from .db import TeamDB
-from .errors import AccessDenied
+from .errors import AccessDenied, TeamError
 from .roles import PERMISSIONS, allowed
 from .sessions import Session
 
@@ -63,8 +63,13 @@ def current() -> Session:
 class TeamService(ReviewService):
     """A :class:`ReviewService` shared by a team; see the module docs."""
 
-    def __init__(self, dataset: Dataset | str | os.PathLike, db: TeamDB, **kw: Any):
-        super().__init__(dataset, actor="team-server", **kw)
+    def __init__(self, dataset: Dataset | str | os.PathLike, db: TeamDB, *, default_queue: str = "unreviewed",
+                 **kw: Any):
+        parts = [p for p in default_queue.split(",") if p.strip()]
+        super().__init__(dataset, actor="team-server", default_queue=",".join(p for p in parts if p != "mine") or "all",
+                         **kw)
+        if "mine" in parts:
+            self.default_queue = ",".join(["mine"] + [p for p in self.default_queue.split(",") if p != "all"])
         self.db = db
 
     @property  # type: ignore[override]
@@ -118,4 +123,28 @@ class TeamService(ReviewService):
         return super().undo_last(clip_id, base_version=base_version, reason=reason)
 
 
-__all__ = ["TeamService", "as_user", "current"]
+def assign_queue(dataset: Dataset | str | os.PathLike, db: TeamDB, name: str, *, spec: str | None = None,
+                 videos: list[str] | None = None, by: str | None = None) -> dict[str, int]:
+    """Assign the clips of queue ``spec`` (review's queue specs) and whole ``videos`` to user ``name``.
+
+    Returns ``{"clips": n, "videos": m}``; an unknown video is refused before anything is written.
+    """
+    from .assignments import assign
+
+    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    svc = ReviewService(ds, actor=by)
+    try:
+        ids = svc.queue(spec)["ids"] if spec is not None else []
+        known = set(svc.state().by_video)
+        if ds.has("videos"):
+            known |= set(ds.read("videos").column("video_id").to_pylist())
+    finally:
+        svc.close()
+    unknown = [v for v in videos or [] if v not in known]
+    if unknown:
+        raise TeamError(f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else ""))
+    assign(db, name, clips=ids, videos=videos or [], by=an.resolve_actor(by))
+    return {"clips": len(ids), "videos": len(set(videos or []))}
+
+
+__all__ = ["TeamService", "as_user", "current", "assign_queue"]

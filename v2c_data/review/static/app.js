@@ -57,7 +57,9 @@ async function api(method, path, body) {
     opt.headers["Content-Type"] = "application/json";
     opt.body = JSON.stringify(body);
   }
+  if (S.session && S.session.csrf) opt.headers["X-CSRF-Token"] = S.session.csrf;  // team server
   const r = await fetch(path, opt);
+  if (r.status === 401 && S.session && S.session.team) { location.assign("/login"); }
   let data = null;
   try { data = await r.json(); } catch (_) { data = null; }
   if (!r.ok) {
@@ -810,6 +812,24 @@ function wireFields() {
   window.addEventListener("resize", drawTimelines);
 }
 
+// The team server (v2c-data serve) says who is logged in and what their role may do; the
+// page hides the rest. The server checks every request itself: this is only the view.
+function can(perm) { return !S.session.permissions || S.session.permissions.includes(perm); }
+
+function applyRole(sess) {
+  $("actor").textContent = `${sess.user} (${sess.role})`;
+  document.body.dataset.role = sess.role;
+  $("btn-accept").hidden = !can("review");
+  $("btn-reject").hidden = !can("review");
+  $("comment").closest("label").hidden = !can("comment");
+  const out = $("logout");
+  out.hidden = false;
+  out.addEventListener("click", async () => {
+    try { await api("POST", "/logout", {}); } catch (_) { /* the session is gone either way */ }
+    location.assign("/login");
+  });
+}
+
 async function main() {
   wireFields();
   watchFrames();
@@ -818,6 +838,7 @@ async function main() {
     S.session = await api("GET", "/api/session");
     $("dataset").textContent = S.session.dataset;
     $("actor").textContent = `reviewing as ${S.session.actor}`;
+    if (S.session.team) applyRole(S.session);
     const h = new URLSearchParams(location.hash.slice(1));
     const spec = h.has("q") ? h.get("q") : S.session.default_queue;
     const first = await loadQueue(spec, h.get("clip"));

@@ -1,0 +1,111 @@
+"""Run the team server: the review page behind :class:`~v2c_data.team.app.TeamApp`, on uvicorn.
+
+Unlike the one-person ``review`` server it may listen beyond loopback. TLS either comes
+from uvicorn itself (``tls_cert`` / ``tls_key``: PEM files) or from a reverse proxy in
+front (nginx, Caddy) that sets ``X-Forwarded-Proto`` / ``X-Forwarded-For``; uvicorn
+trusts those headers only from ``forwarded_allow_ips`` (default: the proxy on this
+machine, 127.0.0.1). The names the page is reached by behind a proxy are given as
+``public_urls`` (the Host check needs them).
+"""
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Callable
+from urllib.parse import urlsplit
+
+from ..errors import ConfigError
+from ..review.security import allowed_hosts
+from ..review.server import bind, create_app
+from .app import COOKIE, TeamApp
+from .db import TeamDB
+from .passwords import TEST_ENV, weak_for_tests
+from .service import TeamService
+from .sessions import DEFAULT_IDLE, SessionStore
+from .throttle import LoginThrottle
+from .users import list_users
+
+WILDCARDS = ("0.0.0.0", "::", "")
+
+
+@dataclass
+class ServeOptions:
+    """How the team server listens (see the module docs); ``idle`` in seconds."""
+
+    host: str = "127.0.0.1"
+    port: int = 0
+    public_urls: list[str] = field(default_factory=list)
+    tls_cert: str | None = None
+    tls_key: str | None = None
+    idle: float = DEFAULT_IDLE
+    forwarded_allow_ips: str = "127.0.0.1"
+
+
+def public_hosts(urls: list[str]) -> set[str]:
+    """Host header values of the ``public_urls`` (``https://team.example.org`` -> ``team.example.org``).
+
+    >>> sorted(public_hosts(["https://team.example.org", "http://10.0.0.5:8080/"]))
+    ['10.0.0.5:8080', 'team.example.org']
+    """
+    out = set()
+    for u in urls:
+        p = urlsplit(u)
+        if p.scheme not in ("http", "https") or not p.netloc:
+            raise ConfigError(f"public URL {u!r}: give it as https://NAME[:PORT]")
+        out.add(p.netloc.lower())
+    return out
+
+
+def _checked(opts: ServeOptions) -> None:
+    if opts.host in WILDCARDS and not opts.public_urls:
+        raise ConfigError(f"host {opts.host!r} is a wildcard: give the public URL(s) the page is reached by "
+                          "(the Host check needs the names), or listen on one address")
+    if bool(opts.tls_cert) != bool(opts.tls_key):
+        raise ConfigError("TLS needs both a certificate and its key (PEM files)")
+    for p in (opts.tls_cert, opts.tls_key):
+        if p and not os.path.isfile(p):
+            raise ConfigError(f"{p}: no such file (TLS certificate or key)")
+
+
+def build_app(svc: TeamService, *, hosts: set[str], idle: float = DEFAULT_IDLE, cookie: str = COOKIE) -> Any:
+    """The team server's ASGI app over ``svc`` (Host one of ``hosts``; sessions end after ``idle`` s)."""
+    store = SessionStore(svc.db, idle=idle)
+    throttle = LoginThrottle(svc.db)
+    return create_app(svc, guard=lambda routes: TeamApp(routes, svc=svc, store=store, throttle=throttle,
+                                                        hosts=hosts, cookie=cookie))
+
+
+def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str], None] | None = None) -> None:
+    """Serve until interrupted; ``on_ready`` gets the login URL once the socket listens."""
+    import uvicorn
+
+    _checked(opts)
+    if not list_users(svc.db):
+        raise ConfigError(f"{svc.db.path}: no users yet; add one first (an admin, to manage the rest)")
+    if weak_for_tests():
+        print(f"warning: {TEST_ENV}=1: passwords are hashed with test-only weak parameters", file=sys.stderr)
+    sock = bind(opts.host, opts.port)
+    port = sock.getsockname()[1]
+    hosts = public_hosts(opts.public_urls) | (allowed_hosts(opts.host, port) if opts.host not in WILDCARDS
+                                              else allowed_hosts("127.0.0.1", port))
+    app = build_app(svc, hosts=hosts, idle=opts.idle, cookie=f"{COOKIE}_{port}")
+    scheme = "https" if opts.tls_cert else "http"
+    shown = "127.0.0.1" if opts.host in WILDCARDS else (f"[{opts.host}]" if ":" in opts.host else opts.host)
+    url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{shown}:{port}/login"
+    svc.warm_up()
+    config = uvicorn.Config(app, log_level=os.environ.get("V2C_REVIEW_LOG", "warning"), access_log=False,
+                            server_header=False, date_header=False, lifespan="off", proxy_headers=True,
+                            forwarded_allow_ips=opts.forwarded_allow_ips, ssl_certfile=opts.tls_cert,
+                            ssl_keyfile=opts.tls_key)
+    server = uvicorn.Server(config)
+    (on_ready or (lambda u: print(u, flush=True)))(url)
+    try:
+        server.run(sockets=[sock])
+    finally:
+        svc.close()
+        sock.close()
+        sys.stdout.flush()
+
+
+__all__ = ["ServeOptions", "serve_team", "build_app", "public_hosts"]
