@@ -97,7 +97,7 @@ def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str]
     config = uvicorn.Config(app, log_level=os.environ.get("V2C_REVIEW_LOG", "warning"), access_log=False,
                             server_header=False, date_header=False, lifespan="off", proxy_headers=True,
                             forwarded_allow_ips=opts.forwarded_allow_ips, ssl_certfile=opts.tls_cert,
-                            ssl_keyfile=opts.tls_key)
+                            ssl_keyfile=opts.tls_key, timeout_graceful_shutdown=5)
     server = uvicorn.Server(config)
     (on_ready or (lambda u: print(u, flush=True)))(url)
     try:

@@ -1,0 +1,298 @@
+"""The team server over real HTTP: SQLite users and sessions, Argon2 hashes, uvicorn, httpx.
+
+Covers login / logout / idle expiry, CSRF, throttling, no user enumeration, role and
+assignment refusals (403 with a reason), and the audit log's actor being the logged-in user.
+"""
+from __future__ import annotations
+
+import json
+import sqlite3
+import statistics
+import subprocess
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from v2c_data import annotate as an
+from v2c_data.team.db import TeamDB
+from v2c_data.team.errors import TeamError
+from v2c_data.team.passwords import TEST_ENV
+from v2c_data.team.service import assign_queue
+from v2c_data.team.users import add_user, remove_user, set_role
+
+from conftest import write_iit
+from team_helpers import PASSWORD, client, login, post, start_team, weak_hashing
+
+weak_hashing()
+RECORDS = [("v_1", 0, 10, "righthand carry spatula"), ("v_2", 10, 20, "lefthand open lid"),
+           ("v_3", 20, 30, "wait"), ("w_1", 0, 12, "bothhand pour milk")]
+
+
+@pytest.fixture(scope="module")
+def team_ds(tmp_path_factory) -> Path:
+    from v2c_data.annotations.importer import import_annotations
+
+    d = tmp_path_factory.mktemp("team")
+    import_annotations(d / "ds", [write_iit(d / "train.txt", RECORDS)], "iit-v2c")
+    db = TeamDB(d / "ds")
+    for name, role in (("ada", "admin"), ("ann", "annotator"), ("rita", "reviewer"), ("bob", "annotator")):
+        add_user(db, name, role, PASSWORD)
+    assign_queue(d / "ds", db, "ann", spec="all,video:v", by="ada")  # v_1..v_3
+    assign_queue(d / "ds", db, "bob", videos=["w"], by="ada")
+    return d / "ds"
+
+
+@pytest.fixture(scope="module")
+def server(team_ds):
+    srv = start_team(team_ds)
+    yield srv
+    srv.stop()
+
+
+def _version(ds: Path) -> int:
+    return an.current_version(ds)
+
+
+def _forget_failures(ds: Path) -> None:
+    with TeamDB(ds).write() as c:
+        c.execute("DELETE FROM login_failures")
+
+
+def test_login_page_session_cookie_and_logout(server, team_ds):
+    c = client(server.base)
+    assert c.get("/api/session").status_code == 401
+    r = c.get("/", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/login"
+    page = c.get("/login")
+    assert page.status_code == 200 and 'name="username"' in page.text and 'name="password"' in page.text
+    assert "script" not in page.text  # the form works without any script (CSP forbids inline)
+    r = c.post("/login", data={"username": "RITA", "password": PASSWORD})  # names are case-insensitive
+    assert r.status_code == 303 and r.headers["location"] == "/"
+    cookie = r.headers["set-cookie"]
+    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie and "Secure" not in cookie  # plain HTTP here
+    s = c.get("/api/session").json()
+    assert (s["user"], s["role"], s["team"]) == ("rita", "reviewer", True)
+    assert "review" in s["permissions"] and "users" not in s["permissions"] and len(s["csrf"]) > 30
+    assert c.get("/").status_code == 200
+    # the database keeps a hash of the session id, never the cookie's id
+    sid = c.cookies[next(iter(c.cookies.keys()))].split(".")[0]
+    with sqlite3.connect(team_ds / "team.sqlite") as db:
+        ids = [r[0] for r in db.execute("SELECT id_hash FROM sessions")]
+    assert ids and sid not in ids
+    assert post(c, s, "/logout", {}).status_code == 200
+    assert c.get("/api/session").status_code == 401
+
+
+def test_wrong_password_and_unknown_user_look_the_same(server, team_ds, monkeypatch):
+    c = client(server.base)
+    wrong = c.post("/login", data={"username": "rita", "password": "not her password"})
+    unknown = c.post("/login", data={"username": "nobody-here", "password": "not her password"})
+    assert wrong.status_code == unknown.status_code == 401
+    assert wrong.text == unknown.text and "Wrong user name or password" in wrong.text
+    assert "set-cookie" not in wrong.headers
+    # the same work for both: with the real Argon2 parameters an unknown name costs one verification too
+    monkeypatch.delenv(TEST_ENV)
+    add_user(TeamDB(team_ds), "strong", "annotator", PASSWORD)  # hashed with the default parameters
+    times = {"wrong": [], "unknown": []}
+    for _ in range(3):
+        for kind, name in (("wrong", "strong"), ("unknown", "ghost")):
+            t0 = time.perf_counter()
+            assert c.post("/login", data={"username": name, "password": "bad password"}).status_code == 401
+            times[kind].append(time.perf_counter() - t0)
+    remove_user(TeamDB(team_ds), "strong")
+    _forget_failures(team_ds)
+    w, u = statistics.median(times["wrong"]), statistics.median(times["unknown"])
+    assert w > 0.02 and 0.5 < u / w < 2.0, times  # a lookup-only refusal would take ~1 ms
+
+
+def test_idle_session_expires(team_ds):
+    srv = start_team(team_ds, idle=1.5)
+    try:
+        c, s = login(srv.base, "ann")
+        time.sleep(0.6)
+        assert c.get("/api/session").status_code == 200  # a request restarts the idle clock
+        time.sleep(2.0)
+        assert c.get("/api/session").status_code == 401
+        assert c.get("/", follow_redirects=False).headers["location"] == "/login"
+    finally:
+        srv.stop()
+
+
+def test_csrf_and_origin_are_checked_on_every_write(server, team_ds):
+    c, s = login(server.base, "ann")
+    other, s2 = login(server.base, "bob")
+    body = {"base_version": _version(team_ds), "end": 9, "reason": "csrf probe"}
+    assert c.post("/api/clip/v_1/edit", json=body).status_code == 403  # no token
+    assert c.post("/api/clip/v_1/edit", json=body, headers={"x-csrf-token": "x" * 43}).status_code == 403
+    r = c.post("/api/clip/v_1/edit", json=body, headers={"x-csrf-token": s2["csrf"]})  # another session's token
+    assert r.status_code == 403 and "CSRF" in r.json()["error"]
+    r = c.post("/api/clip/v_1/edit", json=body, headers={"x-csrf-token": s["csrf"], "origin": "http://evil.example"})
+    assert r.status_code == 403 and r.json()["error"] == "foreign Origin"
+    bare = httpx.Client(base_url=server.base, cookies=c.cookies)
+    assert bare.post("/api/clip/v_1/edit", json=body, headers={"x-csrf-token": s["csrf"]}).status_code == 403
+    r = c.post("/api/clip/v_1/edit", content=json.dumps(body), headers={"x-csrf-token": s["csrf"],
+                                                                        "content-type": "text/plain"})
+    assert r.status_code == 415
+    assert c.get("/api/session", headers={"host": "evil.example"}).status_code == 403  # DNS rebinding
+    assert [e for e in an.history(team_ds, "v_1") if e.reason == "csrf probe"] == []
+    r = post(c, s, "/api/clip/v_1/edit", body)
+    assert r.status_code == 200, r.text
+
+
+def test_failed_logins_are_throttled_per_user_and_per_address(server, team_ds):
+    _forget_failures(team_ds)
+    c = client(server.base)
+    try:
+        for _ in range(5):
+            assert c.post("/login", data={"username": "bob", "password": "guess"}).status_code == 401
+        r = c.post("/login", data={"username": "bob", "password": PASSWORD})  # even the right one now
+        assert r.status_code == 429 and int(r.headers["retry-after"]) > 0 and "set-cookie" not in r.headers
+        for _ in range(5):  # an unknown name is throttled the same way (nothing to learn from it)
+            c.post("/login", data={"username": "ghost", "password": "guess"})
+        assert c.post("/login", data={"username": "ghost", "password": "guess"}).status_code == 429
+        assert login(server.base, "rita")[1]["user"] == "rita"  # other names still log in
+        for i in range(10):
+            c.post("/login", data={"username": f"spray{i}", "password": "guess"})
+        r = c.post("/login", data={"username": "rita", "password": PASSWORD})  # 20 failures from this address
+        assert r.status_code == 429
+    finally:
+        _forget_failures(team_ds)
+    assert login(server.base, "bob")[1]["user"] == "bob"
+
+
+def test_roles_and_assignment_are_enforced_by_the_server(server, team_ds):
+    ann, sa = login(server.base, "ann")
+    rita, sr = login(server.base, "rita")
+    bob, sb = login(server.base, "bob")
+    v = _version(team_ds)
+    r = post(ann, sa, "/api/clip/v_2/review", {"status": "accepted", "base_version": v})
+    assert r.status_code == 403 and "reviewers" in r.json()["error"]
+    assert post(ann, sa, "/api/clip/v_2/comment", {"comment": "hi", "base_version": v}).status_code == 403
+    r = post(bob, sb, "/api/clip/v_2/edit", {"base_version": v, "command": "wait", "reason": "not mine"})
+    assert r.status_code == 403 and "not assigned to bob" in r.json()["error"]
+    r = post(bob, sb, "/api/clip/w_1/edit", {"base_version": v, "command": "bothhand pour water", "reason": "fix"})
+    assert r.status_code == 200, r.text  # assigned by video
+    r = post(rita, sr, "/api/clip/v_2/review", {"status": "accepted", "base_version": _version(team_ds)})
+    assert r.status_code == 200 and r.json()["view"]["review"]["status"] == "accepted"
+    r = post(rita, sr, "/api/clip/v_3/edit", {"base_version": _version(team_ds), "end": 29, "reason": "tight"})
+    assert r.status_code == 200 and r.json()["view"]["review"]["status"] == "fixed"  # a reviewer's edit
+    r = post(rita, sr, "/api/clip/w_1/undo", {"base_version": _version(team_ds), "reason": "no"})  # bob's batch
+    assert r.status_code == 403 and "made by bob" in r.json()["error"]
+    r = post(rita, sr, "/api/some-new-route", {})
+    assert r.status_code == 403 and "admins only" in r.json()["error"]
+    ada, sd = login(server.base, "ada")
+    r = post(ada, sd, "/api/clip/w_1/undo", {"base_version": _version(team_ds), "reason": "not needed"})
+    assert r.status_code == 200, r.text
+    assert r.json()["clip"]["command"] == "bothhand pour milk"
+
+
+def test_the_log_names_the_logged_in_user_never_the_request(server, team_ds):
+    ann, sa = login(server.base, "ann")
+    body = {"base_version": _version(team_ds), "command": "righthand stir spatula", "reason": "verb",
+            "actor": "mallory", "reviewer": "mallory"}
+    assert post(ann, sa, "/api/clip/v_1/edit", body).status_code == 200
+    ev = [e for e in an.history(team_ds, "v_1") if e.reason == "verb"]
+    assert ev and {e.actor for e in ev} == {"ann"}
+    hist = ann.get("/api/clip/v_1/history").json()["events"]
+    assert hist[-1]["actor"] == "ann"
+
+
+def test_removed_users_and_new_roles_apply_at_once(server, team_ds):
+    db = TeamDB(team_ds)
+    add_user(db, "temp", "annotator", PASSWORD)
+    c, s = login(server.base, "temp")
+    assert post(c, s, "/api/clip/v_2/review", {"status": "accepted", "base_version": 0}).status_code == 403
+    set_role(db, "temp", "reviewer")
+    assert c.get("/api/session").json()["role"] == "reviewer"
+    remove_user(db, "temp")
+    assert c.get("/api/session").status_code == 401
+
+
+def test_names_are_checked_and_unique(team_ds):
+    db = TeamDB(team_ds)
+    for bad in ("", "   ", "a\nb", "bi\u202edi", "x" * 65, "tab\there"):
+        with pytest.raises(TeamError):
+            add_user(db, bad, "annotator", PASSWORD)
+    with pytest.raises(TeamError, match="already exists"):
+        add_user(db, "ANN", "reviewer", PASSWORD)
+    with pytest.raises(TeamError, match="too short"):
+        add_user(db, "shorty", "reviewer", "1234567")
+    with pytest.raises(TeamError, match="role"):
+        add_user(db, "carl", "boss", PASSWORD)
+    with sqlite3.connect(team_ds / "team.sqlite") as c:
+        assert c.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        hashes = [r[0] for r in c.execute("SELECT password_hash FROM users")]
+    assert hashes and all(h.startswith("$argon2id$") and PASSWORD not in h for h in hashes)
+
+
+def _cli(*args: str, input: str | None = None):
+    """The command line in this process (click's runner; each subprocess start costs seconds here)."""
+    from click.testing import CliRunner
+
+    from v2c_data.cli.main import cli
+
+    return CliRunner().invoke(cli, list(args), env={"COLUMNS": "200"}, input=input)
+
+
+def test_users_and_assign_commands(tmp_path):
+    from v2c_data.annotations.importer import import_annotations
+
+    ds = tmp_path / "ds"
+    import_annotations(ds, [write_iit(tmp_path / "train.txt", RECORDS)], "iit-v2c")
+    pw = tmp_path / "pw.txt"
+    pw.write_text(PASSWORD + "\n")
+    r = _cli("users", "add", str(ds), "<b>ann</b>", "--role", "annotator", "--password-file", str(pw))
+    assert r.exit_code == 0, r.output
+    assert _cli("users", "add", str(ds), "rita", "--role", "reviewer", "--password-file", str(pw)).exit_code == 0
+    r = _cli("users", "add", str(ds), "rita", "--role", "admin", "--password-file", str(pw))
+    assert r.exit_code == 1 and "already exists" in r.stderr
+    r = _cli("users", "add", str(ds), "evil\x1b[31m", "--role", "admin", "--password-file", str(pw))
+    assert r.exit_code == 1 and "control or format character" in r.stderr
+    r = _cli("users", "add", str(ds), "carl", "--role", "admin", input="correct horse 1\ncorrect horse 1\n")
+    assert r.exit_code == 0, r.output  # the password from a hidden prompt, asked twice
+    assert _cli("users", "set-role", str(ds), "rita", "admin").exit_code == 0
+    r = _cli("users", "list", str(ds), "--json")
+    assert [(u["name"], u["role"]) for u in json.loads(r.stdout)] == [
+        ("<b>ann</b>", "annotator"), ("carl", "admin"), ("rita", "admin")]
+    assert "<b>ann</b>" in _cli("users", "list", str(ds)).stdout  # shown as text, not rich markup
+    assert _cli("users", "reset-password", str(ds), "rita", "--password-file", str(pw)).exit_code == 0
+    r = _cli("assign", str(ds), "--to", "<b>ann</b>", "--queue", "all,video:v")
+    assert r.exit_code == 0 and "3 clip(s)" in r.stdout, r.output
+    r = _cli("assign", str(ds), "--to", "rita", "--video", "nope")
+    assert r.exit_code == 1 and "no video 'nope'" in r.stderr
+    assert _cli("users", "remove", str(ds), "rita").exit_code == 0
+    assert "rita" not in _cli("users", "list", str(ds)).stdout
+
+
+def test_serve_over_tls(tmp_path, team_ds):
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out", str(cert),
+                    "-days", "1", "-subj", "/CN=localhost", "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"],
+                   check=True, capture_output=True)
+    import os
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "serve", str(team_ds), "--json",
+                             "--tls-cert", str(cert), "--tls-key", str(key)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, TEST_ENV: "1"})
+    try:
+        url = json.loads(proc.stdout.readline())["url"]
+        base = url.rsplit("/login", 1)[0]
+        assert base.startswith("https://127.0.0.1:")
+        import ssl
+
+        c = httpx.Client(base_url=base, verify=ssl.create_default_context(cafile=str(cert)), headers={"origin": base},
+                         timeout=30)
+        r = c.post("/login", data={"username": "rita", "password": PASSWORD})
+        assert r.status_code == 303
+        ck = r.headers["set-cookie"]
+        assert ck.startswith("__Host-v2c_team_") and "Secure" in ck and "HttpOnly" in ck
+        assert "strict-transport-security" in r.headers
+        s = c.get("/api/session").json()
+        assert s["user"] == "rita"
+        c.close()
+    finally:
+        proc.terminate()
+        proc.wait(15)
