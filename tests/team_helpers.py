@@ -53,7 +53,8 @@ def start_team(ds: Path, *, idle: float = 600.0) -> TeamServer:
     sock = bind("127.0.0.1", 0)
     port = sock.getsockname()[1]
     app = build_app(svc, hosts=allowed_hosts("127.0.0.1", port), idle=idle)
-    server = uvicorn.Server(uvicorn.Config(app, lifespan="off", log_level="warning", access_log=False))
+    server = uvicorn.Server(uvicorn.Config(app, lifespan="off", log_level="warning", access_log=False,
+                                           timeout_graceful_shutdown=1))
     t = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True, name="team-server")
     t.start()
     deadline = time.monotonic() + 20

@@ -19,7 +19,7 @@ Every HTTP request passes these checks, in order:
 
 The request then runs as that user (:func:`.service.as_user`): the audit log's actor is the
 logged-in name. Responses carry the review server's security headers (CSP without inline
-script, no framing, no sniffing, no referrer) and, over HTTPS, HSTS.
+script, no framing, no sniffing; referrers only to this origin) and, over HTTPS, HSTS.
 """
 from __future__ import annotations
 
@@ -217,8 +217,10 @@ async def read_body(receive: Callable, limit: int) -> bytes | None:
 
 
 def _security(req: Request) -> list[tuple[bytes, bytes]]:
-    extra = [(b"strict-transport-security", b"max-age=31536000")] if req.https else []
-    return list(SECURITY_HEADERS) + extra
+    # ``same-origin`` instead of the review server's ``no-referrer``: under no-referrer a
+    # browser sends ``Origin: null`` with a form POST, and the login form must prove its origin.
+    out = [(k, v) for k, v in SECURITY_HEADERS if k != b"referrer-policy"] + [(b"referrer-policy", b"same-origin")]
+    return out + ([(b"strict-transport-security", b"max-age=31536000")] if req.https else [])
 
 
 def _with_headers(send: Callable, req: Request) -> Callable:

@@ -1,0 +1,129 @@
+"""The team server in a real headless Chromium: two people, two roles, one dataset.
+
+An annotator (whose name is an XSS payload) and a reviewer log in through the form in two
+browser contexts. The annotator edits an assigned clip; the reviewer's page shows the change
+and who made it; the annotator's accept is refused by the server (403) and the page hides
+the buttons the role cannot use; the name never runs as markup; logout ends the session.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from v2c_data import annotate as an
+from v2c_data.team.db import TeamDB
+from v2c_data.team.service import assign_queue
+from v2c_data.team.users import add_user
+
+from review_helpers import CHROMIUM, CHROMIUM_ARGS, make_review_dataset
+from team_helpers import PASSWORD, start_team, weak_hashing
+
+pytestmark = pytest.mark.slow
+weak_hashing()
+EVIL = "<img src=x onerror=window.__pwned=1>ann"
+CLIP = "P03_cam01_P03_coffee_2"
+
+
+@pytest.fixture(scope="module")
+def team_ds(tmp_path_factory) -> Path:
+    ds = make_review_dataset(tmp_path_factory.mktemp("team-browser"), tag=False)
+    db = TeamDB(ds)
+    add_user(db, EVIL, "annotator", PASSWORD)
+    add_user(db, "rita", "reviewer", PASSWORD)
+    assign_queue(ds, db, EVIL, videos=["P03_cam01_P03_coffee"], by="admin")
+    return ds
+
+
+@pytest.fixture(scope="module")
+def server(team_ds):
+    srv = start_team(team_ds)
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(f"{CHROMIUM} not found: install Debian's chromium (apt-get install chromium; .ci/run does) "
+                    "or point V2C_CHROMIUM at a Chromium binary")
+    from playwright.sync_api import sync_playwright
+
+    pw = sync_playwright().start()
+    b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+    yield b
+    b.close()
+    pw.stop()
+
+
+def logged_in(browser, base: str, name: str, clip: str):
+    """A fresh browser context logged in as ``name`` through the form, showing ``clip``."""
+    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    pg = ctx.new_page()
+    pg.errors = []
+    pg.on("pageerror", lambda e: pg.errors.append(str(e)))
+    pg.on("dialog", lambda d: (pg.errors.append(f"dialog: {d.message}"), d.dismiss()))
+    assert pg.goto(base + "/").url.endswith("/login")  # no session: the form
+    pg.fill("input[name=username]", name)
+    pg.fill("input[name=password]", PASSWORD)
+    pg.click("button[type=submit]")
+    pg.wait_for_url(base + "/")
+    pg.goto(base + f"/#q=all&clip={clip}")  # only the hash changes: no new page load ...
+    pg.reload()  # ... so load it again, opening that clip
+    pg.wait_for_selector("body[data-ready='1']", timeout=30000)
+    pg.wait_for_function(f"() => document.getElementById('s-clip').textContent === '{clip}'", timeout=30000)
+    return pg
+
+
+def text(pg, sel: str) -> str:
+    return pg.text_content(sel) or ""
+
+
+def settle(pg) -> None:
+    pg.wait_for_function("() => (document.body.dataset.pending || '0') === '0'", timeout=30000)
+
+
+def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
+    ann = logged_in(browser, server.base, EVIL, CLIP)
+    rev = logged_in(browser, server.base, "rita", CLIP)
+    assert text(ann, "#actor") == f"{EVIL} (annotator)" and text(rev, "#actor") == "rita (reviewer)"
+    assert not ann.is_visible("#btn-accept") and not ann.is_visible("#comment") and ann.is_visible("#logout")
+    assert rev.is_visible("#btn-accept") and rev.is_visible("#comment")
+    # the annotator fixes the command of an assigned clip
+    kb = ann.keyboard
+    kb.press("e"), kb.press("Control+a")
+    kb.type("righthand stir spatula")
+    kb.press("Enter")
+    settle(ann)
+    assert text(ann, "#s-command") == "righthand stir spatula"
+    assert {e.actor for e in an.history(team_ds, CLIP) if e.field == "command"} == {EVIL}
+    # the reviewer's page shows it, with who made it (as text)
+    rev.reload()
+    rev.wait_for_function("() => document.getElementById('s-command').textContent === 'righthand stir spatula'",
+                          timeout=30000)
+    rev.wait_for_function("(n) => document.getElementById('history').textContent.includes(n)", arg=EVIL)
+    # the annotator's accept goes to the server and is refused there
+    kb.press("Escape")
+    kb.press("a")
+    settle(ann)
+    ann.wait_for_function("() => !document.getElementById('error').hidden")
+    assert "annotators may not do this" in text(ann, "#error")
+    status = ann.evaluate("""async () => {
+        try { await api("POST", "/api/clip/%s/review", {status: "accepted", base_version: 1e6}); return 200; }
+        catch (e) { return e.status; } }""" % CLIP)
+    assert status == 403
+    assert [e for e in an.history(team_ds, CLIP) if e.operation == "review"] == []
+    # the reviewer accepts it
+    rev.keyboard.press("a")
+    settle(rev)
+    assert text(rev, "#s-status") == "accepted"
+    # the name never ran, anywhere
+    for pg in (ann, rev):
+        assert pg.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
+        assert pg.errors == []
+    # logout ends the session: the API refuses the old cookie, pages go back to the form
+    ann.click("#logout")
+    ann.wait_for_url(server.base + "/login")
+    assert ann.request.get(server.base + "/api/session").status == 401
+    assert ann.goto(server.base + "/").url.endswith("/login")
