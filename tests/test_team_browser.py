@@ -69,6 +69,7 @@ def logged_in(browser, base: str, name: str, clip: str):
     pg.fill("input[name=password]", PASSWORD)
     pg.click("button[type=submit]")
     pg.wait_for_url(base + "/")
+    pg.wait_for_selector("body[data-ready='1']", timeout=30000)  # the first page has settled its own hash
     pg.goto(base + f"/#q=all&clip={clip}")  # only the hash changes: no new page load ...
     pg.reload()  # ... so load it again, opening that clip
     pg.wait_for_selector("body[data-ready='1']", timeout=30000)
