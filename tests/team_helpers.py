@@ -39,8 +39,8 @@ class TeamServer:
         self.svc.close()
 
 
-def start_team(ds: Path, *, idle: float = 600.0) -> TeamServer:
-    """``build_app`` over ``ds`` on uvicorn, on a free loopback port."""
+def start_team(ds: Path, *, idle: float = 600.0, public: set[str] = frozenset()) -> TeamServer:
+    """``build_app`` over ``ds`` on uvicorn, on a free loopback port (also answering to ``public`` hosts)."""
     import uvicorn
 
     from v2c_data.review.security import allowed_hosts
@@ -52,7 +52,7 @@ def start_team(ds: Path, *, idle: float = 600.0) -> TeamServer:
     svc = TeamService(ds, TeamDB(ds), default_queue="all")
     sock = bind("127.0.0.1", 0)
     port = sock.getsockname()[1]
-    app = build_app(svc, hosts=allowed_hosts("127.0.0.1", port), idle=idle)
+    app = build_app(svc, hosts=allowed_hosts("127.0.0.1", port) | set(public), idle=idle)
     server = uvicorn.Server(uvicorn.Config(app, lifespan="off", log_level="warning", access_log=False,
                                            timeout_graceful_shutdown=1))
     t = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True, name="team-server")

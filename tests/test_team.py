@@ -296,3 +296,28 @@ def test_serve_over_tls(tmp_path, team_ds):
     finally:
         proc.terminate()
         proc.wait(15)
+
+
+def test_behind_a_tls_proxy(team_ds):
+    """What nginx or Caddy sends (README's config): the public Host, X-Forwarded-Proto/-For from 127.0.0.1."""
+    srv = start_team(team_ds, public={"team.example.org"})
+    try:
+        pub = "https://team.example.org"
+        proxied = {"host": "team.example.org", "x-forwarded-proto": "https", "x-forwarded-for": "203.0.113.9",
+                   "origin": pub}
+        c = httpx.Client(base_url=srv.base, headers=proxied, timeout=30)
+        assert c.post("/login", data={"username": "rita", "password": "wrong one"}).status_code == 401
+        with sqlite3.connect(team_ds / "team.sqlite") as db:  # throttled by the client's address, not the proxy's
+            assert ("address", "203.0.113.9") in db.execute("SELECT kind, key FROM login_failures").fetchall()
+        _forget_failures(team_ds)
+        r = c.post("/login", data={"username": "rita", "password": PASSWORD})
+        ck = r.headers["set-cookie"]
+        assert r.status_code == 303 and ck.startswith("__Host-v2c_team=") and "Secure" in ck
+        assert "strict-transport-security" in r.headers
+        c.cookies.set("__Host-v2c_team", ck.split(";")[0].split("=", 1)[1])
+        assert c.get("/api/session").json()["user"] == "rita"
+        plain = c.post("/login", data={"username": "rita", "password": PASSWORD},
+                       headers={"origin": "http://team.example.org"})  # the http:// origin is another site
+        assert plain.status_code == 403
+    finally:
+        srv.stop()
