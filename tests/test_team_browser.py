@@ -7,7 +7,6 @@ the buttons the role cannot use; the name never runs as markup; logout ends the 
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -17,8 +16,9 @@ from v2c_data.team.db import TeamDB
 from v2c_data.team.service import assign_queue
 from v2c_data.team.users import add_user
 
-from review_helpers import CHROMIUM, CHROMIUM_ARGS, make_review_dataset
+from review_helpers import make_review_dataset
 from team_helpers import PASSWORD, start_team, weak_hashing
+from test_review_browser import browser  # noqa: F401  (the one Chromium fixture of the page tests)
 
 pytestmark = pytest.mark.slow
 weak_hashing()
@@ -41,20 +41,6 @@ def server(team_ds):
     srv = start_team(team_ds)
     yield srv
     srv.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if not os.access(CHROMIUM, os.X_OK):
-        pytest.fail(f"{CHROMIUM} not found: install Debian's chromium (apt-get install chromium; .ci/run does) "
-                    "or point V2C_CHROMIUM at a Chromium binary")
-    from playwright.sync_api import sync_playwright
-
-    pw = sync_playwright().start()
-    b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-    yield b
-    b.close()
-    pw.stop()
 
 
 def logged_in(browser, base: str, name: str, clip: str):
