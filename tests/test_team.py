@@ -321,3 +321,42 @@ def test_behind_a_tls_proxy(team_ds):
         assert plain.status_code == 403
     finally:
         srv.stop()
+
+
+def test_live_updates_reach_other_pages_of_that_video(server, team_ds):
+    import threading
+
+    rita, _ = login(server.base, "rita")
+    ann, sa = login(server.base, "ann")
+    bob, sb = login(server.base, "bob")
+    got: list[tuple[float, str, dict]] = []
+
+    def listen() -> None:
+        with rita.stream("GET", "/api/events", params={"video": "v"}, timeout=30) as r:
+            assert r.headers["content-type"].startswith("text/event-stream")
+            name = None
+            for line in r.iter_lines():
+                if line.startswith("event: "):
+                    name = line[7:]
+                elif line.startswith("data: "):
+                    got.append((time.monotonic(), name, json.loads(line[6:])))
+                    if name == "change" and len(got) >= 2:
+                        return
+
+    t = threading.Thread(target=listen, daemon=True)
+    t.start()
+    deadline = time.monotonic() + 10
+    while not got and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert got and got[0][1] == "hello"
+    r = post(bob, sb, "/api/clip/w_1/edit", {"base_version": _version(team_ds), "end": 11, "reason": "other video"})
+    assert r.status_code == 200
+    r = post(ann, sa, "/api/clip/v_2/edit", {"base_version": _version(team_ds), "end": 19, "reason": "live"})
+    assert r.status_code == 200
+    acked = time.monotonic()
+    t.join(10)
+    change = got[1]
+    assert change[1] == "change" and change[2]["actor"] == "ann" and change[2]["clips"] == ["v_2"]
+    assert "end_frame" in change[2]["fields"] and change[2]["batch_id"] == r.json()["batch_id"]
+    assert change[0] - acked < 2.0  # well within the 2 s the page promises
+    assert all("w_1" not in m.get("clips", []) for _, _, m in got)  # another video's batch is not sent

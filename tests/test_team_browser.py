@@ -2,11 +2,12 @@
 
 An annotator (whose name is an XSS payload) and a reviewer log in through the form in two
 browser contexts. The annotator edits an assigned clip; the reviewer's page shows the change
-and who made it; the annotator's accept is refused by the server (403) and the page hides
+and who made it within 2 s, without a reload (server-sent events); the annotator's accept is refused by the server (403) and the page hides
 the buttons the role cannot use; the name never runs as markup; logout ends the session.
 """
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -85,11 +86,14 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     settle(ann)
     assert text(ann, "#s-command") == "righthand stir spatula"
     assert {e.actor for e in an.history(team_ds, CLIP) if e.field == "command"} == {EVIL}
-    # the reviewer's page shows it, with who made it (as text)
-    rev.reload()
+    # the reviewer's open page shows it within 2 s (live update), with who made it (as text)
+    t0 = time.monotonic()
     rev.wait_for_function("() => document.getElementById('s-command').textContent === 'righthand stir spatula'",
-                          timeout=30000)
+                          timeout=2000)
+    delay = time.monotonic() - t0
+    assert text(rev, "#live").startswith(f"{EVIL} changed {CLIP}")
     rev.wait_for_function("(n) => document.getElementById('history').textContent.includes(n)", arg=EVIL)
+    print(f"live update shown {delay:.2f} s after the annotator's save was acknowledged")
     # the annotator's accept goes to the server and is refused there
     kb.press("Escape")
     kb.press("a")

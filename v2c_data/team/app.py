@@ -16,6 +16,8 @@ Every HTTP request passes these checks, in order:
 5. A **write** needs JSON and the session's CSRF token in ``X-CSRF-Token``.
 6. The user's **role** (and, for annotators, the assignment) must allow the request
    (:mod:`.policy`); otherwise 403 with the reason.
+7. ``/api/events?video=ID`` is answered here: a server-sent event stream of the batches
+   that touch that video (:mod:`.live`).
 
 The request then runs as that user (:func:`.service.as_user`): the audit log's actor is the
 logged-in name. Responses carry the review server's security headers (CSP without inline
@@ -31,6 +33,7 @@ from urllib.parse import parse_qs, urlsplit
 from starlette.concurrency import run_in_threadpool
 
 from ..review.security import SECURITY_HEADERS, cookie_token
+from .live import LiveFeed, stream
 from .policy import SAFE, check_request
 from .sessions import SessionStore, csrf_ok
 from .service import TeamService, as_user
@@ -99,6 +102,7 @@ class TeamApp:
         self.app, self.svc, self.store, self.throttle = app, svc, store, throttle
         self.hosts = {h.lower() for h in hosts}
         self.cookie = cookie
+        self.feed = LiveFeed(svc)
 
     async def __call__(self, scope: dict, receive: Callable, send: Callable) -> None:
         if scope["type"] == "lifespan":
@@ -145,8 +149,19 @@ class TeamApp:
         if reason is not None:
             await send_json(send, req, 403, {"error": reason, "forbidden": True})
             return
+        if req.path == "/api/events" and req.method == "GET":
+            await self._events(req, receive, send)
+            return
         with as_user(session):
             await self.app(req.scope, receive, _with_headers(send, req))
+
+    async def _events(self, req: Request, receive: Callable, send: Callable) -> None:
+        """Live updates for one video (``?video=ID``): see :mod:`.live`. An open stream does not
+        keep its session alive; it ends when the session does."""
+        video = (parse_qs(req.scope.get("query_string", b"").decode("latin-1")).get("video") or [None])[0]
+        cookie = self._session_cookie(req)
+        await stream(self.feed, send, receive, video=video, headers=_security(req),
+                     alive=lambda: self.store.lookup(cookie, touch=False) is not None)
 
     def _video_of(self, clip_id: str) -> str | None:
         return (self.svc.state().by_id.get(clip_id) or {}).get("video_id")

@@ -77,8 +77,8 @@ class SessionStore:
                       "VALUES (?, ?, ?, ?, ?, ?)", (_id_hash(sid), user.id, csrf, now, now, address))
         return f"{sid}.{self._sign(sid)}", Session(_id_hash(sid), user, csrf, now)
 
-    def lookup(self, cookie: str | None) -> Session | None:
-        """The live session a cookie names (its idle clock restarted), or None."""
+    def lookup(self, cookie: str | None, *, touch: bool = True) -> Session | None:
+        """The live session a cookie names (its idle clock restarted unless ``touch`` is False), or None."""
         sid = self._unsign(cookie)
         if sid is None:
             return None
@@ -92,7 +92,7 @@ class SessionStore:
             with self.db.write() as c:
                 c.execute("DELETE FROM sessions WHERE id_hash = ?", (h,))
             return None
-        if now - row["last_seen"] > min(TOUCH_EVERY, self.idle / 4):
+        if touch and now - row["last_seen"] > min(TOUCH_EVERY, self.idle / 4):
             with self.db.write() as c:
                 c.execute("UPDATE sessions SET last_seen = ? WHERE id_hash = ?", (now, h))
         user = User(int(row["id"]), row["name"], row["role"], float(row["uc"]))

@@ -171,6 +171,7 @@ async function openClip(clipId, { keepFrame = false } = {}) {
   const keep = keepFrame && S.shown;
   S.view = view; S.bases[clipId] = view.version;
   $("stale").hidden = true; showError("");
+  follow(view.clip.video_id);
   renderClip();
   renderQueuePos();
   rememberPosition();
@@ -400,6 +401,7 @@ function enqueueWrite(clipId, label, send) {
     try {
       const r = await api("POST", `/api/clip/${encodeURIComponent(clipId)}/${send.path}`, body);
       S.bases[clipId] = r.view.version;
+      if (r.batch_id) LIVE.own.add(r.batch_id);
       if (S.view && S.view.clip.clip_id === clipId) afterWrite(r, label(r));
       else setSave(label(r));
       return r;
@@ -810,6 +812,36 @@ function wireFields() {
   attachDrag($("tl-video"), "video");
   attachDrag($("tl-detail"), "detail");
   window.addEventListener("resize", drawTimelines);
+}
+
+// Live updates (team server): the server pushes every batch that touches the video on
+// screen; a change by someone else reloads the clip view unless this page is mid-edit.
+const LIVE = { source: null, video: null, own: new Set() };
+
+function follow(videoId) {
+  if (!S.session || !S.session.team || LIVE.video === videoId) return;
+  if (LIVE.source) LIVE.source.close();
+  LIVE.video = videoId;
+  const es = new EventSource(`/api/events?video=${encodeURIComponent(videoId)}`);
+  LIVE.source = es;
+  es.addEventListener("change", (ev) => onLiveChange(JSON.parse(ev.data)));
+  es.addEventListener("bye", () => { es.close(); location.assign("/login"); });
+}
+
+function onLiveChange(m) {
+  if (LIVE.own.has(m.batch_id) || (m.actor === S.session.user && pendingWrites > 0)) return;  // this page's own
+  document.body.dataset.liveVersion = String(m.version);
+  const what = m.clips.length === 1 ? m.clips[0] : `${m.clips.length} clips`;
+  $("live").textContent = `${m.actor} changed ${what} (${m.fields.join(", ") || m.command})`;
+  $("live").hidden = false;
+  if (!S.view) return;
+  const cur = S.view.clip.clip_id;
+  const editing = [$("command"), $("comment"), $("why")].includes(document.activeElement);
+  if (pendingWrites > 0 || editing || S.nudge) {
+    if (m.clips.includes(cur)) $("live").textContent += ": reload the clip to see it";
+    return;
+  }
+  openClip(cur, { keepFrame: true }).then(refreshCounts).catch((e) => showError(e.message));
 }
 
 // The team server (v2c-data serve) says who is logged in and what their role may do; the

@@ -1,0 +1,130 @@
+"""Live updates: every committed batch, pushed to the open pages as server-sent events.
+
+One poller per server (not per page) watches the dataset's version (a read of the log's
+head, every ``interval`` seconds) and, when it moves, reads the events since and hands one
+message per batch to every subscribed page: the version, the batch, who made it, the clips
+and videos it touched and the fields it changed. A page subscribes for one video
+(``/api/events?video=ID``) and hears only batches that touch it. Changes made by any
+writer count (another server, a ``v2c-data edit`` in a terminal, ``segment``), because the
+poller reads the dataset, not the server's own requests.
+
+>>> changes([])
+[]
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Any, Callable
+
+from starlette.concurrency import run_in_threadpool
+
+from .. import annotate as an
+from ..ids import split_clip_id
+
+INTERVAL = 0.25   # seconds between looks at the dataset's version
+KEEPALIVE = 15.0  # seconds: a comment line keeps proxies from closing a quiet stream
+
+
+def changes(events: list[Any], video_of: Callable[[str], str | None] = lambda c: None) -> list[dict[str, Any]]:
+    """One message per batch of ``events`` (in order): version, batch, actor, clips, videos, fields."""
+    out: dict[str, dict[str, Any]] = {}
+    for e in events:
+        m = out.setdefault(e.batch_id, {"version": e.version, "batch_id": e.batch_id, "actor": e.actor,
+                                        "command": e.command, "clips": [], "videos": [], "fields": []})
+        m["version"] = max(m["version"], e.version)
+        vid = video_of(e.clip_id) or (split_clip_id(e.clip_id) or (None,))[0]
+        for key, value in (("clips", e.clip_id), ("videos", vid), ("fields", e.field)):
+            if value is not None and value not in m[key]:
+                m[key].append(value)
+    return list(out.values())
+
+
+class LiveFeed:
+    """Fans the dataset's new batches out to subscribed queues (one poller while anyone listens)."""
+
+    def __init__(self, svc: Any, *, interval: float = INTERVAL):
+        self.svc = svc
+        self.interval = float(interval)
+        self._queues: set[asyncio.Queue] = set()
+        self._task: asyncio.Task | None = None
+        self.version: int | None = None
+
+    def subscribe(self) -> asyncio.Queue:
+        q: asyncio.Queue = asyncio.Queue(maxsize=1000)
+        self._queues.add(q)
+        if self._task is None or self._task.done():
+            self._task = asyncio.get_running_loop().create_task(self._poll())
+        return q
+
+    def unsubscribe(self, q: asyncio.Queue) -> None:
+        self._queues.discard(q)
+
+    async def _poll(self) -> None:
+        self.version = await run_in_threadpool(an.current_version, self.svc.ds)
+        while self._queues:
+            await asyncio.sleep(self.interval)
+            v = await run_in_threadpool(an.current_version, self.svc.ds)
+            if v == self.version:
+                continue
+            msgs = await run_in_threadpool(self._since, self.version)
+            self.version = v
+            for q in list(self._queues):
+                for m in msgs:
+                    if not q.full():
+                        q.put_nowait(m)
+
+    def _since(self, version: int) -> list[dict[str, Any]]:
+        st = self.svc.state()
+        return changes(an.history(self.svc.ds, since=version),
+                       lambda c: (st.by_id.get(c) or {}).get("video_id"))
+
+
+async def stream(feed: LiveFeed, send: Callable, receive: Callable, *, video: str | None,
+                 alive: Callable[[], Any], headers: list[tuple[bytes, bytes]]) -> None:
+    """Answer one ``/api/events`` request: a ``text/event-stream`` until the page goes away or
+    ``alive()`` (checked every few seconds, in a thread) says the session has ended."""
+    q = feed.subscribe()
+    gone = asyncio.ensure_future(_disconnected(receive))
+    await send({"type": "http.response.start", "status": 200,
+                "headers": [(b"content-type", b"text/event-stream; charset=utf-8"), (b"cache-control", b"no-store"),
+                            (b"x-accel-buffering", b"no"), *headers]})
+    try:
+        hello = {"version": feed.version if feed.version is not None else an.current_version(feed.svc.ds)}
+        await _event(send, "hello", hello, retry=1000)
+        quiet = 0.0
+        while not gone.done():
+            try:
+                m = await asyncio.wait_for(q.get(), timeout=3.0)
+            except asyncio.TimeoutError:
+                if not await run_in_threadpool(alive):
+                    await _event(send, "bye", {"reason": "session ended"})
+                    break
+                quiet += 3.0
+                if quiet >= KEEPALIVE:
+                    await send({"type": "http.response.body", "body": b": keep-alive\n\n", "more_body": True})
+                    quiet = 0.0
+                continue
+            if video is None or video in m["videos"]:
+                await _event(send, "change", m)
+        if not gone.done():
+            await send({"type": "http.response.body", "body": b"", "more_body": False})
+    except OSError:  # the page went away mid-write
+        pass
+    finally:
+        feed.unsubscribe(q)
+        gone.cancel()
+
+
+async def _event(send: Callable, name: str, data: dict[str, Any], retry: int | None = None) -> None:
+    head = f"retry: {retry}\n" if retry is not None else ""
+    body = f"{head}event: {name}\ndata: {json.dumps(data)}\n\n".encode()
+    await send({"type": "http.response.body", "body": body, "more_body": True})
+
+
+async def _disconnected(receive: Callable) -> None:
+    while (await receive())["type"] != "http.disconnect":
+        pass
+
+
+__all__ = ["LiveFeed", "stream", "changes"]
