@@ -142,4 +142,8 @@ def info_cmd(dataset, as_json):
             ("action_classes", info.action_classes), ("features", ", ".join(info.features)),
             ("runs", ", ".join(info.runs)), ("sources", info.sources), ("version", info.version),
             ("tags", ", ".join(info.tags)), ("review", counts(info.review))]
+    from rich.markup import escape
+
+    rows += [(f"team: {escape(name)}", counts({k: v for k, v in p.items() if k != "role"}) + f" ({p['role']})")
+             for name, p in info.team.items()]
     console.print(kv_table(f"dataset {info.name}", rows))

@@ -360,3 +360,23 @@ def test_live_updates_reach_other_pages_of_that_video(server, team_ds):
     assert "end_frame" in change[2]["fields"] and change[2]["batch_id"] == r.json()["batch_id"]
     assert change[0] - acked < 2.0  # well within the 2 s the page promises
     assert all("w_1" not in m.get("clips", []) for _, _, m in got)  # another video's batch is not sent
+
+
+def test_per_person_progress_in_info(server, team_ds):
+    from v2c_data.info import dataset_info
+
+    rita, sr = login(server.base, "rita")
+    ann, sa = login(server.base, "ann")
+    r = post(ann, sa, "/api/clip/v_1/edit", {"base_version": _version(team_ds), "command": "righthand take spatula",
+                                             "reason": "progress"})
+    assert r.status_code == 200, r.text
+    r = post(rita, sr, "/api/clip/v_1/review", {"status": "rejected", "base_version": _version(team_ds),
+                                                "comment": "late start"})
+    assert r.status_code == 200, r.text
+    team = dataset_info(team_ds).to_dict()["team"]
+    assert team["ann"]["role"] == "annotator" and team["ann"]["assigned"] == 3
+    assert team["ann"]["annotated"] >= 1 and team["ann"]["annotated_rejected"] >= 1  # v_1, edited by ann earlier
+    assert team["rita"]["reviewed"] >= 2 and team["rita"]["rejected"] >= 1
+    assert team["bob"]["assigned"] == 1  # by video: w_1
+    out = _cli("info", str(team_ds), "--json")
+    assert json.loads(out.stdout)["team"]["rita"]["rejected"] == team["rita"]["rejected"]

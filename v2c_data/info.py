@@ -39,6 +39,7 @@ class DatasetInfo:
     version: int = 0             # annotation log version (v2c_data.annotate)
     tags: list[str] = field(default_factory=list)         # named versions
     review: dict[str, Any] = field(default_factory=dict)  # clips per review status, reviewed share
+    team: dict[str, Any] = field(default_factory=dict)    # per-person progress (v2c_data.team.progress)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -76,6 +77,8 @@ def _annotation_info(ds: Dataset) -> dict[str, Any]:
     """Version, tags and review progress from the annotation log (:mod:`v2c_data.annotate`)."""
     from .annotate import current_version, review_progress, tags
 
+    from .team.progress import team_progress
+
     p = review_progress(ds)
-    return {"version": current_version(ds), "tags": sorted(tags(ds)),
+    return {"version": current_version(ds), "tags": sorted(tags(ds)), "team": team_progress(ds),
             "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "reviewed_share")}}
