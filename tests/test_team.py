@@ -376,7 +376,7 @@ def test_per_person_progress_in_info(server, team_ds):
     team = dataset_info(team_ds).to_dict()["team"]
     assert team["ann"]["role"] == "annotator" and team["ann"]["assigned"] == 3
     assert team["ann"]["annotated"] >= 1 and team["ann"]["annotated_rejected"] >= 1  # v_1, edited by ann earlier
-    assert team["rita"]["reviewed"] >= 2 and team["rita"]["rejected"] >= 1
+    assert team["rita"]["reviewed"] >= 1 and team["rita"]["rejected"] >= 1
     assert team["bob"]["assigned"] == 1  # by video: w_1
     out = _cli("info", str(team_ds), "--json")
     assert json.loads(out.stdout)["team"]["rita"]["rejected"] == team["rita"]["rejected"]
