@@ -196,6 +196,7 @@ class TeamApp:
         name, password = (form.get("username") or [""])[0], (form.get("password") or [""])[0]
         outcome = await run_in_threadpool(self._attempt, name, password, req.address)
         if isinstance(outcome, str):
+            await run_in_threadpool(self.store.end, self._session_cookie(req))  # a session this browser had
             await send_redirect(send, req, "/", cookie=self._cookie_header(req, outcome))
         elif outcome > 0:
             await send_html(send, req, 429, login_page(f"Too many failed logins. Try again in {int(outcome) + 1} s."),
