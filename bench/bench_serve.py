@@ -1,0 +1,261 @@
+"""Benchmark the team server under a team's load: simulated users editing and reviewing.
+
+Builds a dataset of ``--clips`` clips (IIT-V2C records, no videos needed: the load is the
+API, not previews), adds ``--users`` users (half annotators, each assigned their own
+clips; half reviewers, each with their own clips to review), starts ``v2c-data serve`` in
+a subprocess and lets every user work for ``--seconds`` seconds through its own HTTP
+session (an httpx client that logged in through the form): annotators open a clip and
+change its command; reviewers open a clip and accept or reject it. A server-sent event
+stream listens to every batch. With ``--kill`` the server is SIGKILLed half-way and
+started again (the users' sessions live in ``team.sqlite``, so they carry on).
+
+Measured:
+
+- ``serve_<kind>_p50_ms`` / ``_p95_ms``: latency per request kind (``clip`` = open a
+  clip, ``edit``, ``review``), over HTTP;
+- ``serve_live_delay_p50_ms`` / ``_p95_ms``: from an edit's acknowledgement to its batch
+  arriving on the event stream (negative when the event beat the HTTP answer);
+- ``serve_acknowledged``, ``serve_lost``, ``serve_duplicated``: every acknowledged write
+  is looked up afterwards: its batch in the log exactly once, and the last acknowledged
+  value of each clip in ``clips.parquet`` / the review states. Goal: 0 lost, 0 duplicated.
+- ``serve_requests_per_s``.
+
+Not measured here (yet): the load with ``segment`` running on the same dataset.
+
+Run: ``python bench/bench_serve.py [--clips 11000] [--users 20] [--seconds 60] [--kill]``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import print_machine  # noqa: E402
+
+from v2c_data import annotate as an  # noqa: E402
+from v2c_data.annotations.importer import import_annotations  # noqa: E402
+from v2c_data.dataset import Dataset  # noqa: E402
+from v2c_data.team.assignments import assign  # noqa: E402
+from v2c_data.team.db import TeamDB  # noqa: E402
+from v2c_data.team.users import add_user  # noqa: E402
+
+PASSWORD = "bench password 1"
+ACTIVITIES = ("cereals", "coffee", "friedegg", "juice", "milk", "pancake", "salat", "sandwich", "scrambledegg", "tea")
+PER_VIDEO = 25
+
+
+def build(root: Path, n: int) -> tuple[Path, list[str]]:
+    """An imported dataset of ``n`` clips (25 per video, 20 frames each)."""
+    videos = [f"P{p:02d}_cam01_P{p:02d}_{a}" for p in range(3, 55) for a in ACTIVITIES]
+    lines, ids = [], []
+    for i in range(n):
+        vid, k = videos[(i // PER_VIDEO) % len(videos)], i % PER_VIDEO + 1
+        if i // PER_VIDEO >= len(videos):
+            vid = f"{vid}x{i // (PER_VIDEO * len(videos))}"
+        cid = f"{vid}_{k}"
+        lines.append(f"{cid}\n{(k - 1) * 20} {k * 20}\nrighthand carry spatula\n\n")
+        ids.append(cid)
+    (root / "train.txt").write_text("".join(lines))
+    import_annotations(root / "ds", [root / "train.txt"], "iit-v2c")
+    return root / "ds", ids
+
+
+def start(ds: Path, port: int) -> tuple[subprocess.Popen, str]:
+    p = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "serve", str(ds), "--port", str(port), "--json",
+                          "--queue", "all"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    url = json.loads(p.stdout.readline())["url"]
+    return p, url.rsplit("/login", 1)[0]
+
+
+class User(threading.Thread):
+    """One person: logs in, then works through their own clips until told to stop."""
+
+    def __init__(self, base: str, name: str, role: str, clips: list[str], stop: threading.Event, log: dict):
+        super().__init__(daemon=True)
+        self.base, self.name, self.role, self.clips, self.stop, self.log = base, name, role, clips, stop, log
+        self.c = httpx.Client(base_url=base, headers={"origin": base}, timeout=30)
+        r = self.c.post("/login", data={"username": name, "password": PASSWORD})
+        assert r.status_code == 303, r.text
+        self.csrf = self.c.get("/api/session").json()["csrf"]
+
+    def _timed(self, kind: str, fn) -> httpx.Response | None:
+        t0 = time.perf_counter()
+        try:
+            r = fn()
+        except httpx.HTTPError:
+            self.log["errors"].append(kind)
+            time.sleep(0.2)  # the server is restarting
+            return None
+        self.log["lat"].setdefault(kind, []).append((time.perf_counter() - t0) * 1000)
+        return r
+
+    def run(self) -> None:
+        i = 0
+        while not self.stop.is_set():
+            cid = self.clips[i % len(self.clips)]
+            i += 1
+            r = self._timed("clip", lambda: self.c.get(f"/api/clip/{cid}"))
+            if r is None or r.status_code != 200:
+                continue
+            v = r.json()["version"]
+            if self.role == "annotator":
+                value = f"righthand stir spatula {i}" if i % 2 else f"lefthand take spatula {i}"
+                body, path, kind = {"base_version": v, "command": value, "reason": "bench"}, "edit", "edit"
+            else:
+                value = "accepted" if i % 3 else "rejected"
+                body, path, kind = {"base_version": v, "status": value}, "review", "review"
+            r = self._timed(kind, lambda: self.c.post(f"/api/clip/{cid}/{path}", json=body,
+                                                      headers={"x-csrf-token": self.csrf}))
+            if r is not None and r.status_code == 200:
+                self.log["acks"].append((time.monotonic(), kind, cid, r.json()["clip"]["command"] if kind == "edit"
+                                         else value, r.json()["batch_id"]))
+            elif r is not None:
+                self.log["refused"].append((kind, r.status_code, r.text[:200]))
+
+
+def listen(base: str, cookies: httpx.Cookies, stop: threading.Event, arrivals: dict) -> None:
+    """Record when each batch arrives on the event stream (reconnecting after a restart)."""
+    while not stop.is_set():
+        try:
+            with httpx.Client(base_url=base, cookies=cookies, timeout=None) as c, c.stream("GET", "/api/events") as r:
+                for line in r.iter_lines():
+                    if line.startswith("data: "):
+                        arrivals.setdefault(json.loads(line[6:]).get("batch_id"), time.monotonic())
+                    if stop.is_set():
+                        return
+        except httpx.HTTPError:
+            time.sleep(0.2)
+
+
+def verify(ds: Path, acks: list) -> tuple[int, int]:
+    """(lost, duplicated): acknowledged batches missing from (or repeated in) the log; final values kept."""
+    events = an.history(ds)
+    per_batch: dict[str, set[int]] = {}
+    for e in events:
+        per_batch.setdefault(e.batch_id, set()).add(e.seq)
+    lost = sum(1 for a in acks if a[4] not in per_batch)
+    batches = [a[4] for a in acks]
+    dup = len(batches) - len(set(batches))
+    clips = {r["clip_id"]: r for r in Dataset.open(ds).read("clips").to_pylist()}
+    reviews = {r["clip_id"]: r for r in an.read_reviews(ds).to_pylist()}
+    last: dict[tuple[str, str], str] = {}
+    for _, kind, cid, value, _ in sorted(acks):
+        last[(kind, cid)] = value
+    for (kind, cid), value in last.items():
+        now = clips[cid]["command"] if kind == "edit" else (reviews.get(cid) or {}).get("status")
+        lost += now != value
+    return lost, dup
+
+
+def pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
+
+
+def free_port() -> int:
+    """A free TCP port on loopback (bound and released, so the server can take it, twice with --kill)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def team(ds: Path, ids: list[str], n: int) -> tuple[list[tuple[str, str]], dict[str, list[str]]]:
+    """``n`` users, half annotators (assigned their share of the clips), half reviewers, plus a watcher."""
+    db = TeamDB(ds)
+    names = [(f"user{i:02d}", "annotator" if i % 2 == 0 else "reviewer") for i in range(n)]
+    share = len(ids) // n
+    work = {}
+    for i, (name, role) in enumerate(names):
+        add_user(db, name, role, PASSWORD)
+        work[name] = ids[i * share:(i + 1) * share]
+        if role == "annotator":
+            assign(db, name, clips=work[name], by="bench")
+    add_user(db, "watcher", "reviewer", PASSWORD)
+    return names, work
+
+
+def load(ds: Path, names, work, seconds: float, kill: bool) -> tuple[dict, dict, float]:
+    """Run the users against a fresh server for ``seconds``; returns the log, event arrivals and the time."""
+    port = free_port()
+    proc, base = start(ds, port)
+    log: dict = {"lat": {}, "acks": [], "errors": [], "refused": []}
+    stop = threading.Event()
+    users = [User(base, n, r, work[n], stop, log) for n, r in names]
+    watcher = httpx.Client(base_url=base, headers={"origin": base})
+    watcher.post("/login", data={"username": "watcher", "password": PASSWORD})
+    arrivals: dict = {}
+    heard = threading.Event()  # the listener stops only after the last writes had time to arrive
+    threading.Thread(target=listen, args=(base, watcher.cookies, heard, arrivals), daemon=True).start()
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    for u in users:
+        u.start()
+    if kill:
+        time.sleep(seconds / 2)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        log["killed_at"] = time.monotonic()
+        print(f"killed the server after {log['killed_at'] - t0:.1f} s; restarting", flush=True)
+        proc, _ = start(ds, port)
+    time.sleep(max(0.0, seconds - (time.monotonic() - t0)))
+    stop.set()
+    for u in users:
+        u.join(30)
+    elapsed = time.monotonic() - t0
+    time.sleep(2.0)
+    heard.set()
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(30)
+    return log, arrivals, elapsed
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--clips", type=int, default=11000)
+    ap.add_argument("--users", type=int, default=20)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--kill", action="store_true", help="SIGKILL the server half-way and start it again")
+    a = ap.parse_args()
+    print_machine()
+    with tempfile.TemporaryDirectory() as tmp:
+        ds, ids = build(Path(tmp), a.clips)
+        names, work = team(ds, ids, a.users)
+        log, arrivals, elapsed = load(ds, names, work, a.seconds, a.kill)
+        lost, dup = verify(ds, log["acks"])
+    delays = [(arrivals[b] - t) * 1000 for t, kind, _, _, b in log["acks"] if b in arrivals]
+    n_req = sum(len(v) for v in log["lat"].values())
+    print(f"{a.users} users, {a.clips} clips, {elapsed:.1f} s, {n_req} requests, {len(log['errors'])} "
+          f"connection errors, {len(log['refused'])} refused writes, {len(delays)}/{len(log['acks'])} "
+          f"writes seen on the event stream")
+    for kind, xs in sorted(log["lat"].items()):
+        print(f"RESULT serve_{kind}_p50_ms {statistics.median(xs):.1f} ms")
+        print(f"RESULT serve_{kind}_p95_ms {pct(xs, 0.95):.1f} ms")
+    print(f"RESULT serve_live_delay_p50_ms {statistics.median(delays) if delays else float('nan'):.1f} ms")
+    print(f"RESULT serve_live_delay_p95_ms {pct(delays, 0.95):.1f} ms")
+    print(f"RESULT serve_requests_per_s {n_req / elapsed:.1f} 1/s")
+    print(f"RESULT serve_acknowledged {len(log['acks'])} writes")
+    print(f"RESULT serve_lost {lost} writes")
+    print(f"RESULT serve_duplicated {dup} writes")
+    if "killed_at" in log:
+        after = sum(1 for t, *_ in log["acks"] if t > log["killed_at"])
+        print(f"{after} writes acknowledged after the restart (the sessions outlived the server)")
+        print(f"RESULT serve_acknowledged_after_restart {after} writes")
+    if log["refused"]:
+        print("first refusals:", log["refused"][:3])
+
+
+if __name__ == "__main__":
+    main()
