@@ -380,3 +380,24 @@ def test_per_person_progress_in_info(server, team_ds):
     assert team["bob"]["assigned"] == 1  # by video: w_1
     out = _cli("info", str(team_ds), "--json")
     assert json.loads(out.stdout)["team"]["rita"]["rejected"] == team["rita"]["rejected"]
+
+
+def test_serve_options_are_checked_before_anything_listens(team_ds, tmp_path):
+    from v2c_data.errors import ConfigError
+    from v2c_data.team.server import ServeOptions, _checked, public_hosts
+
+    with pytest.raises(ConfigError, match="wildcard"):
+        _checked(ServeOptions(host="0.0.0.0"))
+    _checked(ServeOptions(host="0.0.0.0", public_urls=["https://team.example.org"]))
+    with pytest.raises(ConfigError, match="both a certificate and its key"):
+        _checked(ServeOptions(tls_cert=str(tmp_path / "c.pem")))
+    with pytest.raises(ConfigError, match="no such file"):
+        _checked(ServeOptions(tls_cert=str(tmp_path / "c.pem"), tls_key=str(tmp_path / "k.pem")))
+    with pytest.raises(ConfigError, match="public URL"):
+        public_hosts(["team.example.org"])
+    empty = tmp_path / "empty"
+    from v2c_data.annotations.importer import import_annotations
+
+    import_annotations(empty, [write_iit(tmp_path / "train.txt", RECORDS)], "iit-v2c")
+    r = _cli("serve", str(empty))
+    assert r.exit_code == 1 and "no users yet" in r.stderr
