@@ -401,3 +401,21 @@ def test_serve_options_are_checked_before_anything_listens(team_ds, tmp_path):
     import_annotations(empty, [write_iit(tmp_path / "train.txt", RECORDS)], "iit-v2c")
     r = _cli("serve", str(empty))
     assert r.exit_code == 1 and "no users yet" in r.stderr
+
+
+def test_video_scoped_writes_need_the_video_assigned(server, team_ds, monkeypatch):
+    """A route acting on a video (as creating a clip on the page will) is one line in WRITE_ROUTES."""
+    import re
+
+    from v2c_data.team import policy
+
+    monkeypatch.setattr(policy, "WRITE_ROUTES", policy.WRITE_ROUTES + [
+        (re.compile(r"/api/video/(?P<video>[^/]+)/clips"), "create")])
+    ann, sa = login(server.base, "ann")
+    bob, sb = login(server.base, "bob")
+    rita, sr = login(server.base, "rita")
+    assert post(bob, sb, "/api/video/w/clips", {}).status_code == 404  # let through; the page has no route yet
+    r = post(ann, sa, "/api/video/v/clips", {})  # ann has clips of v, not the video: no new clips there
+    assert r.status_code == 403 and "video v is not assigned to ann" in r.json()["error"]
+    r = post(rita, sr, "/api/video/v/clips", {})
+    assert r.status_code == 403 and "create permission" in r.json()["error"]

@@ -1,10 +1,11 @@
 """Which permission each request of the review page needs, and the check itself.
 
 Reads (GET, HEAD) need ``view``. Every write route is listed with its permission and
-whether it acts on one clip (``{clip_id}`` in the path): an annotator's clip-scoped write
-needs that clip, or its video, assigned to them. A write route missing from the list is
-refused to everyone but admins (a route added to the page later stays closed until it is
-given a permission here).
+what it acts on: one clip (``(?P<clip>...)`` in the pattern) or one video
+(``(?P<video>...)``, e.g. creating a clip there). An annotator's scoped write needs that
+clip, or its video, assigned to them. A write route missing from the list is refused to
+everyone but admins (a route added to the page later stays closed until it is given a
+permission here: one line).
 
 >>> rule_for("POST", "/api/clip/v_1/review")
 ('review', 'v_1')
@@ -12,6 +13,8 @@ given a permission here).
 (('edit', 'v_1'), ('view', None))
 >>> rule_for("POST", "/api/something-new")
 ('admin-only', None)
+>>> scope_of("POST", "/api/clip/P03_cam01_P03_tea_4/undo")
+('undo', 'P03_cam01_P03_tea_4', None)
 """
 from __future__ import annotations
 
@@ -36,16 +39,22 @@ WRITE_ROUTES: list[tuple[re.Pattern, str]] = [
 ]
 
 
-def rule_for(method: str, path: str) -> tuple[str, str | None]:
-    """``(permission, clip id or None)`` a request needs; ``admin-only`` for an unlisted write."""
+def scope_of(method: str, path: str) -> tuple[str, str | None, str | None]:
+    """``(permission, clip id, video id)`` a request needs and acts on (ids None when unscoped)."""
     if method in SAFE:
-        return "view", None
+        return "view", None, None
     for pat, perm in WRITE_ROUTES:
         m = pat.fullmatch(path)
         if m:
-            clip = m.groupdict().get("clip")
-            return perm, unquote(clip) if clip else None
-    return "admin-only", None
+            g = {k: unquote(v) for k, v in m.groupdict().items() if v}
+            return perm, g.get("clip"), g.get("video")
+    return "admin-only", None, None
+
+
+def rule_for(method: str, path: str) -> tuple[str, str | None]:
+    """``(permission, clip id or None)`` a request needs; ``admin-only`` for an unlisted write."""
+    perm, clip, _ = scope_of(method, path)
+    return perm, clip
 
 
 def check_request(db: TeamDB, session: Session, method: str, path: str,
@@ -54,16 +63,18 @@ def check_request(db: TeamDB, session: Session, method: str, path: str,
 
     ``video_of`` maps a clip id to its video id (None for an unknown clip).
     """
-    perm, clip = rule_for(method, path)
+    perm, clip, video = scope_of(method, path)
     role = session.user.role
     if perm == "admin-only":
         return None if role == "admin" else f"{role}s may not do this: the team server opens this action to admins only"
     if not allowed(role, perm):
         return refusal(role, perm)
-    if clip is not None and needs_assignment(role, perm):
-        if not is_assigned(db, session.user.id, clip_id=clip, video_id=video_of(clip)):
-            return f"clip {clip} is not assigned to {session.user.name}; ask an admin to assign it"
+    if (clip is not None or video is not None) and needs_assignment(role, perm):
+        vid = video if video is not None else video_of(clip or "")
+        if not is_assigned(db, session.user.id, clip_id=clip, video_id=vid):
+            what = f"clip {clip}" if clip is not None else f"video {video}"
+            return f"{what} is not assigned to {session.user.name}; ask an admin to assign it"
     return None
 
 
-__all__ = ["rule_for", "check_request", "WRITE_ROUTES"]
+__all__ = ["rule_for", "scope_of", "check_request", "WRITE_ROUTES"]
