@@ -18,7 +18,10 @@ Measured:
 - ``serve_acknowledged``, ``serve_lost``, ``serve_duplicated``: every acknowledged write
   is looked up afterwards: its batch in the log exactly once, and the last acknowledged
   value of each clip in ``clips.parquet`` / the review states. Goal: 0 lost, 0 duplicated.
-- ``serve_requests_per_s``.
+- ``serve_requests_per_s``;
+- the baseline, first (``--single N``): one client alone, ``serve_single_client_clip_ms`` /
+  ``_edit_ms`` (median of N), and ``serve_team_layer_p50_ms`` / ``_p95_ms``: the team
+  layer's own work per request (session lookup and role / assignment check in SQLite).
 
 Not measured here (yet): the load with ``segment`` running on the same dataset.
 
@@ -222,17 +225,56 @@ def load(ds: Path, names, work, seconds: float, kill: bool) -> tuple[dict, dict,
     return log, arrivals, elapsed
 
 
+def single(ds: Path, work: dict[str, list[str]], n: int) -> None:
+    """Baseline: one client alone (``n`` open + edit pairs), and the team layer's own cost per request."""
+    from v2c_data.team.policy import check_request
+    from v2c_data.team.sessions import SessionStore
+    from v2c_data.team.users import get_user
+
+    proc, base = start(ds, free_port())
+    try:
+        name = next(iter(work))
+        u = User(base, name, "annotator", work[name], threading.Event(), {"lat": {}, "acks": [], "errors": [],
+                                                                           "refused": []})
+        for i in range(n):
+            cid = work[name][-1 - i]  # clips the load will not touch first
+            u._timed("clip", lambda: u.c.get(f"/api/clip/{cid}"))
+            v = u.c.get(f"/api/clip/{cid}").json()["version"]
+            u._timed("edit", lambda: u.c.post(f"/api/clip/{cid}/edit", headers={"x-csrf-token": u.csrf},
+                                              json={"base_version": v, "command": f"lefthand open lid {i}",
+                                                    "reason": "baseline"}))
+        for kind, xs in sorted(u.log["lat"].items()):
+            print(f"RESULT serve_single_client_{kind}_ms {statistics.median(xs):.1f} ms")
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(30)
+    db = TeamDB(ds)
+    store = SessionStore(db)
+    cookie, _ = store.create(get_user(db, name))
+    ts = []
+    for cid in work[name][:200]:
+        t0 = time.perf_counter()
+        check_request(db, store.lookup(cookie), "POST", f"/api/clip/{cid}/edit", lambda c: c.rsplit("_", 1)[0])
+        ts.append((time.perf_counter() - t0) * 1000)
+    print(f"RESULT serve_team_layer_p50_ms {statistics.median(ts):.2f} ms")
+    print(f"RESULT serve_team_layer_p95_ms {pct(ts, 0.95):.2f} ms")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--clips", type=int, default=11000)
     ap.add_argument("--users", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--kill", action="store_true", help="SIGKILL the server half-way and start it again")
+    ap.add_argument("--single", type=int, default=20, metavar="N",
+                    help="first, the baseline: one client alone, N open+edit pairs (0: skip)")
     a = ap.parse_args()
     print_machine()
     with tempfile.TemporaryDirectory() as tmp:
         ds, ids = build(Path(tmp), a.clips)
         names, work = team(ds, ids, a.users)
+        if a.single:
+            single(ds, work, a.single)
         log, arrivals, elapsed = load(ds, names, work, a.seconds, a.kill)
         lost, dup = verify(ds, log["acks"])
     delays = [(arrivals[b] - t) * 1000 for t, kind, _, _, b in log["acks"] if b in arrivals]
