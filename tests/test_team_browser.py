@@ -33,6 +33,7 @@ def team_ds(tmp_path_factory) -> Path:
     db = TeamDB(ds)
     add_user(db, EVIL, "annotator", PASSWORD)
     add_user(db, "rita", "reviewer", PASSWORD)
+    add_user(db, "una", "annotator", PASSWORD)  # nothing assigned
     assign_queue(ds, db, EVIL, videos=["P03_cam01_P03_coffee"], by="admin")
     return ds
 
@@ -44,17 +45,25 @@ def server(team_ds):
     srv.stop()
 
 
-def logged_in(browser, base: str, name: str, clip: str):
-    """A fresh browser context logged in as ``name`` through the form, showing ``clip``."""
-    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
-    pg = ctx.new_page()
+def new_page(browser):
+    pg = browser.new_context(viewport={"width": 1280, "height": 900}).new_page()
     pg.errors = []
     pg.on("pageerror", lambda e: pg.errors.append(str(e)))
     pg.on("dialog", lambda d: (pg.errors.append(f"dialog: {d.message}"), d.dismiss()))
+    return pg
+
+
+def submit_login(pg, base: str, name: str, password: str) -> None:
     assert pg.goto(base + "/").url.endswith("/login")  # no session: the form
     pg.fill("input[name=username]", name)
-    pg.fill("input[name=password]", PASSWORD)
+    pg.fill("input[name=password]", password)
     pg.click("button[type=submit]")
+
+
+def logged_in(browser, base: str, name: str, clip: str):
+    """A fresh browser context logged in as ``name`` through the form, showing ``clip``."""
+    pg = new_page(browser)
+    submit_login(pg, base, name, PASSWORD)
     pg.wait_for_url(base + "/")
     pg.wait_for_selector("body[data-ready='1']", timeout=30000)  # the first page has settled its own hash
     pg.goto(base + f"/#q=all&clip={clip}")  # only the hash changes: no new page load ...
@@ -118,3 +127,39 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     ann.wait_for_url(server.base + "/login")
     assert ann.request.get(server.base + "/api/session").status == 401
     assert ann.goto(server.base + "/").url.endswith("/login")
+
+
+PAYLOAD = "<img src=x onerror=window.__pwned=2><script>window.__pwned=3</script>"
+
+
+def test_unassigned_clip_throttled_form_and_a_comment_with_markup(browser, server, team_ds):
+    clip = "P04_cam01_P04_coffee_1"  # assigned to nobody
+    una = logged_in(browser, server.base, "una", clip)
+    rev = logged_in(browser, server.base, "rita", clip)
+    una.keyboard.press("e"), una.keyboard.press("Control+a")
+    una.keyboard.type("bothhand take bowl")
+    una.keyboard.press("Enter")
+    settle(una)
+    assert f"clip {clip} is not assigned to una" in text(una, "#error")
+    assert [e for e in an.history(team_ds, clip) if e.actor == "una"] == []
+    # a reviewer's comment with markup reaches the annotator's open page as text
+    rev.keyboard.press("c")
+    rev.keyboard.type(PAYLOAD)
+    rev.keyboard.press("Enter")
+    settle(rev)
+    una.keyboard.press("Escape")
+    una.evaluate("() => document.activeElement.blur()")
+    una.wait_for_function("(p) => document.getElementById('review-info').textContent.includes(p)", arg=PAYLOAD,
+                          timeout=5000)
+    for pg in (una, rev):
+        assert pg.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
+        assert pg.errors == []
+    # the form after repeated wrong passwords
+    pg = new_page(browser)
+    for _ in range(5):
+        submit_login(pg, server.base, "rita", "not the password")
+        assert "Wrong user name or password." in text(pg, "#login-error")
+    submit_login(pg, server.base, "rita", PASSWORD)  # the right one, too late
+    assert "Too many failed logins" in text(pg, "#login-error") and pg.url.endswith("/login")
+    with TeamDB(team_ds).write() as c:
+        c.execute("DELETE FROM login_failures")
