@@ -419,3 +419,12 @@ def test_video_scoped_writes_need_the_video_assigned(server, team_ds, monkeypatc
     assert r.status_code == 403 and "video v is not assigned to ann" in r.json()["error"]
     r = post(rita, sr, "/api/video/v/clips", {})
     assert r.status_code == 403 and "create permission" in r.json()["error"]
+
+
+def test_team_progress_is_for_admins(server, team_ds):
+    ada, _ = login(server.base, "ada")
+    ann, _ = login(server.base, "ann")
+    p = ada.get("/api/team/progress")
+    assert p.status_code == 200 and p.json()["ann"]["assigned"] == 3 and p.json()["bob"]["role"] == "annotator"
+    r = ann.get("/api/team/progress")
+    assert r.status_code == 403 and "only admins" in r.json()["error"]

@@ -34,6 +34,7 @@ def team_ds(tmp_path_factory) -> Path:
     add_user(db, EVIL, "annotator", PASSWORD)
     add_user(db, "rita", "reviewer", PASSWORD)
     add_user(db, "una", "annotator", PASSWORD)  # nothing assigned
+    add_user(db, "ada", "admin", PASSWORD)
     assign_queue(ds, db, EVIL, videos=["P03_cam01_P03_coffee"], by="admin")
     return ds
 
@@ -163,3 +164,17 @@ def test_unassigned_clip_throttled_form_and_a_comment_with_markup(browser, serve
     assert "Too many failed logins" in text(pg, "#login-error") and pg.url.endswith("/login")
     with TeamDB(team_ds).write() as c:
         c.execute("DELETE FROM login_failures")
+
+
+def test_admin_sees_the_team_progress(browser, server, team_ds):
+    ada = logged_in(browser, server.base, "ada", CLIP)
+    una = logged_in(browser, server.base, "una", CLIP)
+    assert not una.is_visible("#team-btn")
+    ada.click("#team-btn")
+    ada.wait_for_selector("#team-overlay:not([hidden])")
+    rows = {r[0]: r for r in ada.eval_on_selector_all(
+        "#team-table tbody tr", "trs => trs.map(tr => [...tr.cells].map(td => td.textContent))")}
+    assert rows[EVIL][1] == "annotator" and int(rows[EVIL][2]) == 4  # the name as text; P03's four clips
+    assert ada.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
+    ada.click("#team-close")
+    assert not ada.is_visible("#team-overlay") and ada.errors == []

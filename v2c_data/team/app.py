@@ -17,7 +17,8 @@ Every HTTP request passes these checks, in order:
 6. The user's **role** (and, for annotators, the assignment) must allow the request
    (:mod:`.policy`); otherwise 403 with the reason.
 7. ``/api/events?video=ID`` is answered here: a server-sent event stream of the batches
-   that touch that video (:mod:`.live`).
+   that touch that video (:mod:`.live`); so is ``/api/team/progress`` (admins: per-person
+   progress, :mod:`.progress`).
 
 The request then runs as that user (:func:`.service.as_user`): the audit log's actor is the
 logged-in name. Responses carry the review server's security headers (CSP without inline
@@ -151,6 +152,11 @@ class TeamApp:
             return
         if req.path == "/api/events" and req.method == "GET":
             await self._events(req, receive, send)
+            return
+        if req.path == "/api/team/progress" and req.method == "GET":
+            from .progress import team_progress
+
+            await send_json(send, req, 200, await run_in_threadpool(team_progress, self.svc.ds))
             return
         with as_user(session):
             await self.app(req.scope, receive, _with_headers(send, req))

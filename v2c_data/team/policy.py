@@ -1,6 +1,6 @@
 """Which permission each request of the review page needs, and the check itself.
 
-Reads (GET, HEAD) need ``view``. Every write route is listed with its permission and
+Reads (GET, HEAD) need ``view``, but for the few in ``READ_ROUTES`` (the team's progress). Every write route is listed with its permission and
 what it acts on: one clip (``(?P<clip>...)`` in the pattern) or one video
 (``(?P<video>...)``, e.g. creating a clip there). An annotator's scoped write needs that
 clip, or its video, assigned to them. A write route missing from the list is refused to
@@ -39,10 +39,14 @@ WRITE_ROUTES: list[tuple[re.Pattern, str]] = [
 ]
 
 
+#: Reads that only some roles may make (the team's progress: admins).
+READ_ROUTES: list[tuple[re.Pattern, str]] = [(re.compile(r"/api/team/.*"), "assign")]
+
+
 def scope_of(method: str, path: str) -> tuple[str, str | None, str | None]:
     """``(permission, clip id, video id)`` a request needs and acts on (ids None when unscoped)."""
     if method in SAFE:
-        return "view", None, None
+        return next((perm for pat, perm in READ_ROUTES if pat.fullmatch(path)), "view"), None, None
     for pat, perm in WRITE_ROUTES:
         m = pat.fullmatch(path)
         if m:

@@ -854,12 +854,34 @@ function applyRole(sess) {
   $("btn-accept").hidden = !can("review");
   $("btn-reject").hidden = !can("review");
   $("comment").closest("label").hidden = !can("comment");
+  if (can("assign")) {
+    $("team-btn").hidden = false;
+    $("team-btn").addEventListener("click", showTeam);
+    $("team-close").addEventListener("click", () => { $("team-overlay").hidden = true; });
+  }
   const out = $("logout");
   out.hidden = false;
   out.addEventListener("click", async () => {
     try { await api("POST", "/logout", {}); } catch (_) { /* the session is gone either way */ }
     location.assign("/login");
   });
+}
+
+const TEAM_COLUMNS = ["role", "assigned", "annotated", "annotated_accepted", "annotated_rejected", "reviewed",
+                      "accepted", "rejected", "median_seconds_per_clip"];
+
+async function showTeam() {
+  try {
+    const p = await api("GET", "/api/team/progress");
+    const tb = $("team-table").querySelector("tbody");
+    tb.replaceChildren();
+    for (const [name, row] of Object.entries(p)) {
+      const tr = tb.insertRow();
+      tr.insertCell().textContent = name;
+      for (const k of TEAM_COLUMNS) tr.insertCell().textContent = row[k] ?? "–";
+    }
+    $("team-overlay").hidden = false;
+  } catch (e) { showError(`team progress: ${e.message}`); }
 }
 
 async function main() {
