@@ -428,3 +428,18 @@ def test_team_progress_is_for_admins(server, team_ds):
     assert p.status_code == 200 and p.json()["ann"]["assigned"] == 3 and p.json()["bob"]["role"] == "annotator"
     r = ann.get("/api/team/progress")
     assert r.status_code == 403 and "only admins" in r.json()["error"]
+
+
+def test_queues_mine_and_annotated(server, team_ds):
+    ann, sa = login(server.base, "ann")
+    rita, sr = login(server.base, "rita")
+    assert set(ann.get("/api/queue", params={"spec": "mine"}).json()["ids"]) == {"v_1", "v_2", "v_3"}
+    r = post(ann, sa, "/api/clip/v_2/edit", {"base_version": _version(team_ds), "command": "lefthand close lid",
+                                             "reason": "stage one"})
+    assert r.status_code == 200, r.text
+    q = rita.get("/api/queue", params={"spec": "annotated"}).json()
+    assert "v_2" in q["ids"] and q["spec"] == "annotated"
+    assert post(rita, sr, "/api/clip/v_2/review", {"status": "accepted",
+                                                   "base_version": _version(team_ds)}).status_code == 200
+    assert "v_2" not in rita.get("/api/queue", params={"spec": "annotated"}).json()["ids"]  # stage two done
+    assert rita.get("/api/queue", params={"spec": "mine,annotated"}).json()["ids"] == []  # rita has nothing assigned

@@ -88,6 +88,8 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     assert text(ann, "#actor") == f"{EVIL} (annotator)" and text(rev, "#actor") == "rita (reviewer)"
     assert not ann.is_visible("#btn-accept") and not ann.is_visible("#comment") and ann.is_visible("#logout")
     assert rev.is_visible("#btn-accept") and rev.is_visible("#comment")
+    menu = ann.eval_on_selector_all("#queue-status option", "os => os.map(o => o.textContent)")
+    assert "assigned to me (4)" in menu and any(m.startswith("annotated, to review") for m in menu)
     # the annotator fixes the command of an assigned clip
     kb = ann.keyboard
     kb.press("e"), kb.press("Control+a")

@@ -11,6 +11,11 @@ and CSRF token, lets people undo only their own batches (admins anyone's), marks
 >>> import tempfile
 >>> from .db import TeamDB
 >>> from .sessions import Session
+from .users import list_users
+
+#: Queues only a team server has (see :meth:`TeamService.queue`), and their menu labels.
+TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to review"))
+TEAM_QUEUES = tuple(q for q, _ in TEAM_QUEUE_MENU)
 >>> from .users import add_user
 >>> root = example_dataset("v_1\\n0 9\\nwait\\n\\n")
 >>> db = TeamDB(root)
@@ -38,6 +43,11 @@ from .db import TeamDB
 from .errors import AccessDenied, TeamError
 from .roles import PERMISSIONS, allowed
 from .sessions import Session
+from .users import list_users
+
+#: Queues only a team server has (see :meth:`TeamService.queue`), and their menu labels.
+TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to review"))
+TEAM_QUEUES = tuple(q for q, _ in TEAM_QUEUE_MENU)
 
 _CURRENT: contextvars.ContextVar[Session | None] = contextvars.ContextVar("v2c_team_session", default=None)
 
@@ -65,12 +75,14 @@ class TeamService(ReviewService):
 
     def __init__(self, dataset: Dataset | str | os.PathLike, db: TeamDB, *, default_queue: str = "unreviewed",
                  **kw: Any):
-        parts = [p for p in default_queue.split(",") if p.strip()]
-        super().__init__(dataset, actor="team-server", default_queue=",".join(p for p in parts if p != "mine") or "all",
-                         **kw)
-        if "mine" in parts:
-            self.default_queue = ",".join(["mine"] + [p for p in self.default_queue.split(",") if p != "all"])
+        parts = [p.strip() for p in default_queue.split(",") if p.strip()]
+        ours = [p for p in parts if p in TEAM_QUEUES]
+        super().__init__(dataset, actor="team-server",
+                         default_queue=",".join(p for p in parts if p not in TEAM_QUEUES) or "all", **kw)
+        if ours:
+            self.default_queue = ",".join(ours + [p for p in self.default_queue.split(",") if p != "all"])
         self.db = db
+        self._annotated: tuple[int, set[str]] | None = None
 
     @property  # type: ignore[override]
     def actor(self) -> str:
@@ -90,16 +102,39 @@ class TeamService(ReviewService):
         return out
 
     def queue(self, spec: str | None) -> dict[str, Any]:
-        """The review queues, plus ``mine`` (alone or first in a spec): only clips assigned to the user."""
-        parts = [p for p in (spec or "").split(",") if p.strip()]
-        if "mine" not in parts:
-            return super().queue(spec)
-        rest = ",".join(p for p in parts if p != "mine") or "all"
-        out = super().queue(rest)
+        """The review queues, plus two of a team, alone or joined with the others by commas:
+        ``mine`` (clips assigned to the user) and ``annotated`` (the second stage: clips a team
+        member changed since their last accept or reject, or that were never reviewed)."""
+        parts = [p.strip() for p in (spec or "").split(",") if p.strip()]
+        ours = [p for p in parts if p in TEAM_QUEUES]
+        rest = ",".join(p for p in parts if p not in TEAM_QUEUES) or ("all" if ours else "")
+        out = super().queue(rest if ours else spec)
         st = self.state()
-        mine = assigned_clips(self.db, current().user.id, {r["clip_id"]: r["video_id"] for r in st.rows})
-        out["ids"] = [c for c in out["ids"] if c in mine]
-        out["spec"] = ",".join(["mine"] + ([rest] if rest != "all" else []))
+        sets = {"mine": assigned_clips(self.db, current().user.id, {r["clip_id"]: r["video_id"] for r in st.rows}),
+                "annotated": self.annotated_ids(st.version)}
+        out["queues"] = out["queues"] + [list(q) for q in TEAM_QUEUE_MENU]
+        out["queue_counts"] = {**out["queue_counts"], **{k: len(v) for k, v in sets.items()}}
+        if ours:
+            keep = set(st.by_id).intersection(*(sets[q] for q in ours))
+            out["ids"] = [c for c in out["ids"] if c in keep]
+            out["spec"] = ",".join(ours + ([rest] if rest != "all" else []))
+        return out
+
+    def annotated_ids(self, version: int) -> set[str]:
+        """Clips a team member changed after the clip's last accept / reject (kept per version)."""
+        if self._annotated is not None and self._annotated[0] == version:
+            return self._annotated[1]
+        members = {u.name for u in list_users(self.db)}
+        changed: dict[str, int] = {}
+        judged: dict[str, int] = {}
+        for e in an.history(self.ds):
+            if e.is_review:
+                if e.field == "status" and e.new in ("accepted", "rejected", "unreviewed"):
+                    judged[e.clip_id] = e.version
+            elif e.actor in members:
+                changed[e.clip_id] = e.version
+        out = {c for c, v in changed.items() if v > judged.get(c, -1)}
+        self._annotated = (version, out)
         return out
 
     def edit(self, clip_id: str, **kw: Any) -> dict[str, Any]:
