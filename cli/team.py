@@ -133,7 +133,7 @@ def users_reset_password_cmd(dataset, name, password_file):
 @click.option("--forwarded-allow-ips", default="127.0.0.1", show_default=True, metavar="IPS",
               help="Proxies whose X-Forwarded-For/-Proto headers are trusted (comma-separated, or *).")
 @click.option("--queue", "queue", default="unreviewed", show_default=True, metavar="SPEC",
-              help="First queue the page opens (as for review; 'mine' = assigned to the user).")
+              help="First queue the page opens: review's specs, plus mine (assigned to the user) and annotated (changed since the last review).")
 @click.option("--context", default=15, show_default=True, type=click.IntRange(0, 900),
               help="Frames of context shown before and after each clip.")
 @click.option("--json", "as_json", is_flag=True, help="Print the login URL as one JSON line ({url}).")

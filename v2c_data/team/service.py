@@ -5,17 +5,11 @@
 served (a context variable the team middleware sets), never a name from the request. On
 top of the review service it answers ``/api/session`` with the user's role, permissions
 and CSRF token, lets people undo only their own batches (admins anyone's), marks a clip
-``fixed`` when a reviewer edits it, and knows the queue ``mine``.
+``fixed`` when a reviewer edits it, and knows the queues ``mine`` and ``annotated``.
 
 >>> from v2c_data.examples import example_dataset
->>> import tempfile
 >>> from .db import TeamDB
 >>> from .sessions import Session
-from .users import list_users
-
-#: Queues only a team server has (see :meth:`TeamService.queue`), and their menu labels.
-TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to review"))
-TEAM_QUEUES = tuple(q for q, _ in TEAM_QUEUE_MENU)
 >>> from .users import add_user
 >>> root = example_dataset("v_1\\n0 9\\nwait\\n\\n")
 >>> db = TeamDB(root)
