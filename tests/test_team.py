@@ -443,3 +443,19 @@ def test_queues_mine_and_annotated(server, team_ds):
                                                    "base_version": _version(team_ds)}).status_code == 200
     assert "v_2" not in rita.get("/api/queue", params={"spec": "annotated"}).json()["ids"]  # stage two done
     assert rita.get("/api/queue", params={"spec": "mine,annotated"}).json()["ids"] == []  # rita has nothing assigned
+
+
+def test_event_stream_ends_with_its_session(server, team_ds):
+    db = TeamDB(team_ds)
+    add_user(db, "brief", "reviewer", PASSWORD)
+    c, _ = login(server.base, "brief")
+    names = []
+    with c.stream("GET", "/api/events", params={"video": "v"}, timeout=20) as r:
+        for line in r.iter_lines():
+            if line.startswith("event: "):
+                names.append(line[7:])
+                if names == ["hello"]:
+                    remove_user(db, "brief")
+            if "bye" in names:
+                break
+    assert names == ["hello", "bye"]
