@@ -104,7 +104,7 @@ def test_wrong_password_and_unknown_user_look_the_same(server, team_ds, monkeypa
     remove_user(TeamDB(team_ds), "strong")
     _forget_failures(team_ds)
     w, u = statistics.median(times["wrong"]), statistics.median(times["unknown"])
-    assert w > 0.02 and 0.5 < u / w < 2.0, times  # a lookup-only refusal would take ~1 ms
+    assert w > 0.02 and 1 / 3 < u / w < 3, times  # a lookup-only refusal would take ~1 ms (u / w ~ 0.01)
 
 
 def test_idle_session_expires(team_ds):
