@@ -58,7 +58,9 @@ async function api(method, path, body) {
     opt.headers["Content-Type"] = "application/json";
     opt.body = JSON.stringify(body);
   }
+  if (S.session && S.session.csrf) opt.headers["X-CSRF-Token"] = S.session.csrf;  // team server
   const r = await fetch(path, opt);
+  if (r.status === 401 && S.session && S.session.team) { location.assign("/login"); }
   let data = null;
   try { data = await r.json(); } catch (_) { data = null; }
   if (!r.ok) {
@@ -188,6 +190,7 @@ async function openClip(clipId, { keepFrame = false } = {}) {
   const keep = keepFrame && S.shown;
   S.view = view; S.bases[clipId] = view.version;
   $("stale").hidden = true; showError("");
+  follow(view.clip.video_id);
   renderClip();
   renderQueuePos();
   rememberPosition();
@@ -417,6 +420,7 @@ function enqueueWrite(clipId, label, send) {
     try {
       const r = await api("POST", `/api/clip/${encodeURIComponent(clipId)}/${send.path}`, body);
       S.bases[clipId] = r.view.version;
+      if (r.batch_id) LIVE.own.add(r.batch_id);
       if (S.view && S.view.clip.clip_id === clipId) afterWrite(r, label(r));
       else setSave(label(r));
       return r;
@@ -837,6 +841,76 @@ function wireFields() {
   window.addEventListener("resize", drawTimelines);
 }
 
+// Live updates (team server): the server pushes every batch that touches the video on
+// screen; a change by someone else reloads the clip view unless this page is mid-edit.
+const LIVE = { source: null, video: null, own: new Set() };
+
+function follow(videoId) {
+  if (!S.session || !S.session.team || LIVE.video === videoId) return;
+  if (LIVE.source) LIVE.source.close();
+  LIVE.video = videoId;
+  const es = new EventSource(`/api/events?video=${encodeURIComponent(videoId)}`);
+  LIVE.source = es;
+  es.addEventListener("change", (ev) => onLiveChange(JSON.parse(ev.data)));
+  es.addEventListener("bye", () => { es.close(); location.assign("/login"); });
+}
+
+function onLiveChange(m) {
+  if (LIVE.own.has(m.batch_id) || (m.actor === S.session.user && pendingWrites > 0)) return;  // this page's own
+  document.body.dataset.liveVersion = String(m.version);
+  const what = m.clips.length === 1 ? m.clips[0] : `${m.clips.length} clips`;
+  $("live").textContent = `${m.actor} changed ${what} (${m.fields.join(", ") || m.command})`;
+  $("live").hidden = false;
+  if (!S.view) return;
+  const cur = S.view.clip.clip_id;
+  const editing = [$("command"), $("comment"), $("why")].includes(document.activeElement);
+  if (pendingWrites > 0 || editing || S.nudge) {
+    if (m.clips.includes(cur)) $("live").textContent += ": reload the clip to see it";
+    return;
+  }
+  openClip(cur, { keepFrame: true }).then(refreshCounts).catch((e) => showError(e.message));
+}
+
+// The team server (v2c-data serve) says who is logged in and what their role may do; the
+// page hides the rest. The server checks every request itself: this is only the view.
+function can(perm) { return !S.session.permissions || S.session.permissions.includes(perm); }
+
+function applyRole(sess) {
+  $("actor").textContent = `${sess.user} (${sess.role})`;
+  document.body.dataset.role = sess.role;
+  $("btn-accept").hidden = !can("review");
+  $("btn-reject").hidden = !can("review");
+  $("comment").closest("label").hidden = !can("comment");
+  if (can("assign")) {
+    $("team-btn").hidden = false;
+    $("team-btn").addEventListener("click", showTeam);
+    $("team-close").addEventListener("click", () => { $("team-overlay").hidden = true; });
+  }
+  const out = $("logout");
+  out.hidden = false;
+  out.addEventListener("click", async () => {
+    try { await api("POST", "/logout", {}); } catch (_) { /* the session is gone either way */ }
+    location.assign("/login");
+  });
+}
+
+const TEAM_COLUMNS = ["role", "assigned", "annotated", "annotated_accepted", "annotated_rejected", "reviewed",
+                      "accepted", "rejected", "median_seconds_per_clip"];
+
+async function showTeam() {
+  try {
+    const p = await api("GET", "/api/team/progress");
+    const tb = $("team-table").querySelector("tbody");
+    tb.replaceChildren();
+    for (const [name, row] of Object.entries(p)) {
+      const tr = tb.insertRow();
+      tr.insertCell().textContent = name;
+      for (const k of TEAM_COLUMNS) tr.insertCell().textContent = row[k] ?? "–";
+    }
+    $("team-overlay").hidden = false;
+  } catch (e) { showError(`team progress: ${e.message}`); }
+}
+
 async function main() {
   wireFields();
   watchFrames();
@@ -845,6 +919,7 @@ async function main() {
     S.session = await api("GET", "/api/session");
     $("dataset").textContent = S.session.dataset;
     $("actor").textContent = `reviewing as ${S.session.actor}`;
+    if (S.session.team) applyRole(S.session);
     const h = new URLSearchParams(location.hash.slice(1));
     const spec = h.has("q") ? h.get("q") : S.session.default_queue;
     const first = await loadQueue(spec, h.get("clip"));

@@ -1,0 +1,182 @@
+"""The team server in a real headless Chromium: two people, two roles, one dataset.
+
+An annotator (whose name is an XSS payload) and a reviewer log in through the form in two
+browser contexts. The annotator edits an assigned clip; the reviewer's page shows the change
+and who made it within 2 s, without a reload (server-sent events); the annotator's accept is refused by the server (403) and the page hides
+the buttons the role cannot use; the name never runs as markup; logout ends the session.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from v2c_data import annotate as an
+from v2c_data.team.db import TeamDB
+from v2c_data.team.service import assign_queue
+from v2c_data.team.users import add_user
+
+from review_helpers import make_review_dataset
+from team_helpers import PASSWORD, start_team, weak_hashing
+from test_review_browser import browser  # noqa: F401  (the one Chromium fixture of the page tests)
+
+pytestmark = pytest.mark.slow
+weak_hashing()
+EVIL = "<img src=x onerror=window.__pwned=1>ann"
+CLIP = "P03_cam01_P03_coffee_2"
+
+
+@pytest.fixture(scope="module")
+def team_ds(tmp_path_factory) -> Path:
+    ds = make_review_dataset(tmp_path_factory.mktemp("team-browser"), tag=False)
+    db = TeamDB(ds)
+    add_user(db, EVIL, "annotator", PASSWORD)
+    add_user(db, "rita", "reviewer", PASSWORD)
+    add_user(db, "una", "annotator", PASSWORD)  # nothing assigned
+    add_user(db, "ada", "admin", PASSWORD)
+    assign_queue(ds, db, EVIL, videos=["P03_cam01_P03_coffee"], by="admin")
+    return ds
+
+
+@pytest.fixture(scope="module")
+def server(team_ds):
+    srv = start_team(team_ds)
+    yield srv
+    srv.stop()
+
+
+def new_page(browser):
+    pg = browser.new_context(viewport={"width": 1280, "height": 900}).new_page()
+    pg.errors = []
+    pg.on("pageerror", lambda e: pg.errors.append(str(e)))
+    pg.on("dialog", lambda d: (pg.errors.append(f"dialog: {d.message}"), d.dismiss()))
+    return pg
+
+
+def submit_login(pg, base: str, name: str, password: str) -> None:
+    assert pg.goto(base + "/").url.endswith("/login")  # no session: the form
+    pg.fill("input[name=username]", name)
+    pg.fill("input[name=password]", password)
+    pg.click("button[type=submit]")
+
+
+def logged_in(browser, base: str, name: str, clip: str):
+    """A fresh browser context logged in as ``name`` through the form, showing ``clip``."""
+    pg = new_page(browser)
+    submit_login(pg, base, name, PASSWORD)
+    pg.wait_for_url(base + "/")
+    pg.wait_for_selector("body[data-ready='1']", timeout=30000)  # the first page has settled its own hash
+    pg.goto(base + f"/#q=all&clip={clip}")  # only the hash changes: no new page load ...
+    pg.reload()  # ... so load it again, opening that clip
+    pg.wait_for_selector("body[data-ready='1']", timeout=30000)
+    pg.wait_for_function(f"() => document.getElementById('s-clip').textContent === '{clip}'", timeout=30000)
+    return pg
+
+
+def text(pg, sel: str) -> str:
+    return pg.text_content(sel) or ""
+
+
+def settle(pg) -> None:
+    pg.wait_for_function("() => (document.body.dataset.pending || '0') === '0'", timeout=30000)
+
+
+def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
+    ann = logged_in(browser, server.base, EVIL, CLIP)
+    rev = logged_in(browser, server.base, "rita", CLIP)
+    assert text(ann, "#actor") == f"{EVIL} (annotator)" and text(rev, "#actor") == "rita (reviewer)"
+    assert not ann.is_visible("#btn-accept") and not ann.is_visible("#comment") and ann.is_visible("#logout")
+    assert rev.is_visible("#btn-accept") and rev.is_visible("#comment")
+    menu = ann.eval_on_selector_all("#queue-status option", "os => os.map(o => o.textContent)")
+    assert "assigned to me (4)" in menu and any(m.startswith("annotated, to review") for m in menu)
+    # the annotator fixes the command of an assigned clip
+    kb = ann.keyboard
+    kb.press("e"), kb.press("Control+a")
+    kb.type("righthand stir spatula")
+    kb.press("Enter")
+    settle(ann)
+    assert text(ann, "#s-command") == "righthand stir spatula"
+    assert {e.actor for e in an.history(team_ds, CLIP) if e.field == "command"} == {EVIL}
+    # the reviewer's open page shows it within 2 s (live update), with who made it (as text)
+    t0 = time.monotonic()
+    rev.wait_for_function("() => document.getElementById('s-command').textContent === 'righthand stir spatula'",
+                          timeout=2000)
+    delay = time.monotonic() - t0
+    assert text(rev, "#live").startswith(f"{EVIL} changed {CLIP}")
+    rev.wait_for_function("(n) => document.getElementById('history').textContent.includes(n)", arg=EVIL)
+    print(f"live update shown {delay:.2f} s after the annotator's save was acknowledged")
+    # the annotator's accept goes to the server and is refused there
+    kb.press("Escape")
+    kb.press("a")
+    settle(ann)
+    ann.wait_for_function("() => !document.getElementById('error').hidden")
+    assert "annotators may not do this" in text(ann, "#error")
+    status = ann.evaluate("""async () => {
+        try { await api("POST", "/api/clip/%s/review", {status: "accepted", base_version: 1e6}); return 200; }
+        catch (e) { return e.status; } }""" % CLIP)
+    assert status == 403
+    assert [e for e in an.history(team_ds, CLIP) if e.operation == "review"] == []
+    # the reviewer accepts it
+    rev.keyboard.press("a")
+    settle(rev)
+    assert text(rev, "#s-status") == "accepted"
+    # the name never ran, anywhere
+    for pg in (ann, rev):
+        assert pg.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
+        assert pg.errors == []
+    # logout ends the session: the API refuses the old cookie, pages go back to the form
+    ann.click("#logout")
+    ann.wait_for_url(server.base + "/login")
+    assert ann.request.get(server.base + "/api/session").status == 401
+    assert ann.goto(server.base + "/").url.endswith("/login")
+
+
+PAYLOAD = "<img src=x onerror=window.__pwned=2><script>window.__pwned=3</script>"
+
+
+def test_unassigned_clip_throttled_form_and_a_comment_with_markup(browser, server, team_ds):
+    clip = "P04_cam01_P04_coffee_1"  # assigned to nobody
+    una = logged_in(browser, server.base, "una", clip)
+    rev = logged_in(browser, server.base, "rita", clip)
+    una.keyboard.press("e"), una.keyboard.press("Control+a")
+    una.keyboard.type("bothhand take bowl")
+    una.keyboard.press("Enter")
+    settle(una)
+    assert f"clip {clip} is not assigned to una" in text(una, "#error")
+    assert [e for e in an.history(team_ds, clip) if e.actor == "una"] == []
+    # a reviewer's comment with markup reaches the annotator's open page as text
+    rev.keyboard.press("c")
+    rev.keyboard.type(PAYLOAD)
+    rev.keyboard.press("Enter")
+    settle(rev)
+    una.keyboard.press("Escape")
+    una.evaluate("() => document.activeElement.blur()")
+    una.wait_for_function("(p) => document.getElementById('review-info').textContent.includes(p)", arg=PAYLOAD,
+                          timeout=5000)
+    for pg in (una, rev):
+        assert pg.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
+        assert pg.errors == []
+    # the form after repeated wrong passwords
+    pg = new_page(browser)
+    for _ in range(5):
+        submit_login(pg, server.base, "rita", "not the password")
+        assert "Wrong user name or password." in text(pg, "#login-error")
+    submit_login(pg, server.base, "rita", PASSWORD)  # the right one, too late
+    assert "Too many failed logins" in text(pg, "#login-error") and pg.url.endswith("/login")
+    with TeamDB(team_ds).write() as c:
+        c.execute("DELETE FROM login_failures")
+
+
+def test_admin_sees_the_team_progress(browser, server, team_ds):
+    ada = logged_in(browser, server.base, "ada", CLIP)
+    una = logged_in(browser, server.base, "una", CLIP)
+    assert not una.is_visible("#team-btn")
+    ada.click("#team-btn")
+    ada.wait_for_selector("#team-overlay:not([hidden])")
+    rows = {r[0]: r for r in ada.eval_on_selector_all(
+        "#team-table tbody tr", "trs => trs.map(tr => [...tr.cells].map(td => td.textContent))")}
+    assert rows[EVIL][1] == "annotator" and int(rows[EVIL][2]) == 4  # the name as text; P03's four clips
+    assert ada.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
+    ada.click("#team-close")
+    assert not ada.is_visible("#team-overlay") and ada.errors == []
