@@ -30,7 +30,8 @@ def _channels(value: str) -> tuple[int, ...]:
 
 @click.command("train-baseline")
 @dataset_arg()
-@click.option("--features", required=True, help="Feature set under DATASET/features/ (e.g. resnet50).")
+@click.option("--features", required=True, help="Feature set under DATASET/features/ (e.g. resnet50-f8-random); a bare CNN name "
+                   "(resnet50) picks that CNN's only set.")
 @click.option("--recipe", type=click.Choice(["paper"]), default=None,
               help="Insist on the paper's recipe: an option set to another value is an error. Without it the "
                    "defaults are the paper's anyway, and the run records where it differs.")

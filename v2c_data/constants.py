@@ -28,6 +28,9 @@ PARTICLES: tuple[str, ...] = ("on", "off", "up", "down", "out", "away", "back", 
 #: silence labels (``SIL``, ``background``) when imported with ``--keep-silence``.
 NO_ACTION_LABELS: frozenset[str] = frozenset({"garbage", "sil", "background"})
 
+#: The CNNs extract-features knows; a feature set's name starts with one of them.
+CNNS: tuple[str, ...] = ("resnet50", "vgg16", "inception_v3")
+
 #: The action class of clips without a verb; counted apart, always the last class id.
 GARBAGE = "garbage"
 

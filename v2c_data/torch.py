@@ -79,7 +79,7 @@ class ClipDataset(torch.utils.data.Dataset):
         store = open_features(ds, features)
         clips, self.missing = load_clips(ds, split, store)
         if not len(clips):
-            raise ConfigError(f"{ds.root}: no {split or 'any'} clips with features in features/{features}")
+            raise ConfigError(f"{ds.root}: no {split or 'any'} clips with features in features/{store.dir.name}")
         vocab = vocab or Vocab.build(clips.commands, min_count)
         self._bind(clips, store, vocab, in_memory, device)
         self.dataset, self.split = ds, split

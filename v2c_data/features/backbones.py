@@ -42,11 +42,10 @@ from urllib.parse import urlparse
 import torch
 from torch import nn
 
+from ..constants import CNNS
 from ..errors import ConfigError, FeatureError
 from ..fsutil import sha256_file
 from ..notices import Notice
-
-CNNS = ("resnet50", "vgg16", "inception_v3")
 
 #: torchvision's ImageNet normalisation (RGB, on 0..1 pixel values).
 IMAGENET_MEAN_RGB = (0.485, 0.456, 0.406)

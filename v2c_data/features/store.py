@@ -37,6 +37,7 @@ import numpy as np
 import pyarrow as pa
 
 from .. import __version__
+from ..constants import CNNS
 from ..dataset import Dataset, read_parquet_checked, write_parquet_checked
 from ..errors import DatasetError, FeatureError
 from ..fsutil import atomic_write_bytes, atomic_write_with, dataset_lock
@@ -278,7 +279,7 @@ class FeatureStore:
         self.dir = directory
         meta_path = directory / "meta.json"
         if not meta_path.exists():
-            raise FeatureError(f"{directory}: no feature store here (run extract-features or import-features)")
+            raise FeatureError(f"{directory}: no feature store here; {_sets_here(directory.parent)}")
         self.meta: dict[str, Any] = _read_json(meta_path)
         self.frames, self.dim = int(self.meta["frames"]), int(self.meta["dim"])
         index_path = directory / "index.parquet"
@@ -345,18 +346,61 @@ class FeatureStore:
 
 
 def open_features(dataset: Dataset | str | os.PathLike, name: str) -> FeatureStore:
-    """Open the feature store ``features/<name>`` of a dataset.
+    """Open the feature set ``name`` of a dataset (see :func:`resolve_feature_set`).
 
     >>> import tempfile
     >>> from v2c_data import Dataset
     >>> open_features(Dataset.create(tempfile.mkdtemp() + "/d"), "resnet50")
     Traceback (most recent call last):
     ...
-    v2c_data.errors.FeatureError: ...: no feature store here (run extract-features or import-features)
+    v2c_data.errors.FeatureError: ...: no feature set 'resnet50'; this dataset has none yet (make one with extract-features or import-features)
     """
-    return FeatureStore(features_dir(_as_dataset(dataset), name))
+    ds = _as_dataset(dataset)
+    return FeatureStore(features_dir(ds, resolve_feature_set(ds, name)))
 
 
 def list_feature_sets(dataset: Dataset | str | os.PathLike) -> list[str]:
-    d = _as_dataset(dataset).root / "features"
-    return sorted(p.name for p in d.iterdir() if (p / "meta.json").exists()) if d.exists() else []
+    """The names of a dataset's feature sets (``features/<name>/`` with a ``meta.json``), sorted."""
+    return _list_sets(_as_dataset(dataset).root / "features")
+
+
+def _list_sets(d: Path) -> list[str]:
+    return sorted(p.name for p in d.iterdir() if (p / "meta.json").exists()) if d.is_dir() else []
+
+
+def _sets_here(features_root: Path) -> str:
+    sets = _list_sets(features_root)
+    if not sets:
+        return "this dataset has none yet (make one with extract-features or import-features)"
+    return "the feature sets here: " + ", ".join(sets)
+
+
+def resolve_feature_set(dataset: Dataset | str | os.PathLike, name: str) -> str:
+    """The feature set ``name`` means: itself when it exists, else a CNN's only set.
+
+    Names are ``<cnn>[-f<frames>][-<precision>][-<weights>][-<dtype>][-mean<b-g-r>]``
+    (each part only where it differs from 30 frames, fp32, ImageNet weights, float32 and
+    the ImageNet mean; the demo adds ``-<size>px``). A bare CNN name (``resnet50``) that
+    is not a set itself picks the one set of that CNN; with several it is an error
+    listing them, as is any name that matches nothing.
+
+    >>> import tempfile, numpy as np
+    >>> ds = Dataset.create(tempfile.mkdtemp() + "/d")
+    >>> with FeatureWriter(ds, "resnet50-f8-random", {"frames": 8, "dim": 2}) as w:
+    ...     w.add("a_1", np.ones((8, 2), np.float32), real_frames=8)
+    >>> resolve_feature_set(ds, "resnet50")
+    'resnet50-f8-random'
+    """
+    ds = _as_dataset(dataset)
+    features_dir(ds, name)  # a safe name, or FeatureError
+    sets = list_feature_sets(ds)
+    if name in sets:
+        return name
+    root = ds.root / "features"
+    if name in CNNS:
+        of_cnn = [s for s in sets if s.startswith(name + "-")]
+        if len(of_cnn) == 1:
+            return of_cnn[0]
+        if of_cnn:
+            raise FeatureError(f"{root}: {len(of_cnn)} feature sets of {name}: {', '.join(of_cnn)}; name one of them")
+    raise FeatureError(f"{root}: no feature set {name!r}; {_sets_here(root)}")

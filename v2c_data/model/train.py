@@ -50,7 +50,7 @@ from .. import __version__
 from ..dataset import Dataset
 from ..constants import AMP_CHOICES, CHECKPOINT_DEFAULT, INIT_STATE_CHOICES, VAL_CHOICES, WORD_INPUT_CHOICES
 from ..errors import ConfigError, DatasetError
-from ..features.store import open_features
+from ..features.store import open_features, resolve_feature_set
 from ..fsutil import atomic_path, atomic_write_bytes, dataset_lock
 from ..hardware import Capabilities, PrecisionChoice, choose_precision
 from ..ids import id_problem
@@ -434,6 +434,7 @@ def train_baseline(dataset: Dataset | str | os.PathLike, config: TrainConfig, re
     Rerunning a finished run with the same settings does nothing.
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    config = replace(config, features=resolve_feature_set(ds, config.features))  # a bare CNN name: its one set
     store = open_features(ds, config.features)
     run_dir = run_dir_of(ds, config.run_name)
     run_dir.mkdir(parents=True, exist_ok=True)
