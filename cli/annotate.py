@@ -219,10 +219,14 @@ def history_cmd(dataset, clip, since, batch, limit, as_json):
         click.echo(json.dumps([e.to_json() for e in events], sort_keys=True))
         return
     t = Table(title=f"history of {clip or dataset}: {len(events)} event(s)", title_justify="left")
-    for c in ("ver", "time (UTC)", "actor", "command", "clip", "field", "change", "why", "batch"):
+    columns = [c for c in ("ver", "time (UTC)", "actor", "command", "clip", "field", "change", "why")
+               if not (clip and c == "clip")]  # one clip: its id is in the title
+    for c in columns:
         t.add_column(c)
+    t.add_column("batch", no_wrap=True, min_width=12)  # whole, in any width: revert --batch needs it
     for e in events[-limit:]:
-        t.add_row(*map(escape, _event_row(e)))
+        row = _event_row(e)
+        t.add_row(*map(escape, row[:4] + row[5:] if clip else row))
     console.print(t)
 
 

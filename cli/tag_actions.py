@@ -30,7 +30,8 @@ from .progress import json_option, progress_renderer
 @click.option("--compare", multiple=True, metavar="TAGGER",
               help="Also run this backend and list commands where it finds another verb (repeatable).")
 @click.option("--download/--no-download", default=None,
-              help="Let a named backend download its missing model once. [default: yes when named, never for auto]")
+              help="Let a named backend download its missing model once. [default: yes when named and "
+                   "V2C_OFFLINE is unset, never for auto]")
 @click.option("--no-cache", is_flag=True, help="Tag every distinct command again (the cache is not read or written).")
 @click.option("--top", default=15, show_default=True, help="Classes shown in the table.")
 @click.option("--wait", is_flag=True, help="Wait for another writer of the dataset instead of stopping.")

@@ -323,6 +323,13 @@ def _is_auto(spec: "str | Tagger") -> bool:
     return isinstance(spec, str) and spec.split(":")[0].strip().lower() == "auto"
 
 
+def _may_download(spec: "str | Tagger", download: bool | None) -> bool:
+    """A named backend may download its model, ``auto`` never, none with ``V2C_OFFLINE`` set."""
+    if download is not None:
+        return download
+    return not _is_auto(spec) and not os.environ.get("V2C_OFFLINE")
+
+
 def _compare_taggers(primary: Tagger, compare: Sequence["str | Tagger"], download: bool | None
                      ) -> list[tuple[Tagger, bool]]:
     """The ``compare`` backends other than ``primary``, each with whether it may download."""
@@ -330,7 +337,7 @@ def _compare_taggers(primary: Tagger, compare: Sequence["str | Tagger"], downloa
     for c in compare:
         o = get_tagger(c)
         if (o.name, o.model) != (primary.name, primary.model):
-            others.append((o, (not _is_auto(c)) if download is None else download))
+            others.append((o, _may_download(c, download)))
     return others
 
 
@@ -348,7 +355,8 @@ def tag_actions(dataset: Dataset | str | os.PathLike, tagger: "str | Tagger" = "
     ``reports/tag-actions-review.csv`` in the dataset). ``compare``: other backends to run
     too; commands where they find another verb are listed for review (the classes still
     come from ``tagger``). ``download``: let a named backend download a missing model
-    (default: yes for a named backend, never for ``auto``); ``notify`` gets progress lines.
+    (default: yes for a named backend unless ``V2C_OFFLINE`` is set, never for ``auto``);
+    ``notify`` gets progress lines.
     ``progress`` gets :class:`~v2c_data.progress.ProgressEvent` values: distinct commands
     tagged, per tagger (the progress lines come as notes).
     Rerunning with the same inputs reuses the cache and writes identical files.
@@ -359,8 +367,7 @@ def tag_actions(dataset: Dataset | str | os.PathLike, tagger: "str | Tagger" = "
     ov = override if isinstance(override, Overrides) else (load_overrides(override) if override else Overrides())
     auto = _is_auto(tagger)
     primary = get_tagger(tagger, model=model)
-    # ``download`` is decided per backend: a named one may download, one picked by ``auto`` never
-    primary_download = (not auto) if download is None else download
+    primary_download = _may_download(tagger, download)  # decided per backend
     others = _compare_taggers(primary, compare, download)
 
     t0 = time.perf_counter()
