@@ -50,8 +50,12 @@ def video_id_for(path: Path, video_id: str | None = None) -> str | None:
 
 
 def label_to_command(label: str) -> str:
-    """``take_bowl`` → ``take bowl``."""
-    return " ".join(label.replace("_", " ").split())
+    """``take_bowl`` → ``take bowl``; lower-cased like every command (``SIL`` → ``sil``).
+
+    >>> label_to_command("take_bowl"), label_to_command("SIL")
+    ('take bowl', 'sil')
+    """
+    return " ".join(label.replace("_", " ").lower().split())
 
 
 def _segments_to_records(res: ParseResult, segs: list[tuple[int, int, str, int]], video_id: str,
@@ -73,7 +77,8 @@ def _segments_to_records(res: ParseResult, segs: list[tuple[int, int, str, int]]
 def _resolve_video(path: Path, video_id: str | None, res: ParseResult) -> str | None:
     vid = video_id_for(path, video_id)
     if vid is None:
-        res.problems.append((Location(path.name), "cannot tell the video id from the file name; give the video id (video_id=...)"))
+        res.problems.append((Location(path.name), "cannot tell the video id from the file name (it must be like "
+                             "P03_cam01_P03_coffee.txt, or P03_coffee.avi.labels in a P03/cam01/ folder); give the video id"))
         return None
     bad = id_problem(vid, "video id")
     if bad:
@@ -136,6 +141,17 @@ def read_mapping(path: str | Path) -> dict[str, str]:
     return out
 
 
+def _mapped(label: str, mapping: dict[str, str], names: set[str], loc: Location, res: ParseResult) -> str | None:
+    """A frame's label through the mapping: an id becomes its name, a name is kept (the released
+    ground truth holds names, ``SIL``); anything else is a problem at ``loc``."""
+    if label in mapping:
+        return mapping[label]
+    if label in names:
+        return label
+    res.problems.append((loc, f"label {label!r} is neither an id nor a label name of the mapping file"))
+    return None
+
+
 def parse_breakfast_framewise(path: str | Path, split: str | None = None, keep_silence: bool = False,
                               mapping: dict[str, str] | None = None, video_id: str | None = None) -> ParseResult:
     """Frame-wise ground truth (one label or mapping id per line, frame 0 first) → segments."""
@@ -149,17 +165,14 @@ def parse_breakfast_framewise(path: str | Path, split: str | None = None, keep_s
     segs: list[tuple[int, int, str, int]] = []
     cur: str | None = None
     start = 0
+    names = set(mapping.values()) if mapping is not None else set()
     for f, line in enumerate(lines):
         label = None if line is None else line.strip()
         if not label or " " in label:
             res.problems.append((Location(path.name, f + 1), "expected one label per line" if label else "frame has no label"))
             label = None
         elif mapping is not None:
-            if label not in mapping:
-                res.problems.append((Location(path.name, f + 1), f"label id {label!r} is not in the mapping file"))
-                label = None
-            else:
-                label = mapping[label]
+            label = _mapped(label, mapping, names, Location(path.name, f + 1), res)
         if label != cur:
             if cur is not None:
                 segs.append((start, f, cur, start + 1))
