@@ -74,7 +74,8 @@ def doctor_cmd(as_json, bench, bench_seconds):
         for col in ("device", "precision", "input", "batch", "frames/s", "x fp32"):
             b.add_column(col, justify="right")
         for x in r["bench"]:
-            b.add_row(x["device"], x["precision"], str(x["input"]), str(x["batch"]), f"{x['frames_per_s']:.1f}",
+            b.add_row(x["device"], x["precision"] + (" (emulated)" if x.get("emulated") else ""), str(x["input"]),
+                      str(x["batch"]), f"{x['frames_per_s']:.1f}" + (" (rough)" if x.get("rough") else ""),
                       f"{x['x_fp32']:.2f}" if x["x_fp32"] else "-")
         console.print(b)
     for n in r["notes"]:

@@ -180,9 +180,15 @@ def precision_info(caps: Capabilities, has_cuda: bool) -> list[dict[str, Any]]:
 
 
 def bench_cnn(precisions: Sequence[str] | None = None, seconds: float = 5.0, device: str = "cpu",
-              size: int = 224, batch: int = 8) -> list[dict[str, Any]]:
-    """ResNet50 (random weights) frames/s at each precision, ``seconds`` in all (after one warm-up
-    batch each). Default precisions: fp32 and bf16 (and fp16 on CUDA)."""
+              size: int = 224, batch: int = 8, emulated: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """ResNet50 (random weights) frames/s at each precision, about ``seconds`` in all.
+
+    Default precisions: fp32 and bf16 (and fp16 on CUDA). Each precision gets an equal share
+    of ``seconds``: a one-frame warm-up, timed, sizes the batches (at most ``batch``) so the
+    share holds even where a precision is slow; where the warm-up alone fills the share
+    (emulated bf16 on a CPU without bf16 units runs at ~1 frame/s) its rate is the figure,
+    marked ``rough``. ``emulated`` names the precisions to mark as emulated.
+    """
     import torch
     import torchvision
 
@@ -192,28 +198,39 @@ def bench_cnn(precisions: Sequence[str] | None = None, seconds: float = 5.0, dev
     m = torchvision.models.resnet50()
     m.fc = torch.nn.Identity()
     m = m.eval().to(dev).to(memory_format=torch.channels_last)
-    x = torch.randn(batch, 3, size, size, device=dev).contiguous(memory_format=torch.channels_last)
     each = seconds / len(precisions)
-    out = []
-    for p in precisions:
-        dt = {"bf16": torch.bfloat16, "fp16": torch.float16}.get(p)
-        ctx = (lambda: torch.autocast(dev.type, dtype=dt)) if dt else contextlib.nullcontext
-        with torch.inference_mode(), ctx():
-            m(x)
-            if dev.type == "cuda":
-                torch.cuda.synchronize()
-            t0, n = time.perf_counter(), 0
-            while n == 0 or time.perf_counter() - t0 < each:
-                m(x)
-                n += batch
-            if dev.type == "cuda":
-                torch.cuda.synchronize()
-            out.append({"precision": p, "device": dev.type, "frames_per_s": round(n / (time.perf_counter() - t0), 2),
-                        "input": size, "batch": batch})
+    out = [{"precision": p, "device": dev.type, "input": size, "emulated": p in emulated,
+            **_time_precision(m, p, dev, size, batch, each)} for p in precisions]
     base = next((r["frames_per_s"] for r in out if r["precision"] == "fp32"), None)
     for r in out:
         r["x_fp32"] = round(r["frames_per_s"] / base, 2) if base else None
     return out
+
+
+def _time_precision(m: Any, precision: str, dev: Any, size: int, batch: int, share: float) -> dict[str, Any]:
+    """Frames/s of ``m`` at one precision within about ``share`` seconds (see :func:`bench_cnn`)."""
+    import torch
+
+    def run(bs: int) -> float:
+        x = torch.randn(bs, 3, size, size, device=dev).contiguous(memory_format=torch.channels_last)
+        t0 = time.perf_counter()
+        m(x)
+        if dev.type == "cuda":
+            torch.cuda.synchronize()
+        return time.perf_counter() - t0
+
+    dt = {"bf16": torch.bfloat16, "fp16": torch.float16}.get(precision)
+    ctx = (lambda: torch.autocast(dev.type, dtype=dt)) if dt else contextlib.nullcontext
+    with torch.inference_mode(), ctx():
+        warm = run(1)
+        if warm >= share / 2:
+            return {"frames_per_s": round(1 / warm, 2), "batch": 1, "rough": True}
+        bs = max(1, min(batch, int((share - warm) / 2 / warm)))
+        t0, n = time.perf_counter(), 0
+        while n == 0 or time.perf_counter() - t0 < share - warm:
+            run(bs)
+            n += bs
+        return {"frames_per_s": round(n / (time.perf_counter() - t0), 2), "batch": bs, "rough": False}
 
 
 def diagnose(*, bench: bool = False, bench_seconds: float = 5.0, codecs: Sequence[str] | None = None,
@@ -237,7 +254,7 @@ def diagnose(*, bench: bool = False, bench_seconds: float = 5.0, codecs: Sequenc
     }
     report["notes"] = advice(report)
     if bench:
-        rows = bench_cnn(seconds=bench_seconds)
+        rows = bench_cnn(seconds=bench_seconds, emulated=() if caps.cpu_bf16_units else ("bf16",))
         if g:
             rows += bench_cnn(seconds=bench_seconds, device="cuda", batch=64)
         report["bench"] = rows

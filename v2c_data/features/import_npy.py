@@ -22,6 +22,7 @@ Resumable like extraction: an interrupted import continues, a finished one does 
 from __future__ import annotations
 
 import os
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 import numpy as np
@@ -77,6 +78,37 @@ def _check_dtype(path: Path, dtype: np.dtype) -> None:
         raise FeatureError(f"{path}: dtype {dtype} is not numeric (expected float or integer features)")
 
 
+def _common_shape(files: list[Path], frames: int | None) -> tuple[int, int]:
+    """The ``(frames, dim)`` the files share; the ones that differ are blamed, never a correct one.
+
+    The reference is the most common shape (among those with ``frames`` rows first, when
+    given), so one transposed file that sorts first does not make every other file wrong.
+    """
+    shapes: dict[Path, tuple[int, ...]] = {}
+    for p in files:
+        shape, dt = _peek(p)
+        _check_dtype(p, dt)
+        if len(shape) != 2:
+            raise FeatureError(f"{p}: array of shape {shape}; expected 2-D (frames, dim)")
+        shapes[p] = shape
+    counts = Counter(shapes.values())
+    fitting = [sh for sh in counts if frames is None or sh[0] == frames]
+    if not fitting:  # e.g. transposed (2048, 30) arrays throughout
+        sh = counts.most_common(1)[0][0]
+        raise FeatureError(f"{files[0].parent}: arrays of shape {sh[0]}, expected {frames} frames first "
+                           f"(the released features are (30, 2048)); give the right frames if this is intended")
+    ref = max(fitting, key=lambda sh: counts[sh])
+    odd = [p for p in files if shapes[p] != ref]
+    if odd:
+        shown = ", ".join(f"{p.name} {shapes[p]}" for p in odd[:5]) + (", ..." if len(odd) > 5 else "")
+        raise FeatureError(f"{odd[0]}: shape {shapes[odd[0]]} differs from {ref} of the other "
+                           f"{len(files) - len(odd)} file(s); all clips must have the same (frames, dim) "
+                           f"({len(odd)} differ: {shown})")
+    if ref[0] < 1 or ref[1] < 1:
+        raise FeatureError(f"{files[0]}: empty feature array {ref}")
+    return ref[0], ref[1]
+
+
 def import_npy_features(dataset: Dataset | str | os.PathLike, source: str | os.PathLike, *,
                         name: str = "resnet50-released", fmt: str = "npy-per-clip", skip_unknown: bool = False,
                         dtype: str = "float32", model: str = "resnet50 (released features)",
@@ -109,21 +141,8 @@ def import_npy_features(dataset: Dataset | str | os.PathLike, source: str | os.P
                            "fix the names or skip unknown files (skip_unknown) to leave them out")
     if not known:
         raise FeatureError(f"{src}: none of the {len(files)} .npy files names a clip of clips.parquet")
-    first_shape, _ = _peek(known[0])
-    for p in known:
-        shape, dt = _peek(p)
-        _check_dtype(p, dt)
-        if len(shape) != 2:
-            raise FeatureError(f"{p}: array of shape {shape}; expected 2-D (frames, dim)")
-        if shape != first_shape:
-            raise FeatureError(f"{p}: shape {shape} differs from {first_shape} of {known[0].name}; "
-                               "all clips must have the same (frames, dim)")
+    first_shape = _common_shape(known, frames)
     n, dim = first_shape
-    if n < 1 or dim < 1:
-        raise FeatureError(f"{known[0]}: empty feature array {first_shape}")
-    if frames is not None and n != frames:  # e.g. transposed (2048, 30) arrays
-        raise FeatureError(f"{known[0]}: arrays of shape {first_shape}, expected {frames} frames first "
-                           f"(the released features are (30, 2048)); give the right frames if this is intended")
     settings = {"frames": n, "dim": dim, "model": model, "source_format": fmt,
                 "real_frames": "unknown in the source: min(end_frame - start_frame, frames) from clips.parquet"}
     result = ImportFeaturesResult(name=name, directory=features_dir(ds, name), files=len(files),
