@@ -16,7 +16,8 @@ def _yes(v) -> str:
 
 @click.command("doctor")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-@click.option("--bench", is_flag=True, help="Also time ResNet50 at each precision for a few seconds.")
+@click.option("--bench", is_flag=True, help="Also time ResNet50 at each precision, --bench-seconds in all (a "
+                                           "precision too slow for its share is timed by one frame, marked rough).")
 @click.option("--bench-seconds", default=5.0, show_default=True, type=click.FloatRange(min=0.5),
               help="Seconds the --bench micro-benchmark may take in all (per device).")
 def doctor_cmd(as_json, bench, bench_seconds):
