@@ -95,8 +95,10 @@ def estimate_seconds(plan: DemoPlan, fps: float, fp32_fps: float) -> float:
     return plan.cnn_frames / max(fps, 1e-6) + REF_REST_S * max(scale, 0.5)
 
 
-def _cnn_fps(backbone: Any, precision: str, size: int, batch: int = 8) -> float:
-    """Frames/s of ``backbone`` at ``precision`` on a batch of ``size``² inputs (one warm-up)."""
+def _cnn_fps(backbone: Any, precision: str, size: int, batch: int = 8, repeats: int = 3) -> float:
+    """Frames/s of ``backbone`` at ``precision`` on a batch of ``size``² inputs: one warm-up,
+    then the fastest of ``repeats`` batches (one batch, timed once, caught a busy moment of a
+    loaded machine and made the estimate 2.4× too high)."""
     import contextlib
 
     import torch
@@ -108,10 +110,13 @@ def _cnn_fps(backbone: Any, precision: str, size: int, batch: int = 8) -> float:
     with torch.inference_mode():
         with ctx():
             m(x)
-        t = time.perf_counter()
-        with ctx():
-            m(x)
-        return batch / (time.perf_counter() - t)
+        best = float("inf")
+        for _ in range(max(1, repeats)):
+            t = time.perf_counter()
+            with ctx():
+                m(x)
+            best = min(best, time.perf_counter() - t)
+        return batch / best
 
 
 def run_demo(out: str | os.PathLike, *, plan: DemoPlan | None = None, seed: int = 0, weights: str = "none",
