@@ -11,6 +11,7 @@ import pytest
 from conftest import run_cli, write_iit
 from v2c_data import AnnotationError, Dataset, DatasetError, SchemaError
 from v2c_data.annotations import parse_file
+from v2c_data.annotations.breakfast import label_to_command
 from v2c_data.annotations.export import export_dataset
 from v2c_data.fsutil import dataset_lock
 from v2c_data.annotations.importer import import_annotations
@@ -143,7 +144,7 @@ def test_breakfast_segments_one_based_inclusive(tmp_path):
     ]
     import_annotations(tmp_path / "ds2", [f], "breakfast-segments", keep_silence=True)
     df2 = Dataset.open(tmp_path / "ds2").read_df("clips")
-    assert df2.command.tolist() == ["SIL", "take cup", "pour coffee", "SIL"]
+    assert df2.command.tolist() == ["sil", "take cup", "pour coffee", "sil"]  # commands are lower-case
     assert df2.start_frame.tolist()[0] == 0 and df2.end_frame.tolist()[-1] == 500
 
 
@@ -174,8 +175,8 @@ def test_breakfast_framewise_fixtures(tmp_path, fixtures_dir):
         covered = {}
         for r in sub.itertuples():
             for i in range(r.start_frame, r.end_frame):
-                covered[i] = r.command.replace(" ", "_")
-        expected = {i: lab for i, lab in enumerate(labels) if lab != "SIL"}
+                covered[i] = r.command
+        expected = {i: label_to_command(lab) for i, lab in enumerate(labels) if lab != "SIL"}
         assert covered == expected
 
 
@@ -189,7 +190,7 @@ def test_breakfast_framewise_mapping(tmp_path, base):
     df = Dataset.open(tmp_path / "ds").read_df("clips")
     assert df[["start_frame", "end_frame", "command"]].values.tolist() == [[2, 5, "take cup"], [5, 7, "pour milk"]]
     f.write_text("0\n9\n")
-    with pytest.raises(AnnotationError, match="not in the mapping"):
+    with pytest.raises(AnnotationError, match="neither an id nor a label name of the mapping"):
         import_annotations(tmp_path / "ds3", [f], "breakfast-framewise", mapping=m)
 
 

@@ -50,12 +50,13 @@ def video_id_for(path: Path, video_id: str | None = None) -> str | None:
 
 
 def label_to_command(label: str) -> str:
-    """``take_bowl`` → ``take bowl``; lower-cased like every command (``SIL`` → ``sil``).
+    """``take_bowl`` → ``take bowl``: words, lower-cased like every command (``SIL`` → ``sil``,
+    camel case split: ``put_toppingOnTop`` → ``put topping on top``).
 
-    >>> label_to_command("take_bowl"), label_to_command("SIL")
-    ('take bowl', 'sil')
+    >>> label_to_command("take_bowl"), label_to_command("SIL"), label_to_command("put_toppingOnTop")
+    ('take bowl', 'sil', 'put topping on top')
     """
-    return " ".join(label.replace("_", " ").lower().split())
+    return " ".join(re.sub(r"(?<=[a-z])(?=[A-Z])", " ", label).replace("_", " ").lower().split())
 
 
 def _segments_to_records(res: ParseResult, segs: list[tuple[int, int, str, int]], video_id: str,
