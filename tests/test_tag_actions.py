@@ -184,8 +184,8 @@ def test_breakfast_fixture_verbs(tmp_path, spacy_tagger):
     clips = Dataset.open(tmp_path / "bf").read("clips").to_pylist()
     commands = sorted({c["command"] for c in clips})
     got = dict(zip(commands, verbs_for_commands(commands, spacy_tagger)))
-    assert got == {"SIL": None, "cut bun": "cut", "pour coffee": "pour", "pour milk": "pour",
-                   "put toppingOnTop": "put", "smear butter": "smear", "take cup": "take"}
+    assert got == {"sil": None, "cut bun": "cut", "pour coffee": "pour", "pour milk": "pour",
+                   "put topping on top": "put", "smear butter": "smear", "take cup": "take"}
 
 
 def test_verbs_for_commands_keeps_order_and_duplicates(spacy_tagger):

@@ -12,6 +12,8 @@ metric names of ``evaluate``. Importing it loads nothing heavy.
 """
 from __future__ import annotations
 
+import re
+
 #: Subject words of IIT-V2C commands; never a verb. Any other ``…hand`` / ``…hands``
 #: compound (``onehand``) counts too (see :func:`v2c_data.actions.verbs.is_agent`).
 AGENT_WORDS: frozenset[str] = frozenset({"righthand", "lefthand", "bothhand", "bothhands", "body"})
@@ -85,3 +87,18 @@ __all__ = ["AGENT_WORDS", "AGENT_SIDES", "HAND_WORDS", "PARTICLES", "NO_ACTION_L
            "PARTICLE_POLICIES", "RNN_CHOICES", "VAL_CHOICES", "AMP_CHOICES", "IN_MEMORY_CHOICES",
            "INIT_STATE_CHOICES", "WORD_INPUT_CHOICES", "POOL_LAST_CHOICES", "CHECKPOINT_DEFAULT", "METRICS",
            "SUCCESS_TABLE2", "SUCCESS_VERBS", "simple_verb"]
+
+
+_CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])")
+_LETTER_2_LETTER = re.compile(r"(?<=[a-zA-Z])2(?=[a-zA-Z])")
+
+
+def command_words(text: str) -> list[str]:
+    """The lower-case words of a command or a Breakfast label (``_`` and camel case split,
+    ``2`` between letters read as ``to``).
+
+    >>> command_words("put_toppingOnTop"), command_words("put_egg2plate"), command_words("SIL")
+    (['put', 'topping', 'on', 'top'], ['put', 'egg', 'to', 'plate'], ['sil'])
+    """
+    text = _CAMEL.sub(" ", text.replace("_", " "))
+    return _LETTER_2_LETTER.sub(" to ", text).lower().split()

@@ -59,14 +59,13 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
-from ..constants import AGENT_SIDES, AGENT_WORDS, HAND_WORDS, NO_ACTION_LABELS, PARTICLE_POLICIES, PARTICLES
+from ..constants import (AGENT_SIDES, AGENT_WORDS, HAND_WORDS, NO_ACTION_LABELS, PARTICLE_POLICIES, PARTICLES,
+                         command_words)
 from .cache import TagCache
 from .rules import (EXTRACTOR_VERSION, FLAGS, LINK_WORDS, MAX_VERB_SLOT, NO_ARTICLE, STATUS_NO_ACTION,
                     STATUS_NO_VERB, STATUS_VERB, TEMPLATES, VerbResult, extractor_signature)
 from .taggers import Notify, Tagger, TaggedWord, get_tagger
 
-_CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])")
-_LETTER_2_LETTER = re.compile(r"(?<=[a-zA-Z])2(?=[a-zA-Z])")
 
 
 def normalize_command(command: str) -> list[str]:
@@ -77,10 +76,7 @@ def normalize_command(command: str) -> list[str]:
     >>> normalize_command("put_toppingOnTop"), normalize_command("put_egg2plate")
     (['put', 'topping', 'on', 'top'], ['put', 'egg', 'to', 'plate'])
     """
-    text = command.replace("_", " ")
-    text = _CAMEL.sub(" ", text)
-    text = _LETTER_2_LETTER.sub(" to ", text)
-    return text.lower().split()
+    return command_words(command)
 
 
 def is_agent(word: str) -> bool:

@@ -17,6 +17,7 @@ import re
 from pathlib import Path
 
 from ..errors import Location
+from ..constants import command_words
 from ..ids import id_problem, parse_video_id
 from .common import AnnotationFormat, ParseResult, make_record, parse_int, read_text_lines
 
@@ -51,12 +52,12 @@ def video_id_for(path: Path, video_id: str | None = None) -> str | None:
 
 def label_to_command(label: str) -> str:
     """``take_bowl`` → ``take bowl``: words, lower-cased like every command (``SIL`` → ``sil``,
-    camel case split: ``put_toppingOnTop`` → ``put topping on top``).
+    camel case split: ``put_toppingOnTop`` → ``put topping on top``), as tag-actions reads them.
 
     >>> label_to_command("take_bowl"), label_to_command("SIL"), label_to_command("put_toppingOnTop")
     ('take bowl', 'sil', 'put topping on top')
     """
-    return " ".join(re.sub(r"(?<=[a-z])(?=[A-Z])", " ", label).replace("_", " ").lower().split())
+    return " ".join(command_words(label))
 
 
 def _segments_to_records(res: ParseResult, segs: list[tuple[int, int, str, int]], video_id: str,
