@@ -8,9 +8,12 @@ How a block is read (the README says the same near its top):
   snippet cannot slip past by its fence.
 * An HTML comment on the line right above the fence says how it is checked:
 
-  - no marker: it runs; every shell line (``\\`` continuations joined) is one
-    ``bash -c`` that must exit 0 and must not answer "nothing changed"; a Python block
-    is executed in a fresh namespace and must not raise.
+  - no marker: it runs; every shell line (``\\`` continuations joined) must exit 0 and
+    must not answer "nothing changed"; a Python block is executed in a fresh namespace
+    and must not raise. A plain ``v2c-data …`` line (no glob, variable, pipe or
+    redirection) runs in this process through the command line's click group (the same
+    code as the entry point, without one interpreter start per line); any other line
+    runs with ``bash -c``.
   - ``<!-- readme-test: new-ds -->``: it runs too, but ``DS`` does not exist yet (the
     block makes it: an import).
   - ``<!-- readme-test: usage -->``: a synopsis (``[--opt]``, ``a|b``). Every line is a
@@ -44,6 +47,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -214,14 +218,35 @@ def _entry_point_env() -> dict[str, str]:
             "COLUMNS": "120"}
 
 
-def run_shell(block: Block, wd: Path) -> None:
+_SHELL_SYNTAX = re.compile(r"[*?$|&;<>(){}`~]")
+
+
+def run_line(line: str, wd: Path, env: dict[str, str]) -> tuple[int, str]:
+    """Exit code and output of one shell line run in ``wd`` (see the module docstring)."""
+    if line.startswith("v2c-data ") and not _SHELL_SYNTAX.search(line):
+        import traceback
+
+        from click.testing import CliRunner
+
+        from v2c_data.cli.main import cli
+
+        r = CliRunner().invoke(cli, shlex.split(line, comments=True)[1:], prog_name="v2c-data",
+                               env={"V2C_OFFLINE": "1", "COLUMNS": "120"})
+        crash = r.exception if r.exception and not isinstance(r.exception, SystemExit) else None
+        tb = "".join(traceback.format_exception(crash)) if crash else ""
+        return r.exit_code, r.output + tb
+    p = subprocess.run(["bash", "-c", line], cwd=wd, env=env, capture_output=True, text=True, timeout=600)
+    return p.returncode, p.stdout + p.stderr
+
+
+def run_shell(block: Block, wd: Path, monkeypatch) -> None:
     env = _entry_point_env()
+    monkeypatch.chdir(wd)
     for line in shell_lines(block.text):
         if re.search(r"\bBATCH\b", line):
             line = re.sub(r"\bBATCH\b", _newest_batch(wd), line)
-        p = subprocess.run(["bash", "-c", line], cwd=wd, env=env, capture_output=True, text=True, timeout=600)
-        said = p.stdout + p.stderr
-        assert p.returncode == 0, f"README line {block.line} block: `{line}` exited {p.returncode}:\n{said[-3000:]}"
+        code, said = run_line(line, wd, env)
+        assert code == 0, f"README line {block.line} block: `{line}` exited {code}:\n{said[-3000:]}"
         assert "nothing changed" not in said, f"README line {block.line} block: `{line}` changed nothing:\n{said}"
 
 
@@ -297,7 +322,7 @@ def test_readme_block(block: Block, workdir: Path, tmp_path: Path, monkeypatch):
         return
     wd = _fresh_dir(workdir, tmp_path / "wd", with_ds=block.kind != "new-ds")
     if block.lang in SHELL:
-        run_shell(block, wd)
+        run_shell(block, wd, monkeypatch)
     else:
         run_python(block, wd, monkeypatch)
     for marker_line, after in AFTER.items():
