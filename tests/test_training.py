@@ -245,7 +245,8 @@ def test_cli_errors_and_help(small_ds):
 
     runner = CliRunner()
     p = runner.invoke(cli, ["train-baseline", str(small_ds.root), "--features", "nosuch", "--epochs", "1"])
-    assert p.exit_code == 1 and "no feature store" in p.output and "Traceback" not in p.output
+    assert p.exit_code == 1 and "no feature set 'nosuch'" in p.output and "Traceback" not in p.output
+    assert "the feature sets here:" in p.output  # the names one can give instead
     p = runner.invoke(cli, ["evaluate", str(small_ds.root), "--run", "nosuch"])
     assert p.exit_code == 1 and "not a training run" in p.output
     p = runner.invoke(cli, ["predict", "--run", str(small_ds.root)])
