@@ -54,7 +54,7 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
 @dataset_arg()
 @click.option("--format", "fmt", required=True, type=click.Choice(EXPORT_FORMATS), help="Output format.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
-@click.option("--features", default=None, help="hf: include this feature set (features/NAME) as Array2D.")
+@click.option("--features", default=None, help="hf: include this feature set (features/NAME; a bare CNN name picks its only set) as Array2D.")
 @click.option("--version", "version", default=None, help="Export the clips as they were at this version or tag.")
 def export_cmd(dataset, fmt, out, features, version):
     """Export the clips of DATASET.
