@@ -16,7 +16,8 @@ def _yes(v) -> str:
 
 @click.command("doctor")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-@click.option("--bench", is_flag=True, help="Also time ResNet50 at each precision for a few seconds.")
+@click.option("--bench", is_flag=True, help="Also time ResNet50 at each precision, --bench-seconds in all (a "
+                                           "precision too slow for its share is timed by one frame, marked rough).")
 @click.option("--bench-seconds", default=5.0, show_default=True, type=click.FloatRange(min=0.5),
               help="Seconds the --bench micro-benchmark may take in all (per device).")
 def doctor_cmd(as_json, bench, bench_seconds):
@@ -74,7 +75,8 @@ def doctor_cmd(as_json, bench, bench_seconds):
         for col in ("device", "precision", "input", "batch", "frames/s", "x fp32"):
             b.add_column(col, justify="right")
         for x in r["bench"]:
-            b.add_row(x["device"], x["precision"], str(x["input"]), str(x["batch"]), f"{x['frames_per_s']:.1f}",
+            b.add_row(x["device"], x["precision"] + (" (emulated)" if x.get("emulated") else ""), str(x["input"]),
+                      str(x["batch"]), f"{x['frames_per_s']:.1f}" + (" (rough)" if x.get("rough") else ""),
                       f"{x['x_fp32']:.2f}" if x["x_fp32"] else "-")
         console.print(b)
     for n in r["notes"]:
