@@ -3,8 +3,9 @@
 How a block is read (the README says the same near its top):
 
 * A fenced block whose language is ``bash`` / ``sh`` / ``shell`` or ``python`` / ``py`` is
-  a snippet; a block without a language (diagrams, directory listings) or ``text`` is
-  not. Any other language fails :func:`test_readme_markers_are_well_formed`, so a
+  a snippet; a block without a language (diagrams, directory listings), ``text`` or a
+  configuration file's language (``nginx``, ``caddyfile``, ``json``, ``yaml``, ``toml``,
+  ``ini``) is not. Any other language fails :func:`test_readme_markers_are_well_formed`, so a
   snippet cannot slip past by its fence.
 * An HTML comment on the line right above the fence says how it is checked:
 
@@ -37,6 +38,8 @@ How a block is read (the README says the same near its top):
   - ``my_clips.csv``: four clips of one video in the csv format.
   - ``second_annotator/``: another dataset of the same videos (``train.txt test.txt``
     imported).
+  - ``alice.txt``, ``bob.txt``, ``rita.txt``: one-line password files (the team server's
+    ``users add --password-file`` examples).
   - ``BATCH`` (substituted in the line, not a file): the id of the newest batch in DS's
     log when the line runs.
 
@@ -60,7 +63,7 @@ from conftest import FIXTURES
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 SHELL, PYTHON = ("bash", "sh", "shell"), ("python", "py")
-NOT_SNIPPETS = ("", "text")
+NOT_SNIPPETS = ("", "text", "nginx", "caddyfile", "json", "yaml", "toml", "ini")  # shown, not run
 KINDS = ("usage", "new-ds", "skip")
 _FENCE = re.compile(r"^(\s*)```(\S*)\s*$")
 _MARKER = re.compile(r"^\s*<!--\s*readme-test:\s*(.*?)\s*-->\s*$")
@@ -162,6 +165,8 @@ def _write_inputs(wd: Path) -> None:
         for k, cmd in enumerate(["righthand take cup", "righthand pour water to cup", "lefthand stir tea", "wait"],
                                 start=1)))
     import_annotations(wd / "second_annotator", [wd / "train.txt", wd / "test.txt"], "iit-v2c")
+    for name in ("alice", "bob", "rita"):  # the team server's --password-file examples
+        (wd / f"{name}.txt").write_text(f"{name}-correct-horse-battery\n")
 
 
 @pytest.fixture(scope="module")
@@ -304,7 +309,7 @@ def _after_walk(wd: Path) -> None:
     assert c["P53_webcam02_P53_friedegg_12"]["end_frame"] == 700 and "P53_webcam02_P53_friedegg_23" in c
     assert c["P53_webcam02_P53_friedegg_14"]["end_frame"] == 981 and "P53_webcam02_P53_friedegg_15" not in c
     assert "P03_cam01_P03_coffee_22" not in c
-    added = [r for r in c.values() if r["command"] == "lefthand release cup"]
+    added = [r for r in c.values() if r["command"] == "lefthand place cup"]
     assert [(r["start_frame"], r["end_frame"]) for r in added] == [(140, 150)]
     assert (wd / "release" / "train.txt").read_text().count("\n\n") + (wd / "release" / "test.txt").read_text(
     ).count("\n\n") == len(c)
