@@ -6,7 +6,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from v2c_data.annotations import FORMATS
-from v2c_data.video.segment import CODECS, segment
+from v2c_data.video.segment import CODEC_CHOICES, COPY, segment
 from v2c_data.video.layout import LAYOUTS
 
 from .common import console, dataset_arg, err_console
@@ -34,8 +34,11 @@ def _jobs(value: str) -> int | str:
 @click.option("--stereo-channel", type=click.Choice(["ch0", "ch1"]), default="ch0", show_default=True,
               help="Which stereo file a 'stereo01' video id means (Breakfast layout).")
 @click.option("--write-clips", is_flag=True, help="Write each clip to DATASET/clips/<video_id>/<clip_id>.<ext>.")
-@click.option("--codec", type=click.Choice(sorted(CODECS)), default="mjpg", show_default=True,
-              help="Clip codec: mjpg (every OpenCV build reads it), ffv1 (lossless), mp4v.")
+@click.option("--codec", type=click.Choice(CODEC_CHOICES), default=COPY, show_default=True,
+              help="Clip codec. copy: the source's own codec and container, packets copied (bit-identical "
+                   "frames; a GOP codec's partial first/last GOP re-encoded), decode+encode as mjpg where that "
+                   "cannot be done exactly; or re-encode every frame: mjpg (every OpenCV build reads it), "
+                   "ffv1 (lossless), mp4v.")
 @click.option("--sample-frames", type=int, default=None, help="Also store N uniformly sampled frames per clip (samples/<video>/<clip>.npz).")
 @click.option("--jobs", "-j", default="1", show_default=True, callback=lambda c, p, v: _jobs(v),
               help="Videos processed in parallel worker processes; auto: one per CPU core this process may use.")
@@ -74,6 +77,8 @@ def segment_cmd(dataset, videos, layout, stereo_channel, write_clips, codec, sam
     for status, n in sorted(r.flagged_clips.items()):
         t.add_row(f"clips {status}", str(n))
     console.print(t)
+    for note in r.notices:
+        err_console.print(f"[yellow]note:[/] {escape(note)}", highlight=False)
     if r.videos_done == 0 and not r.wrote_manifests:
         console.print("nothing to do: every video is already segmented with these settings")
     for vid, reason in r.failed_videos[:20]:

@@ -46,6 +46,7 @@ class ClipRecord:
     clip_reason: str | None = None
     clip_path: str | None = None
     clip_frames: int | None = None
+    clip_write_mode: str | None = None  # copy / smart / encode (how segment wrote clip_path)
     verb: str | None = None
     action: str | None = None
     action_id: int | None = None

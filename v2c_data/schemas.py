@@ -40,6 +40,7 @@ class Column:
     type: str
     nullable: bool
     description: str
+    since: int = 1  # the schema version that added the column
 
 
 @dataclass(frozen=True)
@@ -122,8 +123,17 @@ class ManifestSchema:
                 f"{where}: written with {self.name} schema v{version}, this v2c-data reads up to "
                 f"v{self.version}; upgrade v2c-data"
             )
-        if int(version) < self.version:
+        if int(version) < self.version and not self.reads_version(int(version)):
             raise SchemaError(f"{where}: old {self.name} schema v{version}; rerun the command that writes it")
+
+    def reads_version(self, version: int) -> bool:
+        """Whether a file of an older ``version`` reads as this one: every column added
+        since then is nullable (it reads as nulls until the command that fills it runs).
+
+        >>> get_schema("clips").reads_version(1)
+        True
+        """
+        return all(c.nullable for c in self.columns if c.since > version)
 
 
 @lru_cache(maxsize=None)
@@ -138,7 +148,8 @@ def get_schema(name: str) -> ManifestSchema:
     except FileNotFoundError:
         raise SchemaError(f"unknown manifest schema {name!r}") from None
     d = json.loads(text)
-    cols = tuple(Column(c["name"], c["type"], bool(c["nullable"]), c["description"]) for c in d["columns"])
+    cols = tuple(Column(c["name"], c["type"], bool(c["nullable"]), c["description"], int(c.get("since", 1)))
+                 for c in d["columns"])
     for c in cols:
         if c.type not in _TYPES:
             raise SchemaError(f"schemas/{name}.json: unknown type {c.type} for {c.name}")

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from ..dataset import Dataset
-from ..errors import SchemaError
+from ..errors import SchemaError, VideoError
 from ..ids import id_problem, split_clip_id
 from ..records import ClipRecord
 
@@ -69,6 +69,9 @@ def validate_dataset(dataset: Dataset | str | os.PathLike) -> ValidationReport:
         per_video.setdefault(c.video_id, []).append(c)
     for vid, cs in per_video.items():
         _check_overlaps(vid, cs, add)
+    for c in records:
+        if c.clip_path is not None:
+            _check_clip_file(ds, c, add)
     from ..annotate.consequences import stale_problems  # cut files / features older than an edit
 
     rep.problems.extend(Problem(lv, code, msg, cid) for lv, code, msg, cid in stale_problems(ds, clips))
@@ -113,6 +116,35 @@ def _check_clip(c: ClipRecord, seen: dict[str, str], videos: dict[str, dict], ad
                 + (" (clamped by segment)" if level == "warning" else ""), level)
     if v is not None and v["status"] in ("missing", "unreadable"):
         err("video", f"video {c.video_id} is {v['status']}: {v.get('reason') or ''}".rstrip(": "))
+
+
+def _check_clip_file(ds: Dataset, c: ClipRecord, add: Callable[[Problem], None]) -> None:
+    """A cut clip file: how it was written is known, it exists inside the dataset, and it holds
+    ``clip_frames`` frames, which are the clip's (unless an edit made the file stale)."""
+    from ..video.cut import WRITE_MODES, clip_file_frames
+
+    def err(code: str, msg: str, level: str = "error") -> None:
+        add(Problem(level, code, msg, c.clip_id, c.where))
+
+    if c.clip_write_mode is not None and c.clip_write_mode not in WRITE_MODES:
+        err("clip-write-mode", f"clip_write_mode {c.clip_write_mode!r} is not one of {', '.join(WRITE_MODES)}")
+    elif c.clip_write_mode is None:
+        err("clip-write-mode", "clip file written before clip_write_mode was recorded; rerun segment --write-clips",
+            "warning")
+    p = (ds.root / str(c.clip_path)).resolve()
+    if ds.root.resolve() not in p.parents or not p.is_file():
+        err("clip-file", f"clip file {c.clip_path} is missing (or outside the dataset)")
+        return
+    try:
+        n = clip_file_frames(p)
+    except VideoError as e:
+        err("clip-file", str(e))
+        return
+    if c.clip_frames is not None and n != c.clip_frames:
+        err("clip-frames", f"clip file {c.clip_path} holds {n} frames, clip_frames says {c.clip_frames}")
+    elif c.clip_status in ("ok", "clamped") and n != c.end_frame - c.start_frame:
+        err("clip-frames", f"clip file {c.clip_path} holds {n} frames, the clip {c.start_frame}-{c.end_frame} has "
+            f"{c.end_frame - c.start_frame}")
 
 
 def _check_overlaps(vid: str, cs: list[ClipRecord], add: Callable[[Problem], None]) -> None:

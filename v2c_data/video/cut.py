@@ -113,6 +113,23 @@ def cut_support(source: str | os.PathLike) -> str | None:
     return None
 
 
+def clip_file_frames(path: str | os.PathLike) -> int:
+    """Frames a clip file holds: its video packets, counted without decoding.
+
+    Raises :class:`VideoError` naming the file when it cannot be read as a video.
+    """
+    import av
+
+    try:
+        with av.open(str(path)) as ct:
+            if not ct.streams.video:
+                raise VideoError(f"{path}: no video stream")
+            st = ct.streams.video[0]
+            return sum(1 for p in ct.demux(st) if p.size and not p.is_discard)
+    except (av.FFmpegError, OSError) as e:
+        raise VideoError(f"{path}: cannot be read as a video: {e}") from None
+
+
 def _encoder_name(codec: str) -> str | None:
     import av
 
@@ -171,6 +188,12 @@ def cut_clips(source: str | os.PathLike, requests: Sequence[CutRequest],
         cutter.abort()
         raise
     return cutter.results
+
+
+def _remove(requests: Sequence[CutRequest], done: dict[str, CutResult]) -> None:
+    for r in requests:
+        if r.clip_id in done:
+            r.path.unlink(missing_ok=True)
 
 
 class _Cutter:
@@ -258,9 +281,12 @@ class _Cutter:
             self._finish(cid)
 
     def abort(self) -> None:
+        """Drop the clips being written and the ones finished: a failed pass leaves no clip file."""
         for out in self.open.values():
             out.abort()
         self.open.clear()
+        _remove(self.todo, self.results)
+        self.results.clear()
 
 
 def _make_gop(packets: list[Any], first: int) -> _Gop:
@@ -458,4 +484,5 @@ def _annexb_to_avcc(data: bytes) -> bytes:
     return b"".join(out)
 
 
-__all__ = ["WRITE_MODES", "CutRequest", "CutResult", "CutUnsupported", "clip_suffix", "cut_clips", "cut_support"]
+__all__ = ["WRITE_MODES", "CutRequest", "CutResult", "CutUnsupported", "clip_file_frames", "clip_suffix", "cut_clips",
+           "cut_support"]

@@ -36,8 +36,10 @@ from ..dataset import Dataset
 from ..errors import ConfigError, DatasetError, VideoError
 from ..fsutil import atomic_path, atomic_write_bytes
 from ..ids import id_problem
+from ..notices import Notice
 from ..progress import ProgressFn, reporter
 from ..sampling import IMAGENET_MEAN_BGR, mean_frame, sample_frame_indices
+from .cut import CutRequest, CutUnsupported, clip_suffix, cut_clips
 from .layout import LAYOUTS, resolve_video
 from .probe import probe_video
 from .reader import iter_frames
@@ -45,6 +47,10 @@ from .workers import run_supervised
 
 #: codec name -> (FourCC, extension). MJPG is read back by every OpenCV build; FFV1 is lossless.
 CODECS = {"mjpg": ("MJPG", ".avi"), "ffv1": ("FFV1", ".avi"), "mp4v": ("mp4v", ".mp4")}
+#: ``codec="copy"``: keep the source's codec, cutting by packet copy (video/cut.py); clips it
+#: cannot cut exactly are decoded and encoded with ``FALLBACK_CODEC``.
+COPY, FALLBACK_CODEC = "copy", "mjpg"
+CODEC_CHOICES = (COPY, *CODECS)
 STATE_DIR = Path(".v2c") / "segment"
 RUNNERS = ("local", "ray")
 #: What one video's file, decoder or disk can raise: recorded for that video (and retried
@@ -58,7 +64,7 @@ class SegmentOptions:
     """What a segment pass produces; part of the key that decides whether a video is done."""
 
     write_clips: bool = False
-    codec: str = "mjpg"
+    codec: str = COPY
     sample_frames: int | None = None
     mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR
     layout: str = "auto"
@@ -100,6 +106,7 @@ class SegmentResult:
     flagged_clips: dict[str, int] = field(default_factory=dict)         # clip_status -> count
     wrote_manifests: bool = False
     jobs: int = 1             # worker processes used (jobs="auto" resolved)
+    notices: list[str] = field(default_factory=list)  # said once per run (e.g. clips encoded, not copied)
 
 
 def _state_path(root: Path, video_id: str) -> Path:
@@ -117,8 +124,12 @@ def process_video(job: VideoJob) -> dict[str, Any]:
     video = {**base, **probe}
     if probe["status"] != "ok":
         return _finish(job, video, {}, 0, t0)
+    note = None
     try:
-        decodable, written = _decode_pass(job, probe)
+        if job.options.write_clips and job.options.codec == COPY:
+            decodable, written, note = _copy_pass(job, probe)
+        else:
+            decodable, written = _decode_pass(job, probe)
     except VIDEO_IO_ERRORS as e:  # a decoder or disk error on one video must not stop the others
         video.update(status="unreadable", reason=f"decoding failed: {type(e).__name__}: {e}")
         res = _finish(job, video, {}, 0, t0)
@@ -131,15 +142,20 @@ def process_video(job: VideoJob) -> dict[str, Any]:
         video.update(status="truncated", reason=f"reports {probe['frames_reported']} frames but only {decodable} decode")
     if video.get("fps"):
         video["duration_s"] = decodable / video["fps"]
-    return _finish(job, video, written, decodable, t0)
+    res = _finish(job, video, written, decodable, t0)
+    if note:
+        res["cut_fallback"] = note  # this video's clips were encoded, not copied: why
+    return res
 
 
-def _finish(job: VideoJob, video: dict[str, Any], written: dict[str, int], decoded: int, t0: float) -> dict[str, Any]:
+def _finish(job: VideoJob, video: dict[str, Any], written: dict[str, tuple[int, str, str]], decoded: int,
+            t0: float) -> dict[str, Any]:
     clips: dict[str, dict[str, Any]] = {}
     status = video["status"]
     limit = video.get("frames_decodable")
     for c in job.clips:
-        upd: dict[str, Any] = {"end_frame": c.end, "end_frame_original": None, "clip_path": None, "clip_frames": None}
+        upd: dict[str, Any] = {"end_frame": c.end, "end_frame_original": None, "clip_path": None, "clip_frames": None,
+                               "clip_write_mode": None}
         if status == "missing":
             upd.update(clip_status="video_missing", clip_reason=f"video {job.video_id} not found")
         elif status == "unreadable" or limit is None:
@@ -152,14 +168,15 @@ def _finish(job: VideoJob, video: dict[str, Any], written: dict[str, int], decod
         else:
             upd.update(clip_status="ok", clip_reason=None)
         if c.clip_id in written:
-            upd["clip_path"] = _clip_rel_path(job, c.clip_id)
-            upd["clip_frames"] = written[c.clip_id]
+            upd["clip_frames"], upd["clip_write_mode"], upd["clip_path"] = written[c.clip_id]
         clips[c.clip_id] = upd
     return {"video": video, "clips": clips, "frames_decoded": decoded, "seconds": time.monotonic() - t0}
 
 
-def _clip_rel_path(job: VideoJob, clip_id: str) -> str:
-    return f"clips/{job.video_id}/{clip_id}{CODECS[job.options.codec][1]}"
+def _clip_rel_path(job: VideoJob, clip_id: str, codec: str | None = None) -> str:
+    codec = codec or job.options.codec
+    ext = clip_suffix(job.path or "") if codec == COPY else CODECS[codec][1]
+    return f"clips/{job.video_id}/{clip_id}{ext}"
 
 
 class _ClipWriter:
@@ -240,15 +257,18 @@ class _WriterThread:
         return self.counts
 
 
-def _decode_pass(job: VideoJob, probe: dict[str, Any]) -> tuple[int, dict[str, int]]:
-    """One sequential pass: count decodable frames, write clip files and sampled frames."""
+def _decode_pass(job: VideoJob, probe: dict[str, Any]) -> tuple[int, dict[str, tuple[int, str, str]]]:
+    """One sequential pass: count decodable frames, write clip files and sampled frames.
+
+    Returns the decodable frames and, per clip file written, ``(frames, write mode, path)``.
+    """
     opts = job.options
     root = Path(job.dataset_root)
     clips = sorted(job.clips, key=lambda c: (c.start, c.end, c.clip_id))
     reported = probe.get("frames_reported") or 0
     samples = _Samples(job, clips, reported) if opts.sample_frames else None
     wanted = None if opts.write_clips else (samples.wanted if samples else np.empty(0, np.int64))
-    fourcc = CODECS[opts.codec][0]
+    fourcc = CODECS[opts.codec][0] if opts.write_clips else None
     writer = _WriterThread() if opts.write_clips else None
     active: dict[str, ClipSpec] = {}
     nxt, n = 0, -1
@@ -277,7 +297,48 @@ def _decode_pass(job: VideoJob, probe: dict[str, Any]) -> tuple[int, dict[str, i
     decodable = n + 1
     if samples is not None:
         samples.finish(decodable)
-    return decodable, {k: v for k, v in written.items() if v}
+    return decodable, {k: (v, "encode", _clip_rel_path(job, k)) for k, v in written.items() if v}
+
+
+def _copy_pass(job: VideoJob, probe: dict[str, Any]) -> tuple[int, dict[str, tuple[int, str, str]], str | None]:
+    """Cut the clips by packet copy (video/cut.py, on a second thread) while the OpenCV pass
+    counts the decodable frames and takes the samples. A source that cannot be cut exactly
+    is decoded and encoded instead; the third value then says why."""
+    root = Path(job.dataset_root)
+    reqs = [CutRequest(c.clip_id, c.start, c.end, root / _clip_rel_path(job, c.clip_id)) for c in job.clips]
+    box: dict[str, Any] = {}
+
+    def cut() -> None:
+        try:
+            box["res"] = cut_clips(job.path, reqs)
+        except CutUnsupported as e:
+            box["unsupported"] = e
+        except BaseException as e:  # a disk error: raised on the decoding thread below
+            box["error"] = e
+
+    t = threading.Thread(target=cut, daemon=True)
+    t.start()
+    try:
+        decodable, _ = _decode_pass(_with_options(job, write_clips=False), probe)
+    finally:
+        t.join()
+    if "error" in box:
+        raise box["error"]
+    if "unsupported" in box:  # decode + encode instead, and say why (once per run: SegmentResult.notices)
+        _, written = _decode_pass(_with_options(job, codec=FALLBACK_CODEC), probe)
+        return decodable, written, str(box["unsupported"])
+    res = box["res"]
+    past = [r for r in reqs if r.clip_id in res and r.start + res[r.clip_id].frames > decodable]
+    if past:  # packets beyond what OpenCV decodes (a truncated file): cut those clips again, to there
+        res.update(cut_clips(job.path, past, stop=decodable))
+    return decodable, {r.clip_id: (res[r.clip_id].frames, res[r.clip_id].mode, _clip_rel_path(job, r.clip_id))
+                       for r in reqs if r.clip_id in res}, None
+
+
+def _with_options(job: VideoJob, **changes: Any) -> VideoJob:
+    from dataclasses import replace
+
+    return replace(job, options=replace(job.options, **changes))
 
 
 class _Samples:
@@ -357,7 +418,7 @@ def resolve_jobs(jobs: int | str, videos: int) -> int:
 
 
 def segment(dataset: Dataset | str | os.PathLike, videos: str | os.PathLike, *, layout: str = "auto",
-            stereo_channel: str = "ch0", write_clips: bool = False, codec: str = "mjpg",
+            stereo_channel: str = "ch0", write_clips: bool = False, codec: str = COPY,
             sample_frames: int | None = None, mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR,
             jobs: int | str = 1, video_timeout: float | None = None,
             annotations: Sequence[str | os.PathLike] | None = None, fmt: str | None = None,
@@ -429,8 +490,8 @@ def _options(layout: str, stereo_channel: str, codec: str, write_clips: bool, sa
         raise ConfigError(f"layout must be one of {', '.join(LAYOUTS)}")
     if stereo_channel not in ("ch0", "ch1"):
         raise ConfigError("stereo channel must be ch0 or ch1")
-    if codec not in CODECS:
-        raise ConfigError(f"codec must be one of {', '.join(CODECS)}")
+    if codec not in CODEC_CHOICES:
+        raise ConfigError(f"codec must be one of {', '.join(CODEC_CHOICES)}")
     if sample_frames is not None and sample_frames < 1:
         raise ConfigError("--sample-frames must be at least 1")
     if jobs != "auto" and (not isinstance(jobs, int) or jobs < 1):
@@ -484,6 +545,11 @@ class _SegmentRun:
         self.done(i, res)
 
     def summarise(self) -> None:
+        fallback = [(vid, st["cut_fallback"]) for vid, st in sorted(self.states.items()) if st.get("cut_fallback")]
+        if fallback:
+            self.result.notices.append(Notice(
+                f"{len(fallback)} video(s) could not be cut by copying packets, so their clips were decoded and "
+                f"encoded as {FALLBACK_CODEC} (clip_write_mode 'encode'); first: {fallback[0][1]}", code="cut-encoded"))
         for vid, st in sorted(self.states.items()):
             v = st["video"]
             if v["status"] in ("missing", "unreadable"):
