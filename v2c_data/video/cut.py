@@ -210,7 +210,8 @@ class _Cutter:
         st = ct.streams.video[0]
         self.st = st
         self.codec = st.codec_context.name
-        self.delay = 0
+        rate = st.average_rate or st.guessed_rate
+        self.frame_ticks = max(1, round(1 / (rate * st.time_base))) if rate and st.time_base else 1
         gop: list[Any] = []
         for p in ct.demux(st):
             if p.size == 0 or (p.pts is None and p.dts is None):
@@ -229,7 +230,6 @@ class _Cutter:
         g = _make_gop(packets, self.shown)
         if not g.packets[0].is_keyframe and self.shown == 0:
             g.closed = False  # a file that starts without a keyframe
-        self.delay = max([self.delay] + [p.pts - p.dts for p in packets if p.pts is not None and p.dts is not None])
         end = g.first + g.shown
         if self.stop is not None:
             end = min(end, self.stop)
@@ -305,6 +305,7 @@ def _clone(p: Any, pts: int | None = None, dts: int | None = None, data: bytes |
     q.pts = p.pts if pts is None else pts
     q.dts = p.dts if dts is None else dts
     q.time_base = p.time_base
+    q.duration = p.duration
     q.is_keyframe = p.is_keyframe
     return q
 
@@ -325,6 +326,7 @@ class _ClipOut:
         self.enc: Any = None
         self.copied = self.encoded = 0
         self.copied_last = False
+        self.delay = 0
         self.headers = _Headers(cutter.codec, bytes(cutter.st.codec_context.extradata or b""))
 
     def copy_gop(self, g: _Gop) -> None:
@@ -341,6 +343,10 @@ class _ClipOut:
         frames = cutter.decode(g)[lo - g.first:hi - g.first]
         if self.offset is None:
             self.offset = frames[0].pts
+        key = g.packets[0]
+        # Re-encoded frames have no reordering: their DTS runs the source keyframe's decode
+        # delay behind their PTS, so they meet copied GOPs on the source's own DTS grid.
+        self.delay = key.pts - key.dts if key.pts is not None and key.dts is not None else 0
         if self.enc is None:
             self.enc = _open_encoder(cutter.st, frames[0])
         for f in frames:
@@ -358,7 +364,7 @@ class _ClipOut:
 
     def _mux_encoded(self, pkt: Any) -> None:
         pts = pkt.pts - self.offset
-        dts = pts - self.cutter.delay
+        dts = pts - self.delay
         if self.last_dts is not None and dts <= self.last_dts:
             dts = self.last_dts + 1
         if dts > pts:
@@ -366,6 +372,7 @@ class _ClipOut:
                                  "frames' decode timestamps")
         data = self.headers.for_encoded(bytes(pkt))
         q = _clone(pkt, pts, dts, data)
+        q.duration = pkt.duration or self.cutter.frame_ticks
         self._mux(q)
 
     def _mux(self, q: Any) -> None:
