@@ -1,18 +1,21 @@
-"""Benchmark for `v2c-data segment` (issue #3).
+"""Benchmark for `v2c-data segment` (issues #3, #15, #25).
 
 Builds Breakfast-like synthetic videos (320x240, 15 fps, minutes long, clips tiling each
-video as in IIT-V2C) and measures on the same files:
+video as in IIT-V2C), once per source codec (``--sources``: mjpg = intra-only, xvid = MPEG-4
+part 2 with a GOP of 12, as OpenCV writes it), and measures on the same files:
   (a) plain sequential OpenCV decode of every frame (the floor)
   (b) segment without writing clips
-  (c) segment --write-clips (MJPG), one process (c2: --jobs 2; c3: --jobs auto, one
-      worker per usable core, the CLI's `segment --write-clips --jobs auto`)
+  (c) segment --write-clips (default --codec copy: packets copied, smart cut), one process
+      (c2: --jobs 2; c3: --jobs auto, one worker per usable core)
+  (c_enc) segment --write-clips --codec mjpg: every clip frame decoded and re-encoded (before #25)
   (d) per-clip seek-and-read (cap.set(POS_FRAMES) per clip), writing the same clip files
   (e) the public V2C pattern: every frame written to PNG, then read back per clip
 and the peak memory of segment --write-clips on a short and a long (default 1 hour) video.
 
-Run:  python bench/bench_segment.py [--videos 4 --minutes 3 --long-minutes 60] [--skip-memory]
+Run:  python bench/bench_segment.py [--videos 4 --minutes 3 --long-minutes 60] [--sources mjpg,xvid] [--skip-memory]
 
-Targets (issue #15): (c3) >= 8x (e) and >= 0.5x (a). The default of 4 videos lets 2 or 4
+Targets (issue #25): intra-only sources (c3) >= 20x (e) and >= 1x (a); XVID (c3) >= 8x (e)
+and >= 0.5x (a); memory flat in the video's length. The default of 4 videos lets 2 or 4
 workers share the videos evenly (IIT-V2C has 419 videos; 3 on 2 workers leaves one alone).
 """
 from __future__ import annotations
@@ -30,6 +33,7 @@ import cv2
 import numpy as np
 
 from public_baseline import dump_frames_to_png  # bench/ is on sys.path when run as a script
+from v2c_data import Dataset
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.video.segment import segment
 from v2c_data.synthetic.videos import make_synthetic
@@ -69,11 +73,33 @@ def png_pipeline(clips, videos: dict[str, Path], out: Path) -> None:
             cv2.imread(str(out / c.video_id / f"{i:06d}.png"))
 
 
-def write_long_video(path: Path, minutes: float) -> int:
+FOURCC = {"mjpg": "MJPG", "xvid": "XVID"}
+
+
+def transcode(videos: dict[str, Path], fourcc: str, out: Path) -> dict[str, Path]:
+    """The same videos written again with OpenCV in another codec (same names, under ``out``)."""
+    done = {}
+    for vid, p in videos.items():
+        q = out / p.name
+        out.mkdir(parents=True, exist_ok=True)
+        cap = cv2.VideoCapture(str(p))
+        w = cv2.VideoWriter(str(q), cv2.VideoWriter_fourcc(*fourcc), 15, (320, 240))
+        while True:
+            ok, f = cap.read()
+            if not ok:
+                break
+            w.write(f)
+        w.release()
+        cap.release()
+        done[vid] = q
+    return done
+
+
+def write_long_video(path: Path, minutes: float, fourcc: str = "MJPG") -> int:
     """A long video with cheap moving content (rendering must not dominate the benchmark)."""
     n = int(minutes * 60 * 15)
     path.parent.mkdir(parents=True, exist_ok=True)
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (320, 240))
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 15, (320, 240))
     base = np.full((240, 320, 3), 120, np.uint8)
     for i in range(n):
         f = base.copy()
@@ -96,17 +122,57 @@ def peak_rss_mb_of_segment(ds: Path, root: Path, ann: Path) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def long_video_case(tmp: Path, minutes: float) -> tuple[float, int]:
-    root = tmp / f"long{minutes}"
-    n = write_long_video(root / "P90_cam01_P90_tea.avi", minutes)
-    ann = tmp / f"long{minutes}_train.txt"
+def long_video_case(tmp: Path, minutes: float, fourcc: str = "MJPG") -> tuple[float, int]:
+    root = tmp / f"long{minutes}{fourcc}"
+    n = write_long_video(root / "P90_cam01_P90_tea.avi", minutes, fourcc)
+    ann = tmp / f"long{minutes}{fourcc}_train.txt"
     recs, pos, k, rng = [], 0, 1, np.random.default_rng(0)
     while pos < n - 2:
         length = int(min(rng.integers(2, 400), n - pos))
         recs.append(f"P90_cam01_P90_tea_{k}\n{pos} {pos + length}\nrighthand carry cup\n\n")
         pos, k = pos + length, k + 1
     ann.write_text("".join(recs))
-    return peak_rss_mb_of_segment(tmp / f"ds_long{minutes}", root, ann), n
+    return peak_rss_mb_of_segment(tmp / f"ds_long{minutes}{fourcc}", root, ann), n
+
+
+def run_approaches(s, videos: dict[str, Path], root: Path, tmp: Path, tag: str) -> dict[str, float]:
+    """Frames/s of every approach on ``videos`` (all under ``root``), the same files for each."""
+    paths = list(videos.values())
+    results: dict[str, float] = {}
+    t = time.perf_counter(); n = plain_decode(paths); results["a_plain_decode"] = n / (time.perf_counter() - t)
+    for name, kw in (("b_segment", {}), ("c_segment_write_clips", {"write_clips": True}),
+                     ("c2_segment_write_clips_jobs2", {"write_clips": True, "jobs": 2}),
+                     ("c3_segment_write_clips_jobs_auto", {"write_clips": True, "jobs": "auto"}),
+                     ("c_enc_segment_write_clips_codec_mjpg", {"write_clips": True, "codec": "mjpg"})):
+        ds = tmp / f"ds_{tag}_{name}"
+        import_annotations(ds, s.annotation_files, "iit-v2c")
+        t = time.perf_counter(); segment(ds, root, layout="flat", **kw)
+        results[name] = n / (time.perf_counter() - t)
+        if name == "c_segment_write_clips":
+            modes = Dataset.open(ds).read_df("clips")["clip_write_mode"].value_counts().to_dict()
+            print(f"[{tag}] clip_write_mode: {modes}")
+    out = tmp / f"seek_{tag}"; out.mkdir()
+    t = time.perf_counter(); seek_per_clip(s.clips, videos, out)
+    results["d_seek_per_clip"] = n / (time.perf_counter() - t)
+    out = tmp / f"png_{tag}"; out.mkdir()
+    t = time.perf_counter(); png_pipeline(s.clips, videos, out)
+    results["e_png_pipeline"] = n / (time.perf_counter() - t)
+    shutil.rmtree(out)
+    print(f"\n[{tag}] {n} frames decoded per approach")
+    print(f"{'approach':38s} {'frames/s':>10s} {'x plain':>8s} {'x PNG':>8s}")
+    for k, v in results.items():
+        print(f"{k:38s} {v:10.0f} {v / results['a_plain_decode']:8.2f} {v / results['e_png_pipeline']:8.2f}")
+    return results
+
+
+def print_results(tag: str, results: dict[str, float]) -> None:
+    a, e = results["a_plain_decode"], results["e_png_pipeline"]
+    for k, v in results.items():
+        print(f"RESULT {tag}_{k}_fps {v:.0f} frames/s")
+    print(f"RESULT {tag}_b_over_a {results['b_segment'] / a:.2f} x")
+    for k in ("c_segment_write_clips", "c3_segment_write_clips_jobs_auto", "c_enc_segment_write_clips_codec_mjpg"):
+        print(f"RESULT {tag}_{k.split('_segment')[0]}_over_e {results[k] / e:.2f} x")
+        print(f"RESULT {tag}_{k.split('_segment')[0]}_over_a {results[k] / a:.2f} x")
 
 
 def main() -> None:
@@ -114,6 +180,7 @@ def main() -> None:
     ap.add_argument("--videos", type=int, default=4)
     ap.add_argument("--minutes", type=float, default=3.0, help="length of each benchmark video")
     ap.add_argument("--long-minutes", type=float, default=60.0, help="length of the memory-test video")
+    ap.add_argument("--sources", default="mjpg,xvid", help="source codecs to measure (mjpg, xvid)")
     ap.add_argument("--tmp", default=None)
     ap.add_argument("--skip-memory", action="store_true", help="skip the peak-memory runs (the long video)")
     a = ap.parse_args()
@@ -127,50 +194,26 @@ def main() -> None:
     s = make_synthetic(tmp / "raw", n_videos=a.videos, clips_per_video=clips_per_video, min_len=2, max_len=88,
                        layouts=("flat",), gap_prob=0.05)
     print(f"built {a.videos} videos x ~{a.minutes} min, {len(s.clips)} clips in {time.perf_counter() - t:.1f} s")
-    paths = list(s.videos.values())
-    results: dict[str, float] = {}
-
-    t = time.perf_counter(); n = plain_decode(paths); results["a_plain_decode"] = n / (time.perf_counter() - t)
-    for name, kw in (("b_segment", {}), ("c_segment_write_clips", {"write_clips": True}),
-                     ("c2_segment_write_clips_jobs2", {"write_clips": True, "jobs": 2}),
-                     ("c3_segment_write_clips_jobs_auto", {"write_clips": True, "jobs": "auto"})):
-        ds = tmp / f"ds_{name}"
-        import_annotations(ds, s.annotation_files, "iit-v2c")
-        t = time.perf_counter(); segment(ds, s.flat_root, layout="flat", **kw)
-        results[name] = n / (time.perf_counter() - t)
-    out = tmp / "seek"; out.mkdir()
-    t = time.perf_counter(); seek_per_clip(s.clips, s.videos, out)
-    results["d_seek_per_clip"] = n / (time.perf_counter() - t)
-    out = tmp / "png"; out.mkdir()
-    t = time.perf_counter(); png_pipeline(s.clips, s.videos, out)
-    results["e_png_pipeline"] = n / (time.perf_counter() - t)
-    shutil.rmtree(out)
-
     from v2c_data.video.segment import resolve_jobs
 
     print(f"--jobs auto = {resolve_jobs('auto', a.videos)} worker process(es) here")
-    short_mb = long_mb = None
+    all_results = {}
+    for src in a.sources.split(","):
+        videos = s.videos if src == "mjpg" else transcode(s.videos, FOURCC[src], tmp / f"raw_{src}")
+        root = s.flat_root if src == "mjpg" else tmp / f"raw_{src}"
+        all_results[src] = run_approaches(s, videos, root, tmp, src)
+    memory = {}
     if not a.skip_memory:
-        short_mb, short_n = long_video_case(tmp, 1.0)
-        long_mb, long_n = long_video_case(tmp, a.long_minutes)
-
-    print(f"\n{n} frames decoded per approach")
-    print(f"{'approach':28s} {'frames/s':>10s} {'x plain':>8s}")
-    for k, v in results.items():
-        print(f"{k:28s} {v:10.0f} {v / results['a_plain_decode']:8.2f}")
-    if short_mb is not None:
-        print(f"peak RSS segment --write-clips: {short_mb:.0f} MB ({short_n} frames), {long_mb:.0f} MB ({long_n} frames)")
-    for k, v in results.items():
-        print(f"RESULT {k}_fps {v:.0f} frames/s")
-    print(f"RESULT b_over_a {results['b_segment'] / results['a_plain_decode']:.2f} x")
-    print(f"RESULT c_over_e {results['c_segment_write_clips'] / results['e_png_pipeline']:.2f} x")
-    print(f"RESULT c2_jobs2_over_e {results['c2_segment_write_clips_jobs2'] / results['e_png_pipeline']:.2f} x")
-    print(f"RESULT c3_jobs_auto_over_e {results['c3_segment_write_clips_jobs_auto'] / results['e_png_pipeline']:.2f} x")
-    print(f"RESULT c3_jobs_auto_over_a {results['c3_segment_write_clips_jobs_auto'] / results['a_plain_decode']:.2f} x")
-    print(f"RESULT c_over_d {results['c_segment_write_clips'] / results['d_seek_per_clip']:.2f} x")
-    if short_mb is not None:
-        print(f"RESULT peak_rss_short_mb {short_mb:.0f} MB")
-        print(f"RESULT peak_rss_long_mb {long_mb:.0f} MB")
+        for src in a.sources.split(","):
+            memory[src] = (long_video_case(tmp, 1.0, FOURCC[src]), long_video_case(tmp, a.long_minutes, FOURCC[src]))
+    for src, (short, long) in memory.items():
+        print(f"[{src}] peak RSS segment --write-clips: {short[0]:.0f} MB ({short[1]} frames), "
+              f"{long[0]:.0f} MB ({long[1]} frames)")
+    for src, results in all_results.items():
+        print_results(src, results)
+    for src, (short, long) in memory.items():
+        print(f"RESULT {src}_peak_rss_short_mb {short[0]:.0f} MB")
+        print(f"RESULT {src}_peak_rss_long_mb {long[0]:.0f} MB")
     if not a.tmp:
         shutil.rmtree(tmp, ignore_errors=True)
 
