@@ -295,15 +295,15 @@ def _make_gop(packets: list[Any], first: int) -> _Gop:
     return _Gop(packets, first, shown, closed=all(t >= key for t in shown) and not any(p.is_discard for p in packets))
 
 
-def _clone(p: Any, pts: int | None = None, dts: int | None = None, data: bytes | None = None) -> Any:
-    """A new packet with ``p``'s bytes (or ``data``) and flags; muxing consumes packets."""
+def _clone(p: Any, pts: int | None, dts: int | None, data: bytes | None = None) -> Any:
+    """A new packet with ``p``'s bytes (or ``data``) and flags and these timestamps (muxing
+    consumes a packet, and one source packet may go into several clips)."""
     import av
 
     data = bytes(p) if data is None else data
     q = av.Packet(len(data))  # its own buffer, zero-padded as decoders require
     memoryview(q)[:] = data
-    q.pts = p.pts if pts is None else pts
-    q.dts = p.dts if dts is None else dts
+    q.pts, q.dts = pts, dts
     q.time_base = p.time_base
     q.duration = p.duration
     q.is_keyframe = p.is_keyframe
@@ -335,7 +335,9 @@ class _ClipOut:
             self.offset = g.pts[0]
         for i, p in enumerate(g.packets):
             data = self.headers.for_copied(bytes(p), first=i == 0, after_encode=self.encoded > 0)
-            self._mux(_clone(p, p.pts - self.offset, p.dts - self.offset, data))
+            pts = None if p.pts is None else p.pts - self.offset  # AVI B-frames may carry only a DTS
+            dts = None if p.dts is None else p.dts - self.offset
+            self._mux(_clone(p, pts, dts, data))
         self.copied += g.shown
         self.copied_last = True
 
@@ -376,9 +378,10 @@ class _ClipOut:
         self._mux(q)
 
     def _mux(self, q: Any) -> None:
-        if self.last_dts is not None and q.dts <= self.last_dts:
-            raise CutUnsupported(f"{self.cutter.source}: clip {self.req.clip_id}: decode timestamps go back")
-        self.last_dts = q.dts
+        if q.dts is not None:
+            if self.last_dts is not None and q.dts <= self.last_dts:
+                raise CutUnsupported(f"{self.cutter.source}: clip {self.req.clip_id}: decode timestamps go back")
+            self.last_dts = q.dts
         q.stream = self.st
         self.ct.mux(q)
 
