@@ -228,8 +228,8 @@ class _Cutter:
     def _gop(self, packets: list[Any]) -> bool:
         """Serve one GOP to the clips that need it; False once no clip needs more."""
         g = _make_gop(packets, self.shown)
-        if not g.packets[0].is_keyframe and self.shown == 0:
-            g.closed = False  # a file that starts without a keyframe
+        if not g.packets[0].is_keyframe or (self.codec == "h264" and not _has_idr(bytes(g.packets[0]))):
+            g.closed = False  # a file that starts without a keyframe; an H.264 I-frame that is no IDR
         end = g.first + g.shown
         if self.stop is not None:
             end = min(end, self.stop)
@@ -293,6 +293,21 @@ def _make_gop(packets: list[Any], first: int) -> _Gop:
     shown = sorted(p.pts if p.pts is not None else p.dts for p in packets if not p.is_discard)
     key = packets[0].pts if packets[0].pts is not None else packets[0].dts
     return _Gop(packets, first, shown, closed=all(t >= key for t in shown) and not any(p.is_discard for p in packets))
+
+
+def _has_idr(data: bytes) -> bool:
+    """Whether length-prefixed H.264 data holds an IDR slice (NAL type 5): a closed GOP's start.
+
+    >>> _has_idr(bytes([0, 0, 0, 2, 0x06, 0, 0, 0, 0, 2, 0x65, 0x88])), _has_idr(bytes([0, 0, 0, 1, 0x41]))
+    (True, False)
+    """
+    pos = 0
+    while pos + 4 < len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        if data[pos + 4] & 0x1F == 5:
+            return True
+        pos += 4 + n
+    return False
 
 
 def _clone(p: Any, pts: int | None, dts: int | None, data: bytes | None = None) -> Any:
