@@ -114,6 +114,10 @@ def test_cut_gives_the_source_frames(tmp_path, name):
         assert [decode_index(f) for f in got] == list(range(r.start, e)), (name, r)
         assert _pyav_indices(r.path) == list(range(r.start, e)), (name, r)
         assert res[r.clip_id].frames == e - r.start == clip_file_frames(r.path)
+        cap = cv2.VideoCapture(str(r.path))  # what a seeking or counting OpenCV reader is told
+        assert cap.get(cv2.CAP_PROP_FRAME_COUNT) == e - r.start, (name, r)
+        assert abs(cap.get(cv2.CAP_PROP_FPS) - (19.62 if name.startswith("h264") else 15.0)) < 0.01, (name, r)
+        cap.release()
         exact = set(range(r.start, e)) if (res[r.clip_id].mode == "copy" or name in LOSSLESS) else \
             _whole_gop_frames(keys, r.start, e, N)
         if res[r.clip_id].mode == "smart":
@@ -123,10 +127,6 @@ def test_cut_gives_the_source_frames(tmp_path, name):
                 assert np.array_equal(f, ref[i]), (name, r, i)
             else:  # a re-encoded end: the same picture within the codec's loss
                 assert np.abs(f.astype(int) - ref[i]).mean() < 3.0, (name, r, i)
-    if name.startswith("h264"):  # the frame rate survives, and the edit list is honoured (frame counts above)
-        cap = cv2.VideoCapture(str(reqs[1].path))
-        assert abs(cap.get(cv2.CAP_PROP_FPS) - 19.62) < 0.01
-        cap.release()
     assert not list((tmp_path / "clips").glob(".*incomplete*"))
 
 
