@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import shutil
 import subprocess
 import sys
@@ -135,40 +136,64 @@ def long_video_case(tmp: Path, minutes: float, fourcc: str = "MJPG") -> tuple[fl
     return peak_rss_mb_of_segment(tmp / f"ds_long{minutes}{fourcc}", root, ann), n
 
 
+def cpu_seconds() -> float:
+    """CPU time of this process and its finished children (worker processes), all threads."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def run_approaches(s, videos: dict[str, Path], root: Path, tmp: Path, tag: str) -> dict[str, float]:
-    """Frames/s of every approach on ``videos`` (all under ``root``), the same files for each."""
+    """Frames/s of every approach on ``videos`` (all under ``root``), the same files for each;
+    also CPU ms per frame (``cpu_<name>``), which other jobs on the machine disturb far less."""
     paths = list(videos.values())
     results: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    c0 = cpu_seconds()
     t = time.perf_counter(); n = plain_decode(paths); results["a_plain_decode"] = n / (time.perf_counter() - t)
+    cpu["a_plain_decode"] = (cpu_seconds() - c0) * 1000 / n
     for name, kw in (("b_segment", {}), ("c_segment_write_clips", {"write_clips": True}),
                      ("c2_segment_write_clips_jobs2", {"write_clips": True, "jobs": 2}),
                      ("c3_segment_write_clips_jobs_auto", {"write_clips": True, "jobs": "auto"}),
                      ("c_enc_segment_write_clips_codec_mjpg", {"write_clips": True, "codec": "mjpg"})):
         ds = tmp / f"ds_{tag}_{name}"
         import_annotations(ds, s.annotation_files, "iit-v2c")
+        c0 = cpu_seconds()
         t = time.perf_counter(); segment(ds, root, layout="flat", **kw)
         results[name] = n / (time.perf_counter() - t)
+        cpu[name] = (cpu_seconds() - c0) * 1000 / n
         if name == "c_segment_write_clips":
             modes = Dataset.open(ds).read_df("clips")["clip_write_mode"].value_counts().to_dict()
             print(f"[{tag}] clip_write_mode: {modes}")
     out = tmp / f"seek_{tag}"; out.mkdir()
+    c0 = cpu_seconds()
     t = time.perf_counter(); seek_per_clip(s.clips, videos, out)
     results["d_seek_per_clip"] = n / (time.perf_counter() - t)
+    cpu["d_seek_per_clip"] = (cpu_seconds() - c0) * 1000 / n
     out = tmp / f"png_{tag}"; out.mkdir()
+    c0 = cpu_seconds()
     t = time.perf_counter(); png_pipeline(s.clips, videos, out)
     results["e_png_pipeline"] = n / (time.perf_counter() - t)
+    cpu["e_png_pipeline"] = (cpu_seconds() - c0) * 1000 / n
     shutil.rmtree(out)
     print(f"\n[{tag}] {n} frames decoded per approach")
-    print(f"{'approach':38s} {'frames/s':>10s} {'x plain':>8s} {'x PNG':>8s}")
+    print(f"{'approach':38s} {'frames/s':>10s} {'x plain':>8s} {'x PNG':>8s} {'CPU ms/frame':>13s}")
     for k, v in results.items():
-        print(f"{k:38s} {v:10.0f} {v / results['a_plain_decode']:8.2f} {v / results['e_png_pipeline']:8.2f}")
+        print(f"{k:38s} {v:10.0f} {v / results['a_plain_decode']:8.2f} {v / results['e_png_pipeline']:8.2f} "
+              f"{cpu[k]:13.3f}")
+    results.update({f"cpu_{k}": v for k, v in cpu.items()})
     return results
 
 
 def print_results(tag: str, results: dict[str, float]) -> None:
     a, e = results["a_plain_decode"], results["e_png_pipeline"]
     for k, v in results.items():
-        print(f"RESULT {tag}_{k}_fps {v:.0f} frames/s")
+        if k.startswith("cpu_"):
+            print(f"RESULT {tag}_{k}_ms_per_frame {v:.3f} ms")
+        else:
+            print(f"RESULT {tag}_{k}_fps {v:.0f} frames/s")
+    cpu_e = results["cpu_e_png_pipeline"]
+    print(f"RESULT {tag}_cpu_e_over_c {cpu_e / results['cpu_c_segment_write_clips']:.2f} x (CPU per frame, PNG / cut)")
+    print(f"RESULT {tag}_cpu_a_over_c {results['cpu_a_plain_decode'] / results['cpu_c_segment_write_clips']:.2f} x")
     print(f"RESULT {tag}_b_over_a {results['b_segment'] / a:.2f} x")
     for k in ("c_segment_write_clips", "c3_segment_write_clips_jobs_auto", "c_enc_segment_write_clips_codec_mjpg"):
         print(f"RESULT {tag}_{k.split('_segment')[0]}_over_e {results[k] / e:.2f} x")
