@@ -14,8 +14,8 @@ packets up to the next one). For every clip:
 
 A clip written only by copying is ``copy``; one with re-encoded frames is ``smart``.
 What this module cannot cut exactly (no encoder, open GOPs, an unknown codec's headers)
-raises :class:`CutUnsupported` before anything is renamed into place; the caller then
-decodes and encodes the clip instead (``encode``). Memory: one GOP of packets plus, at a
+raises :class:`CutUnsupported` and leaves no clip file of that pass behind; the caller then
+decodes and encodes the clips instead (``encode``). Memory: one GOP of packets plus, at a
 clip boundary, that GOP's decoded frames; nothing grows with the video's length.
 
 >>> import tempfile, pathlib, cv2
@@ -44,7 +44,7 @@ WRITE_MODES = ("copy", "smart", "encode")
 ENCODERS: dict[str, tuple[str, ...]] = {"mpeg4": ("mpeg4",), "h264": ("libx264", "libopenh264"), "ffv1": ("ffv1",),
                                         "mjpeg": ("mjpeg",)}
 #: Codecs whose every frame stands alone and carries no stream header: copying never needs one.
-INTRA_ONLY = ("mjpeg", "png", "rawvideo", "qtrle", "huffyuv", "utvideo")
+INTRA_ONLY = ("mjpeg", "png", "rawvideo", "huffyuv", "utvideo")
 #: Encoder options for the re-encoded ends: near-lossless, no B-frames (so DTS = PTS there).
 ENCODER_OPTIONS = {"mpeg4": {"qmin": "1", "qmax": "2", "bf": "0"},
                    "libx264": {"crf": "10", "preset": "veryfast", "bf": "0", "tune": "fastdecode"},
@@ -168,8 +168,8 @@ def cut_clips(source: str | os.PathLike, requests: Sequence[CutRequest],
 
     Each clip goes to a temporary name beside its ``path`` and is renamed into place
     when complete; a clip with no frames in the source writes no file and is absent from
-    the result. Raises :class:`CutUnsupported` (nothing renamed into place) when the
-    source turns out not to be cuttable exactly.
+    the result. Raises :class:`CutUnsupported` (after removing the clip files this call
+    wrote) when the source turns out not to be cuttable exactly.
     """
     import av
 
