@@ -54,6 +54,21 @@ def _write_h264(path: Path, n: int = N, rate: Fraction = Fraction(981, 50)) -> N
             ct.mux(p)
 
 
+def _write_h264_open_gop(path: Path, n: int = N) -> None:
+    """H.264 whose keyframes are non-IDR I-frames with B-frames before them: open GOPs."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with av.open(str(path), "w") as ct:
+        st = ct.add_stream("libx264", rate=15)
+        st.width, st.height, st.pix_fmt = 320, 240, "yuv420p"
+        st.codec_context.options = {"bf": "3", "preset": "veryfast", "crf": "20",
+                                    "x264-params": "keyint=12:min-keyint=12:scenecut=0:open-gop=1"}
+        for i in range(n):
+            for p in st.encode(av.VideoFrame.from_ndarray(index_frame(i), format="bgr24")):
+                ct.mux(p)
+        for p in st.encode(None):
+            ct.mux(p)
+
+
 def _has_encoder(name: str) -> bool:
     try:
         av.codec.Codec(name, "w")
@@ -175,6 +190,23 @@ def test_uncuttable_codec_is_encoded_and_said_once(tmp_path):
     assert [decode_index(f) for f in got] == list(range(5, 30)) == list(range(row["start_frame"], row["end_frame"]))
     rep = validate_dataset(tmp_path / "ds")
     assert rep.ok() and not [p for p in rep.problems if p.code.startswith("clip-")]
+
+
+def test_open_gop_source_is_encoded_exactly_and_leaves_no_copied_file(tmp_path):
+    if not _has_encoder("libx264"):
+        pytest.skip("this FFmpeg build has no H.264 encoder to make the source with")
+    root = tmp_path / "videos"
+    _write_h264_open_gop(root / "vid.mp4")
+    ann = write_iit(tmp_path / "train.txt", [("vid_1", 0, 12, "wait"), ("vid_2", 12, 24, "wait"),
+                                             ("vid_3", 24, 50, "wait")])
+    r = segment(tmp_path / "ds", root, layout="flat", write_clips=True, annotations=[ann], fmt="iit-v2c")
+    assert len(r.notices) == 1 and "open GOP" in r.notices[0]
+    c = Dataset.open(tmp_path / "ds").read_df("clips").set_index("clip_id")
+    assert set(c["clip_write_mode"]) == {"encode"} and all(p.endswith(".avi") for p in c["clip_path"])
+    for cid, row in c.iterrows():
+        got = [decode_index(f) for f in read_video_frames(tmp_path / "ds" / row["clip_path"])]
+        assert got == list(range(row["start_frame"], row["end_frame"])), cid
+    assert not list((tmp_path / "ds" / "clips").rglob("*.mp4"))  # the copies made before the open GOP are gone
 
 
 def test_truncated_source_clip_ends_where_opencv_stops(tmp_path):
