@@ -76,6 +76,8 @@ def segment_cmd(dataset, videos, layout, stereo_channel, write_clips, codec, sam
     t.add_row("frames decoded", f"{r.frames_decoded:,} in {r.seconds:.1f} s ({r.jobs} worker process(es))")
     for status, n in sorted(r.flagged_clips.items()):
         t.add_row(f"clips {status}", str(n))
+    if r.clip_files:
+        t.add_row("clip files", ", ".join(f"{n} {mode}" for mode, n in sorted(r.clip_files.items())))
     console.print(t)
     for note in r.notices:
         err_console.print(f"[yellow]note:[/] {escape(note)}", highlight=False)

@@ -160,6 +160,7 @@ def _segment_ds(tmp_path: Path, fourcc: str, n_videos: int = 2, **kw):
 def test_segment_records_mode_and_frames_and_validate_checks_them(tmp_path):
     r, c = _segment_ds(tmp_path, "XVID", n_videos=1)
     assert r.failed_videos == [] and r.notices == []
+    assert r.clip_files == c["clip_write_mode"].value_counts().to_dict()
     assert set(c["clip_write_mode"]) == {"copy", "smart"}
     assert c.loc["P03_cam01_P03_tea_1", "clip_write_mode"] == "copy"   # 0-12: one whole GOP
     assert c.loc["P03_cam01_P03_tea_2", "clip_write_mode"] == "smart"  # 5-30: both ends re-encoded
@@ -190,6 +191,9 @@ def test_uncuttable_codec_is_encoded_and_said_once(tmp_path):
     assert [decode_index(f) for f in got] == list(range(5, 30)) == list(range(row["start_frame"], row["end_frame"]))
     rep = validate_dataset(tmp_path / "ds")
     assert rep.ok() and not [p for p in rep.problems if p.code.startswith("clip-")]
+    p = run_cli("segment", tmp_path / "ds", "--videos", tmp_path / "videos", "--layout", "flat", "--write-clips")
+    assert p.returncode == 0 and p.stderr.count("note:") == 1 and "2 video(s)" in p.stderr
+    assert "16 encode" in p.stdout  # the clip files row
 
 
 def test_open_gop_source_is_encoded_exactly_and_leaves_no_copied_file(tmp_path):

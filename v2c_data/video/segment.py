@@ -107,6 +107,7 @@ class SegmentResult:
     wrote_manifests: bool = False
     jobs: int = 1             # worker processes used (jobs="auto" resolved)
     notices: list[str] = field(default_factory=list)  # said once per run (e.g. clips encoded, not copied)
+    clip_files: dict[str, int] = field(default_factory=dict)  # clip_write_mode -> clip files
 
 
 def _state_path(root: Path, video_id: str) -> Path:
@@ -557,6 +558,9 @@ class _SegmentRun:
             for upd in st["clips"].values():
                 if upd["clip_status"] != "ok":
                     self.result.flagged_clips[upd["clip_status"]] = self.result.flagged_clips.get(upd["clip_status"], 0) + 1
+                mode = upd.get("clip_write_mode")
+                if mode:
+                    self.result.clip_files[mode] = self.result.clip_files.get(mode, 0) + 1
 
 
 def _job_key(job: VideoJob) -> str:
