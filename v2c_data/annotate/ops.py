@@ -225,7 +225,7 @@ def split_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, at: int, base_v
         check_base(ds, lv, clip_id, base_version, {"end_frame": at})
         first = {**old, "end_frame": at}
         second = {**old, "clip_id": _next_clip_id(lv, old["video_id"]), "start_frame": at,
-                  "clip_index": None, "clip_path": None, "clip_frames": None}
+                  "clip_index": None, "clip_path": None, "clip_frames": None, "clip_write_mode": None}
         p = split_clip_id(second["clip_id"])
         second["clip_index"] = p[1] if p and p[1] < 2**31 else None
         first["end_frame_original"] = None
