@@ -6,6 +6,7 @@ import tempfile
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -14,9 +15,9 @@ from conftest import run_cli, write_iit
 from v2c_data import Dataset
 from v2c_data import annotate as an
 from v2c_data.annotate.errors import EditRefused, StaleEditError
-from v2c_data.annotate.log import read_events
-from v2c_data.annotate.snapshot import read_snapshot
-from v2c_data.annotate.state import apply_events
+from v2c_data.journal.log import read_events
+from v2c_data.journal.snapshot import read_snapshot
+from v2c_data.journal.replay import apply_events
 from v2c_data.annotations.export import export_dataset
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.annotations.validate import validate_dataset
@@ -64,12 +65,13 @@ def test_import_is_version_one_with_history(ds):
     assert ev[0].new["end_frame"] == 90 and ev[0].actor and ev[0].tool_version
 
 
-def test_edit_frames_and_command_are_logged_not_rewritten(ds, monkeypatch):
+def test_edit_frames_and_command_are_logged_and_the_file_is_current(ds, monkeypatch):
     monkeypatch.setenv("V2C_ACTOR", "carol")
-    before = (ds.root / "clips.parquet").read_bytes()
     r = an.edit_clip(ds, f"{V}_2", end=88, command="  Righthand   CARRY mug ", base_version=1, reason="late end")
     assert r.version == 2 and r.events == 2
-    assert (ds.root / "clips.parquet").read_bytes() == before  # O(1): the manifest is not rewritten
+    # the file any outside reader opens holds the edit once edit_clip returns
+    plain = pq.read_table(ds.root / "clips.parquet").to_pylist()
+    assert [(c["end_frame"], c["command"]) for c in plain if c["clip_id"] == f"{V}_2"] == [(88, "righthand carry mug")]
     got = row(Dataset.open(ds.root), f"{V}_2")
     assert (got["end_frame"], got["command"]) == (88, "righthand carry mug")
     ev = an.history(ds, f"{V}_2", since=1)

@@ -295,8 +295,9 @@ def test_not_a_dataset(tmp_path):
         Dataset.open(tmp_path)
 
 
-def test_lock_refuses_second_writer(tmp_path, iit_files):
+def test_lock_refuses_second_writer(tmp_path, iit_files, monkeypatch):
     import_annotations(tmp_path / "ds", iit_files, "iit-v2c")
+    monkeypatch.setenv("V2C_LOCK_WAIT", "0.3")  # a writer waits this long for another's commit
     with dataset_lock(tmp_path / "ds"):
         with pytest.raises(DatasetError, match="another v2c-data command"):
             import_annotations(tmp_path / "ds", iit_files, "iit-v2c")

@@ -51,7 +51,8 @@ def test_segment_refuses_unsafe_ids_written_into_a_manifest(tmp_path):
     assert not (tmp_path / "etc").exists()
 
 
-def test_killed_lock_holder_does_not_block_forever(tmp_path):
+def test_killed_lock_holder_does_not_block_forever(tmp_path, monkeypatch):
+    monkeypatch.setenv("V2C_LOCK_WAIT", "0.5")  # commits hold the lock for ms; a writer waits this long
     write_iit(tmp_path / "train.txt", [("v_1", 0, 5, "wait")])
     import_annotations(tmp_path / "ds", [tmp_path / "train.txt"], "iit-v2c")
     code = ("import time, sys\nfrom v2c_data.fsutil import dataset_lock\n"

@@ -1,13 +1,19 @@
-"""The dataset directory: ``dataset.json`` plus Parquet manifests, read and written safely.
+"""Layer 3 of the storage stack: the dataset directory, ``dataset.json`` plus its manifests.
+
+:class:`Dataset` reads a manifest now or at a version, commits changes against a base
+version, and holds the one (re-entrant) dataset lock, only while a commit is written.
+``clips`` and ``reviews`` are journaled (:mod:`v2c_data.journal`); the other manifests are
+plain Parquet files (:mod:`v2c_data.parquet`).
 
 >>> import tempfile
 >>> ds = Dataset.create(tempfile.mkdtemp() + "/demo")
->>> ds.has("clips")
-False
+>>> ds.has("clips"), ds.current_version()
+(False, 0)
 """
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as _dt
 import json
 import os
@@ -16,17 +22,20 @@ from typing import Any, Iterator
 
 import pandas as pd
 import pyarrow as pa
-import pyarrow.compute as pc
-import pyarrow.parquet as pq
 
 from . import __version__
-from .errors import DatasetError, SchemaError
-from .fsutil import atomic_write_bytes, atomic_write_with, dataset_lock, sha256_file
+from .errors import DatasetError
+from .fsutil import atomic_write_bytes, dataset_lock, holds_lock, sha256_file
+from .journal.log import default_actor
+from .journal.snapshot import write_snapshot
+from .journal import (LOGGED, Change, EditResult, Merged, commit_changes, head_version, live, merge_changes,
+                      state_at, table_changes)
+from .parquet import check_unique_keys, read_parquet_checked, table_to_df, write_parquet_checked
 from .schemas import get_schema, schema_versions
 
 MANIFESTS = ("videos", "clips", "actions")
-_LOGGED = ("clips", "reviews")  # manifests kept as snapshot + annotation log
 FORMAT_VERSION = 1
+__all__ = ["Dataset", "MANIFESTS", "FORMAT_VERSION", "read_parquet_checked", "write_parquet_checked", "table_to_df"]
 
 
 class Dataset:
@@ -37,9 +46,10 @@ class Dataset:
     :meth:`write` (validated, atomic). Commands that change the dataset hold :meth:`lock`.
     """
 
-    def __init__(self, root: str | os.PathLike, meta: dict[str, Any]):
+    def __init__(self, root: str | os.PathLike, meta: dict[str, Any], version: int | None = None):
         self.root = Path(root)
         self.meta = meta
+        self.version = version  # None: the dataset now; a number: a read-only view (see at())
 
     # -- creation -----------------------------------------------------------------
     @classmethod
@@ -81,6 +91,17 @@ class Dataset:
             raise DatasetError(f"{path}: not valid JSON ({e})") from None
         return cls(root, _checked_meta(path, meta))
 
+    @classmethod
+    def coerce(cls, ds: "Dataset | str | os.PathLike") -> "Dataset":
+        """``ds`` itself, or the dataset at that path (every API takes either).
+
+        >>> import tempfile
+        >>> d = tempfile.mkdtemp() + "/c"; _ = Dataset.create(d)
+        >>> Dataset.coerce(d).has("clips")
+        False
+        """
+        return ds if isinstance(ds, Dataset) else cls.open(ds)
+
     # -- metadata -----------------------------------------------------------------
     def save_meta(self) -> None:
         self.meta["tool_version"] = __version__
@@ -109,13 +130,13 @@ class Dataset:
     def read(self, manifest: str, schema: str | None = None) -> pa.Table:
         """Read a manifest, checked against its schema; an empty table when absent.
 
-        ``clips`` and ``reviews`` are the current state: the snapshot file plus the edits
-        logged since (see :mod:`v2c_data.annotate`), so every command sees every edit.
+        ``clips`` and ``reviews`` are the current state (or the state at :attr:`version`
+        for a view from :meth:`at`), kept in memory and followed incrementally.
         """
-        if manifest in _LOGGED and schema in (None, manifest):
-            from .annotate.versions import read_current
-
-            return read_current(self, manifest)
+        if manifest in LOGGED and schema in (None, manifest):
+            if self.version is not None:
+                return state_at(self.root, manifest, self.version)
+            return live(self.root, manifest).table()
         sch = get_schema(schema or manifest)
         path = self.path(manifest)
         if not path.exists():
@@ -126,17 +147,33 @@ class Dataset:
         """Read a manifest as a pandas DataFrame with nullable dtypes."""
         return table_to_df(self.read(manifest))
 
+    def read_versioned(self, manifest: str = "clips") -> tuple[pa.Table, int]:
+        """A logged manifest now and the version it is at: the base of work done unlocked."""
+        if self.version is not None:
+            return self.read(manifest), self.version
+        lv = live(self.root, manifest)
+        with lv.lock:
+            return lv.table(), lv.version
+
+    def current_version(self) -> int:
+        """The dataset's version: the number of batches committed (the view's version for :meth:`at`)."""
+        return head_version(self.root) if self.version is None else self.version
+
+    def at(self, version: int) -> "Dataset":
+        """A read-only view of this dataset as it was at ``version`` (resolve names first)."""
+        return Dataset(self.root, self.meta, version=version)
+
     def write(self, manifest: str, table: pa.Table | pd.DataFrame, schema: str | None = None) -> pa.Table:
         """Validate and atomically write a manifest; returns the table as written.
 
-        Writing ``clips`` records the difference to the current clips in the log as one
-        batch (:func:`v2c_data.annotate.commit_clips`; name the command there to label it).
+        ``clips`` and ``reviews`` are committed (:meth:`commit_table`, command ``write``):
+        the difference to the current table goes to the log as one batch.
         """
-        if manifest in _LOGGED and schema in (None, manifest):
-            from .annotate.bulk import commit_table
-
-            return commit_table(self, manifest, table, command="write")
-        return write_parquet_checked(self.path(manifest), table, schema or manifest)
+        self._writable()
+        if manifest in LOGGED and schema in (None, manifest):
+            return self.commit_table(manifest, table, command="write").table
+        with self.lock():
+            return write_parquet_checked(self.path(manifest), table, schema or manifest)
 
     def write_table_if_changed(self, manifest: str, rows: list[dict[str, Any]]) -> bool:
         """Write ``rows`` as ``manifest`` unless the file already holds exactly them."""
@@ -146,17 +183,81 @@ class Dataset:
         self.write(manifest, table)
         return True
 
+    # -- commits ------------------------------------------------------------------
+    def commit(self, changes: list[Change], *, command: str, actor: str, reason: str | None = None,
+               base_version: int | None = None) -> EditResult:
+        """Commit ``changes`` as one batch (one new version), holding the lock only for that.
+
+        The caller has checked them against the present (under :meth:`lock`, when it must
+        see the present unchanged: the lock is re-entrant).
+        """
+        self._writable()
+        with self.lock():
+            return commit_changes(self.root, changes, command=command, actor=actor, reason=reason,
+                                  base_version=base_version)
+
+    def commit_table(self, manifest: str, table: pa.Table | pd.DataFrame, *, command: str,
+                     actor: str | None = None, reason: str | None = None, base: pa.Table | None = None,
+                     base_version: int | None = None, derived: tuple[str, ...] = (),
+                     inputs: tuple[str, ...] = ()) -> "TableCommit":
+        """Make ``table`` the new ``clips`` / ``reviews``: its difference to ``base`` is committed.
+
+        Without ``base`` the difference to the current table is committed as is. With
+        ``base`` (the table read at ``base_version``, see :meth:`read_versioned`) the work
+        was done unlocked: the change is merged three-way with what others committed since
+        (:func:`v2c_data.journal.merge_changes`: ``derived`` fields are recomputed, never
+        refused or overwritten; any other field changed by both is refused).
+        """
+        self._writable()
+        sch = get_schema(manifest)
+        new = sch.conform(table, str(self.path(manifest)))
+        check_unique_keys(new, manifest, str(self.path(manifest)))
+        who = default_actor(actor)
+        with self.lock():
+            lv = live(self.root, manifest)
+            if base is None:
+                merged = Merged(table_changes(lv.table(), new, manifest, command))
+            else:
+                ours = table_changes(sch.conform(base), new, manifest, command)
+                merged = merge_changes(lv, ours, base_version, derived=derived, inputs=inputs)
+            res = commit_changes(self.root, merged.changes, command=command, actor=who, reason=reason,
+                                 base_version=base_version)
+            if not self.has(manifest) and manifest == "clips":
+                write_snapshot(self.root, manifest, lv.table(), res.version)
+            return TableCommit(res, merged, lv.table())
+
     @contextlib.contextmanager
-    def lock(self, wait: bool = False) -> Iterator["Dataset"]:
-        """Exclusive writer lock (see :func:`v2c_data.fsutil.dataset_lock`)."""
+    def lock(self, wait: bool = True) -> Iterator["Dataset"]:
+        """The dataset lock (re-entrant in a thread): hold it only while a commit is written.
+
+        It waits for another writer's commit (milliseconds) up to
+        :func:`v2c_data.fsutil.lock_wait_seconds`; ``wait=False`` refuses at once instead.
+        """
+        if holds_lock(self.root):
+            yield self
+            return
         with dataset_lock(self.root, wait=wait):
             # Another command may have changed dataset.json since this object read it:
             # work from the current file so its changes are not written back over.
             self.meta = Dataset.open(self.root).meta
             yield self
 
+    def _writable(self) -> None:
+        if self.version is not None:
+            raise DatasetError(f"{self.root}: a view at version {self.version} is read-only")
+
     def __repr__(self) -> str:
-        return f"Dataset({str(self.root)!r})"
+        at = f", version={self.version}" if self.version is not None else ""
+        return f"Dataset({str(self.root)!r}{at})"
+
+
+@dataclasses.dataclass
+class TableCommit:
+    """What :meth:`Dataset.commit_table` did: the batch, the merge, and the table now."""
+
+    result: EditResult
+    merged: Merged
+    table: pa.Table
 
 
 def _checked_meta(path: Path, meta: Any) -> dict[str, Any]:
@@ -171,53 +272,3 @@ def _checked_meta(path: Path, meta: Any) -> dict[str, Any]:
         raise DatasetError(f"{path}: 'sources' is not a list")
     meta.setdefault("sources", [])
     return meta
-
-
-def table_to_df(table: pa.Table) -> pd.DataFrame:
-    """Arrow → pandas keeping integer columns with nulls as nullable integers."""
-    return table.to_pandas(types_mapper=_pandas_type)
-
-
-def _pandas_type(t: pa.DataType):
-    if pa.types.is_int32(t):
-        return pd.Int32Dtype()
-    if pa.types.is_int64(t):
-        return pd.Int64Dtype()
-    if pa.types.is_string(t):
-        return pd.StringDtype()
-    if pa.types.is_boolean(t):
-        return pd.BooleanDtype()
-    return None
-
-
-def read_parquet_checked(path: Path, schema_name: str) -> pa.Table:
-    """Read a Parquet file and insist it is the named manifest at the current version."""
-    sch = get_schema(schema_name)
-    try:
-        file_schema = pq.read_schema(path)
-    except (pa.ArrowInvalid, OSError) as e:
-        raise SchemaError(f"{path}: not a readable Parquet file ({e}); restore it or rerun the command that writes it") from None
-    sch.check_file_schema(file_schema, str(path))
-    try:
-        table = pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as e:
-        raise SchemaError(f"{path}: corrupt Parquet file ({e})") from None
-    try:
-        return sch.conform(table.replace_schema_metadata(None), str(path))
-    except SchemaError as e:
-        raise SchemaError(f"{e} (file does not match schemas/{sch.name}.json)") from None
-
-
-def write_parquet_checked(path: Path, table: pa.Table | pd.DataFrame, schema_name: str,
-                          metadata: dict[bytes, bytes] | None = None) -> pa.Table:
-    sch = get_schema(schema_name)
-    t = sch.conform(table, str(path))
-    if metadata:
-        t = t.replace_schema_metadata(metadata)
-    if sch.primary_key:
-        keys = t.column(sch.primary_key)
-        if pc.count_distinct(keys).as_py() != len(keys):
-            raise SchemaError(f"{path}: duplicate values in key column {sch.primary_key}")
-    # Deterministic bytes: no statistics that depend on anything but the data.
-    atomic_write_with(path, lambda tmp: pq.write_table(t, tmp, compression="zstd"), suffix=".parquet")
-    return t

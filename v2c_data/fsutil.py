@@ -8,6 +8,7 @@ import hashlib
 import os
 import tempfile
 import threading
+import time
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -104,27 +105,50 @@ def atomic_write_with(final: str | os.PathLike, writer: Callable[[Path], None], 
         writer(tmp)
 
 
+#: how long a writer waits for another's commit before it gives up (seconds); commits hold
+#: the lock for milliseconds, so a longer wait means a stuck or foreign holder
+LOCK_WAIT_S = 10.0
+
+
+def lock_wait_seconds() -> float:
+    """The lock wait: ``$V2C_LOCK_WAIT`` seconds, else :data:`LOCK_WAIT_S`."""
+    try:
+        return float(os.environ.get("V2C_LOCK_WAIT", LOCK_WAIT_S))
+    except ValueError:
+        return LOCK_WAIT_S
+
+
+def _acquire(fd: int, directory: str | os.PathLike, wait: bool) -> None:
+    deadline = time.monotonic() + (lock_wait_seconds() if wait else 0.0)
+    pause = 0.001
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except OSError as e:
+            if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+                raise
+        if time.monotonic() >= deadline:
+            held = f" (waited {lock_wait_seconds():g} s)" if wait else ""
+            raise DatasetError(f"{directory}: another v2c-data command is writing this dataset{held}; "
+                               "wait for it to finish") from None
+        time.sleep(pause)
+        pause = min(pause * 2, 0.02)
+
+
 @contextlib.contextmanager
 def dataset_lock(directory: str | os.PathLike, wait: bool = False) -> Iterator[None]:
     """Hold an exclusive lock on a dataset directory.
 
     Uses ``flock`` on ``.v2c.lock``: the kernel releases it when the holder dies, so a
     killed process never leaves the dataset locked. Without ``wait`` a second writer
-    stops at once with a clear message.
+    stops at once with a clear message; with it, it waits up to :func:`lock_wait_seconds`.
     """
     path = Path(directory) / ".v2c.lock"
     key = _held_key(directory)
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except OSError as e:
-            if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-                raise DatasetError(
-                    f"{directory}: another v2c-data command is writing this dataset; "
-                    "wait for it to finish (or ask to wait for the lock: wait=True)"
-                ) from None
-            raise
+        _acquire(fd, directory, wait)
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         _HELD_LOCKS.add(fd)

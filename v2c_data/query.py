@@ -36,7 +36,7 @@ from .features.store import features_dir, list_feature_sets
 
 ALLOWED = ("SELECT", "EXPLAIN")
 #: columns of the annotation log (schemas/log.json)
-from .annotate.events import EVENT_FIELDS as LOG_COLUMNS  # noqa: E402
+from .journal.events import EVENT_FIELDS as LOG_COLUMNS  # noqa: E402
 _LOG_INTS = ("seq", "version", "base_version")
 
 
@@ -81,7 +81,7 @@ def read_log(d: Path) -> pa.Table:
     ``old`` and ``new`` are JSON text; a batch that was never acknowledged (a torn last line) is
     skipped, exactly as the annotation manager skips it.
     """
-    from .annotate.log import read_events
+    from .journal.log import read_events
 
     rows = []
     for e in read_events(Path(d).parent):

@@ -22,6 +22,10 @@ from .ids import parse_video_id, split_clip_id
 from .schemas import get_schema
 
 
+#: ``source_format`` of a clip added by hand (``annotate.add_clip``): it comes from no annotation
+#: file, so its ``source_file`` is ``annotate:<actor>`` and its ``source_line`` the version that added it
+ADDED_FORMAT = "annotate"
+
 @dataclass(frozen=True)
 class ClipRecord:
     """One clip: what the annotation says (ids, frames, command, split, source) and what later

@@ -9,9 +9,10 @@ version it holds; the current clips are the snapshot plus the events since, repl
 :meth:`v2c_data.Dataset.read` returns exactly that, so every command sees every edit.
 
 Edits are optimistic: each carries the ``base_version`` it read. When another writer has
-changed the same clip since, the edit is refused with :class:`StaleEditError` (both values
-shown); edits of different clips never conflict. The dataset lock is held only for the
-append, so two processes editing different clips both succeed.
+changed the same field of the same clip since, the edit is refused with
+:class:`StaleEditError` (both values shown); edits of different clips or fields never
+conflict, nor do the fields stages derive (:mod:`.conflicts`). The dataset lock is held
+only while the commit is written, so edits never wait for a stage.
 
 >>> from v2c_data.examples import example_dataset
 >>> root = example_dataset("v_1\\n0 9\\nrighthand carry spatula\\n\\n")
@@ -27,20 +28,21 @@ append, so two processes editing different clips both succeed.
 from __future__ import annotations
 
 from .errors import StaleEditError, EditRefused
-from .events import Event, EditResult
-from .versions import current_version, read_clips, read_reviews, resolve_version, tag, tags, VersionDiff, diff
+from ..journal import Event, EditResult
+from .versions import (current_version, read_clips, read_reviews, resolve_version, tag, tags, name_a_version,
+                       VersionDiff, diff, compact, at_version)
 from .ops import (add_clip, delete_clip, edit_clip, merge_clips, relabel, split_clip, parse_map_file)
 from .history import history
 from .revert import revert, undo_batch
 from .review import REVIEW_STATUSES, accept, reject, review_queue, review_progress, set_review
 from .bulk import commit_clips
-from .compaction import compact
 from .actor import resolve_actor
 from .agree import Agreement, AgreementReport, agreement, cohen_kappa, temporal_iou
 
 __all__ = [
     "StaleEditError", "EditRefused", "Event", "EditResult",
-    "current_version", "read_clips", "read_reviews", "resolve_version", "tag", "tags", "VersionDiff", "diff",
+    "current_version", "read_clips", "read_reviews", "resolve_version", "tag", "tags", "name_a_version",
+    "VersionDiff", "diff", "at_version",
     "edit_clip", "add_clip", "delete_clip", "split_clip", "merge_clips", "relabel", "parse_map_file",
     "history", "revert", "undo_batch",
     "REVIEW_STATUSES", "accept", "reject", "review_queue", "review_progress", "set_review",

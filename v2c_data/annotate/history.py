@@ -4,21 +4,18 @@ from __future__ import annotations
 import os
 
 from ..dataset import Dataset
-from .events import Event
-from .log import read_events
+from ..journal import Event, read_events, resolve_version
 
 
 def history(ds: Dataset | str | os.PathLike, clip_id: str | None = None, *, since: int | str | None = None,
             batch: str | None = None) -> list[Event]:
-    """Events of ``clip_id`` (all clips when None) after version ``since`` (number or tag), in order.
+    """Events of ``clip_id`` (all clips when None) after version ``since`` (number or name), in order.
 
     ``batch`` keeps one batch. Reading one clip's history touches only the log, never the
-    manifests; bulk segments are read with a pushed-down clip filter.
+    manifests; sealed Parquet segments are read with a pushed-down clip filter.
     """
-    from .versions import resolve_version
-
-    ds = ds if isinstance(ds, Dataset) else Dataset.open(ds)
-    after = resolve_version(ds, since) if since is not None else 0
+    ds = Dataset.coerce(ds)
+    after = resolve_version(ds.root, since) if since is not None else 0
     events = read_events(ds.root, after=after, clip_id=clip_id)
     if batch is not None:
         events = [e for e in events if e.batch_id == batch]

@@ -11,16 +11,18 @@ import re
 from pathlib import Path
 from typing import Any, Iterable
 
-from .locking import writer_lock
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from ..annotations.common import make_record
 from ..dataset import Dataset
 from ..ids import split_clip_id
+from ..records import ADDED_FORMAT
+from ..journal import Change, EditResult, Live, live
 from .actor import resolve_actor
-from .bulk import commit_changes
+from .conflicts import check_base
 from .consequences import checked_action, range_consequences, retag
-from .errors import EditRefused, StaleEditError
-from .events import Change, EditResult, Event
-from .live import Live, live
-from .log import read_events
+from .errors import EditRefused
 from .review import review_changes_for_edit
 from .rules import check_row, frame, normalise_command
 from .text import checked_text
@@ -29,56 +31,12 @@ CONTENT = ("start_frame", "end_frame", "command", "verb", "action", "action_id",
            "end_frame_original", "clip_status", "clip_reason")
 
 
-def _open(ds: Dataset | str | os.PathLike) -> Dataset:
-    return ds if isinstance(ds, Dataset) else Dataset.open(ds)
-
-
 def _begin(ds: Dataset | str | os.PathLike, reason: str, actor: str | None,
            clip_id: str | None = None) -> tuple[Dataset, str, str]:
     """What every logged edit checks first, before it takes the lock: the dataset opens, the
     reason is valid text (a refusal names ``clip_id``), and who makes the change."""
-    ds = _open(ds)
+    ds = Dataset.coerce(ds)
     return ds, checked_text(reason, "reason", clip_id=clip_id), resolve_actor(actor)
-
-
-def clip_events_since(ds: Dataset, lv: Live, clip_id: str, base_version: int) -> list[Event]:
-    """Events of one clip (content and review) committed after ``base_version``."""
-    out = [e for e in lv.clip_events(clip_id) if e.version > base_version]
-    if base_version < lv.snapshot_version:  # the snapshot was compacted after the editor read
-        out = read_events(ds.root, after=base_version, upto=lv.snapshot_version, clip_id=clip_id) + out
-    return out
-
-
-#: Fields a user sets directly; what an edit of them changes besides is a consequence.
-_ASKED = ("start_frame", "end_frame", "command", "action", "status", "comment")
-
-
-def check_base(ds: Dataset, lv: Live, clip_id: str, base_version: int | None, wanted: dict[str, Any], *,
-               review: bool = False) -> None:
-    """Refuse when another writer changed ``clip_id`` after ``base_version``.
-
-    Content edits conflict with content events; reviews with any event of the clip (a
-    reviewer must have seen the clip as it is).
-    """
-    if base_version is None:
-        raise EditRefused("an edit needs the base_version it read (current_version() when it read the clip)", clip_id)
-    if isinstance(base_version, bool) or not isinstance(base_version, int) or base_version < 0:
-        raise EditRefused(f"base_version {base_version!r} is not a version number", clip_id)
-    head = lv.events[-1].version if lv.events else lv.snapshot_version
-    if base_version > max(head, lv.snapshot_version):
-        raise EditRefused(f"base_version {base_version} is newer than the dataset (version {head})", clip_id)
-    later = [e for e in clip_events_since(ds, lv, clip_id, base_version) if review or not e.is_review]
-    if not later:
-        return
-    last = later[-1]
-    # Name a field the user asked for (start_frame, command ...) before the side effects the
-    # same events carry (clip_reason, clip_status, verb ...).
-    f = next((e.field for e in reversed(later) if e.field in wanted and e.field in _ASKED), None) or \
-        next((e.field for e in reversed(later) if e.field in wanted), last.field)
-    row = lv.row(clip_id) if not last.is_review else None
-    theirs = (row or {}).get(f) if f and row is not None else last.new
-    raise StaleEditError(clip_id, f, base_version=base_version, current_version=last.version,
-                         yours=wanted.get(f) if f else None, theirs=theirs, changed_by=last.actor)
 
 
 def _current(lv: Live, clip_id: str) -> dict[str, Any]:
@@ -118,7 +76,7 @@ def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | Non
     ds, why, who = _begin(ds, reason, actor, clip_id)
     if start is None and end is None and command is None and action is None:
         raise EditRefused("nothing to change: give a start, end, command or action", clip_id)
-    with writer_lock(ds):
+    with ds.lock():
         lv = live(ds.root)
         old = _current(lv, clip_id)
         new = dict(old)
@@ -133,27 +91,24 @@ def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | Non
                                                              clip_id)
         check_row(new, ds.root)
         range_consequences(old, new)
-        wanted = {k: new[k] for k in CONTENT if old.get(k) != new.get(k)}
-        check_base(ds, lv, clip_id, base_version, wanted)
+        asked = [k for k, v in (("start_frame", start), ("end_frame", end), ("command", command),
+                                ("action", action)) if v is not None]
+        check_base(ds, lv, clip_id, base_version, {k: new[k] for k in asked})
         changes = _updates(clip_id, old, new, "update")
         if changes:
             changes += review_changes_for_edit(ds, clip_id, who)
-        return commit_changes(ds, changes, command="edit", actor=who, reason=why, base_version=base_version)
+        return ds.commit(changes, command="edit", actor=who, reason=why, base_version=base_version)
 
 
 def _next_clip_id(lv: Live, video_id: str, taken: Iterable[str] = ()) -> str:
     """``<video_id>_<k>`` with k one past the largest k of that video."""
     t = lv.table()
-    import pyarrow.compute as pc
-
     ids = t.filter(pc.equal(t.column("video_id"), video_id)).column("clip_id").to_pylist()
     ks = [p[1] for p in map(split_clip_id, [*ids, *taken]) if p is not None and p[0] == video_id]
     return f"{video_id}_{max(ks, default=0) + 1}"
 
 
 def _video_rows(lv: Live, video_id: str) -> list[dict[str, Any]]:
-    import pyarrow.compute as pc
-
     t = lv.table()
     return t.filter(pc.equal(t.column("video_id"), video_id)).to_pylist()
 
@@ -169,29 +124,29 @@ def add_clip(ds: Dataset | str | os.PathLike, *, video_id: str, start: int, end:
              split: str | None = None, clip_id: str | None = None, action: str | None = None,
              base_version: int | None = None, actor: str | None = None, reason: str) -> EditResult:
     """Add a clip of ``video_id`` (id ``<video_id>_<k>`` with the next free k unless given)."""
-    from ..annotations.common import make_record
-
     ds, why, who = _begin(ds, reason, actor)
-    with writer_lock(ds):
+    with ds.lock():
         lv = live(ds.root)
         cid = clip_id or _next_clip_id(lv, video_id)
         if lv.row(cid) is not None:
             raise EditRefused(f"clip {cid} already exists", cid)
         if split is not None:
             split = checked_text(split, "split", max_len=50, clip_id=cid)
-        nb = _neighbour(lv, video_id, frame(start, "start frame", cid))
-        row = make_record(clip_id=cid, video_id=video_id, start=frame(start, "start frame", cid),
-                          end=frame(end, "end frame", cid), command="x",
-                          split=split if split is not None else (nb or {}).get("split"), fmt="annotate",
-                          file=(nb or {}).get("source_file", "annotate"), line=(nb or {}).get("source_line", 0)).to_row()
+        first = frame(start, "start frame", cid)
+        nb = _neighbour(lv, video_id, first)
+        # an added clip comes from no annotation file: its source is who added it, in which version
+        row = make_record(clip_id=cid, video_id=video_id, start=first, end=frame(end, "end frame", cid),
+                          command=normalise_command(command, cid),
+                          split=split if split is not None else (nb or {}).get("split"), fmt=ADDED_FORMAT,
+                          file=f"{ADDED_FORMAT}:{who}", line=lv.version + 1).to_row()
         row["released_split"] = None
-        check_row({**row, "command": normalise_command(command, cid)}, ds.root)
-        _apply_command(ds, row, command, action)
+        check_row(row, ds.root)
+        _apply_command(ds, row, row["command"], action)
         if action is not None:
             row["action"], row["action_id"] = checked_action(ds, action, cid)
         if base_version is not None:
             check_base(ds, lv, cid, base_version, {})
-        return commit_changes(ds, [Change(cid, "create", None, None, row)], command="add", actor=who, reason=why,
+        return ds.commit([Change(cid, "create", None, None, row)], command="add", actor=who, reason=why,
                               base_version=base_version)
 
 
@@ -199,11 +154,11 @@ def delete_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, base_version: 
                 actor: str | None = None, reason: str) -> EditResult:
     """Delete a clip (its whole row is kept in the log, so revert brings it back)."""
     ds, why, who = _begin(ds, reason, actor, clip_id)
-    with writer_lock(ds):
+    with ds.lock():
         lv = live(ds.root)
         old = _current(lv, clip_id)
-        check_base(ds, lv, clip_id, base_version, {})
-        return commit_changes(ds, [Change(clip_id, "delete", None, old, None)], command="delete", actor=who,
+        check_base(ds, lv, clip_id, base_version, {}, whole_clip=True)
+        return ds.commit([Change(clip_id, "delete", None, old, None)], command="delete", actor=who,
                               reason=why, base_version=base_version)
 
 
@@ -215,7 +170,7 @@ def split_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, at: int, base_v
     so the rules of ``split`` — e.g. whole videos in one split — still hold).
     """
     ds, why, who = _begin(ds, reason, actor, clip_id)
-    with writer_lock(ds):
+    with ds.lock():
         lv = live(ds.root)
         old = _current(lv, clip_id)
         at = frame(at, "split frame", clip_id)
@@ -236,7 +191,7 @@ def split_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, at: int, base_v
             second["clip_status"], second["clip_reason"] = first["clip_status"], first["clip_reason"]
         changes = _updates(clip_id, old, first, "split") + [Change(second["clip_id"], "split", None, None, second)]
         changes += review_changes_for_edit(ds, clip_id, who)
-        return commit_changes(ds, changes, command="split-clip", actor=who, reason=why, base_version=base_version)
+        return ds.commit(changes, command="split-clip", actor=who, reason=why, base_version=base_version)
 
 
 def merge_clips(ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version: int | None,
@@ -248,7 +203,7 @@ def merge_clips(ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version
     ds, why, who = _begin(ds, reason, actor, a)
     if a == b:
         raise EditRefused(f"cannot merge clip {a} with itself", a)
-    with writer_lock(ds):
+    with ds.lock():
         lv = live(ds.root)
         ra, rb = _current(lv, a), _current(lv, b)
         if ra["video_id"] != rb["video_id"]:
@@ -268,10 +223,10 @@ def merge_clips(ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version
         check_row(merged, ds.root)
         range_consequences(ra, merged)
         check_base(ds, lv, a, base_version, {k: merged[k] for k in ("start_frame", "end_frame")})
-        check_base(ds, lv, b, base_version, {})
+        check_base(ds, lv, b, base_version, {}, whole_clip=True)
         changes = _updates(a, ra, merged, "merge") + [Change(b, "merge", None, rb, None)]
         changes += review_changes_for_edit(ds, a, who)
-        return commit_changes(ds, changes, command="merge-clips", actor=who, reason=why, base_version=base_version)
+        return ds.commit(changes, command="merge-clips", actor=who, reason=why, base_version=base_version)
 
 
 # -- relabel ----------------------------------------------------------------------------------
@@ -340,7 +295,7 @@ def relabel(ds: Dataset | str | os.PathLike, mapping: dict[str, str] | list[tupl
     clips of class OLD move to class NEW (which must exist). Every new value is validated
     before anything is written; with ``base_version`` a clip changed since is refused.
     """
-    ds = _open(ds)
+    ds = Dataset.coerce(ds)
     if field not in ("command", "action"):
         raise EditRefused(f"relabel works on 'command' or 'action', not {field!r}")
     why = checked_text(reason, "reason")
@@ -353,7 +308,7 @@ def relabel(ds: Dataset | str | os.PathLike, mapping: dict[str, str] | list[tupl
             checked_action(ds, new)
     pat = (re.compile(r"(?<![^ ])(?:" + "|".join(re.escape(k) for k in sorted(m, key=len, reverse=True))
                       + r")(?![^ ])") if whole_word and field == "command" else None)
-    with writer_lock(ds):
+    with ds.lock():
         lv = live(ds.root)
         t = lv.table()
         ids = t.column("clip_id").to_pylist()
@@ -361,9 +316,6 @@ def relabel(ds: Dataset | str | os.PathLike, mapping: dict[str, str] | list[tupl
         hits = [(cid, v, _relabelled(v, m, pat)) for cid, v in zip(ids, values) if v is not None]
         hits = [(c, o, n) for c, o, n in hits if o != n]
         changes: list[Change] = []
-        import pyarrow as pa
-        import pyarrow.compute as pc
-
         hit_ids = pa.array([c for c, _, _ in hits], pa.string())
         rows = {r["clip_id"]: r for r in t.filter(pc.is_in(t.column("clip_id"), value_set=hit_ids)).to_pylist()}
         if field == "action":
@@ -378,6 +330,7 @@ def relabel(ds: Dataset | str | os.PathLike, mapping: dict[str, str] | list[tupl
                 nrow = {**row, "command": normalise_command(new, cid), **tags.get(new, {})}
                 changes += _updates(cid, row, nrow, "update")
         if base_version is not None:
-            for cid in dict.fromkeys(c.clip_id for c in changes):
-                check_base(ds, lv, cid, base_version, {})
-        return commit_changes(ds, changes, command="relabel", actor=who, reason=why, base_version=base_version)
+            for c in changes:
+                if c.field == field:
+                    check_base(ds, lv, c.clip_id, base_version, {field: c.new})
+        return ds.commit(changes, command="relabel", actor=who, reason=why, base_version=base_version)

@@ -8,34 +8,25 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from .locking import writer_lock
 from ..dataset import Dataset
+from ..journal import Change, EditResult, live, read_events, resolve_version, state_at, table_changes
 from .actor import resolve_actor
 from .errors import EditRefused, StaleEditError
-from .events import Change, EditResult
 from .text import checked_text
-
-
-def _open(ds: Dataset | str | os.PathLike) -> Dataset:
-    return ds if isinstance(ds, Dataset) else Dataset.open(ds)
 
 
 def undo_batch(ds: Dataset | str | os.PathLike, batch_id: str, *, actor: str | None = None,
                reason: str = "undo") -> EditResult:
     """Undo one batch. Refused (StaleEditError) when a later batch changed the same fields."""
-    from .bulk import commit_changes
-    from .history import history
-    from .live import live
-
-    ds = _open(ds)
+    ds = Dataset.coerce(ds)
     why = checked_text(reason, "reason")
     who = resolve_actor(actor)
-    with writer_lock(ds):
-        events = history(ds, batch=batch_id)
+    with ds.lock():
+        events = [e for e in read_events(ds.root) if e.batch_id == batch_id]
         if not events:
             raise EditRefused(f"{ds.root}: no batch {batch_id!r} in the log (see 'v2c-data history')")
         clips, reviews = live(ds.root, "clips"), live(ds.root, "reviews")
-        head = clips.events[-1].version if clips.events else clips.snapshot_version
+        head = clips.version
         changes: list[Change] = []
         for e in reversed(events):
             lv = reviews if e.is_review else clips
@@ -56,7 +47,7 @@ def undo_batch(ds: Dataset | str | os.PathLike, batch_id: str, *, actor: str | N
                     raise StaleEditError(e.clip_id, None, base_version=e.version, current_version=head,
                                          yours="restore", theirs="exists again")
                 changes.append(Change(e.clip_id, "review" if e.is_review else "revert", None, None, e.old))
-        return commit_changes(ds, changes, command="revert", actor=who, reason=f"{why} (batch {batch_id})",
+        return ds.commit(changes, command="revert", actor=who, reason=f"{why} (batch {batch_id})",
                               base_version=head)
 
 
@@ -71,17 +62,13 @@ def revert(ds: Dataset | str | os.PathLike, *, batch: str | None = None, to: int
         raise EditRefused("revert needs exactly one of batch= or to=")
     if batch is not None:
         return undo_batch(ds, batch, actor=actor, reason=reason)
-    from .bulk import commit_changes, table_changes
-    from .live import live
-    from .versions import read_clips, read_reviews, resolve_version
-
-    ds = _open(ds)
+    ds = Dataset.coerce(ds)
     why = checked_text(reason, "reason")
     who = resolve_actor(actor)
-    with writer_lock(ds):
-        v = resolve_version(ds, to)
-        target: dict[str, Any] = {"clips": read_clips(ds, v), "reviews": read_reviews(ds, v)}
+    with ds.lock():
+        v = resolve_version(ds.root, to)
+        target: dict[str, Any] = {"clips": state_at(ds.root, "clips", v), "reviews": state_at(ds.root, "reviews", v)}
         changes = table_changes(live(ds.root, "clips").table(), target["clips"], "clips", "revert")
         changes += table_changes(live(ds.root, "reviews").table(), target["reviews"], "reviews", "revert")
-        return commit_changes(ds, changes, command="revert", actor=who, reason=f"{why} (to version {v})",
+        return ds.commit(changes, command="revert", actor=who, reason=f"{why} (to version {v})",
                               base_version=None)

@@ -15,19 +15,15 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from .locking import writer_lock
 from ..dataset import Dataset
+from ..journal import REVIEW_OPERATION, Change, EditResult, live
 from .actor import resolve_actor
-from .events import REVIEW_OPERATION, Change, EditResult
+from .conflicts import check_base
 from .errors import EditRefused
 from .text import checked_text
 
 REVIEW_STATUSES = ("unreviewed", "accepted", "rejected", "fixed")
 NEEDS_LOOK = ("rejected", "fixed", "unreviewed")
-
-
-def _open(ds: Dataset | str | os.PathLike) -> Dataset:
-    return ds if isinstance(ds, Dataset) else Dataset.open(ds)
 
 
 def _review_change(clip_id: str, old: dict[str, Any] | None, status: str, reviewer: str,
@@ -39,8 +35,6 @@ def _review_change(clip_id: str, old: dict[str, Any] | None, status: str, review
 
 def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str) -> list[Change]:
     """The review events an edit brings: an accepted or rejected clip becomes ``fixed``."""
-    from .live import live
-
     old = live(ds.root, "reviews").row(clip_id)
     if old is None or old["status"] not in ("accepted", "rejected"):
         return []
@@ -50,24 +44,20 @@ def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str) -> list[Chang
 def set_review(ds: Dataset | str | os.PathLike, clip_id: str, status: str, *, base_version: int | None,
                actor: str | None = None, comment: str | None = None) -> EditResult:
     """Set the review status of a clip; refused when the clip changed after ``base_version``."""
-    from .bulk import commit_changes
-    from .live import live
-    from .ops import check_base
-
-    ds = _open(ds)
+    ds = Dataset.coerce(ds)
     if status not in REVIEW_STATUSES:
         raise EditRefused(f"review status must be one of {', '.join(REVIEW_STATUSES)}, not {status!r}", clip_id)
     who = resolve_actor(actor)
     if comment is not None:
         comment = checked_text(comment, "comment", clip_id=clip_id, allow_empty=True) or None
-    with writer_lock(ds):
+    with ds.lock():
         lv = live(ds.root)
         if lv.row(clip_id) is None:
             raise EditRefused(f"unknown clip {clip_id!r}", clip_id)
         check_base(ds, lv, clip_id, base_version, {"status": status}, review=True)
         old = live(ds.root, "reviews").row(clip_id)
         changes = _review_change(clip_id, old, status, who, comment)
-        return commit_changes(ds, changes, command={"accepted": "accept", "rejected": "reject"}.get(status, "review"),
+        return ds.commit(changes, command={"accepted": "accept", "rejected": "reject"}.get(status, "review"),
                               actor=who, reason=comment, base_version=base_version)
 
 
@@ -102,7 +92,7 @@ def review_queue(ds: Dataset | str | os.PathLike, *, action: str | None = None, 
     ``action`` keeps one class; ``uncertain`` keeps only clips tag-actions flagged. Each item
     has the clip's ids, frames, command, action, review state and ``flags``.
     """
-    ds = _open(ds)
+    ds = Dataset.coerce(ds)
     wanted = NEEDS_LOOK if status is None else ((status,) if isinstance(status, str) else tuple(status))
     for s in wanted:
         if s not in REVIEW_STATUSES:
@@ -131,7 +121,7 @@ def review_queue(ds: Dataset | str | os.PathLike, *, action: str | None = None, 
 
 def review_progress(ds: Dataset | str | os.PathLike) -> dict[str, Any]:
     """Clips per review status and the share reviewed (accepted or rejected or fixed)."""
-    ds = _open(ds)
+    ds = Dataset.coerce(ds)
     ids = ds.read("clips").column("clip_id")
     rv = ds.read("reviews")
     rv = rv.filter(pc.is_in(rv.column("clip_id"), value_set=ids))

@@ -17,7 +17,7 @@ from . import format_iit_v2c
 from ..dataset import Dataset
 from ..errors import ConfigError
 from ..fsutil import atomic_write_bytes
-from ..records import ClipRecord
+from ..records import ADDED_FORMAT, ClipRecord
 
 EXPORT_FORMATS = ("iit-v2c", "csv", "jsonl", "coco-captions")
 from .tools import EXPORTERS as TOOL_EXPORTERS  # noqa: E402  (label-studio, elan, via, hf)
@@ -26,8 +26,25 @@ TABULAR_COLUMNS = ("clip_id", "video_id", "start_frame", "end_frame", "command",
 
 
 def _ordered_rows(ds: Dataset) -> list[ClipRecord]:
+    """Clips in the order of their annotation files; an added clip right after the clip of its
+    video that starts last before it (it comes from no file)."""
     rows = [ClipRecord.from_row(r) for r in ds.read("clips").to_pylist()]
-    rows.sort(key=lambda r: (r.source_file, r.source_line, r.clip_id))
+    imported: dict[str, list[ClipRecord]] = {}
+    for r in rows:
+        if r.source_format != ADDED_FORMAT:
+            imported.setdefault(r.video_id, []).append(r)
+
+    def key(r: ClipRecord) -> tuple:
+        if r.source_format != ADDED_FORMAT:
+            return (r.source_file, r.source_line, 0, r.start_frame, r.clip_id)
+        same = imported.get(r.video_id, [])
+        before = [q for q in same if q.start_frame <= r.start_frame] or same
+        if not before:
+            return ("\uffff", r.source_line, 1, r.start_frame, r.clip_id)
+        nb = max(before, key=lambda q: (q.start_frame, q.clip_id))
+        return (nb.source_file, nb.source_line, 1, r.start_frame, r.clip_id)
+
+    rows.sort(key=key)
     return rows
 
 

@@ -8,7 +8,7 @@ files and manifests are written exactly as by the local runner, so the outputs a
 byte-identical. A task whose worker process dies is rerun by Ray (``max_retries``); one
 that still dies, or runs past ``timeout`` (cancelled, its process killed), is recorded as
 failed and retried by the next run, as locally. An exception of one of
-:data:`v2c_data.video.segment.VIDEO_IO_ERRORS` fails that video; any other is a bug and
+:data:`v2c_data.video.segment.VIDEO_IO_ERRORS` (passed as ``expected``) fails that video; any other is a bug and
 stops the run.
 """
 from __future__ import annotations
@@ -30,12 +30,13 @@ def _run_one(worker: Callable[[Any], dict[str, Any]], job: Any) -> dict[str, Any
 def run_ray_segment(worker: Callable[[Any], dict[str, Any]], jobs: Sequence[Any], *,
                     on_done: Callable[[int, dict[str, Any]], None], on_fail: Callable[[int, str], None],
                     address: str | None = None, workers: int | None = None, timeout: float | None = None,
-                    poll: float = 0.2) -> None:
+                    poll: float = 0.2, expected: tuple[type[BaseException], ...] = (OSError,)) -> None:
     """Run ``worker(job)`` for every job as Ray tasks; call back here as each ends.
 
     ``workers`` tasks run at once (default: the cluster's CPUs); ``on_done(i, result)`` or
     ``on_fail(i, reason)`` is called in completion order, as by
-    :func:`v2c_data.video.workers.run_supervised`.
+    :func:`v2c_data.video.workers.run_supervised`. An exception of ``expected`` types fails
+    one job; any other stops the run.
     """
     if workers is not None and workers < 1:
         raise ValueError("workers must be at least 1")
@@ -54,7 +55,7 @@ def run_ray_segment(worker: Callable[[Any], dict[str, Any]], jobs: Sequence[Any]
             ready, _ = ray.wait(list(running), num_returns=1, timeout=poll)
             for ref in ready:
                 i, _ = running.pop(ref)
-                _collect(ray, ref, i, on_done, on_fail)
+                _collect(ray, ref, i, on_done, on_fail, expected)
             if timeout is not None:
                 _cancel_overdue(ray, running, timeout, on_fail)
     finally:
@@ -62,14 +63,12 @@ def run_ray_segment(worker: Callable[[Any], dict[str, Any]], jobs: Sequence[Any]
 
 
 def _collect(ray: Any, ref: Any, i: int, on_done: Callable[[int, dict[str, Any]], None],
-             on_fail: Callable[[int, str], None]) -> None:
-    from ..video.segment import VIDEO_IO_ERRORS
-
+             on_fail: Callable[[int, str], None], expected: tuple[type[BaseException], ...]) -> None:
     try:
         res = ray.get(ref)
     except ray.exceptions.RayTaskError as e:
         cause = e.cause
-        if isinstance(cause, VIDEO_IO_ERRORS):  # this video's file or disk: the others go on
+        if isinstance(cause, expected):  # this video's file or disk: the others go on
             on_fail(i, f"{type(cause).__name__}: {cause}")
             return
         raise  # a bug (RayTaskError is also an instance of the original exception's class)

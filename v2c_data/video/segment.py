@@ -31,8 +31,9 @@ import numpy as np
 import pyarrow as pa
 
 from ..annotations.common import annotated_end
-from ..annotate.bulk import commit_clips
 from ..dataset import Dataset
+from ..journal import Change, live, merge_changes
+from ..journal.log import default_actor
 from ..errors import ConfigError, DatasetError, VideoError
 from ..fsutil import atomic_path, atomic_write_bytes
 from ..ids import id_problem
@@ -51,6 +52,10 @@ RUNNERS = ("local", "ray")
 #: next run); anything else is a bug and stops the run.
 VIDEO_IO_ERRORS = (VideoError, DatasetError, cv2.error, OSError)
 STATE_VERSION = 1
+#: the clip fields segment derives (from the clip's frames and its video)
+SEGMENT_FIELDS = ("end_frame", "end_frame_original", "clip_path", "clip_frames", "clip_status", "clip_reason")
+#: passes over the videos: a video whose clips were edited while it was cut is done again
+MAX_ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -387,40 +392,51 @@ def segment(dataset: Dataset | str | os.PathLike, videos: str | os.PathLike, *, 
         if not fmt:
             raise ConfigError("--annotations needs --format")
         import_annotations(dataset, annotations, fmt)
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     t0 = time.monotonic()
-    with ds.lock():
-        clips_t = ds.read("clips")
+    run = _SegmentRun(ds, progress)
+    # Decoding runs without the dataset lock: each video's results are committed on their own
+    # against the version the run read (edits made meanwhile are kept, see _SegmentRun.commit).
+    for round_no in range(MAX_ROUNDS):
+        clips_t, base_version = ds.read_versioned("clips")
         if clips_t.num_rows == 0:
             raise ConfigError(f"{ds.root}: no clips to segment; import annotations first (or pass --annotations)")
         jobs_list = _make_jobs(ds, clips_t, root, opts)
-        run = _SegmentRun(ds.root, progress)
-        run.result.videos_total, run.result.clips = len(jobs_list), clips_t.num_rows
-        run.plan(jobs_list)
-        if jobs == "auto":
-            jobs = resolve_jobs("auto", len(run.todo))
-        run.result.jobs = int(jobs)
-        if runner == "ray":
-            from ..runners.ray_segment import run_ray_segment
-
-            run_ray_segment(worker, [j for j, _ in run.todo], on_done=run.done, on_fail=run.failed,
-                            address=ray_address, workers=decode_workers, timeout=video_timeout)
-        elif jobs == 1 and video_timeout is None:
-            for i, (job, _) in enumerate(run.todo):
-                try:
-                    res = worker(job)
-                except VIDEO_IO_ERRORS as e:  # this video's file or disk, not a bug: the others go on
-                    run.failed(i, f"{type(e).__name__}: {e}")
-                    continue
-                run.done(i, res)
-        else:
-            run_supervised(worker, [j for j, _ in run.todo], jobs, timeout=video_timeout,
-                           on_done=run.done, on_fail=run.failed, expected=VIDEO_IO_ERRORS)
-        run.result.wrote_manifests = _write_manifests(ds, clips_t, jobs_list, run.states, root, opts)
-        run.report.finish(metrics={"frames_decoded": run.result.frames_decoded})
+        run.plan(jobs_list, clips_t, base_version, first=round_no == 0)
+        if round_no == 0:
+            run.result.videos_total, run.result.clips = len(jobs_list), clips_t.num_rows
+            run.result.jobs = int(resolve_jobs("auto", len(run.todo)) if jobs == "auto" else jobs)
+        if not run.todo:
+            break  # every video is done for the clips as they are now
+        _run_videos(run, worker, run.result.jobs, video_timeout, runner, ray_address, decode_workers)
+    run.result.wrote_manifests = _write_manifests(ds, jobs_list, run, root, opts)
+    run.report.finish(metrics={"frames_decoded": run.result.frames_decoded})
     run.summarise()
     run.result.seconds = time.monotonic() - t0
     return run.result
+
+
+def _run_videos(run: "_SegmentRun", worker: Callable[[VideoJob], dict[str, Any]], jobs: int,
+                video_timeout: float | None, runner: str, ray_address: str | None,
+                decode_workers: int | None) -> None:
+    """Process ``run.todo`` in this process, in worker processes or as Ray tasks."""
+    if runner == "ray":
+        from ..runners.ray_segment import run_ray_segment  # Ray is optional: imported only for --runner ray
+
+        run_ray_segment(worker, [j for j, _ in run.todo], on_done=run.done, on_fail=run.failed,
+                        address=ray_address, workers=decode_workers, timeout=video_timeout,
+                        expected=VIDEO_IO_ERRORS)
+    elif jobs == 1 and video_timeout is None:
+        for i, (job, _) in enumerate(run.todo):
+            try:
+                res = worker(job)
+            except VIDEO_IO_ERRORS as e:  # this video's file or disk, not a bug: the others go on
+                run.failed(i, f"{type(e).__name__}: {e}")
+                continue
+            run.done(i, res)
+    else:
+        run_supervised(worker, [j for j, _ in run.todo], jobs, timeout=video_timeout,
+                       on_done=run.done, on_fail=run.failed, expected=VIDEO_IO_ERRORS)
 
 
 def _options(layout: str, stereo_channel: str, codec: str, write_clips: bool, sample_frames: int | None,
@@ -441,32 +457,59 @@ def _options(layout: str, stereo_channel: str, codec: str, write_clips: bool, sa
 
 
 class _SegmentRun:
-    """The bookkeeping of one segment run: which videos to do, their results, the state files."""
+    """The bookkeeping of one segment run: which videos to do, their results, their commits."""
 
-    def __init__(self, root: Path, progress: ProgressFn | None):
-        self.root = root
+    def __init__(self, ds: Dataset, progress: ProgressFn | None):
+        self.ds = ds
+        self.root = ds.root
         self.report = reporter("segment", progress, unit="videos")
         self.result = SegmentResult()
         self.states: dict[str, dict[str, Any]] = {}
         self.todo: list[tuple[VideoJob, str]] = []
+        self.base: dict[str, dict[str, Any]] = {}
+        self.base_version = 0
 
-    def plan(self, jobs: list[VideoJob]) -> None:
-        """Skip the videos an earlier run finished with the same file and settings."""
+    def plan(self, jobs: list[VideoJob], clips: pa.Table, base_version: int, *, first: bool) -> None:
+        """Skip the videos done (by an earlier run or round) with the same file, clips and settings."""
+        self.base = {r["clip_id"]: r for r in clips.select(["clip_id", *SEGMENT_FIELDS]).to_pylist()}
+        self.base_version = base_version
+        self.todo, skipped = [], []
         for job in jobs:
             key = _job_key(job)
-            st = _load_state(self.root, job.video_id)
+            st = self.states.get(job.video_id) or _load_state(self.root, job.video_id)
             if st is not None and st.get("key") == key:
                 self.states[job.video_id] = st
-                self.result.videos_skipped += 1
+                skipped.append(st)
             else:
                 self.todo.append((job, key))
-        self.report.start(len(self.todo), message=(f"{len(jobs) - len(self.todo)} video(s) already done; "
-                                                   f"{len(self.todo)} to go" if len(self.todo) != len(jobs) else None))
+        if first:
+            self.result.videos_skipped = len(skipped)
+            self.commit(skipped)  # results of an earlier run not committed yet (it was killed)
+            self.report.start(len(self.todo), message=(f"{len(jobs) - len(self.todo)} video(s) already done; "
+                                                       f"{len(self.todo)} to go" if len(self.todo) != len(jobs)
+                                                       else None))
+
+    def commit(self, states: list[dict[str, Any]]) -> None:
+        """Commit the clip updates of ``states`` against the run's base version (one batch).
+
+        Three-way: a clip whose frames another writer moved since the base keeps theirs (the
+        video is redone next round); a field another writer changed is left to them.
+        """
+        changes = [Change(cid, "clamp", k, self.base[cid].get(k), v) for st in states
+                   for cid, upd in st["clips"].items() if cid in self.base
+                   for k, v in upd.items() if self.base[cid].get(k) != v]
+        if not changes:
+            return
+        with self.ds.lock():
+            merged = merge_changes(live(self.root, "clips"), changes, self.base_version, derived=SEGMENT_FIELDS,
+                                   inputs=("start_frame", "end_frame", "video_id"))
+            self.ds.commit(merged.changes, command="segment", actor=default_actor(), base_version=self.base_version)
 
     def done(self, i: int, res: dict[str, Any]) -> None:
-        """Video ``todo[i]`` is finished: remember it (unless it may succeed next time)."""
+        """Video ``todo[i]`` is finished: commit its clips, then remember it (unless it may succeed next time)."""
         job, key = self.todo[i]
         res["key"] = key
+        self.commit([res])  # first: a kill before the state file is written redoes the video
         if not res.get("transient"):  # crashes, timeouts, write errors are retried next run
             atomic_write_bytes(_state_path(self.root, job.video_id), json.dumps(res, sort_keys=True).encode())
         self.states[job.video_id] = res
@@ -529,30 +572,17 @@ def _make_jobs(ds: Dataset, clips: pa.Table, root: Path, opts: SegmentOptions) -
     return out
 
 
-def _write_manifests(ds: Dataset, clips_t: pa.Table, jobs: list[VideoJob], states: dict[str, dict[str, Any]],
-                     root: Path, opts: SegmentOptions) -> bool:
-    """Write videos.parquet and the clip columns from the per-video states; False if unchanged."""
-    videos = [states[j.video_id]["video"] for j in jobs if j.video_id in states]
-    updates: dict[str, dict[str, Any]] = {}
-    for st in states.values():
-        updates.update(st["clips"])
-    rows = clips_t.to_pylist()
-    for r in rows:
-        u = updates.get(r["clip_id"])
-        if u:
-            r.update(u)
-    changed = False
-    new_clips = pa.Table.from_pylist(rows, schema=clips_t.schema)
-    if not new_clips.equals(clips_t):
-        commit_clips(ds, new_clips, command="segment")  # logged as one batch (clamps, cut files)
-        changed = True
-    new_videos = ds.write_table_if_changed("videos", videos)
-    changed = changed or new_videos
-    meta_before = json.dumps(ds.meta, sort_keys=True)
-    ds.meta["video_root"] = str(root)
-    ds.meta["segment"] = {"layout": opts.layout, "stereo_channel": opts.stereo_channel, "write_clips": opts.write_clips,
-                          "codec": opts.codec, "sample_frames": opts.sample_frames}
-    if json.dumps(ds.meta, sort_keys=True) != meta_before:
-        ds.save_meta()
-        changed = True
+def _write_manifests(ds: Dataset, jobs: list[VideoJob], run: _SegmentRun, root: Path, opts: SegmentOptions) -> bool:
+    """Write videos.parquet and the run's settings (the clips were committed per video); False if unchanged."""
+    videos = [run.states[j.video_id]["video"] for j in jobs if j.video_id in run.states]
+    changed = run.result.videos_done > 0
+    with ds.lock():
+        changed = ds.write_table_if_changed("videos", videos) or changed
+        meta_before = json.dumps(ds.meta, sort_keys=True)
+        ds.meta["video_root"] = str(root)
+        ds.meta["segment"] = {"layout": opts.layout, "stereo_channel": opts.stereo_channel,
+                              "write_clips": opts.write_clips, "codec": opts.codec, "sample_frames": opts.sample_frames}
+        if json.dumps(ds.meta, sort_keys=True) != meta_before:
+            ds.save_meta()
+            changed = True
     return changed

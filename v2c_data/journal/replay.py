@@ -30,7 +30,7 @@ class ClipState:
 def inverse(events: Iterable[Event]) -> list[Event]:
     """The events that undo ``events`` (in reverse order, old and new swapped).
 
-    >>> from v2c_data.annotate.events import Event
+    >>> from v2c_data.journal.events import Event
     >>> e = Event("e", 1, "t", "a", "0", "b", 1, "edit", "v_1", "update", "end_frame", 9, 12, 0, None)
     >>> (inverse([e])[0].old, inverse([e])[0].new)
     (12, 9)

@@ -1,4 +1,8 @@
-"""Snapshots: ``clips.parquet`` / ``reviews.parquet`` tagged with the log version they hold."""
+"""Snapshots: ``clips.parquet`` / ``reviews.parquet``, the current state, tagged with the log version they hold.
+
+Every commit rewrites the snapshot of each manifest it changed (atomic replace), so the
+files are what any outside reader (pandas, DuckDB, polars, ``datasets``) should see.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,10 +10,12 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ..dataset import read_parquet_checked, write_parquet_checked
+from ..parquet import read_parquet_checked, write_parquet_checked
 from ..schemas import META_LOG_VERSION, get_schema
 
-SNAPSHOTS = ("clips", "reviews")
+#: The manifests kept as snapshot + log (the one list of them): every commit rewrites their files.
+LOGGED = ("clips", "reviews")
+SNAPSHOTS = LOGGED
 
 
 def snapshot_path(root: Path, name: str) -> Path:

@@ -16,6 +16,7 @@ it and the next writer cuts it off. Events are never rewritten; sealing only ren
 from __future__ import annotations
 
 import datetime as _dt
+import getpass
 import json
 import os
 import uuid
@@ -231,6 +232,22 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
+def default_actor(actor: str | None = None) -> str:
+    """Who makes a change: ``actor``, else ``$V2C_ACTOR``, else the login name.
+
+    >>> default_actor("alice")
+    'alice'
+    """
+    if actor:
+        return actor
+    if os.environ.get("V2C_ACTOR"):
+        return os.environ["V2C_ACTOR"]
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no login name in a bare container
+        return f"uid{os.getuid()}"
+
+
 def stamp(changes: Iterable[Change], head: Head, *, command: str, actor: str, reason: str | None,
           base_version: int | None) -> tuple[str, list[Event]]:
     """Number and stamp ``changes`` as the next batch after ``head``."""
@@ -290,4 +307,4 @@ def _write_parquet_segment(path: Path, events: list[Event]) -> None:
     _fsync_dir(path.parent)
 
 
-__all__ = ["Head", "read_head", "read_events", "append_batch", "stamp", "seal_active", "active_size", "log_dir"]
+__all__ = ["Head", "default_actor", "read_head", "read_events", "append_batch", "stamp", "seal_active", "active_size", "log_dir"]

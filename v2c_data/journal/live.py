@@ -1,0 +1,215 @@
+"""The current state of a logged manifest, kept in memory and followed incrementally.
+
+A :class:`Live` holds the current ``clips`` (or ``reviews``) table at a log ``version`` and
+the events since it was loaded, per clip. On each use it looks at the log's files (a few
+``stat`` calls) and applies only what was appended since its last look: another process's
+commit costs reading that commit's lines, never re-reading a million-clip snapshot. A
+commit made in this process updates it directly (:meth:`Live.committed`). One ``Live`` per
+dataset directory and manifest per process (:func:`live`).
+"""
+from __future__ import annotations
+
+import json
+import os
+import threading
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+
+from .events import Event
+from .log import ACTIVE, _batch_line, log_dir, read_events, read_head
+from .replay import apply_events
+from .snapshot import read_snapshot, snapshot_path, snapshot_version
+
+_LIVE: dict[tuple[str, str], "Live"] = {}
+_GUARD = threading.Lock()
+#: more new events than this (a bulk commit by another process): load the snapshot instead
+RELOAD_EVENTS = 50_000
+
+
+def _stat(p: Path) -> tuple | None:
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        return None
+    return (st.st_mtime_ns, st.st_size, st.st_ino)
+
+
+def _segment_names(root: Path) -> tuple[str, ...]:
+    d = log_dir(root)
+    if not d.is_dir():
+        return ()
+    return tuple(sorted(n for n in os.listdir(d) if n.startswith("seg-")))
+
+
+class Live:
+    """The current table of one logged manifest (``clips`` or ``reviews``) of one dataset."""
+
+    def __init__(self, root: Path, name: str):
+        self.root = Path(root)
+        self.name = name
+        self.lock = threading.RLock()
+        self._sig: tuple | None = None
+        self._table: pa.Table | None = None
+        self.version = 0  # the log version the table is at
+        self.start_version = 0  # events after this one are kept in ``by_clip``
+        self.by_clip: dict[str, list[Event]] = {}
+        self.changed_at = 0  # the last version that changed this manifest (as far as this view knows)
+        self._pos: dict[str, int] | None = None
+        self._active: tuple[int | None, int] = (None, 0)  # (inode, bytes read) of active.jsonl
+
+    # -- following the files ------------------------------------------------------------
+    def _signature(self) -> tuple:
+        return (_stat(snapshot_path(self.root, self.name)), _segment_names(self.root),
+                _stat(log_dir(self.root) / ACTIVE))
+
+    def refresh(self) -> "Live":
+        """Catch up with the files (cheap when nothing changed: three ``stat`` calls)."""
+        with self.lock:
+            sig = self._signature()
+            if sig == self._sig and self._table is not None:
+                return self
+            if self._table is None:
+                self._load()
+            else:
+                self._catch_up()
+            self._sig = sig  # taken before reading: a change made meanwhile is seen next time
+            return self
+
+    def _load(self) -> None:
+        table, snap = read_snapshot(self.root, self.name)
+        self._table, self.version, self.start_version, self.changed_at = table, snap, snap, snap
+        self.by_clip, self._pos, self._active = {}, None, (None, 0)
+        self._apply(self._new_events(read_head(self.root).version))
+
+    def _catch_up(self) -> None:
+        head = read_head(self.root).version
+        if head < self.version:  # the log is older than what we saw (restored by hand): start over
+            self._load()
+            return
+        if head == self.version:
+            return
+        events = self._new_events(head)
+        if len(events) > RELOAD_EVENTS and snapshot_version(snapshot_path(self.root, self.name)) >= head:
+            self._load()  # a bulk commit elsewhere: its snapshot is cheaper to read than its events
+            return
+        self._apply(events)
+
+    def _new_events(self, head: int) -> list[Event]:
+        """Every event after ``self.version`` up to at least ``head`` (a concurrent seal is retried)."""
+        for _ in range(3):
+            ino, offset = self._active
+            active = log_dir(self.root) / ACTIVE
+            st = _stat(active)
+            if ino is not None and st is not None and st[2] == ino and st[1] >= offset:
+                events = self._tail(active)  # the usual case: lines appended to the same file
+            else:
+                self._active = (None, 0)
+                events = read_events(self.root, after=self.version, active=False) + self._tail(active)
+            if not events or events[-1].version >= head:
+                return events
+        return read_events(self.root, after=self.version)
+
+    def _tail(self, active: Path) -> list[Event]:
+        """Events of the complete lines appended to ``active.jsonl`` since the last look."""
+        try:
+            f = open(active, "rb")
+        except FileNotFoundError:
+            return []
+        with f:
+            ino = os.fstat(f.fileno()).st_ino
+            offset = self._active[1] if self._active[0] == ino else 0
+            f.seek(offset)
+            data = f.read()
+        end = data.rfind(b"\n")
+        if end < 0:
+            self._active = (ino, offset)
+            return []
+        lines = [ln for ln in data[:end].split(b"\n") if ln]
+        try:  # one parse for all new lines: much cheaper than one json.loads per line
+            batches = json.loads(b"[" + b",".join(lines) + b"]")
+        except ValueError:
+            batches = [_batch_line(active, ln) for ln in lines]  # names the bad line
+        self._active = (ino, offset + end + 1)
+        return [Event.from_json(ev) for b in batches if int(b["version"]) > self.version for ev in b["events"]]
+
+    def _apply(self, events: list[Event]) -> None:
+        """Replay ``events`` (all kinds; this manifest's are kept) and move to their version."""
+        if not events:
+            return
+        mine = [e for e in events if e.is_review == (self.name == "reviews")]
+        self.version = max(self.version, events[-1].version)
+        if not mine:
+            return
+        old_n = self._table.num_rows
+        self._table = apply_events(self._table, mine, self.name)
+        self.changed_at = mine[-1].version
+        if self._pos is not None:
+            if any(e.kind == "delete" for e in mine):
+                self._pos = None
+            else:
+                for i, cid in enumerate(self._table.column(0).slice(old_n).to_pylist(), start=old_n):
+                    self._pos[cid] = i
+        for e in mine:
+            self.by_clip.setdefault(e.clip_id, []).append(e)
+
+    def committed(self, events: list[Event], version: int) -> None:
+        """This process appended ``events`` as ``version`` (holding the lock): apply them."""
+        with self.lock:
+            self._apply(events)
+            self.version = version
+
+    def resync(self) -> None:
+        """After a commit by this process (under the lock) the files are exactly this view."""
+        with self.lock:
+            active = log_dir(self.root) / ACTIVE
+            st = _stat(active)
+            self._active = (st[2], st[1]) if st is not None else (None, 0)
+            self._sig = self._signature()
+
+    # -- answers ------------------------------------------------------------------------------
+    def table(self) -> pa.Table:
+        """The current table."""
+        with self.lock:
+            return self._table
+
+    def row(self, clip_id: str) -> dict[str, Any] | None:
+        """The current row of one clip (None when it does not exist)."""
+        with self.lock:
+            if self._pos is None:
+                self._pos = {c: i for i, c in enumerate(self._table.column(0).to_pylist())}
+            p = self._pos.get(clip_id)
+            return self._table.slice(p, 1).to_pylist()[0] if p is not None else None
+
+    def events_since(self, base_version: int, clip_id: str | None = None) -> list[Event]:
+        """This manifest's events after ``base_version`` (of one clip, or all), in log order."""
+        with self.lock:
+            if clip_id is not None:
+                mine = [e for e in self.by_clip.get(clip_id, ()) if e.version > base_version]
+            else:
+                mine = sorted((e for evs in self.by_clip.values() for e in evs if e.version > base_version),
+                              key=lambda e: e.seq)
+            if base_version >= self.start_version:
+                return mine
+            review = self.name == "reviews"
+            older = [e for e in read_events(self.root, after=base_version, upto=self.start_version, clip_id=clip_id)
+                     if e.is_review == review]
+            return older + mine
+
+
+def live(root: Path, name: str = "clips") -> Live:
+    """The process's :class:`Live` for ``root``/``name``, refreshed from disk."""
+    key = (str(Path(root).resolve()), name)
+    with _GUARD:
+        lv = _LIVE.get(key)
+        if lv is None:
+            lv = _LIVE[key] = Live(Path(root), name)
+    return lv.refresh()
+
+
+def forget(root: Path | None = None) -> None:
+    """Drop the in-memory views (of ``root``, or all): the next use reads the files again."""
+    with _GUARD:
+        for key in [k for k in _LIVE if root is None or k[0] == str(Path(root).resolve())]:
+            del _LIVE[key]
