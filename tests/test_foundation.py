@@ -6,6 +6,8 @@ import struct
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+import threading
+
 import pytest
 
 from conftest import run_cli, write_iit
@@ -298,9 +300,22 @@ def test_not_a_dataset(tmp_path):
 def test_lock_refuses_second_writer(tmp_path, iit_files, monkeypatch):
     import_annotations(tmp_path / "ds", iit_files, "iit-v2c")
     monkeypatch.setenv("V2C_LOCK_WAIT", "0.3")  # a writer waits this long for another's commit
-    with dataset_lock(tmp_path / "ds"):
+    held, release = threading.Event(), threading.Event()
+
+    def other_writer():  # another thread is another writer (the lock is re-entrant per thread only)
+        with dataset_lock(tmp_path / "ds"):
+            held.set()
+            release.wait(30)
+
+    t = threading.Thread(target=other_writer)
+    t.start()
+    try:
+        assert held.wait(10)
         with pytest.raises(DatasetError, match="another v2c-data command"):
             import_annotations(tmp_path / "ds", iit_files, "iit-v2c")
+    finally:
+        release.set()
+        t.join()
     import_annotations(tmp_path / "ds", iit_files, "iit-v2c")  # released again
 
 

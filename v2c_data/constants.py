@@ -82,3 +82,6 @@ __all__ = ["AGENT_WORDS", "AGENT_SIDES", "HAND_WORDS", "PARTICLES", "NO_ACTION_L
            "PARTICLE_POLICIES", "RNN_CHOICES", "VAL_CHOICES", "AMP_CHOICES", "IN_MEMORY_CHOICES",
            "INIT_STATE_CHOICES", "WORD_INPUT_CHOICES", "POOL_LAST_CHOICES", "CHECKPOINT_DEFAULT", "METRICS",
            "SUCCESS_TABLE2", "SUCCESS_VERBS", "simple_verb"]
+
+#: clip_status of a clip whose frames were edited after segment cut its file (segment redoes it)
+STALE_CLIP = "stale"

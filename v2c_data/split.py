@@ -58,7 +58,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from .annotate.bulk import commit_clips
+from .actions.tag import recount_actions
 from .dataset import Dataset
 from .errors import ConfigError
 from .schemas import get_schema
@@ -648,20 +648,22 @@ def split_dataset(dataset: Dataset | str | os.PathLike, ratio: float | None = No
     if keep_released and any(v is not None for v in given.values()):
         raise SplitOptionsConflict([k for k, v in given.items() if v is not None])
     opts = {k: _DEFAULTS[k] if v is None else v for k, v in given.items()}
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
+    # The assignment is computed without the lock on the clips as of ``base_version`` and
+    # committed against that version (edits made meanwhile stay; see _write_split).
+    clips, base_version = ds.read_versioned("clips")
+    if clips.num_rows == 0:
+        raise ConfigError(f"{ds.path('clips')}: no clips to split; import annotations first (v2c-data import)")
+    if keep_released:
+        new_split, msgs, params = _released(clips), [], {"method": "released"}
+    else:
+        a = assign_split(clips, **opts)
+        new_split, msgs = a.split_array(), a.warnings
+        method = "grouped" if a.group != "none" else ("stratified" if a.stratify == "action" else "random")
+        params = {"method": method, "ratio": float(opts["ratio"]), "seed": int(opts["seed"]),
+                  "stratify": a.stratify, "group": a.group}
     with ds.lock():
-        clips = ds.read("clips")
-        if clips.num_rows == 0:
-            raise ConfigError(f"{ds.path('clips')}: no clips to split; import annotations first (v2c-data import)")
-        if keep_released:
-            new_split, msgs, params = _released(clips), [], {"method": "released"}
-        else:
-            a = assign_split(clips, **opts)
-            new_split, msgs = a.split_array(), a.warnings
-            method = "grouped" if a.group != "none" else ("stratified" if a.stratify == "action" else "random")
-            params = {"method": method, "ratio": float(opts["ratio"]), "seed": int(opts["seed"]),
-                      "stratify": a.stratify, "group": a.group}
-        changed, out = _write_split(ds, clips, new_split)
+        changed, out = _write_split(ds, clips, new_split, base_version)
         summary = split_summary(out, params.get("ratio"))
         params["achieved_ratio"] = summary.ratio_achieved
         if changed or ds.meta.get("split") != params:
@@ -684,18 +686,20 @@ def _released(clips: pa.Table) -> pa.Array:
     return rel.combine_chunks()
 
 
-def _write_split(ds: Dataset, clips: pa.Table, new_split: pa.Array) -> tuple[int, pa.Table]:
-    """Write the new split column (when it changed) and the per-split counts of actions.parquet."""
+def _write_split(ds: Dataset, clips: pa.Table, new_split: pa.Array, base_version: int) -> tuple[int, pa.Table]:
+    """Commit the new split column (when it changed) against ``base_version`` and recount actions.parquet.
+
+    The split is derived: a clip whose split someone set since the base keeps it.
+    """
     old = clips.column("split")
     changed = int(pc.sum(pc.fill_null(pc.not_equal(old, new_split), True).cast(pa.int64())).as_py() or 0)
     out = clips.set_column(clips.schema.get_field_index("split"), get_schema("clips").arrow.field("split"),
                            new_split)
     if changed:
-        commit_clips(ds, out, command="split")  # logged as one batch
+        out = ds.commit_table("clips", out, command="split", base=clips, base_version=base_version,
+                              derived=("split",)).table
     if ds.has("actions"):
         # The vocabulary's per-split counts follow the new split (ids, names, kinds unchanged).
-        from .actions.tag import recount_actions
-
         actions = ds.read("actions")
         recounted = recount_actions(actions, out)
         if not recounted.equals(actions):

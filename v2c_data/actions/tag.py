@@ -51,8 +51,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import pyarrow as pa
+import pyarrow.compute as pc
 
-from ..annotate.bulk import commit_clips
 from ..dataset import Dataset
 from ..errors import ConfigError, DatasetError
 from ..fsutil import atomic_write_bytes, sha256_file
@@ -64,6 +64,8 @@ from .taggers import Notify, Tagger, get_tagger
 from .verbs import extract_verbs
 CACHE_FILE = "cache/tag-actions.json"
 REVIEW_FILE = "reports/tag-actions-review.csv"
+#: the clip fields tag-actions derives from a clip's command
+TAG_FIELDS = ("verb", "action", "action_id", "pos_tags")
 REVIEW_COLUMNS = ("command", "clips", "verb", "action", "reasons", "detail", "pos_tags", "sentence", "other_taggers")
 _NONE_VALUES = {"none", "-", "", "null", GARBAGE}
 
@@ -364,46 +366,48 @@ def tag_actions(dataset: Dataset | str | os.PathLike, tagger: "str | Tagger" = "
     others = _compare_taggers(primary, compare, download)
 
     t0 = time.perf_counter()
-    with ds.lock(wait=wait):
-        clips = ds.read("clips")
-        if clips.num_rows == 0:
-            raise DatasetError(f"{ds.root}: no clips to tag; import annotations first ('v2c-data import')")
-        commands = clips.column("command").to_pylist()
-        distinct = sorted(set(commands))
-        notes: list[str] = []
-        cache = TagCache(ds.root / CACHE_FILE) if use_cache else None
-        if cache is not None and cache.ignored_reason:
-            notes.append(cache.ignored_reason)
-        hits_before = cache.hits if cache is not None else 0
-        report = reporter("tag-actions", progress, unit="commands")
-        report.start(len(distinct) * (1 + len(others)))
+    # Tagging runs without the dataset lock, on the clips as of ``base_version``; the result
+    # is committed against that version (write_tagging), so edits made meanwhile stay.
+    clips, base_version = ds.read_versioned("clips")
+    if clips.num_rows == 0:
+        raise DatasetError(f"{ds.root}: no clips to tag; import annotations first ('v2c-data import')")
+    commands = clips.column("command").to_pylist()
+    distinct = sorted(set(commands))
+    notes: list[str] = []
+    cache = TagCache(ds.root / CACHE_FILE) if use_cache else None
+    if cache is not None and cache.ignored_reason:
+        notes.append(cache.ignored_reason)
+    hits_before = cache.hits if cache is not None else 0
+    report = reporter("tag-actions", progress, unit="commands")
+    report.start(len(distinct) * (1 + len(others)))
 
-        def say(msg: str) -> None:
-            report.note(msg)
-            if notify is not None:
-                notify(msg)
+    def say(msg: str) -> None:
+        report.note(msg)
+        if notify is not None:
+            notify(msg)
 
-        results = extract_verbs(distinct, primary, cache=cache, download=primary_download, notify=say)
-        report.advance(len(distinct), item=primary.name)
-        cached = (cache.hits - hits_before) if cache is not None else 0
-        if cache is not None:
-            cache.save()  # keep the work even if a --compare backend fails below
-        other_results = {}
-        for o, o_download in others:
-            other_results[o.name + (f":{o.model}" if o.model else "")] = extract_verbs(
-                distinct, o, cache=cache, download=o_download, notify=say)
-            report.advance(len(distinct), item=o.name)
-        if cache is not None:
-            cache.save()
-        classes = compute_classes(commands, clips.column("split").to_pylist(), results, ov, particles)
-        review = _review_items(classes, Counter(commands), other_results, particles)
-        review_path = Path(review_out) if review_out else ds.root / REVIEW_FILE
-        meta = {**primary.info, "selected_by": "auto" if auto else "name", "extractor": extractor_signature(),
-                "particles": particles, "compare": [o.info for o, _ in others],
-                "overrides": ov.to_json() if ov else None, "verb_classes": classes.verb_classes,
-                "garbage_clips": classes.garbage_clips, "review_items": len(review)}
-        write_tagging(ds, clips, classes, review, review_path, meta)
-        report.finish()
+    results = extract_verbs(distinct, primary, cache=cache, download=primary_download, notify=say)
+    report.advance(len(distinct), item=primary.name)
+    cached = (cache.hits - hits_before) if cache is not None else 0
+    if cache is not None:
+        cache.save()  # keep the work even if a --compare backend fails below
+    other_results = {}
+    for o, o_download in others:
+        other_results[o.name + (f":{o.model}" if o.model else "")] = extract_verbs(
+            distinct, o, cache=cache, download=o_download, notify=say)
+        report.advance(len(distinct), item=o.name)
+    if cache is not None:
+        cache.save()
+    classes = compute_classes(commands, clips.column("split").to_pylist(), results, ov, particles)
+    review = _review_items(classes, Counter(commands), other_results, particles)
+    review_path = Path(review_out) if review_out else ds.root / REVIEW_FILE
+    meta = {**primary.info, "selected_by": "auto" if auto else "name", "extractor": extractor_signature(),
+            "particles": particles, "compare": [o.info for o, _ in others],
+            "overrides": ov.to_json() if ov else None, "verb_classes": classes.verb_classes,
+            "garbage_clips": classes.garbage_clips, "review_items": len(review)}
+    with ds.lock(wait=True):  # milliseconds: the commit only (``wait`` is kept for callers)
+        write_tagging(ds, clips, classes, review, review_path, meta, base_version=base_version)
+    report.finish()
     return TagResult(tagger=primary.info, auto=auto, particles=particles, clips=len(commands),
                      commands=len(distinct), cached=cached, tagged=len(distinct) - cached,
                      seconds=time.perf_counter() - t0, actions=classes.actions, review=review,
@@ -415,12 +419,14 @@ def tag_actions(dataset: Dataset | str | os.PathLike, tagger: "str | Tagger" = "
 # write manifests
 # ---------------------------------------------------------------------------------
 def write_tagging(ds: Dataset, clips: pa.Table, classes: ActionClasses, review: list[ReviewItem],
-                  review_path: Path, meta: dict[str, Any]) -> None:
+                  review_path: Path, meta: dict[str, Any], *, base_version: int | None = None) -> None:
     """Write the review list, the clips' verb columns, ``actions.parquet`` and ``meta["tagging"]``.
 
     The review list first (a bad ``review_path`` stops here, before anything of the dataset
     changed), then the manifests, then ``dataset.json``, so they never disagree. The caller
-    holds the dataset lock.
+    holds the dataset lock. ``clips`` are the clips as of ``base_version``: the tags are
+    merged with edits made since (an action set by hand is kept; a clip whose command was
+    edited is tagged again under the new settings).
     """
     try:
         atomic_write_bytes(review_path, _review_csv(review).encode())
@@ -428,16 +434,33 @@ def write_tagging(ds: Dataset, clips: pa.Table, classes: ActionClasses, review: 
         raise ConfigError(f"{review_path}: cannot write the review list ({e.strerror or e}); "
                           "nothing was changed") from None
     commands = clips.column("command").to_pylist()
+    base = clips
     clips = _set_column(clips, "verb", pa.array([classes.verb_of[c] for c in commands], pa.string()))
     clips = _set_column(clips, "action", pa.array([classes.action_of[c] for c in commands], pa.string()))
     clips = _set_column(clips, "action_id", pa.array([classes.ids[classes.action_of[c]] for c in commands],
                                                      pa.int32()))
     clips = _set_column(clips, "pos_tags", pa.array([classes.by_command[c].pos_tags or None for c in commands],
                                                     pa.string()))
-    commit_clips(ds, clips, command="tag-actions")  # logged as one batch
+    done = ds.commit_table("clips", clips, command="tag-actions", base=base, base_version=base_version,
+                           derived=TAG_FIELDS, inputs=("command",))
     ds.write("actions", pa.Table.from_pylist(classes.actions))
     ds.meta["tagging"] = meta
     ds.save_meta()
+    if done.merged.recompute:
+        _retag_edited(ds, sorted(done.merged.recompute))
+
+
+def _retag_edited(ds: Dataset, clip_ids: list[str]) -> None:
+    """Tag again the clips whose command was edited while tag-actions ran (one more batch)."""
+    now, version = ds.read_versioned("clips")
+    rows = now.filter(pc.is_in(now.column("clip_id"), value_set=pa.array(clip_ids, pa.string())))
+    commands = rows.column("command").to_pylist()
+    derived = derive_tags(ds, commands)
+    new = rows
+    for f in TAG_FIELDS:
+        new = _set_column(new, f, pa.array([derived[c][f] for c in commands], rows.schema.field(f).type))
+    ds.commit_table("clips", new, command="tag-actions", base=rows, base_version=version,
+                    derived=TAG_FIELDS, inputs=("command",))
 
 
 def count_by_split(actions: Sequence[str | None], splits: Sequence[str | None]) -> dict[str, Counter[str]]:
@@ -588,3 +611,31 @@ def actions_for_commands(dataset: Dataset | str | os.PathLike, commands: Sequenc
 
 __all__ = ["tag_actions", "TagResult", "ReviewItem", "Overrides", "load_overrides", "actions_for_commands",
            "GARBAGE", "ActionClasses", "compute_classes", "write_tagging", "count_by_split", "count_columns", "recount_actions"]
+
+
+def derive_tags(ds: Dataset, commands: list[str]) -> dict[str, dict[str, Any]]:
+    """Verb, action, action_id and pos_tags of each command, as tag-actions would set them.
+
+    Same tagger, particle policy, overrides and cache as the dataset's last tag-actions;
+    empty when the dataset was never tagged (then only the command changes).
+    """
+    meta = ds.meta.get("tagging")
+    if not meta or not commands:
+        return {}
+    tagger = get_tagger(meta["tagger"], model=meta.get("model") or None)
+    actions = actions_for_commands(ds, commands, tagger=tagger)
+    verbs = extract_verbs(commands, tagger, cache=TagCache(ds.root / CACHE_FILE))
+    ids = action_ids(ds)
+    out = {}
+    for cmd, a, r in zip(commands, actions, verbs):
+        out[cmd] = {"verb": None if a == GARBAGE else r.phrase(meta.get("particles", "drop")), "action": a,
+                    "action_id": ids.get(a), "pos_tags": r.pos_tags or None}
+    return out
+
+
+def action_ids(ds: Dataset) -> dict[str, int]:
+    """``action name -> action_id`` from actions.parquet (empty before tag-actions)."""
+    if not ds.has("actions"):
+        return {}
+    a = ds.read("actions")
+    return dict(zip(a.column("name").to_pylist(), a.column("action_id").to_pylist()))

@@ -23,7 +23,6 @@ from typing import Any, Sequence
 
 from . import parse_file, read_mapping
 from .common import CONTENT_FIELDS
-from ..annotate.bulk import commit_clips
 from ..dataset import Dataset
 from ..errors import AnnotationError, Location
 from ..fsutil import atomic_write_bytes
@@ -70,34 +69,37 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
         if result.problems and not skip_bad:
             raise AnnotationError(result.problems)
         ds = Dataset.open(dataset, create=True)
+    # Merged without the lock against the clips as of ``base_version``; committed against it.
+    base, base_version = ds.read_versioned("clips")
+    existing = [ClipRecord.from_row(r) for r in base.to_pylist()]
+    by_id = {r.clip_id: r for r in existing}
+    merged = list(existing)
+    batch: dict[str, ClipRecord] = {}
+    for rec in new_records:
+        cid = rec.clip_id
+        old = by_id.get(cid) or batch.get(cid)
+        if old is None:
+            batch[cid] = rec
+            continue
+        diff = [k for k in CONTENT_FIELDS if _annotated(old, k) != getattr(rec, k)]
+        if not diff:
+            result.unchanged += 1
+            continue
+        loc = Location(rec.source_file, rec.source_line)
+        what = ", ".join(f"{k}: {getattr(old, k)!r} vs {getattr(rec, k)!r}" for k in diff)
+        msg = f"clip {cid} differs from the one imported from {old.where} ({what})"
+        result.problems.append((loc, msg))
+        rejects.append({"file": loc.file, "line": loc.line, "reason": msg, "text": None})
+    if result.problems and not skip_bad:
+        raise AnnotationError(result.problems)
+    merged.extend(batch.values())
+    result.added = len(batch)
+    result.rejected = len(rejects)
+    result.total_clips = len(merged)
     with ds.lock():
-        existing = [ClipRecord.from_row(r) for r in ds.read("clips").to_pylist()]
-        by_id = {r.clip_id: r for r in existing}
-        merged = list(existing)
-        batch: dict[str, ClipRecord] = {}
-        for rec in new_records:
-            cid = rec.clip_id
-            old = by_id.get(cid) or batch.get(cid)
-            if old is None:
-                batch[cid] = rec
-                continue
-            diff = [k for k in CONTENT_FIELDS if _annotated(old, k) != getattr(rec, k)]
-            if not diff:
-                result.unchanged += 1
-                continue
-            loc = Location(rec.source_file, rec.source_line)
-            what = ", ".join(f"{k}: {getattr(old, k)!r} vs {getattr(rec, k)!r}" for k in diff)
-            msg = f"clip {cid} differs from the one imported from {old.where} ({what})"
-            result.problems.append((loc, msg))
-            rejects.append({"file": loc.file, "line": loc.line, "reason": msg, "text": None})
-        if result.problems and not skip_bad:
-            raise AnnotationError(result.problems)
-        merged.extend(batch.values())
-        result.added = len(batch)
-        result.rejected = len(rejects)
-        result.total_clips = len(merged)
         if batch or not ds.has("clips"):
-            commit_clips(ds, get_schema("clips").table_from_rows([r.to_row() for r in merged]), command="import")  # logged as one batch
+            new = get_schema("clips").table_from_rows([r.to_row() for r in merged])
+            ds.commit_table("clips", new, command="import", base=base, base_version=base_version)
         for f in (q for f in files for q in _source_files(Path(f))):
             ds.add_source(f, kind=f"annotations:{fmt}")
         ds.save_meta()

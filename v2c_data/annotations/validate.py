@@ -10,9 +10,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
-from typing import Callable
+from typing import Any, Callable
 
+from ..constants import STALE_CLIP
 from ..dataset import Dataset
+from ..features.store import stored_ranges
 from ..errors import SchemaError
 from ..ids import id_problem, split_clip_id
 from ..records import ClipRecord
@@ -69,8 +71,6 @@ def validate_dataset(dataset: Dataset | str | os.PathLike) -> ValidationReport:
         per_video.setdefault(c.video_id, []).append(c)
     for vid, cs in per_video.items():
         _check_overlaps(vid, cs, add)
-    from ..annotate.consequences import stale_problems  # cut files / features older than an edit
-
     rep.problems.extend(Problem(lv, code, msg, cid) for lv, code, msg, cid in stale_problems(ds, clips))
     return rep
 
@@ -127,3 +127,33 @@ def _check_overlaps(vid: str, cs: list[ClipRecord], add: Callable[[Problem], Non
             add(Problem("warning", "overlap",
                         f"clip {b.clip_id} ({b.start_frame}-{b.end_frame}) overlaps "
                         f"{a.clip_id} ({a.start_frame}-{a.end_frame}) in video {vid}", b.clip_id, b.where))
+
+
+def stale_problems(ds: Dataset, clips: list[dict[str, Any]]) -> list[tuple[str, str, str, str]]:
+    """``(level, code, message, clip_id)`` for cut files and features older than their clip.
+
+    A clip marked ``stale`` by an edit has a cut file from its old frames (``segment``
+    redoes its video); a feature set whose stored frame range differs from the clip's
+    (``extract-features`` recomputes exactly those clips) is reported per clip.
+    """
+    out = []
+    for c in clips:
+        if c.get("clip_status") == STALE_CLIP:
+            out.append(("warning", "stale-clip", f"clip {c['clip_id']}: {c.get('clip_reason') or 'frames edited'}",
+                        c["clip_id"]))
+    feats = ds.root / "features"
+    if not feats.is_dir():
+        return out
+    
+    frames = {c["clip_id"]: (c["start_frame"], c["end_frame"]) for c in clips}
+    for d in sorted(p for p in feats.iterdir() if p.is_dir()):
+        try:
+            ranges = stored_ranges(d)
+        except (OSError, ValueError, KeyError):
+            continue  # an unreadable store is the feature checks' business
+        for cid, r in sorted(ranges.items()):
+            if r is not None and cid in frames and tuple(r) != frames[cid]:
+                out.append(("warning", "stale-features",
+                            f"clip {cid}: features/{d.name} were computed from frames {r[0]}-{r[1]}, the clip is now "
+                            f"{frames[cid][0]}-{frames[cid][1]}; rerun extract-features", cid))
+    return out

@@ -232,6 +232,11 @@ def _read_shard_ranges(d: Path) -> dict[str, tuple[int, int] | None]:
     return out
 
 
+def stored_ranges(store_dir: Path) -> dict[str, tuple[int, int] | None]:
+    """Clip id -> the frame range its stored features were computed from (None: not recorded)."""
+    return _read_shard_ranges(Path(store_dir))
+
+
 def _next_shard_no(d: Path) -> int:
     nums = [int(m[1]) for p in d.glob("shard-*") if (m := re.match(r"shard-(\d{5})\.", p.name))]
     return max(nums) + 1 if nums else 0

@@ -20,7 +20,7 @@ import pyarrow as pa
 from .events import Event
 from .log import ACTIVE, _batch_line, log_dir, read_events, read_head
 from .replay import apply_events
-from .snapshot import read_snapshot, snapshot_path, snapshot_version
+from .snapshot import check_snapshot_file, read_snapshot, snapshot_path, snapshot_version
 
 _LIVE: dict[tuple[str, str], "Live"] = {}
 _GUARD = threading.Lock()
@@ -73,6 +73,8 @@ class Live:
             if self._table is None:
                 self._load()
             else:
+                if sig[0] != self._sig[0]:
+                    check_snapshot_file(self.root, self.name)  # rewritten by another writer, or by hand?
                 self._catch_up()
             self._sig = sig  # taken before reading: a change made meanwhile is seen next time
             return self

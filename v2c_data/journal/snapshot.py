@@ -11,6 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..parquet import read_parquet_checked, write_parquet_checked
+from ..errors import SchemaError
 from ..schemas import META_LOG_VERSION, get_schema
 
 #: The manifests kept as snapshot + log (the one list of them): every commit rewrites their files.
@@ -30,6 +31,19 @@ def snapshot_version(path: Path) -> int:
         return 0  # read_parquet_checked reports the broken file properly
     v = meta.get(META_LOG_VERSION)
     return int(v) if v and v.isdigit() else 0
+
+
+def check_snapshot_file(root: Path, name: str) -> None:
+    """Refuse a snapshot file replaced by something else (another manifest, a newer schema, junk)."""
+    path = snapshot_path(root, name)
+    if not path.exists():
+        return
+    try:
+        schema = pq.read_schema(path)
+    except (pa.ArrowInvalid, OSError) as e:
+        raise SchemaError(f"{path}: not a readable Parquet file ({e}); restore it or rerun the command that "
+                          "writes it") from None
+    get_schema(name).check_file_schema(schema, str(path))
 
 
 def read_snapshot(root: Path, name: str) -> tuple[pa.Table, int]:
