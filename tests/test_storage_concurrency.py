@@ -148,7 +148,7 @@ def test_edit_while_split_assigns(tmp_path, synth):
 def test_edit_while_import_adds_clips(tmp_path, synth):
     root = tmp_path / "ds"
     clip = first_clip(root)
-    extra = write_iit(tmp_path / "more.txt", [("P99_cam01_P99_tea_1", 0, 10, "righthand take cup"),
+    extra = write_iit(tmp_path / "train.txt", [("P99_cam01_P99_tea_1", 0, 10, "righthand take cup"),
                                               ("P99_cam01_P99_tea_2", 10, 20, "righthand pour tea")])
     got = run_stage_with_edit(root, ["import", root, "--format", "iit-v2c", extra], clip, "righthand take cup")
     assert got["seconds"] < 1.0
