@@ -35,3 +35,152 @@ def test_functions_are_short_and_take_few_positional_parameters():
     new = {k: v for k, v in found.items() if k not in PENDING}
     assert not new, f"split these up or make options keyword-only: {new}"
     assert not PENDING - set(found), f"fixed, remove from PENDING: {sorted(PENDING - set(found))}"
+
+
+# -- the import graph (issue #20): layers, no cycles, no lazy imports without a reason ----------
+#: The layers of v2c_data, bottom to top, as docs/architecture.md declares them: a module may
+#: import its own layer and those below, never one above.
+LAYERS = {
+    1: "errors fsutil schemas ids constants records progress parquet sampling quiet notices extras hardware",
+    2: "journal",
+    3: "dataset",
+    4: "annotations video actions split features runners",
+    5: "annotate",
+    6: "review query card report info doctor model torch synthetic examples cli hf annotations.export "
+       "annotations.tools",
+}
+#: Third-party modules that may be imported inside a function: optional extras, and heavy
+#: libraries kept out of CLI start-up (a module importing one of them may be imported lazily too).
+LAZY_OK = {"ray", "datasets", "duckdb", "starlette", "uvicorn", "httpx", "playwright", "torch", "torchvision",
+           "spacy", "stanza", "nltk", "matplotlib", "pycocoevalcap"}
+#: Modules that exist for an optional dependency (the Ray runners, Hugging Face export) or that
+#: bring torch in when used: they may be imported inside the function that needs them.
+LAZY_MODULES = {"v2c_data.runners", "v2c_data.hf", "v2c_data.features.backbones", "v2c_data.features.encode",
+                "v2c_data.features.extract"}
+#: Function-level imports of plain library modules outside the storage stack that other
+#: branches still carry; the lead empties this as they land (a fixed entry fails below).
+LAZY_PENDING = {"v2c_data.doctor", "v2c_data.card", "v2c_data.synthetic.demo", "v2c_data.synthetic.features",
+                "v2c_data.model.evaluate", "v2c_data.annotations.breakfast"}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {_module_name(p): p for p in sorted(ROOT.glob("v2c_data/**/*.py"))}
+
+
+def _targets(mod: str, node: ast.ImportFrom | ast.Import) -> list[str]:
+    """The v2c_data modules an import statement loads (with the packages above them)."""
+    if isinstance(node, ast.Import):
+        names = [a.name for a in node.names if a.name.startswith("v2c_data")]
+    else:
+        pkg = mod if MODULES[mod].name == "__init__.py" else mod.rsplit(".", 1)[0]
+        if node.level:
+            base = ".".join(pkg.split(".")[:len(pkg.split(".")) - (node.level - 1)])
+            target = base + ("." + node.module if node.module else "")
+        elif (node.module or "").startswith("v2c_data"):
+            target = node.module
+        else:
+            return []
+        names = [f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in MODULES] or [target]
+    out = []
+    for name in names:
+        while name not in MODULES and "." in name:
+            name = name.rsplit(".", 1)[0]
+        parts = name.split(".")
+        for k in range(2, len(parts) + 1):  # importing a.b.c runs a.b's __init__ too
+            p = ".".join(parts[:k])
+            if p in MODULES and p != mod and not mod.startswith(p + "."):
+                out.append(p)
+    return out
+
+
+def import_graph() -> tuple[dict[str, set[str]], dict[str, set[str]], list[tuple[str, int, list[str]]],
+                            dict[str, set[str]]]:
+    """(every internal import edge, the module-level ones, function-level internal imports,
+    module-level third-party top-level names)."""
+    edges: dict[str, set[str]] = {m: set() for m in MODULES}
+    top: dict[str, set[str]] = {m: set() for m in MODULES}
+    lazy: list[tuple[str, int, list[str]]] = []
+    external: dict[str, set[str]] = {m: set() for m in MODULES}
+    for mod, path in MODULES.items():
+        tree = ast.parse(path.read_text())
+        inner = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                 for n in ast.walk(f)}
+        for node in ast.walk(tree):
+            if not isinstance(node, (ast.Import, ast.ImportFrom)):
+                continue
+            targets = _targets(mod, node)
+            edges[mod].update(targets)
+            if id(node) in inner and targets:
+                lazy.append((mod, node.lineno, targets))
+            elif id(node) not in inner:
+                top[mod].update(targets)
+            elif id(node) not in inner and not targets and not getattr(node, "level", 0):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                external[mod].update(n.split(".")[0] for n in names)
+    return edges, top, lazy, external
+
+
+def _layer(mod: str) -> int | None:
+    names = {f"v2c_data.{n}": k for k, v in LAYERS.items() for n in v.split()}
+    while mod not in names and "." in mod:
+        mod = mod.rsplit(".", 1)[0]
+    return names.get(mod)
+
+
+def test_every_module_has_a_layer_and_none_imports_upwards():
+    edges, _, _, _ = import_graph()
+    assert not [m for m in MODULES if m != "v2c_data" and _layer(m) is None], "add new modules to LAYERS"
+    up = sorted(f"{m} -> {t}" for m, ts in edges.items() for t in ts
+                if t != "v2c_data" and m != "v2c_data" and _layer(t) > _layer(m))
+    assert not up, f"upward imports (see docs/architecture.md): {up}"
+    doc = (ROOT / "docs" / "architecture.md").read_text()
+    for k, v in LAYERS.items():
+        assert f"| {k} |" in doc and all(f"`{n}`" in doc for n in v.split()), f"layer {k} not in the doc"
+
+
+def test_no_import_cycles():
+    edges, _, _, _ = import_graph()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in edges[v] - {"v2c_data"}:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for m in MODULES:
+        if m not in index:
+            visit(m)
+    assert not cycles, f"import cycles: {cycles}"
+
+
+def test_function_level_imports_only_for_optional_or_heavy_dependencies():
+    _, top, lazy, external = import_graph()
+
+    def heavy(m: str, seen: set[str]) -> bool:  # m imports (at module level, maybe indirectly) a LAZY_OK library
+        seen.add(m)
+        return m in LAZY_MODULES or bool(external[m] & LAZY_OK) or any(heavy(t, seen) for t in top[m] - seen if t != "v2c_data")
+
+    bad = {m for m, _, targets in lazy if not any(heavy(t, set()) for t in targets)}
+    assert not bad - LAZY_PENDING, f"import these at the top of the module: {sorted(bad - LAZY_PENDING)}"
+    assert not LAZY_PENDING - bad, f"fixed, remove from LAZY_PENDING: {sorted(LAZY_PENDING - bad)}"

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from .dataset import Dataset
+from .annotate import current_version, review_progress, tags
 
 
 @dataclass(frozen=True)
@@ -74,8 +75,6 @@ def dataset_info(dataset: Dataset | str | os.PathLike) -> DatasetInfo:
 
 def _annotation_info(ds: Dataset) -> dict[str, Any]:
     """Version, tags and review progress from the annotation log (:mod:`v2c_data.annotate`)."""
-    from .annotate import current_version, review_progress, tags
-
     p = review_progress(ds)
     return {"version": current_version(ds), "tags": sorted(tags(ds)),
             "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "reviewed_share")}}

@@ -33,6 +33,8 @@ from .dataset import MANIFESTS, Dataset, read_parquet_checked
 from .errors import V2CError
 from .extras import require
 from .features.store import features_dir, list_feature_sets
+from .journal.log import read_events
+from .schemas import get_schema
 
 ALLOWED = ("SELECT", "EXPLAIN")
 #: columns of the annotation log (schemas/log.json)
@@ -66,8 +68,6 @@ def tables(ds: Dataset) -> dict[str, pa.Table]:
     if parts:
         out["features_index"] = pa.concat_tables(parts)
     else:
-        from .schemas import get_schema
-
         empty = get_schema("features_index").arrow.empty_table()
         out["features_index"] = empty.append_column("features", pa.array([], pa.string()))
     if (ds.root / "log").is_dir():
@@ -81,8 +81,6 @@ def read_log(d: Path) -> pa.Table:
     ``old`` and ``new`` are JSON text; a batch that was never acknowledged (a torn last line) is
     skipped, exactly as the annotation manager skips it.
     """
-    from .journal.log import read_events
-
     rows = []
     for e in read_events(Path(d).parent):
         row = e.to_json()

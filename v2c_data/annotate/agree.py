@@ -19,8 +19,11 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ..dataset import Dataset
+from ..actions.tag import actions_for_commands
+from ..annotations import FORMATS, parse_file
 from ..errors import ConfigError
 from .errors import EditRefused
+from .versions import read_clips
 
 
 def temporal_iou(a: tuple[int, int], b: tuple[int, int]) -> float:
@@ -134,8 +137,6 @@ def load_other(other: str | os.PathLike, fmt: str | None = None) -> tuple[list[d
 
     Returns the rows and whether they carry actions (a tagged dataset does).
     """
-    from ..annotations import FORMATS, parse_file
-
     p = Path(other)
     if (p / "dataset.json").exists():
         rows = Dataset.open(p).read("clips").to_pylist()
@@ -159,8 +160,6 @@ def agreement(dataset: Dataset | str | os.PathLike, other: str | os.PathLike, *,
     When ``other`` has no action classes and ``dataset`` was tagged, its commands are
     classed with the dataset's own tag-actions rules, so kappa compares like with like.
     """
-    from .versions import read_clips
-
     if not 0.0 <= min_iou <= 1.0:
         raise ConfigError(f"min_iou must be within 0..1, not {min_iou}")
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
@@ -168,8 +167,6 @@ def agreement(dataset: Dataset | str | os.PathLike, other: str | os.PathLike, *,
     b_rows, b_actions = load_other(other, fmt)
     rep = AgreementReport(Agreement(), min_iou=min_iou)
     if not b_actions and ds.meta.get("tagging") and b_rows:
-        from ..actions import actions_for_commands
-
         for r, act in zip(b_rows, actions_for_commands(ds, [r["command"] for r in b_rows])):
             r["action"] = act
         rep.notes.append("actions of the other annotation derived with this dataset's tag-actions rules")

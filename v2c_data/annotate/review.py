@@ -15,6 +15,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from ..actions.tag import REVIEW_FILE
 from ..dataset import Dataset
 from ..journal import REVIEW_OPERATION, Change, EditResult, live
 from .actor import resolve_actor
@@ -75,8 +76,6 @@ def reject(ds: Dataset | str | os.PathLike, clip_id: str, *, base_version: int |
 
 def uncertain_commands(ds: Dataset) -> dict[str, str]:
     """Commands tag-actions flagged for review (reports/tag-actions-review.csv) -> reasons."""
-    from ..actions.tag import REVIEW_FILE
-
     p = ds.root / REVIEW_FILE
     if not p.exists():
         return {}

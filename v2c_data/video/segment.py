@@ -31,11 +31,13 @@ import numpy as np
 import pyarrow as pa
 
 from ..annotations.common import annotated_end
+from ..annotations.importer import import_annotations
 from ..dataset import Dataset
 from ..journal import Change, live, merge_changes
 from ..journal.log import default_actor
 from ..errors import ConfigError, DatasetError, VideoError
 from ..fsutil import atomic_path, atomic_write_bytes
+from ..hardware import usable_cores
 from ..ids import id_problem
 from ..progress import ProgressFn, reporter
 from ..sampling import IMAGENET_MEAN_BGR, mean_frame, sample_frame_indices
@@ -356,8 +358,6 @@ def resolve_jobs(jobs: int | str, videos: int) -> int:
     """
     if jobs != "auto":
         return int(jobs)
-    from ..hardware import usable_cores
-
     return max(1, min(usable_cores(), videos))
 
 
@@ -388,7 +388,6 @@ def segment(dataset: Dataset | str | os.PathLike, videos: str | os.PathLike, *, 
     if not root.is_dir():
         raise ConfigError(f"{videos}: video root is not a directory")
     if annotations:
-        from ..annotations.importer import import_annotations
         if not fmt:
             raise ConfigError("--annotations needs --format")
         import_annotations(dataset, annotations, fmt)
