@@ -357,7 +357,7 @@ def tag_actions(dataset: Dataset | str | os.PathLike, tagger: "str | Tagger" = "
     """
     if particles not in PARTICLE_POLICIES:
         raise ConfigError(f"particles must be one of {', '.join(PARTICLE_POLICIES)}, not {particles!r}")
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     ov = override if isinstance(override, Overrides) else (load_overrides(override) if override else Overrides())
     auto = _is_auto(tagger)
     primary = get_tagger(tagger, model=model)
@@ -587,7 +587,7 @@ def actions_for_commands(dataset: Dataset | str | os.PathLike, commands: Sequenc
     >>> actions_for_commands(root, ["lefthand carry cup", "garbage", "righthand pour milk"])
     ['carry', 'garbage', 'pour']
     """
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     meta = ds.meta.get("tagging")
     if not meta:
         raise DatasetError(f"{ds.root}: not tagged yet; run 'v2c-data tag-actions {ds.root}' first")

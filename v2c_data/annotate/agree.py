@@ -162,7 +162,7 @@ def agreement(dataset: Dataset | str | os.PathLike, other: str | os.PathLike, *,
     """
     if not 0.0 <= min_iou <= 1.0:
         raise ConfigError(f"min_iou must be within 0..1, not {min_iou}")
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     a_rows = read_clips(ds, version).to_pylist()
     b_rows, b_actions = load_other(other, fmt)
     rep = AgreementReport(Agreement(), min_iou=min_iou)
