@@ -23,8 +23,8 @@ def actor_opt(f):
 
 def base_opt(f):
     return click.option("--base-version", type=int, default=None,
-                        help="Version the edit is based on (default: the current one). An edit of a clip "
-                             "changed after it is refused.")(f)
+                        help="Version the edit is based on (default: the current one). Refused when a field "
+                             "it changes was changed after that version by someone else.")(f)
 
 
 def json_opt(f):
@@ -359,7 +359,8 @@ def review_queue_cmd(dataset, action, uncertain, statuses, limit, as_json):
 @dataset_arg()
 @json_opt
 def compact_cmd(dataset, as_json):
-    """Fold the edit log into clips.parquet now (it also happens automatically).
+    """Seal the edit log's active file; rewrite clips.parquet / reviews.parquet if a killed
+    writer left them behind the log (every commit already rewrites them).
 
     \b
     Example:

@@ -37,8 +37,10 @@ from .snapshot import LOGGED, snapshot_path, snapshot_version, write_snapshot
 #: edits), so a process that starts reads at most that much JSON; V2C_COMPACT_BYTES overrides
 COMPACT_BYTES = 2 << 20
 
-# what a bulk command's field changes are called in the log
-_OPERATION = {"import": "import", "tag-actions": "tag", "segment": "clamp", "revert": "revert"}
+#: what a stage's field changes are called in the log: ``derive`` for the fields a stage
+#: derives (its ``command`` says which stage); older logs say ``tag`` / ``clamp`` for them
+DERIVE = "derive"
+_OPERATION = {"import": "import", "tag-actions": DERIVE, "segment": DERIVE, "split": DERIVE, "revert": "revert"}
 
 
 def commit_changes(root: Path, changes: list[Change], *, command: str, actor: str, reason: str | None,

@@ -34,6 +34,7 @@ from ..annotations.common import annotated_end
 from ..annotations.importer import import_annotations
 from ..dataset import Dataset
 from ..journal import Change, live, merge_changes
+from ..journal.commit import DERIVE
 from ..journal.log import default_actor
 from ..errors import ConfigError, DatasetError, VideoError
 from ..fsutil import atomic_path, atomic_write_bytes
@@ -494,7 +495,7 @@ class _SegmentRun:
         Three-way: a clip whose frames another writer moved since the base keeps theirs (the
         video is redone next round); a field another writer changed is left to them.
         """
-        changes = [Change(cid, "clamp", k, self.base[cid].get(k), v) for st in states
+        changes = [Change(cid, DERIVE, k, self.base[cid].get(k), v) for st in states
                    for cid, upd in st["clips"].items() if cid in self.base
                    for k, v in upd.items() if self.base[cid].get(k) != v]
         if not changes:
