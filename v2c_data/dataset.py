@@ -215,7 +215,7 @@ class Dataset:
         who = default_actor(actor)
         with self.lock():
             lv = live(self.root, manifest)
-            if base is None:
+            if base is None or base_version is None:
                 merged = Merged(table_changes(lv.table(), new, manifest, command))
             else:
                 ours = table_changes(sch.conform(base), new, manifest, command)

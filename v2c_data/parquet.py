@@ -73,13 +73,18 @@ def read_parquet_checked(path: Path, schema_name: str) -> pa.Table:
 
 
 def write_parquet_checked(path: Path, table: pa.Table | pd.DataFrame | list, schema_name: str,
-                          metadata: dict[bytes, bytes] | None = None) -> pa.Table:
-    """Conform ``table`` to the schema, check its key, and replace ``path`` atomically."""
+                          metadata: dict[bytes, bytes] | None = None, *, check_keys: bool = True) -> pa.Table:
+    """Conform ``table`` to the schema, check its key, and replace ``path`` atomically.
+
+    ``check_keys=False`` is for tables whose keys are unique by construction (a snapshot
+    replayed from the log: a create of an existing clip replaces its row).
+    """
     sch = get_schema(schema_name)
     t = sch.table_from_rows(table, str(path)) if isinstance(table, list) else sch.conform(table, str(path))
     if metadata:
         t = t.replace_schema_metadata(metadata)
-    check_unique_keys(t, schema_name, str(path))
+    if check_keys:
+        check_unique_keys(t, schema_name, str(path))
     # Deterministic bytes: no statistics that depend on anything but the data.
     atomic_write_with(path, lambda tmp: pq.write_table(t, tmp, compression="zstd"), suffix=".parquet")
     return t

@@ -83,7 +83,9 @@ class Live:
         table, snap = read_snapshot(self.root, self.name)
         self._table, self.version, self.start_version, self.changed_at = table, snap, snap, snap
         self.by_clip, self._pos, self._active = {}, None, (None, 0)
-        self._apply(self._new_events(read_head(self.root).version))
+        head = read_head(self.root).version
+        self._apply(self._new_events(head))
+        self.version = max(self.version, head)
 
     def _catch_up(self) -> None:
         head = read_head(self.root).version
@@ -97,21 +99,24 @@ class Live:
             self._load()  # a bulk commit elsewhere: its snapshot is cheaper to read than its events
             return
         self._apply(events)
+        self.version = max(self.version, head)  # every event up to head was read (filtered ones too)
 
     def _new_events(self, head: int) -> list[Event]:
-        """Every event after ``self.version`` up to at least ``head`` (a concurrent seal is retried)."""
+        """Every event after ``self.version`` (this manifest's, when read from sealed segments)."""
+        ino, offset = self._active
+        active = log_dir(self.root) / ACTIVE
+        st = _stat(active)
+        if ino is not None and st is not None and st[2] == ino and st[1] >= offset:
+            return self._tail(active)  # the usual case: lines appended to the same file
         for _ in range(3):
-            ino, offset = self._active
-            active = log_dir(self.root) / ACTIVE
-            st = _stat(active)
-            if ino is not None and st is not None and st[2] == ino and st[1] >= offset:
-                events = self._tail(active)  # the usual case: lines appended to the same file
-            else:
-                self._active = (None, 0)
-                events = read_events(self.root, after=self.version, active=False) + self._tail(active)
-            if not events or events[-1].version >= head:
+            self._active = (None, 0)
+            names = _segment_names(self.root)
+            # sealed segments first, pushing the review filter down (a bulk import segment is skipped)
+            events = read_events(self.root, after=self.version, active=False,
+                                 review_only=self.name == "reviews") + self._tail(active)
+            if _segment_names(self.root) == names:  # no seal renamed active.jsonl meanwhile
                 return events
-        return read_events(self.root, after=self.version)
+        return read_events(self.root, after=self.version, review_only=self.name == "reviews")
 
     def _tail(self, active: Path) -> list[Event]:
         """Events of the complete lines appended to ``active.jsonl`` since the last look."""

@@ -60,4 +60,5 @@ def write_snapshot(root: Path, name: str, table: pa.Table, version: int) -> pa.T
     sch = get_schema(name)
     meta = {**(sch.arrow.metadata or {}), META_LOG_VERSION: str(version).encode()}
     # write_parquet_checked conforms the table and sets the metadata: once is enough.
-    return write_parquet_checked(snapshot_path(root, name), table, name, metadata=meta)
+    # keys are unique by construction: checked when a table is committed, kept by replay
+    return write_parquet_checked(snapshot_path(root, name), table, name, metadata=meta, check_keys=False)
