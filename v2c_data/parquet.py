@@ -6,10 +6,9 @@ of the file (pandas, DuckDB, polars, ``datasets``) sees the old or the new table
 half-written one.
 
 >>> import tempfile, pathlib
->>> p = pathlib.Path(tempfile.mkdtemp()) / "actions.parquet"
->>> t = write_parquet_checked(p, [{"action_id": 0, "name": "take", "kind": "verb", "verbs": None,
-...                                "clips": 1, "clips_train": 1, "clips_test": 0}], "actions")
->>> read_parquet_checked(p, "actions").num_rows
+>>> p = pathlib.Path(tempfile.mkdtemp()) / "videos.parquet"
+>>> t = write_parquet_checked(p, [{"video_id": "v", "status": "ok"}], "videos")
+>>> read_parquet_checked(p, "videos").num_rows
 1
 """
 from __future__ import annotations
