@@ -210,8 +210,8 @@ def test_sigkill_loop_of_segment_keeps_every_acknowledged_edit(tmp_path):
 
 
 def test_outside_readers_see_an_edit_once_it_returns(tmp_path, synth):
-    duckdb = pytest.importorskip("duckdb")
     import datasets
+    import duckdb
     import pandas as pd
     import polars as pl
 
