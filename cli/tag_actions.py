@@ -33,7 +33,7 @@ from .progress import json_option, progress_renderer
               help="Let a named backend download its missing model once. [default: yes when named, never for auto]")
 @click.option("--no-cache", is_flag=True, help="Tag every distinct command again (the cache is not read or written).")
 @click.option("--top", default=15, show_default=True, help="Classes shown in the table.")
-@click.option("--wait", is_flag=True, help="Wait for another writer of the dataset instead of stopping.")
+@click.option("--wait", is_flag=True, help="Kept for scripts: tag-actions no longer holds the dataset while it tags, and its commit waits for another writer's (milliseconds).")
 @json_option()
 def tag_actions_cmd(dataset, tagger, model, particles, override, review_out, compare, download, no_cache, top, wait,
                     as_json):

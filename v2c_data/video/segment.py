@@ -374,6 +374,9 @@ def segment(dataset: Dataset | str | os.PathLike, videos: str | os.PathLike, *, 
 
     Writes ``videos.parquet`` and updates ``clips.parquet`` (clip_status, clamped
     end_frame with end_frame_original, clip_path, clip_frames). See the module docs.
+    The dataset is not locked while videos decode: each video's clip updates are committed
+    as it finishes, against the version the run read (three-way; a clip whose frames were
+    edited meanwhile keeps the edit and its video is done again in a further round).
 
     ``jobs`` videos run in parallel worker processes (``"auto"``: one per usable CPU core,
     at most one per video to do, see :func:`resolve_jobs`); with ``video_timeout`` a worker
