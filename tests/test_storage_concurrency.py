@@ -81,7 +81,7 @@ class Editor:
         self.p.wait(30)
 
 
-def run_stage_with_edit(root: Path, args: list[str], clip: str, command: str, pause: float = 2.0) -> dict:
+def run_stage_with_edit(root: Path, args: list[str], clip: str, command: str, pause: float = 1.2) -> dict:
     """Start the stage, edit ``clip`` while it works, wait for the stage; returns the edit's report."""
     ed = Editor(root)
     stage = subprocess.Popen([sys.executable, "-c", STAGE, str(pause), *map(str, args)], stdout=subprocess.PIPE,

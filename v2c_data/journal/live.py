@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from .events import Event
 from .log import ACTIVE, _batch_line, log_dir, read_events, read_head
@@ -26,6 +27,8 @@ _LIVE: dict[tuple[str, str], "Live"] = {}
 _GUARD = threading.Lock()
 #: more new events than this (a bulk commit by another process): load the snapshot instead
 RELOAD_EVENTS = 50_000
+#: row lookups answered by a scan before the clip-id index is built
+INDEX_AFTER = 8
 
 
 def _stat(p: Path) -> tuple | None:
@@ -57,6 +60,7 @@ class Live:
         self.by_clip: dict[str, list[Event]] = {}
         self.changed_at = 0  # the last version that changed this manifest (as far as this view knows)
         self._pos: dict[str, int] | None = None
+        self._lookups = 0
         self._active: tuple[int | None, int] = (None, 0)  # (inode, bytes read) of active.jsonl
 
     # -- following the files ------------------------------------------------------------
@@ -184,6 +188,12 @@ class Live:
     def row(self, clip_id: str) -> dict[str, Any] | None:
         """The current row of one clip (None when it does not exist)."""
         with self.lock:
+            if self._pos is None and self._lookups < INDEX_AFTER:
+                # a short-lived process (one CLI edit) finds its row by a scan (ms at 1M clips)
+                # instead of paying for a full id index (about 1 s at 1M clips)
+                self._lookups += 1
+                p = pc.index(self._table.column(0), clip_id).as_py()
+                return self._table.slice(p, 1).to_pylist()[0] if p >= 0 else None
             if self._pos is None:
                 self._pos = {c: i for i, c in enumerate(self._table.column(0).to_pylist())}
             p = self._pos.get(clip_id)
