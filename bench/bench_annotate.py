@@ -39,6 +39,7 @@ import pyarrow.parquet as pq
 
 from v2c_data import Dataset
 from v2c_data import annotate as an
+from v2c_data.journal.commit import _COALESCING, coalesce_snapshot_writes
 from v2c_data.journal.live import forget
 from v2c_data.journal.snapshot import snapshot_version
 from v2c_data.parquet import write_parquet_checked
@@ -121,6 +122,21 @@ def bench_journal(d: Path, table: pa.Table, edits: int, seed: int) -> dict[str, 
     ms = np.array(lat[1:] or lat) * 1000
     out.update(edit_first_ms=lat[0] * 1000, edit_median_ms=float(np.median(ms)), edit_p95_ms=float(np.percentile(ms, 95)),
                edit_max_ms=float(ms.max()), reader_staleness_versions=float(stale))
+
+    # the review server's mode: acknowledged once logged, the file rewritten after 0.5 s of quiet
+    coalesce_snapshot_writes(ds.root, delay=0.5)
+    ack = []
+    for cid, end in edit_plan(table, edits, seed + 1):
+        r = None
+        t = time.perf_counter()
+        r = an.edit_clip(ds, cid, end=end, base_version=an.current_version(ds), actor="bench", reason="coalesced")
+        ack.append(time.perf_counter() - t)
+    t = time.perf_counter()
+    while snapshot_version(ds.path("clips")) != r.version:
+        time.sleep(0.01)
+    out.update(coalesced_ack_median_ms=float(np.median(ack) * 1000), coalesced_ack_max_ms=float(max(ack) * 1000),
+               coalesced_file_current_after_s=time.perf_counter() - t)
+    _COALESCING.pop(str(ds.root.resolve())).stop = True
 
     def cold() -> None:
         forget()

@@ -17,7 +17,10 @@ other writers committed since the base (see there).
 """
 from __future__ import annotations
 
+import atexit
 import os
+import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -27,6 +30,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from ..errors import StaleEditError
+from ..fsutil import dataset_lock
 from ..schemas import get_schema
 from .events import REVIEW_OPERATION, Change, EditResult
 from .live import Live, live
@@ -56,15 +60,82 @@ def commit_changes(root: Path, changes: list[Change], *, command: str, actor: st
     batch_id, events = stamp(changes, head, command=command, actor=actor, reason=reason, base_version=base_version)
     append_batch(root, events)
     version = head.version + 1
-    for name, lv in views.items():
+    for lv in views.values():
         lv.committed(events, version)
-        if lv.changed_at == version or _file_behind(root, lv):
-            write_snapshot(root, name, lv.table(), version)
+    flusher = _COALESCING.get(str(Path(root).resolve()))
+    if flusher is not None:
+        flusher.poke()  # acknowledged once logged; the files follow within the flusher's delay
+    else:
+        write_current_files(root, views)
     if active_size(root) > int(os.environ.get("V2C_COMPACT_BYTES", COMPACT_BYTES)):
         seal_active(root)
     for lv in views.values():
         lv.resync()
     return EditResult(version, batch_id, len(events), list(dict.fromkeys(c.clip_id for c in changes)))
+
+
+def write_current_files(root: Path, views: dict[str, Live]) -> list[str]:
+    """Rewrite the snapshot files that are behind their current table (caller holds the lock)."""
+    written = []
+    for name, lv in views.items():
+        if _file_behind(root, lv):
+            write_snapshot(root, name, lv.table(), lv.version)
+            written.append(name)
+    return written
+
+
+class _Flusher:
+    """Rewrites one dataset's snapshot files at most every ``delay`` seconds after commits."""
+
+    def __init__(self, root: Path, delay: float):
+        self.root, self.delay = Path(root), delay
+        self.due = threading.Event()
+        self.stop = False
+        self.thread = threading.Thread(target=self._run, name=f"v2c-flush-{self.root.name}", daemon=True)
+        self.thread.start()
+
+    def poke(self) -> None:
+        self.due.set()
+
+    def _run(self) -> None:
+        while not self.stop:
+            self.due.wait()
+            time.sleep(self.delay)  # coalesce: the edits of this window make one rewrite
+            self.flush()
+
+    def flush(self) -> None:
+        self.due.clear()
+        with dataset_lock(self.root, wait=True):
+            views = {name: live(self.root, name) for name in LOGGED}
+            write_current_files(self.root, views)
+            for lv in views.values():
+                lv.resync()
+
+
+_COALESCING: dict[str, _Flusher] = {}
+
+
+def coalesce_snapshot_writes(root: Path, delay: float = 0.5) -> None:
+    """In this process, acknowledge commits to ``root`` once logged; rewrite the files after ``delay``.
+
+    For a server taking many edits (the review page): an edit costs the log append only, and
+    ``clips.parquet`` / ``reviews.parquet`` are current at most ``delay`` seconds (plus one
+    rewrite) after the last edit; the process flushes them at exit too. Readers through
+    :class:`v2c_data.Dataset` see every edit at once (they follow the log).
+    """
+    key = str(Path(root).resolve())
+    if key not in _COALESCING:
+        _COALESCING[key] = _Flusher(Path(root), delay)
+
+
+def flush_coalesced() -> None:
+    """Rewrite now every file a coalescing dataset of this process has pending (also run at exit)."""
+    for f in list(_COALESCING.values()):
+        if f.due.is_set():
+            f.flush()
+
+
+atexit.register(flush_coalesced)
 
 
 def _file_behind(root: Path, lv: Live) -> bool:
@@ -187,4 +258,4 @@ def _conflict(c: Change, base: int, lv: Live, theirs: dict[str | None, Any], now
                          yours=c.new, theirs=(now or {}).get(c.field) if c.field else e.new, changed_by=e.actor)
 
 
-__all__ = ["COMPACT_BYTES", "commit_changes", "table_changes", "merge_changes", "Merged", "BULK_EVENTS"]
+__all__ = ["COMPACT_BYTES", "commit_changes", "coalesce_snapshot_writes", "flush_coalesced", "table_changes", "merge_changes", "Merged", "BULK_EVENTS"]

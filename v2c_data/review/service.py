@@ -31,6 +31,7 @@ from ..actions.tag import CACHE_FILE, GARBAGE, actions_for_commands
 from ..actions.taggers import Tagger, get_tagger
 from ..actions.verbs import extract_verbs, normalize_command
 from ..dataset import Dataset
+from ..journal.commit import coalesce_snapshot_writes
 from ..errors import ConfigError, DatasetError, V2CError
 from .previews import DEFAULT_CONTEXT, Preview, ensure_preview, video_rows
 from .queues import QUEUES, QueueSpec, facet_counts, parse_queue, queue_counts, select
@@ -54,6 +55,7 @@ class ReviewService:
     def __init__(self, dataset: Dataset | str | os.PathLike, *, actor: str | None = None,
                  context: int = DEFAULT_CONTEXT, default_queue: str = "unreviewed"):
         self.ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+        coalesce_snapshot_writes(self.ds.root)  # an edit is acknowledged once logged; files follow within 0.5 s
         self.actor = an.resolve_actor(actor)
         self.context = int(context)
         self.default_queue = parse_queue(default_queue).text()
