@@ -242,16 +242,13 @@ def _buggy_worker(job):
 
 def _files(root: Path) -> dict[str, bytes]:
     """Every output file (not the per-video state files: they hold timings). The change log's
-    events are compared without their ids and times, which differ between any two runs."""
+    events are compared as the set of changes made (clip, operation, field, old, new): segment
+    commits each video as it finishes, so ids, times, versions and order differ between runs."""
     def content(p: Path) -> bytes:
         if p.parts[-2] == "log" and p.suffix == ".jsonl":
-            def scrub(x):
-                if isinstance(x, dict):
-                    return {k: scrub(v) for k, v in x.items() if k not in ("event_id", "time", "batch_id")}
-                return [scrub(v) for v in x] if isinstance(x, list) else x
-
-            batches = [scrub(json.loads(line)) for line in p.read_text().splitlines() if line.strip()]
-            return json.dumps(batches, sort_keys=True).encode()
+            events = [e for line in p.read_text().splitlines() if line.strip() for e in json.loads(line)["events"]]
+            keys = ("clip_id", "command", "operation", "field", "old", "new")
+            return json.dumps(sorted(json.dumps([e[k] for k in keys], sort_keys=True) for e in events)).encode()
         return p.read_bytes()
 
     return {str(p.relative_to(root)): content(p) for p in sorted(root.rglob("*"))
