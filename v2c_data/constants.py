@@ -102,3 +102,6 @@ def command_words(text: str) -> list[str]:
     """
     text = _CAMEL.sub(" ", text.replace("_", " "))
     return _LETTER_2_LETTER.sub(" to ", text).lower().split()
+
+#: clip_status of a clip whose frames were edited after segment cut its file (segment redoes it)
+STALE_CLIP = "stale"

@@ -34,10 +34,12 @@ from .dataset import MANIFESTS, Dataset, read_parquet_checked
 from .errors import V2CError
 from .extras import require
 from .features.store import features_dir, list_feature_sets
+from .journal.log import read_events
+from .schemas import get_schema
 
 ALLOWED = ("SELECT", "EXPLAIN")
 #: columns of the annotation log (schemas/log.json)
-from .annotate.events import EVENT_FIELDS as LOG_COLUMNS  # noqa: E402
+from .journal.events import EVENT_FIELDS as LOG_COLUMNS  # noqa: E402
 _LOG_INTS = ("seq", "version", "base_version")
 
 
@@ -67,8 +69,6 @@ def tables(ds: Dataset) -> dict[str, pa.Table]:
     if parts:
         out["features_index"] = pa.concat_tables(parts)
     else:
-        from .schemas import get_schema
-
         empty = get_schema("features_index").arrow.empty_table()
         out["features_index"] = empty.append_column("features", pa.array([], pa.string()))
     if (ds.root / "log").is_dir():
@@ -82,8 +82,6 @@ def read_log(d: Path) -> pa.Table:
     ``old`` and ``new`` are JSON text; a batch that was never acknowledged (a torn last line) is
     skipped, exactly as the annotation manager skips it.
     """
-    from .annotate.log import read_events
-
     rows = []
     for e in read_events(Path(d).parent):
         row = e.to_json()
