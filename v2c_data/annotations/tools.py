@@ -16,6 +16,7 @@ from .. import __version__
 from ..fsutil import atomic_write_bytes
 from . import elan, label_studio, via
 from .common import AnnotationFormat, ParseOptions, ParseResult
+from ..review.previews import playable_copy
 
 
 def _videos(ds: Any) -> dict[str, dict[str, Any]]:
@@ -53,8 +54,6 @@ def media_videos(ds: Any, rows: list[Any], out: Path, media_url_prefix: str | No
     """
     vids = _videos(ds)
     if playable:
-        from ..review.previews import playable_copy
-
         for vid in sorted({r["video_id"] for r in _dicts(rows)}):
             meta = playable_copy(ds, vid, out / "media" / f"{vid}.webm")
             vids.setdefault(vid, {"video_id": vid}).update(

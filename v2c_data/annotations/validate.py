@@ -18,6 +18,7 @@ from ..features.store import stored_ranges
 from ..errors import SchemaError, VideoError
 from ..ids import id_problem, split_clip_id
 from ..records import ClipRecord
+from ..video.cut import WRITE_MODES, clip_file_frames
 
 
 @dataclass(frozen=True)
@@ -121,8 +122,6 @@ def _check_clip(c: ClipRecord, seen: dict[str, str], videos: dict[str, dict], ad
 def _check_clip_file(ds: Dataset, c: ClipRecord, add: Callable[[Problem], None]) -> None:
     """A cut clip file: how it was written is known, it exists inside the dataset, and it holds
     ``clip_frames`` frames, which are the clip's (unless an edit made the file stale)."""
-    from ..video.cut import WRITE_MODES, clip_file_frames
-
     def err(code: str, msg: str, level: str = "error") -> None:
         add(Problem(level, code, msg, c.clip_id, c.where))
 

@@ -31,7 +31,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
 
+import anyio
+import anyio.to_thread
 from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
@@ -39,6 +42,7 @@ from starlette.staticfiles import StaticFiles
 
 from .. import annotate as an
 from ..errors import ConfigError, DatasetError, V2CError
+from ..hardware import usable_cores
 from .previews import PREVIEW_DIR
 from .security import COOKIE, Guard, GuardMiddleware, allowed_hosts, new_token
 from .service import ReviewService
@@ -96,8 +100,6 @@ async def read_body(request: Request, limit: int) -> bytes | None:
 def preview_workers() -> int:
     """How many previews are made at once: half the usable cores (at least 1, at most 4), so
     that API calls, which run in their own threads, always find a core and a thread."""
-    from ..hardware import usable_cores
-
     return max(1, min(4, usable_cores() // 2))
 
 
@@ -107,9 +109,6 @@ def _endpoint(fn: Callable[..., Any], svc: ReviewService | None = None,
     ``limiter`` (an ``anyio.CapacityLimiter``): the handler runs in threads of its own
     bounded pool (previews), not in the pool the other API calls use."""
     async def run(request: Request) -> Response:
-        import anyio.to_thread
-        from starlette.concurrency import run_in_threadpool
-
         body: dict[str, Any] = {}
         if request.method == "POST":
             raw = await read_body(request, MAX_BODY)
@@ -230,8 +229,6 @@ def _routes(svc: ReviewService) -> list[Any]:
         if root not in p.parents or p.suffix != ".webm" or not p.is_file():
             return _json({"error": "no such preview"}, 404)
         return FileResponse(p, media_type="video/webm", headers={"cache-control": "private, max-age=3600"})
-
-    import anyio
 
     previews = anyio.CapacityLimiter(preview_workers())  # previews wait for each other, never the API
     R = Route

@@ -40,6 +40,7 @@ from .sessions import SessionStore, csrf_ok
 from .service import TeamService, as_user
 from .throttle import LoginThrottle
 from .users import authenticate
+from .progress import team_progress
 
 COOKIE = "v2c_team"
 MAX_LOGIN_BODY = 16 * 1024
@@ -154,8 +155,6 @@ class TeamApp:
             await self._events(req, receive, send)
             return
         if req.path == "/api/team/progress" and req.method == "GET":
-            from .progress import team_progress
-
             await send_json(send, req, 200, await run_in_threadpool(team_progress, self.svc.ds))
             return
         with as_user(session):

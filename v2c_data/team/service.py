@@ -38,6 +38,7 @@ from .errors import AccessDenied, TeamError
 from .roles import PERMISSIONS, allowed
 from .sessions import Session
 from .users import list_users
+from .assignments import assign
 
 #: Queues only a team server has (see :meth:`TeamService.queue`), and their menu labels.
 TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to review"))
@@ -158,8 +159,6 @@ def assign_queue(dataset: Dataset | str | os.PathLike, db: TeamDB, name: str, *,
 
     Returns ``{"clips": n, "videos": m}``; an unknown video is refused before anything is written.
     """
-    from .assignments import assign
-
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     svc = ReviewService(ds, actor=by)
     try:

@@ -24,7 +24,7 @@ from typing import Any
 from .db import TeamDB
 from .errors import TeamError
 from .names import check_username, name_key
-from .passwords import check_password, hasher, verify
+from .passwords import check_password, hasher, verify, weak_for_tests
 from .roles import check_role
 
 
@@ -111,8 +111,6 @@ def authenticate(db: TeamDB, name: str, password: str) -> User | None:
     An unknown (or invalid) name costs one hash verification like a wrong password, so the
     answer's time does not tell whether the name exists.
     """
-    from .passwords import weak_for_tests
-
     h = hasher()
     password = password if isinstance(password, str) else ""
     try:
