@@ -107,7 +107,7 @@ def failures(store: Path) -> dict[str, str]:
 
 
 def assert_same_store(a_dir: Path, b_dir: Path, exact: bool = True) -> None:
-    """Same clips, ranges, masks, failures and settings; features equal (or within 1e-6 relative)."""
+    """Same clips, ranges, masks, failures and settings; features equal (or within 1e-5 relative)."""
     a, b = open_features(a_dir.parent.parent, a_dir.name), open_features(b_dir.parent.parent, b_dir.name)
     assert a.clip_ids == b.clip_ids and a.failed == b.failed
     assert sorted(shard_rows(a_dir)) == sorted(shard_rows(b_dir))
@@ -120,7 +120,7 @@ def assert_same_store(a_dir: Path, b_dir: Path, exact: bool = True) -> None:
         if exact:
             assert np.array_equal(fa, fb), cid
         else:
-            np.testing.assert_allclose(fa, fb, rtol=1e-6, atol=1e-6 * float(np.abs(fb).max()), err_msg=cid)
+            np.testing.assert_allclose(fa, fb, rtol=1e-5, atol=1e-5 * float(np.abs(fb).max()), err_msg=cid)
 
 
 # -- extract-features ---------------------------------------------------------------------------
@@ -132,8 +132,10 @@ def test_ray_features_equal_local_with_the_same_failures(ray_address, raw, feat_
     loc = open_features(ds, "local")
     assert r.computed == len(loc.clip_ids) == len(raw.clips) and r.frames_decoded > 0
     assert set(r.failed) == loc.failed and len(r.failed) == 3 and not r.ok
-    # a real CNN (oneDNN convolutions) on other batches: byte-identical here, on the same machine and threads
-    assert_same_store(ds / "features" / "ray", ds / "features" / "local", exact=True)
+    # a real CNN (oneDNN convolutions) on other batches: byte-identical on a quiet AMX machine, but on a
+    # CPU without AMX under load Ray batches the frames differently and oneDNN's kernels round differently
+    # (seen: 2.5e-7 relative on an AVX2 EPYC); a wrong or shifted frame differs by whole units
+    assert_same_store(ds / "features" / "ray", ds / "features" / "local", exact=False)
     assert events[0].kind == "start" and events[0].total == len(raw.clips) + 3
     assert events[-1].kind == "finish" and events[-1].done == len(raw.clips) + 3
     # a finished store: nothing to do
@@ -230,7 +232,7 @@ def test_driver_killed_then_rerun_computes_only_what_is_missing(ray_address, raw
     r = extract_features(ds, "resnet50", weights="none", frames=N, videos=raw.flat_root, name="run", runner="ray",
                          warn=quiet)
     assert r.already_done == done_before and r.computed == len(raw.clips) - done_before
-    assert_same_store(store, ds / "features" / "local", exact=True)
+    assert_same_store(store, ds / "features" / "local", exact=False)  # batches differ: see above
     ids = [c for c, _, _ in shard_rows(store)]
     assert len(ids) == len(set(ids))
 
