@@ -332,14 +332,22 @@ reject_cmd = _review_cmd("reject", "rejected")
 @click.option("--status", "statuses", multiple=True, type=click.Choice(an.REVIEW_STATUSES),
               help="Statuses to list (repeatable; default: all but accepted).")
 @click.option("--limit", type=int, default=50, show_default=True, help="Clips listed.")
+@click.option("--unannotated", is_flag=True,
+              help="List what has no clip yet instead: videos without clips and gaps between clips, longest first.")
 @json_opt
-def review_queue_cmd(dataset, action, uncertain, statuses, limit, as_json):
+def review_queue_cmd(dataset, action, uncertain, statuses, limit, unannotated, as_json):
     """What needs a look: flagged tags first, then rejected, fixed, unreviewed clips.
+
+    --status proposed lists the clips a run proposed (v2c-data propose) that nobody accepted yet.
 
     \b
     Example:
       v2c-data review-queue mydata --uncertain --limit 20
+      v2c-data review-queue mydata --status proposed
+      v2c-data review-queue mydata --unannotated
     """
+    if unannotated:
+        return _unannotated(dataset, limit, as_json)
     items = an.review_queue(dataset, action=action, uncertain=uncertain, status=list(statuses) or None)
     if as_json:
         click.echo(json.dumps(items[:limit], sort_keys=True))
@@ -410,3 +418,19 @@ def agree_cmd(dataset, other, fmt, min_iou, version, as_json):
     console.print(t)
     for n in rep.notes:
         console.print(f"note: {escape(n)}", highlight=False)
+
+
+def _unannotated(dataset: str, limit: int, as_json: bool) -> None:
+    from v2c_data.gaps import unannotated_queue
+
+    items = unannotated_queue(dataset)
+    if as_json:
+        click.echo(json.dumps(items[:limit], sort_keys=True))
+        return
+    t = Table(title=f"unannotated: {len(items)} video(s) and gap(s), "
+                    f"{sum(i['frames'] for i in items):,} frames", title_justify="left")
+    for c in ("video", "kind", "frames", "length"):
+        t.add_column(c)
+    for it in items[:limit]:
+        t.add_row(escape(it["video_id"]), it["kind"], f"{it['start']}-{it['end']}", str(it["frames"]))
+    console.print(t)

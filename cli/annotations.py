@@ -141,5 +141,6 @@ def info_cmd(dataset, as_json):
             ("vocabulary_size", info.vocabulary_size), ("distinct_commands", info.distinct_commands),
             ("action_classes", info.action_classes), ("features", ", ".join(info.features)),
             ("runs", ", ".join(info.runs)), ("sources", info.sources), ("version", info.version),
-            ("tags", ", ".join(info.tags)), ("review", counts(info.review))]
+            ("tags", ", ".join(info.tags)), ("review", counts(info.review)),
+            ("unannotated", counts(info.unannotated))]
     console.print(kv_table(f"dataset {info.name}", rows))

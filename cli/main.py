@@ -16,6 +16,7 @@ COMMANDS = [
     ("annotations", "validate_cmd"),
     ("annotations", "info_cmd"),
     ("segment", "segment_cmd"),
+    ("newvideos", "add_videos_cmd"),
     ("tag_actions", "tag_actions_cmd"),
     ("split_report", "split_cmd"),
     ("split_report", "report_cmd"),

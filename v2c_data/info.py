@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from .dataset import Dataset
+from .gaps import unannotated_summary
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class DatasetInfo:
     version: int = 0             # annotation log version (v2c_data.annotate)
     tags: list[str] = field(default_factory=list)         # named versions
     review: dict[str, Any] = field(default_factory=dict)  # clips per review status, reviewed share
+    unannotated: dict[str, int] = field(default_factory=dict)  # videos without clips, gaps, their frames
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -69,6 +71,7 @@ def dataset_info(dataset: Dataset | str | os.PathLike) -> DatasetInfo:
         runs=sorted(p.name for p in runs_dir.iterdir() if p.is_dir()) if runs_dir.exists() else [],
         sources=len(ds.meta.get("sources", [])),
         **_annotation_info(ds),
+        unannotated=unannotated_summary(ds),
     )
 
 

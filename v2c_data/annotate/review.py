@@ -1,7 +1,10 @@
-"""Review states: ``unreviewed | accepted | rejected | fixed``, with reviewer and comment.
+"""Review states: ``unreviewed | accepted | rejected | fixed | proposed``, with reviewer and comment.
+
+``proposed`` marks a clip a trained run made (``v2c-data propose``, reviewer ``model:RUN``);
+accepting it makes it the person's, editing it makes it ``fixed``.
 
 A review is a batch of ``review`` events (fields ``status``, ``reviewer``, ``comment``).
-An edit of a clip that was accepted or rejected sets it to ``fixed`` (changed after a
+An edit of a clip that was accepted, rejected or proposed sets it to ``fixed`` (changed after a
 review: it needs another look). The review queue lists what needs a look, the clips
 tag-actions flagged as uncertain first.
 """
@@ -22,8 +25,10 @@ from .events import REVIEW_OPERATION, Change, EditResult
 from .errors import EditRefused
 from .text import checked_text
 
-REVIEW_STATUSES = ("unreviewed", "accepted", "rejected", "fixed")
-NEEDS_LOOK = ("rejected", "fixed", "unreviewed")
+REVIEW_STATUSES = ("unreviewed", "accepted", "rejected", "fixed", "proposed")
+NEEDS_LOOK = ("rejected", "fixed", "unreviewed", "proposed")
+#: statuses an edit turns into ``fixed`` (a proposal a person edited is theirs, and was fixed)
+_EDIT_FIXES = ("accepted", "rejected", "proposed")
 
 
 def _open(ds: Dataset | str | os.PathLike) -> Dataset:
@@ -42,7 +47,7 @@ def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str) -> list[Chang
     from .live import live
 
     old = live(ds.root, "reviews").row(clip_id)
-    if old is None or old["status"] not in ("accepted", "rejected"):
+    if old is None or old["status"] not in _EDIT_FIXES:
         return []
     return _review_change(clip_id, old, "fixed", actor, old.get("comment"))
 

@@ -69,6 +69,11 @@ def validate_dataset(dataset: Dataset | str | os.PathLike) -> ValidationReport:
         per_video.setdefault(c.video_id, []).append(c)
     for vid, cs in per_video.items():
         _check_overlaps(vid, cs, add)
+    from ..gaps import ANNOTATABLE
+
+    for vid, v in sorted(videos.items()):
+        if vid not in per_video and v["status"] in ANNOTATABLE:
+            add(Problem("warning", "unannotated", f"video {vid} has no clips yet: none of its frames is annotated"))
     from ..annotate.consequences import stale_problems  # cut files / features older than an edit
 
     rep.problems.extend(Problem(lv, code, msg, cid) for lv, code, msg, cid in stale_problems(ds, clips))

@@ -2,7 +2,7 @@
 
 A queue is written as comma-separated terms, all of which a clip must meet:
 
-- a review status: ``unreviewed``, ``accepted``, ``rejected``, ``fixed`` (or ``status:S``);
+- a review status: ``unreviewed``, ``accepted``, ``rejected``, ``fixed``, ``proposed`` (or ``status:S``);
   ``all`` (or nothing) means every clip;
 - ``uncertain``: tag-actions flags the clip's current command for review;
 - ``flagged``: ``validate`` reports a problem for the clip (overlap, past the end, ...);
@@ -33,12 +33,13 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from ..errors import ConfigError
 
-STATUSES = ("unreviewed", "accepted", "rejected", "fixed")
+STATUSES = ("unreviewed", "accepted", "rejected", "fixed", "proposed")
 FIELDS = ("action", "verb", "person", "camera", "activity", "video", "split")
 FACETS = ("action", "verb", "person", "camera", "activity")
 #: The queues the page offers in its first menu, with their labels.
 QUEUES = (("all", "all clips"), ("unreviewed", "unreviewed"), ("uncertain", "uncertain tag-actions"),
-          ("flagged", "flagged by validate"), ("accepted", "accepted"), ("rejected", "rejected"), ("fixed", "fixed"))
+          ("flagged", "flagged by validate"), ("accepted", "accepted"), ("rejected", "rejected"), ("fixed", "fixed"),
+          ("proposed", "proposed by a run"))
 _COLUMN = {"video": "video_id"}
 
 

@@ -521,11 +521,37 @@ def _make_jobs(ds: Dataset, clips: pa.Table, root: Path, opts: SegmentOptions) -
             raise ConfigError(f"clip {cid!r} / video {vid!r}: unsafe id in clips.parquet; run v2c-data validate")
         per_video.setdefault(vid, []).append(ClipSpec(cid, r["start_frame"], annotated_end(r)))
     out = []
+    added = _added_videos(ds, root)
     for vid in sorted(per_video):
-        found = resolve_video(root, vid, opts.layout, opts.stereo_channel)
+        found = added.get(vid) or resolve_video(root, vid, opts.layout, opts.stereo_channel)
         lay, path = (found if found else (None, None))
-        out.append(VideoJob(vid, str(path) if path else None, path.relative_to(root).as_posix() if path else None,
+        rel = (path.relative_to(root).as_posix() if root in path.parents else str(path)) if path else None
+        out.append(VideoJob(vid, str(path) if path else None, rel,
                             lay, str(ds.root.resolve()), tuple(sorted(per_video[vid], key=lambda c: c.clip_id)), opts))
+    return out
+
+
+def _added_videos(ds: Dataset, root: Path) -> dict[str, tuple[str, Path]]:
+    """Videos ``add-videos`` registered (layout ``added``) whose file is still there: id -> (layout, path)."""
+    out: dict[str, tuple[str, Path]] = {}
+    old_root = Path(ds.meta.get("video_root") or root)
+    for r in ds.read("videos").select(["video_id", "path", "layout"]).to_pylist():
+        if r["layout"] == "added" and r["path"] and (old_root / r["path"]).is_file():
+            out[r["video_id"]] = ("added", (old_root / r["path"]).resolve())
+    return out
+
+
+def _kept_added(ds: Dataset, root: Path, indexed: set[str]) -> list[dict[str, Any]]:
+    """Rows of videos registered without clips (add-videos), their paths rebased on ``root``."""
+    old_root = Path(ds.meta.get("video_root") or root)
+    out = []
+    for r in ds.read("videos").to_pylist():
+        if r["video_id"] in indexed or r["layout"] != "added":
+            continue
+        if r["path"]:
+            a = (old_root / r["path"]).resolve()
+            r["path"] = a.relative_to(root).as_posix() if root in a.parents else str(a)
+        out.append(r)
     return out
 
 
@@ -533,6 +559,7 @@ def _write_manifests(ds: Dataset, clips_t: pa.Table, jobs: list[VideoJob], state
                      root: Path, opts: SegmentOptions) -> bool:
     """Write videos.parquet and the clip columns from the per-video states; False if unchanged."""
     videos = [states[j.video_id]["video"] for j in jobs if j.video_id in states]
+    videos += _kept_added(ds, root, {v["video_id"] for v in videos})  # add-videos' videos without clips stay
     updates: dict[str, dict[str, Any]] = {}
     for st in states.values():
         updates.update(st["clips"])

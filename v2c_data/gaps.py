@@ -1,0 +1,107 @@
+"""What is not annotated yet: videos with no clips, and the gaps between a video's clips.
+
+A **gap** is a frame range ``[start, end)`` of an indexed video that no clip covers: the
+whole video when it has no clip (``add-videos`` registered it), the frames before the
+first clip, between two clips, or after the last one (when the video's length is known:
+``frames_decodable``, else ``frames_reported``). Proposed clips (``propose``) cover their
+frames like any other clip. Videos that are missing or unreadable have no gaps: nothing
+there can be annotated.
+
+>>> [(g.start, g.end) for g in clip_gaps([(0, 10), (12, 20)], length=25)]
+[(10, 12), (20, 25)]
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from typing import Any, Iterable
+
+from .dataset import Dataset
+
+#: video statuses whose frames can be annotated
+ANNOTATABLE = ("ok", "truncated")
+
+
+@dataclass(frozen=True)
+class Gap:
+    """Frames ``[start, end)`` of ``video_id`` that no clip covers; ``whole_video`` when it has no clip."""
+
+    video_id: str
+    start: int
+    end: int
+    whole_video: bool = False
+
+    @property
+    def frames(self) -> int:
+        return self.end - self.start
+
+    def to_json(self) -> dict[str, Any]:
+        return {**asdict(self), "frames": self.frames, "kind": "video" if self.whole_video else "gap"}
+
+
+def clip_gaps(ranges: Iterable[tuple[int, int]], length: int | None, video_id: str = "",
+              min_frames: int = 1) -> list[Gap]:
+    """The gaps of one video with clips ``ranges`` (``(start, end)``) and ``length`` frames (None: unknown).
+
+    >>> [(g.start, g.end, g.whole_video) for g in clip_gaps([], length=8)]
+    [(0, 8, True)]
+    """
+    spans = sorted((int(s), int(e)) for s, e in ranges)
+    if not spans:
+        return [Gap(video_id, 0, int(length), True)] if length and length >= min_frames else []
+    out, cursor = [], 0
+    for s, e in spans:
+        if s - cursor >= min_frames:
+            out.append(Gap(video_id, cursor, s))
+        cursor = max(cursor, e)
+    if length is not None and length - cursor >= min_frames:
+        out.append(Gap(video_id, cursor, int(length)))
+    return out
+
+
+def video_lengths(ds: Dataset) -> dict[str, int | None]:
+    """``video id -> frames`` of the annotatable indexed videos (decodable, else reported; None: unknown)."""
+    out: dict[str, int | None] = {}
+    for r in ds.read("videos").to_pylist():
+        if r["status"] in ANNOTATABLE:
+            n = r["frames_decodable"] if r["frames_decodable"] is not None else r["frames_reported"]
+            out[r["video_id"]] = int(n) if n else None
+    return out
+
+
+def find_gaps(dataset: Dataset | str | os.PathLike, *, videos: Iterable[str] | None = None,
+              min_frames: int = 1, clips: list[dict[str, Any]] | None = None) -> list[Gap]:
+    """Every gap of the dataset's indexed videos (or of ``videos``), in video and frame order.
+
+    ``clips``: the current clip rows when the caller has them (else read).
+    """
+    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    rows = clips if clips is not None else ds.read("clips").select(["video_id", "start_frame", "end_frame"]).to_pylist()
+    per: dict[str, list[tuple[int, int]]] = {}
+    for r in rows:
+        per.setdefault(r["video_id"], []).append((r["start_frame"], r["end_frame"]))
+    lengths = video_lengths(ds)
+    wanted = sorted(set(videos)) if videos is not None else sorted(lengths)
+    out: list[Gap] = []
+    for vid in wanted:
+        if vid in lengths:
+            out.extend(clip_gaps(per.get(vid, []), lengths[vid], vid, min_frames))
+    return out
+
+
+def unannotated_queue(dataset: Dataset | str | os.PathLike, *, min_frames: int = 1,
+                      limit: int | None = None) -> list[dict[str, Any]]:
+    """The ``unannotated`` queue: videos without clips and gaps, longest first (then by video, frame)."""
+    items = [g.to_json() for g in find_gaps(dataset, min_frames=min_frames)]
+    items.sort(key=lambda g: (-g["frames"], g["video_id"], g["start"]))
+    return items[:limit] if limit is not None else items
+
+
+def unannotated_summary(dataset: Dataset | str | os.PathLike) -> dict[str, int]:
+    """Counts for ``info``: videos without clips, gaps between clips, frames in them."""
+    gaps = find_gaps(dataset)
+    return {"videos_without_clips": sum(g.whole_video for g in gaps), "gaps": sum(not g.whole_video for g in gaps),
+            "unannotated_frames": sum(g.frames for g in gaps)}
+
+
+__all__ = ["Gap", "clip_gaps", "find_gaps", "video_lengths", "unannotated_queue", "unannotated_summary"]
