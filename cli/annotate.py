@@ -334,8 +334,10 @@ reject_cmd = _review_cmd("reject", "rejected")
 @click.option("--limit", type=int, default=50, show_default=True, help="Clips listed.")
 @click.option("--unannotated", is_flag=True,
               help="List what has no clip yet instead: videos without clips and gaps between clips, longest first.")
+@click.option("--disagreement", "disagreement", default=None, metavar="RUN",
+              help="List the clips where the run's command (v2c-data propose) disagrees most with the annotation.")
 @json_opt
-def review_queue_cmd(dataset, action, uncertain, statuses, limit, unannotated, as_json):
+def review_queue_cmd(dataset, action, uncertain, statuses, limit, unannotated, disagreement, as_json):
     """What needs a look: flagged tags first, then rejected, fixed, unreviewed clips.
 
     --status proposed lists the clips a run proposed (v2c-data propose) that nobody accepted yet.
@@ -348,6 +350,8 @@ def review_queue_cmd(dataset, action, uncertain, statuses, limit, unannotated, a
     """
     if unannotated:
         return _unannotated(dataset, limit, as_json)
+    if disagreement:
+        return _disagreement(dataset, disagreement, limit, as_json)
     items = an.review_queue(dataset, action=action, uncertain=uncertain, status=list(statuses) or None)
     if as_json:
         click.echo(json.dumps(items[:limit], sort_keys=True))
@@ -433,4 +437,22 @@ def _unannotated(dataset: str, limit: int, as_json: bool) -> None:
         t.add_column(c)
     for it in items[:limit]:
         t.add_row(escape(it["video_id"]), it["kind"], f"{it['start']}-{it['end']}", str(it["frames"]))
+    console.print(t)
+
+
+def _disagreement(dataset: str, run: str, limit: int, as_json: bool) -> None:
+    from v2c_data.propose.disagree import disagreement_queue
+
+    items = disagreement_queue(dataset, run, limit=limit)
+    if as_json:
+        click.echo(json.dumps(items, sort_keys=True))
+        return
+    t = Table(title=f"disagreement with run {escape(run)}: different action first, then low BLEU-4, then low "
+                    "confidence", title_justify="left")
+    for c in ("clip", "annotated", "run says", "actions", "BLEU-4", "confidence"):
+        t.add_column(c)
+    for it in items:
+        conf = "" if it["confidence"] is None else f"{it['confidence']:.2f}"
+        t.add_row(escape(it["clip_id"] + (" (edited since)" if it["stale"] else "")), escape(it["command"]),
+                  escape(it["model_command"]), escape(f"{it['action']} / {it['model_action']}"), f"{it['bleu4']:.2f}", conf)
     console.print(t)

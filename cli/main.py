@@ -17,6 +17,7 @@ COMMANDS = [
     ("annotations", "info_cmd"),
     ("segment", "segment_cmd"),
     ("newvideos", "add_videos_cmd"),
+    ("newvideos", "propose_cmd"),
     ("tag_actions", "tag_actions_cmd"),
     ("split_report", "split_cmd"),
     ("split_report", "report_cmd"),

@@ -42,3 +42,54 @@ def add_videos_cmd(dataset, paths, as_json):
     for v in r.problems:
         err_console.print(f"[yellow]{escape(v['video_id'])}[/]: {escape(v['status'])} ({escape(v.get('reason') or '')})",
                           highlight=False)
+
+
+@click.command("propose")
+@dataset_arg()
+@click.option("--run", "run", required=True, help="Training run (name under DATASET/runs/, or its folder).")
+@click.option("--videos", "videos", multiple=True, help="Only these video ids (repeatable; default: every indexed video).")
+@click.option("--every", type=int, default=4, show_default=True, help="Frame step of the features boundaries are found in.")
+@click.option("--method", type=click.Choice(["auto", "changepoint", "model"]), default="auto", show_default=True,
+              help="Boundary detector: change points (ruptures), a boundary model learnt from the annotated clips, "
+                   "or auto: both measured on held-out annotated videos, the better kept.")
+@click.option("--checkpoint", default="last", show_default=True, help="Checkpoint of the run (last, best, epoch-N, a path).")
+@click.option("--weights", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="The CNN weights file the run's features were made with (when they came from a file).")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@click.option("--no-compare", is_flag=True, help="Do not compare the run with the clips that exist (disagreement queue).")
+@json_option()
+def propose_cmd(dataset, run, videos, every, method, checkpoint, weights, device, no_compare, as_json):
+    """Propose clips, with commands, for the videos and gaps that have no clip, from a trained run.
+
+    Proposals are clips in review status 'proposed' (reviewer model:RUN): accept them on the
+    review page (A) or with 'v2c-data accept', edit them (they become 'fixed'), delete them.
+    A rerun proposes only for gaps still open. The run's command for each existing clip is
+    kept beside the annotated one: 'review-queue --disagreement RUN' lists where they differ.
+
+    \b
+    Example:
+      v2c-data add-videos mydata recordings/
+      v2c-data propose mydata --run baseline
+      v2c-data review-queue mydata --status proposed
+    """
+    from v2c_data.propose import propose
+    from v2c_data.propose.disagree import compare_run
+
+    with progress_renderer(as_json) as show:
+        r = propose(dataset, run, videos=list(videos) or None, every=every, method=method, checkpoint=checkpoint,
+                    device=device, weights=weights, progress=show)
+        path = None if no_compare else compare_run(dataset, run, checkpoint=checkpoint, device=device)
+    det = r.detector
+    held = (det.get("scores") or {}).get("held_out") or {}
+    t = Table(title=f"propose: {len(r.proposed)} clip(s) proposed in {r.videos_done} video(s) "
+                    f"({r.gaps} gap(s), {r.seconds:.1f} s)", show_header=False, title_justify="left")
+    t.add_row("boundaries", escape(f"{det.get('method')} (" + ", ".join(
+        f"{m} F1 {s['f1']:.2f}" for m, s in held.items()) + " on held-out annotated videos)" if held else
+        str(det.get("method"))))
+    t.add_row("actor", escape(r.actor))
+    t.add_row("frame features", escape(f"features/{r.frame_set}"))
+    if path is not None:
+        t.add_row("comparison", escape(str(path)))
+    console.print(t)
+    for vid, why in r.skipped:
+        err_console.print(f"[yellow]skipped[/] {escape(vid)}: {escape(why)}", highlight=False)

@@ -81,4 +81,4 @@ def _annotation_info(ds: Dataset) -> dict[str, Any]:
 
     p = review_progress(ds)
     return {"version": current_version(ds), "tags": sorted(tags(ds)),
-            "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "reviewed_share")}}
+            "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "proposed", "reviewed_share")}}

@@ -135,7 +135,7 @@ def review_queue(ds: Dataset | str | os.PathLike, *, action: str | None = None, 
 
 
 def review_progress(ds: Dataset | str | os.PathLike) -> dict[str, Any]:
-    """Clips per review status and the share reviewed (accepted or rejected or fixed)."""
+    """Clips per review status and the share reviewed (accepted or rejected or fixed; a proposal is not)."""
     ds = _open(ds)
     ids = ds.read("clips").column("clip_id")
     rv = ds.read("reviews")
@@ -145,5 +145,5 @@ def review_progress(ds: Dataset | str | os.PathLike) -> dict[str, Any]:
     out = {s: counts.get(s, 0) for s in REVIEW_STATUSES}
     n = len(ids)
     out["clips"] = n
-    out["reviewed_share"] = round((n - out["unreviewed"]) / n, 4) if n else 0.0
+    out["reviewed_share"] = round((n - out["unreviewed"] - out["proposed"]) / n, 4) if n else 0.0
     return out

@@ -60,22 +60,15 @@ def _dataset_of_run(run_dir: Path) -> Dataset:
     return Dataset.open(run_dir.resolve().parent.parent)
 
 
-def video_features(video: str | os.PathLike, start: int, end: int, meta: dict[str, Any], backbone: Any = None,
-                   weights: str | os.PathLike | None = None, device: str | torch.device = "cpu"
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """``(frames, dim)`` features and mask of ``video[start:end)`` made as the store ``meta`` says.
+def store_backbone(meta: dict[str, Any], backbone: Any = None, weights: str | os.PathLike | None = None) -> Any:
+    """The CNN a feature store was made with (its ``meta.json``), at the store's input size.
 
     ``backbone``: a :class:`v2c_data.features.backbones.Backbone` to use instead of
     rebuilding the store's CNN; ``weights`` overrides where its weights come from (needed
     when the store was made from a weights file: give its path).
     """
     from ..features.backbones import CNNS, load_backbone
-    from ..features.extract import clip_input
 
-    if end <= start or start < 0:
-        raise ConfigError(f"frame range [{start}, {end}) is empty or negative")
-    if not Path(video).is_file():
-        raise ConfigError(f"{video}: no such video file")
     recorded = meta.get("weights") or {}
     if backbone is None:
         cnn = meta.get("model")
@@ -99,9 +92,11 @@ def video_features(video: str | os.PathLike, start: int, end: int, meta: dict[st
     size = (meta.get("preprocessing") or {}).get("input_size")
     if size and tuple(int(v) for v in size) != tuple(backbone.input_size):  # e.g. the demo's smaller input
         backbone = dataclasses.replace(backbone, input_size=(int(size[0]), int(size[1])))
-    frames = int(meta["frames"])
-    mean_bgr = tuple((meta.get("padding") or {}).get("mean_bgr", (104, 117, 124)))
-    x, mask = clip_input(video, start, end, backbone, frames, mean_bgr)  # type: ignore[arg-type]
+    return backbone
+
+
+def embed(backbone: Any, x: torch.Tensor, meta: dict[str, Any], device: str | torch.device = "cpu") -> np.ndarray:
+    """``(n, dim)`` float32 features of the preprocessed frames ``x`` in the store's precision."""
     dev = torch.device(device)
     dt = {"bf16": torch.bfloat16, "fp16": torch.float16}.get(str(meta.get("precision", "fp32")))
     module = backbone.module.to(dev).eval()
@@ -111,10 +106,72 @@ def video_features(video: str | os.PathLike, start: int, end: int, meta: dict[st
                 y = module(x.to(dev))
         else:
             y = module(x.to(dev))
-    feats = y.reshape(y.shape[0], -1).float().cpu().numpy()
+    return y.reshape(y.shape[0], -1).float().cpu().numpy()
+
+
+def video_features(video: str | os.PathLike, start: int, end: int, meta: dict[str, Any], backbone: Any = None,
+                   weights: str | os.PathLike | None = None, device: str | torch.device = "cpu"
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``(frames, dim)`` features and mask of ``video[start:end)`` made as the store ``meta`` says.
+
+    ``backbone`` and ``weights``: as for :func:`store_backbone`.
+    """
+    from ..features.extract import clip_input
+
+    if end <= start or start < 0:
+        raise ConfigError(f"frame range [{start}, {end}) is empty or negative")
+    if not Path(video).is_file():
+        raise ConfigError(f"{video}: no such video file")
+    backbone = store_backbone(meta, backbone, weights)
+    frames = int(meta["frames"])
+    mean_bgr = tuple((meta.get("padding") or {}).get("mean_bgr", (104, 117, 124)))
+    x, mask = clip_input(video, start, end, backbone, frames, mean_bgr)  # type: ignore[arg-type]
+    feats = embed(backbone, x, meta, device)
     if feats.shape != (frames, int(meta["dim"])):
         raise FeatureError(f"the CNN gave features of shape {feats.shape}, the run expects ({frames}, {meta['dim']})")
     return feats, np.asarray(mask, dtype=bool)
+
+
+@dataclass
+class Predictor:
+    """A loaded run, ready to turn a clip's features into a command and actions (see :func:`load_predictor`)."""
+
+    model: Any
+    conf: dict[str, Any]
+    vocab: Any
+    ds: Dataset
+    store: Any
+    resolve_action: Any
+    device: torch.device
+
+    def __call__(self, feats: np.ndarray, mask: np.ndarray, *, beam: int = 1, top: int = 5
+                 ) -> tuple[str, float, str | None, list[tuple[str, float]]]:
+        """``(command, log_prob, command's action, classifier top-k)`` of one clip's features."""
+        x = torch.from_numpy(np.array(feats, dtype=np.float32))[None].to(self.device)
+        m = torch.from_numpy(np.asarray(mask, dtype=bool))[None].to(self.device)
+        max_len = int(self.conf["max_len"])
+        tokens, score = self.model.greedy(x, m, max_len) if beam == 1 else self.model.beam_search(x, m, max_len, beam)
+        command = self.vocab.decode(tokens[0].tolist())
+        action = list(self.resolve_action([command]))[0]
+        actions: list[tuple[str, float]] = []
+        probs = self.model.classify(x, m)
+        if probs is not None:
+            classes = self.conf.get("classes") or []
+            p = probs[0].float().cpu()
+            vals, idx = p.topk(min(top, p.numel()))
+            actions = [(classes[i] if i < len(classes) else f"class-{i}", float(v)) for v, i in zip(vals, idx.tolist())]
+        return command, float(score[0]), action, actions
+
+
+def load_predictor(run_dir: str | os.PathLike, checkpoint: str = CHECKPOINT_DEFAULT, device: str = "auto",
+                   verb_extractor: VerbExtractor | None = None) -> Predictor:
+    """The run of ``run_dir`` (in ``<dataset>/runs/``) loaded once, for many predictions."""
+    run_dir = Path(run_dir)
+    model, conf, vocab, _ = load_run_model(run_dir, checkpoint, device)
+    ds = _dataset_of_run(run_dir)
+    store = open_features(ds, conf["train"]["features"])
+    return Predictor(model, conf, vocab, ds, store, command_action_resolver(ds, verb_extractor)[0],
+                     next(model.parameters()).device)
 
 
 def predict(run_dir: str | os.PathLike, clip: str | None = None, *, video: str | os.PathLike | None = None,
@@ -127,35 +184,19 @@ def predict(run_dir: str | os.PathLike, clip: str | None = None, *, video: str |
     """
     if (clip is None) == (video is None):
         raise ConfigError("give either a clip id or a video file (with start and end frames)")
-    run_dir = Path(run_dir)
-    model, conf, vocab, _ = load_run_model(run_dir, checkpoint, device)
-    dev = next(model.parameters()).device
-    ds = _dataset_of_run(run_dir)
-    store = open_features(ds, conf["train"]["features"])
+    pr = load_predictor(run_dir, checkpoint, device, verb_extractor)
     reference = None
     if clip is not None:
-        check_store(store, model.cfg.frames, model.cfg.feature_dim)
-        feats, mask = store.get(clip)
-        t = ds.read("clips").select(["clip_id", "command"]).to_pydict()
+        check_store(pr.store, pr.model.cfg.frames, pr.model.cfg.feature_dim)
+        feats, mask = pr.store.get(clip)
+        t = pr.ds.read("clips").select(["clip_id", "command"]).to_pydict()
         reference = dict(zip(t["clip_id"], t["command"])).get(clip)
         source = f"clip {clip}"
     else:
         if start is None or end is None:
             raise ConfigError("--video needs --start and --end (frames, end exclusive)")
-        feats, mask = video_features(video, int(start), int(end), store.meta, backbone, weights, dev)  # type: ignore[arg-type]
+        feats, mask = video_features(video, int(start), int(end), pr.store.meta, backbone, weights,  # type: ignore[arg-type]
+                                     pr.device)
         source = f"{video} frames [{start}, {end})"
-    x = torch.from_numpy(np.array(feats, dtype=np.float32))[None].to(dev)
-    m = torch.from_numpy(mask)[None].to(dev)
-    max_len = int(conf["max_len"])
-    tokens, score = model.greedy(x, m, max_len) if beam == 1 else model.beam_search(x, m, max_len, beam)
-    command = vocab.decode(tokens[0].tolist())
-    action = list(command_action_resolver(ds, verb_extractor)[0]([command]))[0]
-    actions: list[tuple[str, float]] = []
-    probs = model.classify(x, m)
-    if probs is not None:
-        classes = conf.get("classes") or []
-        p = probs[0].float().cpu()
-        k = min(top, p.numel())
-        vals, idx = p.topk(k)
-        actions = [(classes[i] if i < len(classes) else f"class-{i}", float(v)) for v, i in zip(vals, idx.tolist())]
-    return Prediction(source, command, float(score[0]), int(mask.sum()), action, actions, reference)
+    command, log_prob, action, actions = pr(feats, mask, beam=beam, top=top)
+    return Prediction(source, command, log_prob, int(np.asarray(mask).sum()), action, actions, reference)
