@@ -104,4 +104,33 @@ def unannotated_summary(dataset: Dataset | str | os.PathLike) -> dict[str, int]:
             "unannotated_frames": sum(g.frames for g in gaps)}
 
 
-__all__ = ["Gap", "clip_gaps", "find_gaps", "video_lengths", "unannotated_queue", "unannotated_summary"]
+__all__ = ["Gap", "clip_gaps", "find_gaps", "video_lengths", "unannotated_queue", "unannotated_summary", "create_in_gap"]
+
+
+def create_in_gap(dataset: Dataset | str | os.PathLike, *, video_id: str, start: int, end: int, command: str,
+                  base_version: int, actor: str | None = None, reason: str = "created on a gap") -> Any:
+    """Add a clip ``[start, end)`` of ``video_id`` only where no clip is: one batch (``add_clip``).
+
+    The check and the append hold the dataset lock together. A clip overlapping the range
+    that was created or changed after ``base_version`` (another page created on the same
+    gap meanwhile) raises :class:`~v2c_data.annotate.StaleEditError`, so two people never
+    make overlapping clips; one that was there already raises ``EditRefused``.
+    """
+    from .annotate import EditRefused, StaleEditError, add_clip, history
+    from .annotate.locking import writer_lock
+
+    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    with writer_lock(ds):
+        rows = ds.read("clips").select(["clip_id", "video_id", "start_frame", "end_frame"]).to_pylist()
+        hit = [r for r in rows if r["video_id"] == video_id and r["start_frame"] < end and start < r["end_frame"]]
+        for r in hit:
+            later = history(ds, r["clip_id"], since=int(base_version))
+            if later:
+                raise StaleEditError(r["clip_id"], "start_frame", base_version=int(base_version),
+                                     current_version=later[-1].version, yours=start, theirs=r["start_frame"],
+                                     changed_by=later[-1].actor)
+        if hit:
+            raise EditRefused(f"frames {start}-{end} of video {video_id} overlap clip {hit[0]['clip_id']} "
+                              f"({hit[0]['start_frame']}-{hit[0]['end_frame']}); create on a gap", hit[0]["clip_id"])
+        return add_clip(ds, video_id=video_id, start=start, end=end, command=command, base_version=int(base_version),
+                        actor=actor, reason=reason)

@@ -207,8 +207,15 @@ def _routes(svc: ReviewService) -> list[Any]:
         R("/api/implied-action", _endpoint(implied), methods=["POST"]),
         R("/api/prefetch", _endpoint(prefetch), methods=["POST"]),
         R("/media/{path:path}", _endpoint(media)),
+        *_restructure_routes(svc, _endpoint, _base, _int_or_none, _str_or_none),
         Mount("/static", app=StaticFiles(directory=static_dir()), name="static"),
     ]
+
+
+def _restructure_routes(*args: Any) -> list[Any]:
+    from .restructure import routes  # create on a gap, split, merge, delete, locate, vocabulary
+
+    return routes(*args)
 
 
 def create_app(svc: ReviewService, *, token: str, hosts: set[str], cookie: str = COOKIE) -> Any:

@@ -223,7 +223,11 @@ class ReviewService:
         newest = max(e["version"] for e in h["events"])
         if int(base_version) < newest:
             raise _stale_undo(clip_id, int(base_version), newest)
+        before = self.state().by_id.get(clip_id) or {}
         res = an.undo_batch(self.ds, batch, actor=self.actor, reason=reason)
+        if clip_id not in self.state().by_id:  # the undone batch created the clip (on the page, or a split)
+            return {"version": res.version, "batch_id": res.batch_id, "undone": batch, "deleted": clip_id,
+                    "video_id": before.get("video_id"), "start_frame": before.get("start_frame")}
         out = self._written(clip_id, res)
         out["undone"] = batch
         return out

@@ -27,6 +27,11 @@ const KEYS = [
   ["C", "comment (Enter saves)"],
   ["U", "undo the last batch of this clip"],
   ["F", "the queue and filter menus (Tab moves between them, Esc goes back)"],
+  ["[ / ] on a gap", "mark the start / end of a new clip at the current frame"],
+  ["N", "on a gap: type the new clip's command (Enter creates the clip)"],
+  ["S", "split the clip at the current frame"],
+  ["M", "merge the clip with the next clip of the video"],
+  ["Delete", "delete the clip (asks once)"],
   ["?", "this list"],
 ];
 
@@ -47,6 +52,8 @@ const S = {
   swapTarget: null,    // the source frame to show once it has
   timings: [],
   loadToken: 0,
+  mark: { start: null, end: null },  // a new clip marked on a gap ([ and ])
+  vocab: null,         // the dataset's words for completion
 };
 window.__v2c = S;  // for the browser tests and the benchmark (read only)
 
@@ -153,7 +160,8 @@ function renderQueuePos() {
 
 function rememberPosition() {
   if (!S.view) return;
-  const h = new URLSearchParams({ q: S.queue.spec, clip: S.view.clip.clip_id });
+  const h = S.view.gap ? new URLSearchParams({ video: S.view.clip.video_id, frame: String(S.shown ?? S.view.clip.start_frame) })
+    : new URLSearchParams({ q: S.queue.spec, clip: S.view.clip.clip_id });
   history.replaceState(null, "", `#${h.toString()}`);
   localStorage.setItem(`v2c-pos:${S.queue.spec}`, String(Math.max(S.queue.pos, 0)));
 }
@@ -397,6 +405,7 @@ function enqueueWrite(clipId, label, send) {
     body.base_version = S.bases[clipId];
     try {
       const r = await api("POST", `/api/clip/${encodeURIComponent(clipId)}/${send.path}`, body);
+      if (r.deleted) { setSave(label(r)); openAt(r.video_id, r.start_frame); return r; }
       S.bases[clipId] = r.view.version;
       if (S.view && S.view.clip.clip_id === clipId) afterWrite(r, label(r));
       else setSave(label(r));
@@ -556,7 +565,7 @@ function impliedLater(delay = 120) {
 
 // ---------------------------------------------------------------- history
 async function loadHistory() {
-  if (!S.view) return;
+  if (!S.view || S.view.gap) { if (S.view) $("history").replaceChildren(); return; }
   const id = S.view.clip.clip_id;
   const h = await api("GET", `/api/clip/${encodeURIComponent(id)}/history`);
   if (!S.view || S.view.clip.clip_id !== id) return;
@@ -646,6 +655,7 @@ function drawTimeline(canvas, from, to) {
     g.strokeStyle = "rgba(255,255,255,.5)";
     g.strokeRect(X(S.preview.frames[0]), 1, X(S.preview.frames.at(-1) + 1) - X(S.preview.frames[0]), h - 2);
   }
+  drawMarks(g, X, top, h);
   if (S.shown !== null) {
     g.fillStyle = "#ffb454";
     g.fillRect(X(S.shown + 0.5) - 1, 0, 2, h);
@@ -674,7 +684,7 @@ function coverage(clips, from, to) {
 }
 
 function statusColour(st) {
-  return { accepted: "#2f7d57", rejected: "#a34545", fixed: "#7b5ea8" }[st] || "#4a5163";
+  return { accepted: "#2f7d57", rejected: "#a34545", fixed: "#7b5ea8", proposed: "#b0478f" }[st] || "#4a5163";
 }
 
 function drawTimelines() {
@@ -759,8 +769,12 @@ function onKey(e) {
     case "ArrowRight": step(e.shiftKey ? 10 : 1); return done();
     case "Home": jumpTo(S.view.clip.start_frame); return done();
     case "End": jumpTo(S.view.clip.end_frame - 1); return done();
-    case "[": if (S.shown !== null) setBoundary("start", S.shown); return done();
-    case "]": if (S.shown !== null) setBoundary("end", S.shown); return done();
+    case "[": if (S.shown !== null) { if (S.view.gap) markAt("start"); else setBoundary("start", S.shown); } return done();
+    case "]": if (S.shown !== null) { if (S.view.gap) markAt("end"); else setBoundary("end", S.shown); } return done();
+    case "n": case "N": if (S.view.gap) startCreate(); return done();
+    case "s": case "S": splitHere(); return done();
+    case "m": case "M": mergeNext(); return done();
+    case "Delete": deleteClip(); return done();
     case "b": case "B": S.selected = S.selected === "start" ? "end" : "start"; renderSelected(); drawTimelines(); return done();
     case "l": case "L": toggleLoop(); return done();
     case "-": case "_": setSpeed(-1); return done();
@@ -768,13 +782,13 @@ function onKey(e) {
     case "Tab": { const n = neighbour(e.shiftKey ? -1 : 1); if (n) openClip(n); else setSave("no more clips in this video"); return done(); }
     case "j": case "J": queueStep(1); return done();
     case "k": case "K": queueStep(-1); return done();
-    case "a": case "A": review("accepted"); return done();
-    case "r": case "R": review("rejected"); return done();
+    case "a": case "A": if (!S.view.gap) review("accepted"); return done();
+    case "r": case "R": if (!S.view.gap) review("rejected"); return done();
     case "e": case "E": case "Enter": $("command").focus(); $("command").select(); return done();
     case "o": case "O": $("action-override").focus(); return done();
     case "w": case "W": $("why").focus(); return done();
     case "c": case "C": $("comment").focus(); return done();
-    case "u": case "U": undoLast(); return done();
+    case "u": case "U": if (!S.view.gap) undoLast(); return done();
     case "f": case "F": $("queue-status").focus(); return done();
     case "?": $("overlay").hidden = false; return done();
     default: return undefined;
@@ -782,8 +796,10 @@ function onKey(e) {
 }
 
 function wireFields() {
-  $("command").addEventListener("input", () => impliedLater());
-  $("command").addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); saveCommand(); } });
+  $("command").addEventListener("input", () => { impliedLater(); complete(); });
+  $("command").addEventListener("keydown", (e) => {
+    if (e.key === "Enter") { e.preventDefault(); if (S.view && S.view.gap) createClip(); else saveCommand(); }
+  });
   $("action-override").addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); saveCommand(); } });
   $("comment").addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); saveComment(); } });
   $("why").addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); e.target.blur(); } });
@@ -821,11 +837,146 @@ async function main() {
     const h = new URLSearchParams(location.hash.slice(1));
     const spec = h.has("q") ? h.get("q") : S.session.default_queue;
     const first = await loadQueue(spec, h.get("clip"));
-    await openClip(first);
+    api("GET", "/api/vocabulary").then((v) => { S.vocab = v; }).catch(() => {});
+    if (h.has("video")) await openAt(h.get("video"), Number(h.get("frame") || 0));
+    else await openClip(first);
   } catch (e) {
     showError(e.message);
   }
   document.body.dataset.ready = "1";
+}
+
+// ---------------------------------------------------------------- new clips: gaps, create, split, merge, delete
+// A gap (frames no clip covers, or a video without clips) is shown like a clip whose
+// clip_id is null: the same player, stepping, speeds and loop; [ and ] mark a new clip.
+async function openAt(videoId, frame) {
+  const token = ++S.loadToken;
+  flushNudge();
+  const loc = await api("GET", `/api/video/${encodeURIComponent(videoId)}/locate?frame=${Math.max(0, frame | 0)}`);
+  if (token !== S.loadToken) return;
+  if (loc.clip_id) { await openClip(loc.clip_id); if (S.preview) seekIndex(nearestIndex(frame)); return; }
+  const g = loc.gap;
+  const p = await api("GET", `/api/video/${encodeURIComponent(videoId)}/gap-preview?start=${g.start}&end=${g.end}&frame=${frame}`);
+  if (token !== S.loadToken) return;
+  S.view = { gap: true, version: loc.version, preview: p, neighbours: loc.neighbours, flags: [], video: { frames: loc.frames },
+             clip: { clip_id: null, video_id: videoId, start_frame: g.start, end_frame: g.end, command: "", action: null },
+             review: { status: "gap", reviewer: null, comment: null } };
+  S.mark = { start: null, end: null };
+  $("stale").hidden = true; showError("");
+  renderClip();
+  $("s-clip").textContent = `gap ${g.start}–${g.end - 1} (${g.frames} frames, no clip)`;
+  loadHistory();
+  await loadPreview(S.view, token, frame);
+  rememberPosition();
+}
+
+function markAt(which) {
+  const f = S.shown;
+  if (which === "start") S.mark.start = f; else S.mark.end = f + 1;
+  if (S.mark.start !== null && S.mark.end !== null && S.mark.end <= S.mark.start) S.mark[which === "start" ? "end" : "start"] = null;
+  const m = S.mark;
+  document.body.dataset.mark = `${m.start ?? ""}-${m.end ?? ""}`;
+  setSave(`new clip: ${m.start ?? "?"}–${m.end === null ? "?" : m.end - 1}`);
+  drawTimelines();
+}
+
+function drawMarks(g, X, top, h) {
+  if (!S.view || !S.view.gap) return;
+  const m = S.mark;
+  g.fillStyle = "rgba(176,71,143,.45)";
+  if (m.start !== null && m.end !== null) g.fillRect(X(m.start), top, Math.max(1, X(m.end) - X(m.start)), h - top);
+  g.fillStyle = "#ff4fc8";
+  for (const f of [m.start, m.end]) if (f !== null) g.fillRect(X(f) - 1, top, 2, h - top);
+}
+
+function startCreate() {
+  const m = S.mark, g = S.view.clip;
+  if (m.start === null && m.end === null) { setSave("mark the new clip first: [ at its first frame, ] at its last"); return; }
+  if (m.start === null) m.start = g.start_frame;
+  if (m.end === null) m.end = g.end_frame;
+  $("command").value = "";
+  $("command").focus();
+  setSave(`new clip ${m.start}–${m.end - 1}: type its command, Enter creates it`);
+}
+
+// Structural writes are queued with the others (one at a time, each with the version read).
+function structural(url, body, label, after) {
+  pendingWrites += 1;
+  document.body.dataset.pending = String(pendingWrites);
+  setSave("saving…");
+  const run = async () => {
+    try {
+      const r = await api("POST", url, body);
+      setSave(label(r));
+      await after(r);
+      return r;
+    } catch (e) {
+      setSave("not saved");
+      if (e.status === 409 && e.data && e.data.stale) showStale(e.data, body);
+      else showError(`not saved: ${e.message}`);
+      return null;
+    } finally {
+      pendingWrites -= 1;
+      document.body.dataset.pending = String(pendingWrites);
+    }
+  };
+  const p = writeChain.then(run);
+  writeChain = p.catch(() => null);
+  return p;
+}
+
+function createClip() {
+  const m = S.mark, v = S.view;
+  if (!v || !v.gap || m.start === null || m.end === null) { setSave("mark the new clip first ([ and ], then N)"); return null; }
+  const body = { start: m.start, end: m.end, command: $("command").value, base_version: v.version };
+  $("command").blur();
+  return structural(`/api/video/${encodeURIComponent(v.clip.video_id)}/create`, body,
+                    (r) => `created ${r.clip.clip_id} → version ${r.version}`,
+                    async (r) => { S.mark = { start: null, end: null }; await openClip(r.clip.clip_id); });
+}
+
+function clipWrite(path, body, label) {
+  if (!S.view || S.view.gap) return null;
+  const id = S.view.clip.clip_id;
+  return structural(`/api/clip/${encodeURIComponent(id)}/${path}`, { ...body, base_version: S.bases[id] }, label,
+                    async (r) => {
+                      if (r.deleted) { await openAt(r.video_id, r.start_frame); return; }
+                      S.bases[id] = r.view.version; await openClip(id, { keepFrame: true });
+                    });
+}
+
+function splitHere() {
+  if (S.shown === null) return null;
+  return clipWrite("split", { at: S.shown }, (r) => `split at frame ${S.shown} → version ${r.version}`);
+}
+
+function mergeNext() { return clipWrite("merge-next", {}, (r) => `merged with ${r.merged} → version ${r.version}`); }
+
+function deleteClip() {
+  if (!S.view || S.view.gap) return null;
+  if (!window.confirm(`Delete clip ${S.view.clip.clip_id}? (U on the gap's neighbours cannot bring it back; revert can)`)) return null;
+  return clipWrite("delete", {}, (r) => `deleted ${r.deleted} → version ${r.version}`);
+}
+
+// Completion: the next word from the dataset's own vocabulary (agents first, then verbs,
+// then objects, most frequent first, with counts); a word the dataset never used is flagged.
+function complete() {
+  const v = S.vocab;
+  if (!v) return;
+  const text = $("command").value;
+  const words = text.split(/\s+/).filter(Boolean);
+  const typing = /\S$/.test(text) ? words.pop() : "";
+  const order = words.length === 0 ? [v.agents, v.verbs, v.objects] : words.length === 1 && v.agents.some(([w]) => w === words[0])
+    ? [v.verbs, v.objects] : [v.objects, v.verbs];
+  const seen = new Set(), opts = [];
+  for (const list of order) for (const [w, n] of list) {
+    if (w.startsWith(typing) && !seen.has(w) && opts.length < 12) { seen.add(w); opts.push([[...words, w].join(" "), `${w} (${n})`]); }
+  }
+  const dl = $("vocab-list");
+  dl.replaceChildren(...opts.map(([value, label]) => { const o = document.createElement("option"); o.value = value; o.label = label; o.textContent = label; return o; }));
+  const known = new Set([...v.agents, ...v.verbs, ...v.objects].map(([w]) => w));
+  const unseen = text.split(/\s+/).filter((w) => w && !known.has(w.toLowerCase()));
+  $("vocab-warn").textContent = unseen.length ? `never seen in this dataset: ${unseen.join(", ")}` : "";
 }
 
 main();

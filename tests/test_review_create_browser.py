@@ -1,0 +1,146 @@
+"""Annotating new videos on the page, in headless Chromium: the hash URL opens a gap of a video
+without clips, [ ] N create a clip, S / M / Delete / U restructure, completion from the dataset's
+words, A accepts a proposal, and two pages creating on one gap get a stale-edit refusal."""
+from __future__ import annotations
+
+import pytest
+
+from v2c_data import Dataset
+from v2c_data import annotate as an
+from v2c_data.synthetic.indexed import make_indexed
+from v2c_data.video.register import add_videos
+
+from review_helpers import make_review_dataset, start_server
+from test_review_browser import browser, check_frame, ready, settle, wait_frame  # noqa: F401  (one browser)
+
+pytestmark = pytest.mark.slow
+NEW = "P05_cam01_P05_coffee"   # registered by add-videos, no clips
+GAPPY = "P04_cam01_P04_coffee"  # clips 0-165, then a 12-frame gap
+
+
+@pytest.fixture(scope="module")
+def create_ds(tmp_path_factory):
+    root = tmp_path_factory.mktemp("create-browser")
+    ds = make_review_dataset(root, tag=False)
+    extra = make_indexed(root / "raw2", n_videos=3, clips=(40, 40))
+    add_videos(ds, [extra.videos[NEW]])
+    d = Dataset.open(ds)
+    r = an.add_clip(d, video_id="P03_cam01_P03_coffee", start=165, end=177, command="righthand take cup",
+                    actor="model:r", reason="proposed by run r", base_version=an.current_version(d))
+    an.set_review(d, r.clip_ids[0], "proposed", actor="model:r", base_version=an.current_version(d))
+    return ds
+
+
+@pytest.fixture(scope="module")
+def server(create_ds):
+    srv = start_server(create_ds, "--queue", "all", actor="reviewer-1")
+    yield srv
+    srv.kill()
+
+
+def page_at(browser, server, hash_: str):  # noqa: F811
+    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    pg = ctx.new_page()
+    pg.errors = []
+    pg.on("pageerror", lambda e: pg.errors.append(str(e)))
+    pg.on("dialog", lambda d: d.accept())  # Delete asks once
+    pg.goto(f"{server.url}#{hash_}")
+    ready(pg)
+    return pg
+
+
+def goto_frame(pg, f: int) -> None:
+    pg.evaluate("(f) => seekIndex(nearestIndex(f))", f)
+    wait_frame(pg, f)
+
+
+def clips_of(ds, vid):
+    return sorted((c["start_frame"], c["end_frame"], c["clip_id"]) for c in Dataset.open(ds).read("clips").to_pylist()
+                  if c["video_id"] == vid)
+
+
+def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noqa: F811
+    pg = page_at(browser, server, f"video={NEW}&frame=10")
+    check_frame(pg, 10)  # the frame on screen is frame 10 of a video without clips
+    assert pg.text_content("#s-status") == "gap"
+    pg.keyboard.press("[")
+    goto_frame(pg, 29)
+    pg.keyboard.press("]")
+    pg.keyboard.press("N")
+    pg.keyboard.type("righthand take cup")
+    pg.keyboard.press("Enter")
+    settle(pg)
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+    assert clips_of(create_ds, NEW) == [(10, 30, f"{NEW}_1")]
+    goto_frame(pg, 20)
+    pg.keyboard.press("S")
+    settle(pg)
+    assert clips_of(create_ds, NEW) == [(10, 20, f"{NEW}_1"), (20, 30, f"{NEW}_2")]
+    pg.keyboard.press("M")
+    settle(pg)
+    assert clips_of(create_ds, NEW) == [(10, 30, f"{NEW}_1")]
+    pg.keyboard.press("Delete")
+    settle(pg)
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true")
+    assert clips_of(create_ds, NEW) == []
+    # create again, then undo the creation
+    pg.keyboard.press("[")
+    goto_frame(pg, 14)
+    pg.keyboard.press("]")
+    pg.keyboard.press("N")
+    pg.keyboard.type("lefthand open lid")
+    pg.keyboard.press("Enter")
+    settle(pg)
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+    assert [c[:2] for c in clips_of(create_ds, NEW)] == [(10, 15)]
+    pg.keyboard.press("U")
+    settle(pg)
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true")
+    assert clips_of(create_ds, NEW) == []
+    assert "video=" in pg.evaluate("location.hash") and not pg.errors
+
+
+def test_completion_and_unseen_word_warning(browser, server):  # noqa: F811
+    pg = page_at(browser, server, f"video={NEW}&frame=50")
+    pg.wait_for_function("() => window.__v2c.vocab !== null")
+    vocab = pg.evaluate("window.__v2c.vocab")
+    pg.click("#command")
+    pg.keyboard.type("r")
+    labels = pg.eval_on_selector_all("#vocab-list option", "os => os.map(o => o.label)")
+    agents_r = [f"{w} ({n})" for w, n in vocab["agents"] if w.startswith("r")]
+    assert labels[: len(agents_r)] == agents_r and labels[0].startswith("righthand (")
+    pg.keyboard.type("ighthand ")
+    values = pg.eval_on_selector_all("#vocab-list option", "os => os.map(o => o.value)")
+    assert values[0] == f"righthand {vocab['verbs'][0][0]}"  # then the most frequent verb
+    pg.keyboard.type("zork")
+    assert "zork" in pg.text_content("#vocab-warn")
+    assert not pg.errors
+
+
+def test_accept_a_proposal(browser, server, create_ds):  # noqa: F811
+    pg = page_at(browser, server, "video=P03_cam01_P03_coffee&frame=170")
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.review.status === 'proposed'")
+    assert "st-proposed" in pg.get_attribute("#s-status", "class")
+    pg.keyboard.press("A")
+    settle(pg)
+    rv = {r["clip_id"]: r for r in Dataset.open(create_ds).read("reviews").to_pylist()}
+    cid = pg.evaluate("window.__v2c.view.clip.clip_id")
+    assert (rv[cid]["status"], rv[cid]["reviewer"]) == ("accepted", "reviewer-1")
+
+
+def test_two_pages_on_one_gap_get_a_stale_refusal(browser, server, create_ds):  # noqa: F811
+    pages = [page_at(browser, server, f"video={GAPPY}&frame=168") for _ in range(2)]
+    for pg in pages:
+        pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true")
+        goto_frame(pg, 166)
+        pg.keyboard.press("[")
+        goto_frame(pg, 170)
+        pg.keyboard.press("]")
+        pg.keyboard.press("N")
+        pg.keyboard.type("wait")
+    pages[0].keyboard.press("Enter")
+    settle(pages[0])
+    pages[1].keyboard.press("Enter")
+    settle(pages[1])
+    assert pages[1].is_visible("#stale") and "changed since version" in pages[1].text_content("#stale-text")
+    assert [c[:2] for c in clips_of(create_ds, GAPPY) if c[0] >= 165] == [(166, 171)]
