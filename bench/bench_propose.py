@@ -10,7 +10,8 @@ by change points, by the learnt boundary model, and ``auto`` (both measured on h
 
 - boundary precision / recall / F1: proposed clips matched one to one with the true clips
   at temporal IoU >= 0.5;
-- command BLEU-4 (coco-caption, corpus) and verb accuracy of the matched proposals against
+- command BLEU-4 and BLEU-1 (coco-caption, corpus; the synthetic commands are mostly three
+  words, so BLEU-4 has few 4-grams to find and stays near 0) and verb accuracy of the matched proposals against
   the true commands; and the same for the true clips themselves (``oracle`` boundaries,
   the run's commands on the right frames), and for the most frequent training command
   (the baseline a run must beat).
@@ -54,14 +55,15 @@ def _matched(pred: list[tuple[int, int, str]], truth: list) -> list[tuple[str, s
     return out
 
 
-def _command_scores(pairs: list[tuple[str, str]]) -> tuple[float, float]:
+def _command_scores(pairs: list[tuple[str, str]]) -> tuple[float, float, float]:
+    """Corpus BLEU-4, verb accuracy and BLEU-1 of (reference, prediction) pairs."""
     if not pairs:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     refs = {str(i): [t] for i, (t, _) in enumerate(pairs)}
     preds = {str(i): p for i, (_, p) in enumerate(pairs)}
-    bleu = caption_scores(refs, preds, meteor=False, tokenizer="simple")["BLEU-4"] or 0.0
+    sc = caption_scores(refs, preds, meteor=False, tokenizer="simple")
     verbs = sum(simple_verb(t) == simple_verb(p) for t, p in pairs) / len(pairs)
-    return float(bleu), float(verbs)
+    return float(sc["BLEU-4"] or 0.0), float(verbs), float(sc["BLEU-1"] or 0.0)
 
 
 def _evaluate(ds_root: Path, truth: dict) -> dict[str, float]:
@@ -74,11 +76,11 @@ def _evaluate(ds_root: Path, truth: dict) -> dict[str, float]:
         tp, n_pred, n_true = tp + s["tp"], n_pred + s["n_pred"], n_true + s["n_true"]
         pairs += _matched(pred, tr)
     out = prf(tp, n_pred, n_true)
-    out["bleu4"], out["verb_acc"] = _command_scores(pairs)
+    out["bleu4"], out["verb_acc"], out["bleu1"] = _command_scores(pairs)
     return out
 
 
-def _oracle(setup) -> tuple[float, float]:
+def _oracle(setup) -> tuple[float, float, float]:
     pr = load_predictor(setup.dataset / "runs" / setup.run, "last", "cpu")
     pairs = []
     for vid, tr in setup.truth.items():
@@ -119,21 +121,24 @@ def main() -> None:
         shown = ", ".join(f"{k} {v['f1']:.2f}" for k, v in (held or {}).items())
         print(f"{method}: chose {r.detector['method']}, {len(r.proposed)} proposals in {sec:.1f} s"
               + (f"; held-out annotated F1 {shown}" if held else ""))
-    ob, ov = _oracle(s)
+    ob, ov, o1 = _oracle(s)
     clips = Dataset.open(s.dataset).read("clips").to_pylist()
     common = Counter(c["command"] for c in clips if c["split"] == "train").most_common(1)[0][0]
     pairs = [(t.command, common) for tr in s.truth.values() for t in tr]
-    bb, bv = _command_scores(pairs)
+    bb, bv, b1 = _command_scores(pairs)
     for m, r in results.items():
         for k in ("precision", "recall", "f1"):
             print(f"RESULT propose_{m}_boundary_{k} {r[k]:.3f} ratio")
         print(f"RESULT propose_{m}_bleu4 {r['bleu4']:.3f} bleu")
+        print(f"RESULT propose_{m}_bleu1 {r['bleu1']:.3f} bleu")
         print(f"RESULT propose_{m}_verb_accuracy {r['verb_acc']:.3f} ratio")
         print(f"RESULT propose_{m}_seconds {r['seconds']:.1f} s")
     print(f"RESULT propose_oracle_boundaries_bleu4 {ob:.3f} bleu")
     print(f"RESULT propose_oracle_boundaries_verb_accuracy {ov:.3f} ratio")
+    print(f"RESULT propose_oracle_boundaries_bleu1 {o1:.3f} bleu")
     print(f"RESULT propose_most_frequent_command_bleu4 {bb:.3f} bleu")
     print(f"RESULT propose_most_frequent_command_verb_accuracy {bv:.3f} ratio")
+    print(f"RESULT propose_most_frequent_command_bleu1 {b1:.3f} bleu")
     drop_scratch(work, keep=a.keep)
 
 

@@ -92,6 +92,12 @@ def test_accept_and_edit_a_proposal(setup, proposed):
     rv = {r["clip_id"]: r for r in ds.read("reviews").to_pylist()}
     assert (rv[a]["status"], rv[a]["reviewer"]) == ("accepted", "ann")
     assert (rv[b]["status"], rv[b]["reviewer"]) == ("fixed", "ann")
+    from v2c_data.annotations.export import export_dataset
+
+    files = export_dataset(ds, "jsonl", setup.dataset.parent / "export")
+    exported = {json.loads(line)["clip_id"] for line in files[0].read_text().splitlines()}
+    still = {r["clip_id"] for r in ds.read("reviews").to_pylist() if r["status"] == "proposed"}
+    assert a in exported and b in exported and still and not still & exported
     out = run_cli("review-queue", ds.root, "--status", "proposed", "--json", check=True)
     listed = {it["clip_id"] for it in json.loads(out.stdout)}
     assert a not in listed and b not in listed and listed <= set(proposed[0].proposed + proposed[1].proposed)

@@ -26,7 +26,9 @@ TABULAR_COLUMNS = ("clip_id", "video_id", "start_frame", "end_frame", "command",
 
 
 def _ordered_rows(ds: Dataset) -> list[ClipRecord]:
-    rows = [ClipRecord.from_row(r) for r in ds.read("clips").to_pylist()]
+    # a run's proposals (review status 'proposed') are not annotations until a person accepts or fixes them
+    proposed = {r["clip_id"] for r in ds.read("reviews").to_pylist() if r["status"] == "proposed"}
+    rows = [ClipRecord.from_row(r) for r in ds.read("clips").to_pylist() if r["clip_id"] not in proposed]
     rows.sort(key=lambda r: (r.source_file, r.source_line, r.clip_id))
     return rows
 
@@ -41,6 +43,8 @@ def _by_split(rows: list[ClipRecord]) -> dict[str, list[ClipRecord]]:
 def export_dataset(dataset: Dataset | str | os.PathLike, fmt: str, out: str | os.PathLike,
                    **options: Any) -> list[Path]:
     """Export ``dataset``'s clips in format ``fmt`` into directory ``out``; returns files written.
+
+    Clips a run proposed that nobody accepted or fixed yet (review status ``proposed``) are left out.
 
     ``options`` go to the tool formats (``hf``: ``features=NAME``, ``license``, ``citation``).
 
