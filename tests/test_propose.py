@@ -110,6 +110,11 @@ def test_disagreement_queue_order(setup, proposed):
     assert items and not still & {it["clip_id"] for it in items}
     keys = [(not it["action_differs"], it["bleu4"]) for it in items]
     assert keys == sorted(keys) and any(k[0] for k in keys) and any(not k[0] for k in keys)
+    from v2c_data.review.restructure import model_opinions
+    from v2c_data.review.service import ReviewService
+
+    op = model_opinions(ReviewService(setup.dataset, actor="t"), items[0]["clip_id"])
+    assert [(o["run"], o["command"]) for o in op] == [("r", items[0]["model_command"])]
     agree = [it for it in items if it["command"] == it["model_command"]]
     assert all(it["bleu4"] > 0.99 and not it["action_differs"] for it in agree)
 

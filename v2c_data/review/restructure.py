@@ -112,6 +112,22 @@ def delete(svc: ReviewService, clip_id: str, *, base_version: int) -> dict[str, 
             "start_frame": row.get("start_frame")}
 
 
+def model_opinions(svc: ReviewService, clip_id: str) -> list[dict[str, Any]]:
+    """What each run that ``propose`` compared with the clips said about ``clip_id`` (runs/*/disagreement.parquet)."""
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    from ..propose.disagree import FILE
+
+    out = []
+    for path in sorted((svc.ds.root / "runs").glob(f"*/{FILE}")):
+        t = pq.read_table(path)
+        for r in t.filter(pc.equal(t.column("clip_id"), clip_id)).to_pylist():
+            out.append({"run": path.parent.name, "command": r["model_command"], "action": r["model_action"],
+                        "bleu4": r["bleu4"], "confidence": r["confidence"], "annotated": r["command"]})
+    return out
+
+
 def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dict], int],
            as_int: Callable[[Any, str], int | None], as_str: Callable[[Any, str], str | None]) -> list[Any]:
     """The routes of these operations (``endpoint``, ``base`` … are the server's request helpers)."""
@@ -139,6 +155,9 @@ def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dic
         rel = p.path.relative_to(svc.ds.root / "previews").as_posix()
         return p.to_json(f"/media/{rel}?s={p.meta.get('source_mtime_ns', 0)}")
 
+    def r_model(request: Any, body: dict) -> Any:
+        return {"opinions": model_opinions(svc, request.path_params["clip_id"])}
+
     def r_create(request: Any, body: dict) -> Any:
         return create(svc, request.path_params["video_id"], start=need_int(body, "start"), end=need_int(body, "end"),
                       command=as_str(body.get("command"), "command") or "", base_version=base(body))
@@ -155,6 +174,7 @@ def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dic
     return [
         Route("/api/vocabulary", endpoint(r_vocab)),
         Route("/api/video/{video_id}/locate", endpoint(r_locate)),
+        Route("/api/clip/{clip_id}/model", endpoint(r_model)),
         Route("/api/video/{video_id}/gap-preview", endpoint(r_gap_preview)),
         Route("/api/video/{video_id}/create", endpoint(r_create, svc), methods=["POST"]),
         Route("/api/clip/{clip_id}/split", endpoint(r_split, svc), methods=["POST"]),
@@ -163,4 +183,4 @@ def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dic
     ]
 
 
-__all__ = ["vocabulary", "locate", "gap_preview", "create", "split", "merge_next", "delete", "routes", "GAP_WINDOW"]
+__all__ = ["vocabulary", "model_opinions", "locate", "gap_preview", "create", "split", "merge_next", "delete", "routes", "GAP_WINDOW"]

@@ -180,6 +180,7 @@ async function openClip(clipId, { keepFrame = false } = {}) {
   renderClip();
   renderQueuePos();
   rememberPosition();
+  showModel(clipId, token);
   await loadPreview(view, token, keep ? S.shown : view.clip.start_frame);
   loadHistory();
   api("POST", "/api/prefetch", { clip_ids: prefetchIds() }).catch(() => {});
@@ -956,6 +957,17 @@ function deleteClip() {
   if (!S.view || S.view.gap) return null;
   if (!window.confirm(`Delete clip ${S.view.clip.clip_id}? (U on the gap's neighbours cannot bring it back; revert can)`)) return null;
   return clipWrite("delete", {}, (r) => `deleted ${r.deleted} → version ${r.version}`);
+}
+
+// The command a trained run gave this clip (v2c-data propose compared it), beside the annotated one.
+async function showModel(clipId, token) {
+  const el = $("model-says");
+  el.textContent = "";
+  let r;
+  try { r = await api("GET", `/api/clip/${encodeURIComponent(clipId)}/model`); } catch (_) { return; }
+  if (token !== S.loadToken) return;
+  el.textContent = r.opinions.map((o) => `run ${o.run} says: ${o.command} (${o.action ?? "no action"}` +
+    `${o.command === o.annotated ? ", as annotated" : `, BLEU-4 ${o.bleu4.toFixed(2)}`})`).join(" · ");
 }
 
 // Completion: the next word from the dataset's own vocabulary (agents first, then verbs,
