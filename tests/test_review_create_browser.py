@@ -54,6 +54,18 @@ def goto_frame(pg, f: int) -> None:
     wait_frame(pg, f)
 
 
+def create_here(pg, last: int, command: str) -> None:
+    """[ at the frame shown, ] at ``last``, N, the command, Enter: a new clip, opened."""
+    pg.keyboard.press("[")
+    goto_frame(pg, last)
+    pg.keyboard.press("]")
+    pg.keyboard.press("N")
+    pg.keyboard.type(command)
+    pg.keyboard.press("Enter")
+    settle(pg)
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+
+
 def clips_of(ds, vid):
     return sorted((c["start_frame"], c["end_frame"], c["clip_id"]) for c in Dataset.open(ds).read("clips").to_pylist()
                   if c["video_id"] == vid)
@@ -63,14 +75,7 @@ def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noq
     pg = page_at(browser, server, f"video={NEW}&frame=10")
     check_frame(pg, 10)  # the frame on screen is frame 10 of a video without clips
     assert pg.text_content("#s-status") == "gap"
-    pg.keyboard.press("[")
-    goto_frame(pg, 29)
-    pg.keyboard.press("]")
-    pg.keyboard.press("N")
-    pg.keyboard.type("righthand take cup")
-    pg.keyboard.press("Enter")
-    settle(pg)
-    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+    create_here(pg, 29, "righthand take cup")
     assert clips_of(create_ds, NEW) == [(10, 30, f"{NEW}_1")]
     goto_frame(pg, 20)
     pg.keyboard.press("S")
@@ -84,14 +89,7 @@ def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noq
     pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true")
     assert clips_of(create_ds, NEW) == []
     # create again, then undo the creation
-    pg.keyboard.press("[")
-    goto_frame(pg, 14)
-    pg.keyboard.press("]")
-    pg.keyboard.press("N")
-    pg.keyboard.type("lefthand open lid")
-    pg.keyboard.press("Enter")
-    settle(pg)
-    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+    create_here(pg, 14, "lefthand open lid")
     assert [c[:2] for c in clips_of(create_ds, NEW)] == [(10, 15)]
     pg.keyboard.press("U")
     settle(pg)
