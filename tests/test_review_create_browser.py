@@ -77,6 +77,11 @@ def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noq
     assert pg.text_content("#s-status") == "gap"
     create_here(pg, 29, "righthand take cup")
     assert clips_of(create_ds, NEW) == [(10, 30, f"{NEW}_1")]
+    pg.keyboard.press("G")  # the next gap: the rest of the video after the new clip
+    pg.wait_for_function("() => window.__v2c.view.gap === true && window.__v2c.view.clip.start_frame === 30")
+    check_frame(pg, 30)
+    pg.evaluate("(id) => openClip(id)", f"{NEW}_1")
+    pg.wait_for_function("(id) => window.__v2c.view.clip.clip_id === id && window.__v2c.preview", arg=f"{NEW}_1")
     goto_frame(pg, 20)
     pg.keyboard.press("S")
     settle(pg)

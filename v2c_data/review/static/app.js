@@ -32,6 +32,7 @@ const KEYS = [
   ["S", "split the clip at the current frame"],
   ["M", "merge the clip with the next clip of the video"],
   ["Delete", "delete the clip (asks once)"],
+  ["G", "the next gap of the video (frames no clip covers)"],
   ["?", "this list"],
 ];
 
@@ -776,6 +777,7 @@ function onKey(e) {
     case "s": case "S": splitHere(); return done();
     case "m": case "M": mergeNext(); return done();
     case "Delete": deleteClip(); return done();
+    case "g": case "G": nextGap(); return done();
     case "b": case "B": S.selected = S.selected === "start" ? "end" : "start"; renderSelected(); drawTimelines(); return done();
     case "l": case "L": toggleLoop(); return done();
     case "-": case "_": setSpeed(-1); return done();
@@ -869,6 +871,16 @@ async function openAt(videoId, frame) {
   loadHistory();
   await loadPreview(S.view, token, frame);
   rememberPosition();
+}
+
+function nextGap() {
+  const v = S.view;
+  if (!v) return;
+  const spans = v.neighbours.map((c) => [c.start_frame, c.end_frame]).sort((a, b) => a[0] - b[0]);
+  let cur = v.clip.end_frame;
+  for (const [a, b] of spans) { if (a > cur) break; if (b > cur) cur = b; }  // past the clips that follow on
+  if (cur >= (v.video.frames ?? 0)) { setSave("no gap after this one in the video"); return; }
+  openAt(v.clip.video_id, cur);
 }
 
 function markAt(which) {
