@@ -734,6 +734,12 @@ function attachDrag(canvas, key) {
 // ---------------------------------------------------------------- navigation
 function neighbour(d) {
   if (!S.view) return null;
+  if (S.view.gap) {  // from a gap: the clip right after it (Tab) or right before it (Shift+Tab)
+    const g = S.view.clip, nb = S.view.neighbours;
+    const c = d > 0 ? nb.filter((x) => x.start_frame >= g.end_frame).sort((a, b) => a.start_frame - b.start_frame)[0]
+      : nb.filter((x) => x.end_frame <= g.start_frame).sort((a, b) => b.end_frame - a.end_frame)[0];
+    return c ? c.clip_id : null;
+  }
   const list = S.view.neighbours.slice().sort((a, b) => a.start_frame - b.start_frame || (a.clip_id < b.clip_id ? -1 : 1));
   const i = list.findIndex((c) => c.clip_id === S.view.clip.clip_id);
   const n = list[i + d];
