@@ -94,27 +94,31 @@ def _gap_after(v: dict) -> int | None:
     return cur if cur < (v["video"]["frames"] or 0) else None
 
 
+def _next_gap(k: Keys, v: dict) -> bool:
+    """G from view ``v``, waiting for the gap it opens; False when no gap follows."""
+    nxt = _gap_after(v)
+    if nxt is None:
+        return False
+    k.press("G")
+    _view(k.pg, f"v.gap && v.clip.start_frame === {nxt}")
+    return True
+
+
 def _create_rest(k: Keys, truth: list) -> None:
     """Annotate the gaps left, one after the other (G), each with the true clips' frames inside it."""
     pg = k.pg
     while True:
         v = pg.evaluate("window.__v2c.view")
         if not v.get("gap"):
-            nxt = _gap_after(v)
-            if nxt is None:
+            if not _next_gap(k, v):
                 return
-            k.press("G")
-            _view(pg, f"v.gap && v.clip.start_frame === {nxt}")
             continue
         g0, g1 = v["clip"]["start_frame"], v["clip"]["end_frame"]
         inside = [(max(c.start, g0), min(c.end, g1), c.command) for c in truth if c.start < g1 and c.end > g0]
         inside = [x for x in inside if x[1] - x[0] >= 2]
         if not inside:  # a sliver or the tail: nothing to annotate here
-            nxt = _gap_after(v)
-            if nxt is None:
+            if not _next_gap(k, v):
                 return
-            k.press("G")
-            _view(pg, f"v.clip.start_frame !== {g0}")
             continue
         a, b, command = inside[0]
         _trace(f"create {a}-{b} in gap {g0}-{g1}")
