@@ -61,7 +61,8 @@ class Keys:
 
 
 def _view(pg, cond: str) -> None:
-    pg.wait_for_function(f"() => {{ const v = window.__v2c.view; return v && window.__v2c.preview && ({cond}); }}",
+    pg.wait_for_function(f"() => {{ const v = window.__v2c.view; return v && window.__v2c.preview && "
+                         f"!window.__v2c.swapping && window.__v2c.shown !== null && ({cond}); }}",
                          timeout=60000)
 
 
@@ -70,9 +71,9 @@ def _settle(pg) -> None:
 
 
 def _at(pg) -> int:
-    pg.wait_for_function("() => window.__v2c.shown !== null && !document.getElementById('video').seeking",
-                         timeout=60000)
-    return int(pg.evaluate("window.__v2c.shown"))
+    h = pg.wait_for_function("() => { const s = window.__v2c.shown; return s !== null && !window.__v2c.swapping && "
+                             "!document.getElementById('video').seeking ? String(s) : false; }", timeout=60000)
+    return int(h.json_value())
 
 
 def _step_to(k: Keys, frame: int) -> None:
