@@ -15,6 +15,7 @@ from typing import Any
 
 from .dataset import Dataset
 from .annotate import current_version, review_progress, tags
+from .gaps import unannotated_summary
 from .team.progress import team_progress
 
 
@@ -42,6 +43,7 @@ class DatasetInfo:
     tags: list[str] = field(default_factory=list)         # named versions
     review: dict[str, Any] = field(default_factory=dict)  # clips per review status, reviewed share
     team: dict[str, Any] = field(default_factory=dict)    # per-person progress (v2c_data.team.progress)
+    unannotated: dict[str, int] = field(default_factory=dict)  # videos without clips, gaps, their frames
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -72,6 +74,7 @@ def dataset_info(dataset: Dataset | str | os.PathLike) -> DatasetInfo:
         runs=sorted(p.name for p in runs_dir.iterdir() if p.is_dir()) if runs_dir.exists() else [],
         sources=len(ds.meta.get("sources", [])),
         **_annotation_info(ds),
+        unannotated=unannotated_summary(ds),
     )
 
 
@@ -79,4 +82,4 @@ def _annotation_info(ds: Dataset) -> dict[str, Any]:
     """Version, tags and review progress from the annotation log (:mod:`v2c_data.annotate`)."""
     p = review_progress(ds)
     return {"version": current_version(ds), "tags": sorted(tags(ds)), "team": team_progress(ds),
-            "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "reviewed_share")}}
+            "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "proposed", "reviewed_share")}}

@@ -25,6 +25,7 @@ from .schemas import get_schema
 #: ``source_format`` of a clip added by hand (``annotate.add_clip``): it comes from no annotation
 #: file, so its ``source_file`` is ``annotate:<actor>`` and its ``source_line`` the version that added it
 ADDED_FORMAT = "annotate"
+PROPOSED_FORMAT = "propose"  # source_format of a clip a run proposed (v2c_data.propose)
 
 @dataclass(frozen=True)
 class ClipRecord:

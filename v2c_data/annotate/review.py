@@ -1,7 +1,10 @@
-"""Review states: ``unreviewed | accepted | rejected | fixed``, with reviewer and comment.
+"""Review states: ``unreviewed | accepted | rejected | fixed | proposed``, with reviewer and comment.
+
+``proposed`` marks a clip a trained run made (``v2c-data propose``, reviewer ``model:RUN``);
+accepting it makes it the person's, editing it makes it ``fixed``.
 
 A review is a batch of ``review`` events (fields ``status``, ``reviewer``, ``comment``).
-An edit of a clip that was accepted or rejected sets it to ``fixed`` (changed after a
+An edit of a clip that was accepted, rejected or proposed sets it to ``fixed`` (changed after a
 review: it needs another look). The review queue lists what needs a look, the clips
 tag-actions flagged as uncertain first.
 """
@@ -23,8 +26,10 @@ from .conflicts import check_base
 from .errors import EditRefused
 from .text import checked_text
 
-REVIEW_STATUSES = ("unreviewed", "accepted", "rejected", "fixed")
-NEEDS_LOOK = ("rejected", "fixed", "unreviewed")
+REVIEW_STATUSES = ("unreviewed", "accepted", "rejected", "fixed", "proposed")
+NEEDS_LOOK = ("rejected", "fixed", "unreviewed", "proposed")
+#: statuses an edit turns into ``fixed`` (a proposal a person edited is theirs, and was fixed)
+_EDIT_FIXES = ("accepted", "rejected", "proposed")
 
 
 def _review_change(clip_id: str, old: dict[str, Any] | None, status: str, reviewer: str,
@@ -37,7 +42,7 @@ def _review_change(clip_id: str, old: dict[str, Any] | None, status: str, review
 def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str) -> list[Change]:
     """The review events an edit brings: an accepted or rejected clip becomes ``fixed``."""
     old = live(ds.root, "reviews").row(clip_id)
-    if old is None or old["status"] not in ("accepted", "rejected"):
+    if old is None or old["status"] not in _EDIT_FIXES:
         return []
     return _review_change(clip_id, old, "fixed", actor, old.get("comment"))
 
@@ -119,7 +124,7 @@ def review_queue(ds: Dataset | str | os.PathLike, *, action: str | None = None, 
 
 
 def review_progress(ds: Dataset | str | os.PathLike) -> dict[str, Any]:
-    """Clips per review status and the share reviewed (accepted or rejected or fixed)."""
+    """Clips per review status and the share reviewed (accepted or rejected or fixed; a proposal is not)."""
     ds = Dataset.coerce(ds)
     ids = ds.read("clips").column("clip_id")
     rv = ds.read("reviews")
@@ -129,5 +134,5 @@ def review_progress(ds: Dataset | str | os.PathLike) -> dict[str, Any]:
     out = {s: counts.get(s, 0) for s in REVIEW_STATUSES}
     n = len(ids)
     out["clips"] = n
-    out["reviewed_share"] = round((n - out["unreviewed"]) / n, 4) if n else 0.0
+    out["reviewed_share"] = round((n - out["unreviewed"] - out["proposed"]) / n, 4) if n else 0.0
     return out

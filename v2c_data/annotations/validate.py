@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from typing import Any, Callable
 
-from ..constants import STALE_CLIP
+from ..constants import ANNOTATABLE, STALE_CLIP
 from ..dataset import Dataset
 from ..features.store import stored_ranges
 from ..errors import SchemaError, VideoError
@@ -75,6 +75,9 @@ def validate_dataset(dataset: Dataset | str | os.PathLike) -> ValidationReport:
     for c in records:
         if c.clip_path is not None:
             _check_clip_file(ds, c, add)
+    for vid, v in sorted(videos.items()):
+        if vid not in per_video and v["status"] in ANNOTATABLE:
+            add(Problem("warning", "unannotated", f"video {vid} has no clips yet: none of its frames is annotated"))
     rep.problems.extend(Problem(lv, code, msg, cid) for lv, code, msg, cid in stale_problems(ds, clips))
     return rep
 

@@ -277,7 +277,11 @@ class ReviewService:
         if not undo["undoable"]:
             raise an.EditRefused(f"clip {clip_id}: not undone: {undo['why']}", clip_id)
         batch = undo["batch"]
+        before = self.state().by_id.get(clip_id) or {}
         res = an.undo_batch(self.ds, batch, actor=self.actor, reason=reason or "review page: undo")
+        if clip_id not in self.state().by_id:  # the undone batch created the clip (on the page, or a split)
+            return {"version": res.version, "batch_id": res.batch_id, "undone": batch, "deleted": clip_id,
+                    "video_id": before.get("video_id"), "start_frame": before.get("start_frame")}
         out = self._written(clip_id, res)
         out["undone"] = batch
         return out
