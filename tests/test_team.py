@@ -403,22 +403,24 @@ def test_serve_options_are_checked_before_anything_listens(team_ds, tmp_path):
     assert r.exit_code == 1 and "no users yet" in r.stderr
 
 
-def test_video_scoped_writes_need_the_video_assigned(server, team_ds, monkeypatch):
-    """A route acting on a video (as creating a clip on the page will) is one line in WRITE_ROUTES."""
-    import re
-
-    from v2c_data.team import policy
-
-    monkeypatch.setattr(policy, "WRITE_ROUTES", policy.WRITE_ROUTES + [
-        (re.compile(r"/api/video/(?P<video>[^/]+)/clips"), "create")])
+def test_creating_on_a_gap_needs_the_video_assigned(server, team_ds):
+    """The page's new-clip routes (create on a gap, split, merge, delete) are in WRITE_ROUTES:
+    an annotator makes them on an assigned video or clip only, a reviewer not at all."""
     ann, sa = login(server.base, "ann")
     bob, sb = login(server.base, "bob")
     rita, sr = login(server.base, "rita")
-    assert post(bob, sb, "/api/video/w/clips", {}).status_code == 404  # let through; the page has no route yet
-    r = post(ann, sa, "/api/video/v/clips", {})  # ann has clips of v, not the video: no new clips there
-    assert r.status_code == 403 and "video v is not assigned to ann" in r.json()["error"]
-    r = post(rita, sr, "/api/video/v/clips", {})
-    assert r.status_code == 403 and "create permission" in r.json()["error"]
+    gap = {"start": 20, "end": 30, "command": "lefthand stir pot"}
+    r = post(ann, sa, "/api/video/w/create", {**gap, "base_version": _version(team_ds)})  # ann has v's clips, not w
+    assert r.status_code == 403 and "video w is not assigned to ann" in r.json()["error"]
+    r = post(rita, sr, "/api/video/w/create", {**gap, "base_version": _version(team_ds)})
+    assert r.status_code == 403 and "create clips" in r.json()["error"]
+    r = post(bob, sb, "/api/video/w/create", {**gap, "base_version": _version(team_ds)})  # bob has the video w
+    assert r.status_code == 200, r.text
+    made = r.json()["clip"]["clip_id"]
+    assert made.startswith("w_") and an.history(team_ds, made)[-1].actor == "bob"  # the logged-in user, in the log
+    assert post(ann, sa, f"/api/clip/{made}/delete", {"base_version": _version(team_ds)}).status_code == 403
+    r = post(bob, sb, f"/api/clip/{made}/delete", {"base_version": _version(team_ds)})
+    assert r.status_code == 200 and r.json()["deleted"] == made, r.text
 
 
 def test_team_progress_is_for_admins(server, team_ds):

@@ -15,6 +15,8 @@ permission here: one line).
 ('admin-only', None)
 >>> scope_of("POST", "/api/clip/P03_cam01_P03_tea_4/undo")
 ('undo', 'P03_cam01_P03_tea_4', None)
+>>> scope_of("POST", "/api/video/P03_cam01_P03_tea/create"), rule_for("POST", "/api/clip/v_1/merge-next")
+(('create', None, 'P03_cam01_P03_tea'), ('merge', 'v_1'))
 """
 from __future__ import annotations
 
@@ -34,6 +36,10 @@ WRITE_ROUTES: list[tuple[re.Pattern, str]] = [
     (re.compile(r"/api/clip/(?P<clip>[^/]+)/undo"), "undo"),
     (re.compile(r"/api/clip/(?P<clip>[^/]+)/review"), "review"),
     (re.compile(r"/api/clip/(?P<clip>[^/]+)/comment"), "comment"),
+    (re.compile(r"/api/video/(?P<video>[^/]+)/create"), "create"),  # a new clip on a gap of the video
+    (re.compile(r"/api/clip/(?P<clip>[^/]+)/split"), "split"),
+    (re.compile(r"/api/clip/(?P<clip>[^/]+)/merge-next"), "merge"),
+    (re.compile(r"/api/clip/(?P<clip>[^/]+)/delete"), "delete"),
     (re.compile(r"/api/implied-action"), "view"),
     (re.compile(r"/api/prefetch"), "view"),
 ]

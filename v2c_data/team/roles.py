@@ -1,7 +1,7 @@
 """Roles and what each may do; the server checks these on every request, the page only mirrors them.
 
-- **annotator**: create, edit, split and merge clips assigned to them (a clip, or a whole
-  video); undo their own batches. Cannot accept, reject or comment.
+- **annotator**: create (on a gap of an assigned video), edit, split, merge and delete clips
+  assigned to them (a clip, or a whole video); undo their own batches. Cannot accept, reject or comment.
 - **reviewer**: accept, reject and comment on any clip, and edit any clip (an edit by a
   reviewer marks the clip ``fixed``: changed at review); undo their own batches.
 - **admin**: everything, including managing users and assignment, and undoing anyone's batch.
@@ -20,17 +20,20 @@ ROLES = ("annotator", "reviewer", "admin")
 ALL = ("view", "edit", "create", "split", "merge", "delete", "review", "comment", "undo", "undo_any", "users",
        "assign")
 PERMISSIONS: dict[str, frozenset[str]] = {
-    "annotator": frozenset({"view", "edit", "create", "split", "merge", "undo"}),
+    "annotator": frozenset({"view", "edit", "create", "split", "merge", "delete", "undo"}),
     "reviewer": frozenset({"view", "edit", "review", "comment", "undo"}),
     "admin": frozenset(ALL),
 }
 #: Permissions an annotator holds only for the clips (and videos) assigned to them.
-_ASSIGNED_ONLY = {"annotator": frozenset({"edit", "create", "split", "merge", "undo"})}
+_ASSIGNED_ONLY = {"annotator": frozenset({"edit", "create", "split", "merge", "delete", "undo"})}
 #: Why a role lacks a permission, in the words a 403 answer gives.
 REASONS = {
     "review": "only reviewers and admins accept or reject clips",
     "comment": "only reviewers and admins comment on clips",
-    "delete": "only admins delete clips",
+    "delete": "only annotators (the clips assigned to them) and admins delete clips",
+    "create": "only annotators (on the videos assigned to them) and admins create clips",
+    "split": "only annotators (the clips assigned to them) and admins split clips",
+    "merge": "only annotators (the clips assigned to them) and admins merge clips",
     "users": "only admins manage users",
     "assign": "only admins assign work",
     "undo_any": "only admins undo someone else's change",
