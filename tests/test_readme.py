@@ -40,6 +40,8 @@ How a block is read (the README says the same near its top):
     imported).
   - ``alice.txt``, ``bob.txt``, ``rita.txt``: one-line password files (the team server's
     ``users add --password-file`` examples).
+  - ``recordings/``: two short videos (OpenCV MJPG ``.avi``) that no dataset knows yet
+    (``add-videos``).
   - ``BATCH`` (substituted in the line, not a file): the id of the newest batch in DS's
     log when the line runs.
 
@@ -167,6 +169,21 @@ def _write_inputs(wd: Path) -> None:
     import_annotations(wd / "second_annotator", [wd / "train.txt", wd / "test.txt"], "iit-v2c")
     for name in ("alice", "bob", "rita"):  # the team server's --password-file examples
         (wd / f"{name}.txt").write_text(f"{name}-correct-horse-battery\n")
+    _write_recordings(wd / "recordings")
+
+
+def _write_recordings(out: Path) -> None:
+    """Two short real videos without annotations (``add-videos recordings/``)."""
+    import cv2
+    import numpy as np
+
+    out.mkdir()
+    rng = np.random.default_rng(7)
+    for name, frames in (("P20_cam01_P20_juice", 40), ("P21_cam01_P21_tea", 30)):
+        w = cv2.VideoWriter(str(out / f"{name}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 15, (64, 48))
+        for _ in range(frames):
+            w.write(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+        w.release()
 
 
 @pytest.fixture(scope="module")
