@@ -62,7 +62,8 @@ RUNNERS = ("local", "ray")
 VIDEO_IO_ERRORS = (VideoError, DatasetError, cv2.error, OSError)
 STATE_VERSION = 1
 #: the clip fields segment derives (from the clip's frames and its video)
-SEGMENT_FIELDS = ("end_frame", "end_frame_original", "clip_path", "clip_frames", "clip_status", "clip_reason")
+SEGMENT_FIELDS = ("end_frame", "end_frame_original", "clip_path", "clip_frames", "clip_write_mode", "clip_status",
+                  "clip_reason")
 #: passes over the videos: a video whose clips were edited while it was cut is done again
 MAX_ROUNDS = 3
 
