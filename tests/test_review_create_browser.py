@@ -100,7 +100,9 @@ def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noq
     settle(pg)
     pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true")
     assert clips_of(create_ds, NEW) == []
-    assert "video=" in pg.evaluate("location.hash") and not pg.errors
+    # the address names the gap once its preview is in (openAt remembers the position last)
+    pg.wait_for_function("() => location.hash.includes('video=')", timeout=15000)
+    assert not pg.errors
 
 
 def test_completion_and_unseen_word_warning(browser, server):  # noqa: F811

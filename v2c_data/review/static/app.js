@@ -429,9 +429,9 @@ function enqueueWrite(clipId, label, send) {
     body.base_version = S.bases[clipId];
     try {
       const r = await api("POST", `/api/clip/${encodeURIComponent(clipId)}/${send.path}`, body);
+      if (r.batch_id) LIVE.own.add(r.batch_id);  // the team server's live update of it is this page's own
       if (r.deleted) { setSave(label(r)); openAt(r.video_id, r.start_frame); return r; }
       S.bases[clipId] = r.view.version;
-      if (r.batch_id) LIVE.own.add(r.batch_id);
       if (S.view && S.view.clip.clip_id === clipId) afterWrite(r, label(r));
       else setSave(label(r));
       return r;
@@ -1028,6 +1028,7 @@ function structural(url, body, label, after) {
   const run = async () => {
     try {
       const r = await api("POST", url, body);
+      if (r.batch_id) LIVE.own.add(r.batch_id);
       setSave(label(r));
       await after(r);
       return r;
