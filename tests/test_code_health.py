@@ -47,7 +47,7 @@ LAYERS = {
     4: "annotations video actions split features runners",
     5: "annotate",
     6: "review query card report info doctor model torch synthetic examples cli hf annotations.export "
-       "annotations.tools team",
+       "annotations.tools team gaps propose",
 }
 #: Third-party modules that may be imported inside a function: optional extras, and heavy
 #: libraries kept out of CLI start-up (a module importing one of them may be imported lazily too).
@@ -116,9 +116,9 @@ def import_graph() -> tuple[dict[str, set[str]], dict[str, set[str]], list[tuple
             edges[mod].update(targets)
             if id(node) in inner and targets:
                 lazy.append((mod, node.lineno, targets))
-            elif id(node) not in inner:
+            elif id(node) not in inner and targets:
                 top[mod].update(targets)
-            elif id(node) not in inner and not targets and not getattr(node, "level", 0):
+            elif id(node) not in inner and not getattr(node, "level", 0):
                 names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
                 external[mod].update(n.split(".")[0] for n in names)
     return edges, top, lazy, external

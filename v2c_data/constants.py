@@ -105,3 +105,7 @@ def command_words(text: str) -> list[str]:
 
 #: clip_status of a clip whose frames were edited after segment cut its file (segment redoes it)
 STALE_CLIP = "stale"
+
+#: Video statuses whose frames can be annotated (``validate`` warns of such a video without
+#: clips; :mod:`v2c_data.gaps` lists their unannotated frames).
+ANNOTATABLE: tuple[str, ...] = ("ok", "truncated")

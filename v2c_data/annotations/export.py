@@ -17,7 +17,7 @@ from . import format_iit_v2c
 from ..dataset import Dataset
 from ..errors import ConfigError
 from ..fsutil import atomic_write_bytes
-from ..records import ADDED_FORMAT, ClipRecord
+from ..records import ADDED_FORMAT, PROPOSED_FORMAT, ClipRecord
 
 EXPORT_FORMATS = ("iit-v2c", "csv", "jsonl", "coco-captions")
 from .tools import EXPORTERS as TOOL_EXPORTERS, MEDIA_OPTIONS  # noqa: E402  (label-studio, elan, via, hf)
@@ -26,16 +26,20 @@ TABULAR_COLUMNS = ("clip_id", "video_id", "start_frame", "end_frame", "command",
 
 
 def _ordered_rows(ds: Dataset) -> list[ClipRecord]:
-    """Clips in the order of their annotation files; an added clip right after the clip of its
-    video that starts last before it (it comes from no file)."""
-    rows = [ClipRecord.from_row(r) for r in ds.read("clips").to_pylist()]
+    """Clips in the order of their annotation files; an added clip (made by an edit or accepted
+    from a run's proposals) right after the clip of its video that starts last before it (it
+    comes from no file). A run's proposals (review status ``proposed``) are not annotations
+    until a person accepts or fixes them: left out."""
+    proposed = {r["clip_id"] for r in ds.read("reviews").to_pylist() if r["status"] == "proposed"}
+    rows = [ClipRecord.from_row(r) for r in ds.read("clips").to_pylist() if r["clip_id"] not in proposed]
+    added = (ADDED_FORMAT, PROPOSED_FORMAT)
     imported: dict[str, list[ClipRecord]] = {}
     for r in rows:
-        if r.source_format != ADDED_FORMAT:
+        if r.source_format not in added:
             imported.setdefault(r.video_id, []).append(r)
 
     def key(r: ClipRecord) -> tuple:
-        if r.source_format != ADDED_FORMAT:
+        if r.source_format not in added:
             return (r.source_file, r.source_line, 0, r.start_frame, r.clip_id)
         same = imported.get(r.video_id, [])
         before = [q for q in same if q.start_frame <= r.start_frame] or same
@@ -58,6 +62,8 @@ def _by_split(rows: list[ClipRecord]) -> dict[str, list[ClipRecord]]:
 def export_dataset(dataset: Dataset | str | os.PathLike, fmt: str, out: str | os.PathLike,
                    **options: Any) -> list[Path]:
     """Export ``dataset``'s clips in format ``fmt`` into directory ``out``; returns files written.
+
+    Clips a run proposed that nobody accepted or fixed yet (review status ``proposed``) are left out.
 
     ``options`` go to the tool formats (``hf``: ``features=NAME``, ``license``, ``citation``;
     ``label-studio`` and ``elan``: ``media_url=PREFIX`` (the URL the tool loads each video

@@ -44,6 +44,7 @@ from .. import annotate as an
 from ..errors import ConfigError, DatasetError, V2CError
 from ..hardware import usable_cores
 from .previews import PREVIEW_DIR
+from .restructure import routes as restructure_routes  # create on a gap, split, merge, delete, locate, vocabulary
 from .security import COOKIE, Guard, GuardMiddleware, allowed_hosts, new_token
 from .service import ReviewService
 
@@ -246,6 +247,7 @@ def _routes(svc: ReviewService) -> list[Any]:
         R("/api/implied-action", _endpoint(implied), methods=["POST"]),
         R("/api/prefetch", _endpoint(prefetch), methods=["POST"]),
         R("/media/{path:path}", _endpoint(media)),
+        *restructure_routes(svc, _endpoint, _base, _int_or_none, _str_or_none),
         Mount("/static", app=StaticFiles(directory=static_dir()), name="static"),
     ]
 
