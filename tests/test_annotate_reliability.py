@@ -54,7 +54,11 @@ def _worker(root: Path, clips: list[str], n: int, mode: str = "edit", env: dict 
 
 
 def _acks(out: str) -> list[tuple[int, str, int]]:
-    return [(int(v), c, int(e)) for tag, v, c, e in (ln.split() for ln in out.splitlines() if ln.startswith("ACK"))]
+    """The acknowledgements a worker printed whole (a SIGKILL can cut its last line short:
+    that edit was committed but never acknowledged, so it is not counted)."""
+    lines = out.split("\n")[:-1]  # the text after the last newline is not a whole line
+    return [(int(f[1]), f[2], int(f[3])) for f in (ln.split() for ln in lines)
+            if len(f) == 4 and f[0] == "ACK" and f[1].isdigit() and f[3].isdigit()]
 
 
 def test_two_processes_editing_different_clips_both_succeed(tmp_path):
