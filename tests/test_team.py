@@ -16,6 +16,7 @@ import httpx
 import pytest
 
 from v2c_data import annotate as an
+from v2c_data.dataset import Dataset
 from v2c_data.team.db import TeamDB
 from v2c_data.team.errors import TeamError
 from v2c_data.team.passwords import TEST_ENV
@@ -421,6 +422,22 @@ def test_creating_on_a_gap_needs_the_video_assigned(server, team_ds):
     assert post(ann, sa, f"/api/clip/{made}/delete", {"base_version": _version(team_ds)}).status_code == 403
     r = post(bob, sb, f"/api/clip/{made}/delete", {"base_version": _version(team_ds)})
     assert r.status_code == 200 and r.json()["deleted"] == made, r.text
+
+
+def test_merging_needs_the_next_clip_assigned_too(server, team_ds):
+    """A merge changes the next clip as well: an annotator may not merge into a clip not theirs."""
+    ada, sd = login(server.base, "ada")
+    ann, sa = login(server.base, "ann")
+    r = post(ada, sd, "/api/video/v/create", {"start": 30, "end": 40, "command": "wait",
+                                              "base_version": _version(team_ds)})
+    assert r.status_code == 200, r.text
+    extra = r.json()["clip"]["clip_id"]  # after v_3, assigned to nobody
+    try:
+        r = post(ann, sa, "/api/clip/v_3/merge-next", {"base_version": _version(team_ds)})
+        assert r.status_code == 403 and f"clip {extra}" in r.json()["error"] and "not assigned to ann" in r.json()["error"]
+        assert extra in {c["clip_id"] for c in Dataset.open(team_ds).read("clips").to_pylist()}  # nothing merged
+    finally:
+        assert post(ada, sd, f"/api/clip/{extra}/delete", {"base_version": _version(team_ds)}).status_code == 200
 
 
 def test_team_progress_is_for_admins(server, team_ds):

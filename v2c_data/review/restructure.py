@@ -94,16 +94,25 @@ def split(svc: ReviewService, clip_id: str, *, at: int, base_version: int) -> di
     return svc._written(clip_id, res)
 
 
+def next_clip(st: Any, clip_id: str) -> dict[str, Any] | None:
+    """The clip of the same video that starts first at or after ``clip_id``'s end (None for
+    the last clip or an unknown one): what merge-next joins it with. ``st``: the page's state."""
+    row = st.by_id.get(clip_id)
+    if row is None:
+        return None
+    after = [r for r in st.by_video[row["video_id"]] if r["start_frame"] >= row["end_frame"] and r["clip_id"] != clip_id]
+    return min(after, key=lambda r: (r["start_frame"], r["clip_id"])) if after else None
+
+
 def merge_next(svc: ReviewService, clip_id: str, *, base_version: int) -> dict[str, Any]:
     """Merge the clip with the next clip of its video."""
     st = svc.state()
     row = st.by_id.get(clip_id)
     if row is None:
         raise ConfigError(f"no clip {clip_id!r}")
-    after = [r for r in st.by_video[row["video_id"]] if r["start_frame"] >= row["end_frame"] and r["clip_id"] != clip_id]
-    if not after:
+    nxt = next_clip(st, clip_id)
+    if nxt is None:
         raise ConfigError(f"clip {clip_id} is the last clip of video {row['video_id']}: nothing to merge with")
-    nxt = min(after, key=lambda r: (r["start_frame"], r["clip_id"]))
     res = an.merge_clips(svc.ds, clip_id, nxt["clip_id"], base_version=base_version, actor=svc.actor,
                          reason="merged with the next clip on the review page")
     return {**svc._written(clip_id, res), "merged": nxt["clip_id"]}

@@ -68,10 +68,13 @@ def rule_for(method: str, path: str) -> tuple[str, str | None]:
 
 
 def check_request(db: TeamDB, session: Session, method: str, path: str,
-                  video_of: Callable[[str], str | None]) -> str | None:
+                  video_of: Callable[[str], str | None],
+                  next_of: Callable[[str], str | None] = lambda clip: None) -> str | None:
     """None when the session's user may make this request, else the reason for a 403.
 
-    ``video_of`` maps a clip id to its video id (None for an unknown clip).
+    ``video_of`` maps a clip id to its video id (None for an unknown clip); ``next_of`` to
+    the next clip of its video (None for the last), which a merge changes too, so an
+    annotator's merge needs both clips assigned.
     """
     perm, clip, video = scope_of(method, path)
     role = session.user.role
@@ -84,6 +87,10 @@ def check_request(db: TeamDB, session: Session, method: str, path: str,
         if not is_assigned(db, session.user.id, clip_id=clip, video_id=vid):
             what = f"clip {clip}" if clip is not None else f"video {video}"
             return f"{what} is not assigned to {session.user.name}; ask an admin to assign it"
+        nxt = next_of(clip) if perm == "merge" and clip is not None else None
+        if nxt is not None and not is_assigned(db, session.user.id, clip_id=nxt, video_id=video_of(nxt)):
+            return (f"clip {nxt}, which a merge of {clip} with the next clip changes too, is not assigned to "
+                    f"{session.user.name}; ask an admin to assign it")
     return None
 
 
