@@ -96,6 +96,8 @@ def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noq
     # create again, then undo the creation
     create_here(pg, 14, "lefthand open lid")
     assert [c[:2] for c in clips_of(create_ds, NEW)] == [(10, 15)]
+    # U acts once the clip's history is in and offers its creation (the button is enabled), as a person sees it
+    pg.wait_for_function("() => !document.getElementById('btn-undo').disabled")
     pg.keyboard.press("U")
     settle(pg)
     pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true")
