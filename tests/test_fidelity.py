@@ -211,6 +211,13 @@ def test_verbless_commands_get_no_verb_and_real_verbs_stay():
                                                          "bothhand cup and chocolate")}
     assert alone == {"righthand pour": "pour", "body turn": "turn", "righthand cup": None,
                      "bothhand cup and chocolate": None}
+    # a lone word the tagger reads as a verb where a noun could stand, never a noun in the data
+    # (the release's 'bothhand search'); a noun by use stays verb-less though the tagger agrees
+    with_search = {r.command: r.verb for r in extract_verbs(VERBLESS + list(REAL) + ["bothhand search"], t)}
+    assert with_search["bothhand search"] == "search" and with_search["lefthand milk"] is None
+    assert extract_verbs(["bothhand search"], t)[0].verb == "search"
+    used = extract_verbs(["bothhand search", "righthand open search"], t)  # 'search' an object here
+    assert [r.verb for r in used] == [None, "open"] and used[0].flags == ("no_verb",)
     # evidence from the data: 'spread' alone is a verb next to 'spread butter', not without it
     assert extract_verbs(["lefthand spread"], t, known_verbs=set())[0].verb is None
     assert extract_verbs(["lefthand spread"], t, known_verbs={"spread"})[0].verb == "spread"

@@ -33,7 +33,7 @@ import re
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, ClassVar, NamedTuple, Sequence
+from typing import Callable, ClassVar, Iterable, NamedTuple, Sequence
 
 from ..errors import ConfigError
 
@@ -146,6 +146,30 @@ class Tagger(ABC):
         """
         pos = self.lexicon_pos(lemma)
         return None if pos is None else pos == frozenset({"verb"})
+
+    #: Adverbs before a lone word, where a noun could stand as well as a verb (``Now milk .``,
+    #: ``Now search .``): the tagger's own prior decides, not a verb slot that the frame forces.
+    NEUTRAL_FRAMES: ClassVar[tuple[str, ...]] = ("Now", "Then", "Just", "Slowly", "Please", "Always")
+
+    def read_as_verbs(self, words: Iterable[str]) -> set[str]:
+        """The words this tagger tags ``VB*`` in every one of :data:`NEUTRAL_FRAMES`.
+
+        Evidence that a word standing alone is meant as a verb (``search``, ``stir``) rather
+        than a noun (``milk``, ``water``) when the lexicon lists it as both; the guard of
+        verb-less commands reads it. Results are kept per tagger, so a word is tagged once.
+
+        >>> sorted(get_tagger("spacy").read_as_verbs(["search", "milk"]))
+        ['search']
+        """
+        memo = self.__dict__.setdefault("_read_as_verb", {})
+        words = [w.lower() for w in words]
+        todo = [w for w in dict.fromkeys(words) if w not in memo]
+        if todo:
+            tagged = self.tag([[f, w, "."] for w in todo for f in self.NEUTRAL_FRAMES])
+            n = len(self.NEUTRAL_FRAMES)
+            for i, w in enumerate(todo):
+                memo[w] = all(s[1].tag.startswith("VB") for s in tagged[i * n:(i + 1) * n])
+        return {w for w in words if memo[w]}
 
     @abstractmethod
     def _load(self) -> None: ...

@@ -420,14 +420,50 @@ def guard_verbless(results: Sequence[VerbResult], tagger: Tagger, known_verbs: I
     - the agent is ``body`` and the word stands alone: the body's commands are movements
       without an object (``body turn``).
 
+    - a lone word (not a list) that ``results`` never use as a noun (:func:`nouns_by_use`)
+      and that the tagger reads as a verb even where a noun could stand
+      (:meth:`~v2c_data.actions.taggers.Tagger.read_as_verbs`): ``bothhand search``, but not
+      ``lefthand milk`` (an object in ``righthand pour milk``, and a noun to the tagger).
+      Only when ``known_verbs`` is not given, that is when ``results`` are the whole data.
+
     Otherwise the command has no verb (flag ``no_verb``, the reason in ``detail``).
     Commands with another shape, a no-action label or a curator's override are unchanged.
     """
-    known = set(known_verbs) if known_verbs is not None else verbs_with_objects(results)
-    return [_guard_one(r, tagger, known) for r in results]
+    if known_verbs is not None:
+        known, alone_ok = set(known_verbs), set()
+    else:
+        known = verbs_with_objects(results)
+        nouns = nouns_by_use(results)
+        alone = {r.verb for r in results if _lone_word(r) and r.verb not in known and r.verb not in nouns}
+        alone_ok = tagger.read_as_verbs(sorted(alone)) if alone else set()
+    return [_guard_one(r, tagger, known, alone_ok) for r in results]
 
 
-def _guard_one(r: VerbResult, tagger: Tagger, known: set[str]) -> VerbResult:
+def nouns_by_use(results: Iterable[VerbResult]) -> set[str]:
+    """Words ``results`` use as nouns: the words after a verb, and the words of a list.
+
+    ``righthand pour milk`` makes ``milk`` a noun, ``righthand egg and pan`` makes ``egg`` and
+    ``pan`` nouns (a list of several words after the agent names things).
+    """
+    out: set[str] = set()
+    for r in results:
+        if r.verb is not None and r.verb_index is not None:
+            out.update(w for w in r.words[r.verb_index + 1:] if w != "and")
+        rest = _plan(r.command).rest
+        if len(rest) > 1 and verbless_shape(rest):
+            out.update(rest[0::2])
+    return out
+
+
+def _lone_word(r: VerbResult) -> bool:
+    """Is ``r`` a tagger's verb standing alone after a hand agent (``bothhand search``)?"""
+    if r.status != STATUS_VERB or r.source != "tagger" or r.verb_index is None:
+        return False
+    plan = _plan(r.command)
+    return plan.agent is not None and plan.agent != "body" and len(plan.rest) == 1
+
+
+def _guard_one(r: VerbResult, tagger: Tagger, known: set[str], alone_ok: set[str]) -> VerbResult:
     if r.status != STATUS_VERB or r.source != "tagger" or r.verb_index is None:
         return r
     plan = _plan(r.command)
@@ -437,7 +473,7 @@ def _guard_one(r: VerbResult, tagger: Tagger, known: set[str]) -> VerbResult:
     lemmas = [r.verb] + words[1:]
     if len(words) == 1 and plan.agent == "body":
         return r
-    if all(w in known or tagger.verb_only(w) for w in lemmas):
+    if all(w in known or tagger.verb_only(w) for w in lemmas) or (len(words) == 1 and r.verb in alone_ok):
         return r
     tags = list(r.tags)
     first = r.verb_index
@@ -446,7 +482,8 @@ def _guard_one(r: VerbResult, tagger: Tagger, known: set[str]) -> VerbResult:
     what = "a lone word" if len(words) == 1 else "words joined by 'and'"
     detail = (f"{what} after the agent ({' '.join(plan.rest)!r}): the rephrasings put any word there in a "
               f"verb's place; {r.verb!r} is not the verb of a command with an object here, nor a verb only "
-              f"in the {tagger.name} lexicon")
+              f"in the {tagger.name} lexicon, nor a word this data never uses as a noun that the tagger "
+              f"reads as a verb on its own")
     return r.with_changes(verb=None, particle=None, status=STATUS_NO_VERB, tags=tuple(tags), verb_index=None,
                           flags=("no_verb",), detail=detail)
 
@@ -511,7 +548,7 @@ def verbs_for_commands(commands: Sequence[str], tagger: "str | Tagger" = "auto",
     return [r.phrase(particles) for r in extract_verbs(commands, tagger, cache=cache)]
 
 
-__all__ = ["extract_verbs", "extract_verb", "verbs_for_commands", "guard_verbless", "verbless_shape",
+__all__ = ["extract_verbs", "extract_verb", "verbs_for_commands", "guard_verbless", "verbless_shape", "nouns_by_use",
            "verbs_with_objects", "normalize_command", "strip_agent", "is_agent", "is_verb_tag", "VerbResult",
            "TagCache",
            # the rules and words, re-exported from rules.py and constants.py where they live
