@@ -153,7 +153,7 @@ def write_card(dataset: Dataset | str | os.PathLike, *, license: str | None = No
 
     ``license`` / ``citation`` are kept in dataset.json, so a rerun without them keeps them.
     """
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     with ds.lock():
         card = ds.meta.setdefault("card", {})
         if license is not None:

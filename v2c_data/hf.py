@@ -106,7 +106,7 @@ def export_hf(dataset: Dataset | str | os.PathLike, out: str | os.PathLike, *, f
     ``license`` / ``citation`` default to the ones ``v2c-data card`` keeps in dataset.json.
     """
     datasets = require("datasets")
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     final = Path(out) / "hf"
     tmp = Path(out) / "hf.incomplete"
     shutil.rmtree(tmp, ignore_errors=True)

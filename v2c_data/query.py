@@ -95,7 +95,7 @@ def read_log(d: Path) -> pa.Table:
 def connect(dataset: Dataset | str | os.PathLike) -> Any:
     """An in-memory DuckDB connection with the dataset's views that can reach no file."""
     duckdb = require("duckdb")
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     con = duckdb.connect(":memory:")
     for name, t in tables(ds).items():
         con.register(name, t)

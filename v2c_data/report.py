@@ -786,7 +786,7 @@ def write_report(dataset: Dataset | str | os.PathLike, out: str | os.PathLike | 
     >>> sorted(r.files), json.loads(r.files["json"].read_text())["stats"]["clips"]
     (['json'], 1)
     """
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     fmts = list(dict.fromkeys(formats))
     bad = [f for f in fmts if f not in REPORT_FORMATS]
     if bad or not fmts:

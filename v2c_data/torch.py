@@ -75,7 +75,7 @@ class ClipDataset(torch.utils.data.Dataset):
                  vocab: Vocab | None = None, min_count: int = 1, frames: bool = False, n_frames: int | None = None,
                  mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR, in_memory: str = "no",
                  device: torch.device | str = "cpu"):
-        ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+        ds = Dataset.coerce(dataset)
         store = open_features(ds, features)
         clips, self.missing = load_clips(ds, split, store)
         if not len(clips):

@@ -46,7 +46,7 @@ class ValidationReport:
 def validate_dataset(dataset: Dataset | str | os.PathLike) -> ValidationReport:
     """Run all checks; a bad manifest is reported as a problem, a missing dataset raises DatasetError."""
     rep = ValidationReport()
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     add = rep.problems.append
     try:
         clips = ds.read("clips").to_pylist()

@@ -123,7 +123,7 @@ def import_npy_features(dataset: Dataset | str | os.PathLike, source: str | os.P
     """
     if fmt not in IMPORT_FORMATS:
         raise ConfigError(f"import format must be one of {', '.join(IMPORT_FORMATS)}")
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     src = Path(source)
     if not src.is_dir():
         raise ConfigError(f"{source}: not a directory of <clip_id>.npy files")

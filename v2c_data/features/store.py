@@ -69,7 +69,7 @@ def store_lock(store_dir: Path) -> Iterator[None]:
 
 
 def _as_dataset(dataset: Dataset | str | os.PathLike) -> Dataset:
-    return dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    return Dataset.coerce(dataset)
 
 
 class FeatureWriter:

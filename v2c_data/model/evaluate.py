@@ -392,7 +392,7 @@ def evaluate_run(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, s
     commands to verbs (default: the dataset's tag-actions rules, see
     :func:`command_action_resolver`). The metrics name the checkpoint and the run's recipe.
     """
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     run_dir = _resolve_run(ds, run)
     model, conf, vocab, ckpt = load_run_model(run_dir, checkpoint, device)
     dev = next(model.parameters()).device

@@ -112,7 +112,7 @@ def ensure_preview(dataset: Dataset | str | os.PathLike, clip_id: str, *, contex
     ``clip_path``) when the caller already has it, e.g. after an edit not yet compacted.
     A preview whose source file changed (size or mtime) is made again.
     """
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     row = clip if clip is not None else _clip_row(ds, clip_id)
     start, end = int(row["start_frame"]), int(row["end_frame"])
     src = _source_for(ds, row)
@@ -143,7 +143,7 @@ def playable_copy(dataset: Dataset | str | os.PathLike, video_id: str, webm: Pat
     each frame of the copy, so the frame offset is ``frames[0]``), ``pts``, ``fps``. A copy
     whose source is unchanged (size, mtime) is kept: rerunning an export does not encode again.
     """
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     src = _source_for(ds, {"video_id": video_id, "clip_id": video_id})
     if src.kind != "video":
         raise VideoError(f"video {video_id}: no source video to copy ({src.note})")

@@ -74,7 +74,7 @@ def write_synthetic_features(dataset: Dataset | str | os.PathLike, name: str = "
     ``short_fraction`` of the clips get fewer real frames than ``frames`` (then padded).
     Deterministic for a seed; returns the opened store.
     """
-    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    ds = Dataset.coerce(dataset)
     clips = ds.read("clips").select(["clip_id", "command"]).to_pydict()
     commands = dict(zip(clips["clip_id"], clips["command"]))
     ids = sorted(commands) if clip_ids is None else list(clip_ids)
