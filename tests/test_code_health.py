@@ -57,10 +57,9 @@ LAZY_OK = {"ray", "datasets", "duckdb", "starlette", "uvicorn", "httpx", "playwr
 #: bring torch in when used: they may be imported inside the function that needs them.
 LAZY_MODULES = {"v2c_data.runners", "v2c_data.hf", "v2c_data.features.backbones", "v2c_data.features.encode",
                 "v2c_data.features.extract"}
-#: Function-level imports of plain library modules outside the storage stack that other
-#: branches still carry; the lead empties this as they land (a fixed entry fails below).
-LAZY_PENDING = {"v2c_data.doctor", "v2c_data.card", "v2c_data.synthetic.demo", "v2c_data.synthetic.features",
-                "v2c_data.model.evaluate", "v2c_data.annotations.breakfast"}
+#: Function-level imports of plain library modules still waiting to move to the top (a fixed
+#: entry fails below). Empty since the last six moved.
+LAZY_PENDING: set[str] = set()
 
 
 def _module_name(path: Path) -> str:

@@ -25,6 +25,7 @@ from . import __version__
 from .dataset import Dataset
 from .features.store import list_feature_sets, open_features
 from .fsutil import atomic_write_bytes
+from .query import read_log  # pyarrow only; DuckDB is not needed to read the log
 from .report import render_figures, report_stats
 
 PAPER_CITATION = """@inproceedings{nguyen2018translating,
@@ -54,8 +55,6 @@ def _history(ds: Dataset) -> list[dict[str, Any]]:
     """One row per batch of the annotation log (``DS/log/``): version, time, actor, command, events."""
     if not (ds.root / "log").is_dir():
         return []
-    from .query import read_log  # pyarrow only; DuckDB is not needed to read the log
-
     batches: dict[str, dict[str, Any]] = {}
     for e in read_log(ds.root / "log").to_pylist():
         b = batches.setdefault(e["batch_id"], {k: e[k] for k in ("version", "time", "actor", "command",

@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
+from .actions.taggers import AUTO_ORDER, TaggerUnavailable, get_tagger
 from .quiet import quiet_stderr
 from .hardware import Capabilities, choose_precision, cpu_info, gpus, probe_capabilities, torch_build
 
@@ -137,8 +138,6 @@ def java_info() -> dict[str, Any]:
 
 def tagger_info() -> dict[str, Any]:
     """Each POS-tagger backend: model, version, installed (and how to get it), and auto's pick."""
-    from .actions.taggers import AUTO_ORDER, TaggerUnavailable, get_tagger
-
     out: dict[str, Any] = {"backends": [], "auto": None}
     for name in AUTO_ORDER:
         t = get_tagger(name)

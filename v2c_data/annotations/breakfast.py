@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from ..errors import Location
+from ..errors import AnnotationError, Location
 from ..constants import command_words
 from ..ids import id_problem, parse_video_id
 from .common import AnnotationFormat, ParseResult, make_record, parse_int, read_text_lines
@@ -138,7 +138,6 @@ def read_mapping(path: str | Path) -> dict[str, str]:
             continue
         out[parts[0]] = parts[1]
     if res.problems:
-        from ..errors import AnnotationError
         raise AnnotationError(res.problems)
     return out
 

@@ -41,6 +41,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import torch
 
+from ..actions.tag import actions_for_commands
 from ..constants import CHECKPOINT_DEFAULT, METRICS, SUCCESS_TABLE2, SUCCESS_VERBS, simple_verb
 from ..dataset import Dataset
 from ..errors import ConfigError
@@ -86,8 +87,6 @@ def command_action_resolver(ds: Dataset, verb_extractor: VerbExtractor | None = 
         name = getattr(verb_extractor, "__name__", "custom verb extractor")
         return (lambda cmds: verbs_to_actions(list(verb_extractor(cmds)), rows)), name
     if ds.meta.get("tagging"):
-        from ..actions.tag import actions_for_commands
-
         return (lambda cmds: list(actions_for_commands(ds, cmds))), \
             "v2c_data.actions.tag.actions_for_commands (the dataset's tag-actions rules)"
     return (lambda cmds: verbs_to_actions(fallback_verbs(cmds), rows)), \

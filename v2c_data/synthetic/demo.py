@@ -22,6 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from ..actions.tag import tag_actions
+from ..annotations.validate import validate_dataset
+from ..dataset import Dataset
+from ..hardware import choose_precision
+from ..report import write_report
+from ..split import split_dataset
+from ..video.segment import segment
 from .videos import make_synthetic
 
 HEADLINE = ("BLEU-1", "BLEU-4", "METEOR", "ROUGE_L", "CIDEr", "action_success_classifier", "action_success_command")
@@ -139,7 +146,6 @@ def run_demo(out: str | os.PathLike, *, plan: DemoPlan | None = None, seed: int 
 
     from ..features.backbones import build_backbone, resolve_weights
     from ..features.extract import default_feature_name
-    from ..hardware import choose_precision
 
     plan = plan or DemoPlan()
     root = Path(out)
@@ -169,16 +175,10 @@ def run_demo(out: str | os.PathLike, *, plan: DemoPlan | None = None, seed: int 
 
 def _pipeline(res: DemoResult, plan: DemoPlan, backbone: Any, name: str, seed: int, device: str, precision: str,
               log: Callable[[str], None]) -> None:
-    from ..actions.tag import tag_actions
-    from ..annotations.validate import validate_dataset
-    from ..dataset import Dataset
     from ..features.extract import extract_features
     from ..model.evaluate import evaluate_run, most_frequent_baseline
     from ..model.predict import predict
     from ..model.train import TrainConfig, train_baseline
-    from ..report import write_report
-    from ..split import split_dataset
-    from ..video.segment import segment
 
     ds = res.dataset
     t = [time.perf_counter()]

@@ -29,6 +29,7 @@ from typing import Iterable
 import numpy as np
 import pyarrow as pa
 
+from ..annotations.importer import import_annotations
 from ..constants import GARBAGE
 from ..constants import simple_verb as verb_rule
 from ..dataset import Dataset
@@ -146,8 +147,6 @@ def make_command_dataset(root: str | os.PathLike, n_train: int = 200, n_test: in
     Writes ``root/annotations/train.txt`` / ``test.txt`` and imports them with
     the iit-v2c importer; with ``tag`` also fills the action columns (:func:`tag_actions_simply`).
     """
-    from ..annotations.importer import import_annotations
-
     root = Path(root)
     rng = np.random.default_rng(seed)
     ann = root / "annotations"
