@@ -51,7 +51,7 @@ LAYERS = {
 }
 #: Third-party modules that may be imported inside a function: optional extras, and heavy
 #: libraries kept out of CLI start-up (a module importing one of them may be imported lazily too).
-LAZY_OK = {"ray", "datasets", "duckdb", "starlette", "uvicorn", "httpx", "playwright", "torch", "torchvision",
+LAZY_OK = {"pandas", "ray", "datasets", "duckdb", "starlette", "uvicorn", "httpx", "playwright", "torch", "torchvision",
            "spacy", "stanza", "nltk", "matplotlib", "pycocoevalcap"}
 #: Modules that exist for an optional dependency (the Ray runners, Hugging Face export) or that
 #: bring torch in when used: they may be imported inside the function that needs them.

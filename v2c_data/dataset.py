@@ -18,9 +18,8 @@ import datetime as _dt
 import json
 import os
 from pathlib import Path
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
 
-import pandas as pd
 import pyarrow as pa
 
 from . import __version__
@@ -28,6 +27,9 @@ from .errors import DatasetError
 from .fsutil import atomic_write_bytes, dataset_lock, holds_lock, sha256_file
 from .journal.log import default_actor
 from .journal.snapshot import write_snapshot
+
+if TYPE_CHECKING:  # pandas loads only when a DataFrame is asked for (read_df): CLI start-up
+    import pandas as pd
 from .journal import (LOGGED, Change, EditResult, Merged, commit_changes, head_version, live, merge_changes,
                       state_at, table_changes)
 from .parquet import check_unique_keys, read_parquet_checked, table_to_df, write_parquet_checked

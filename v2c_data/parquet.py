@@ -14,9 +14,8 @@ half-written one.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
@@ -25,13 +24,21 @@ from .errors import SchemaError
 from .fsutil import atomic_write_with
 from .schemas import get_schema
 
+if TYPE_CHECKING:  # pandas is imported where a DataFrame is made: it is most of the CLI's start-up
+    import pandas as pd
+
 
 def table_to_df(table: pa.Table) -> pd.DataFrame:
     """Arrow → pandas keeping integer columns with nulls as nullable integers."""
-    return table.to_pandas(types_mapper=_pandas_type)
+    import pandas as pd  # here, not at the top: see TYPE_CHECKING above
+
+    def dtype(t: pa.DataType) -> Any:
+        return _pandas_type(pd, t)
+
+    return table.to_pandas(types_mapper=dtype)
 
 
-def _pandas_type(t: pa.DataType) -> Any:
+def _pandas_type(pd: Any, t: pa.DataType) -> Any:
     if pa.types.is_int32(t):
         return pd.Int32Dtype()
     if pa.types.is_int64(t):
