@@ -478,3 +478,50 @@ def test_event_stream_ends_with_its_session(server, team_ds):
             if "bye" in names:
                 break
     assert names == ["hello", "bye"]
+
+
+def test_the_page_is_told_what_the_user_may_not_do(server, team_ds):
+    """``/api/session`` lists the role's refusals; each clip view the actions refused on that
+    clip, from the server's own check (role, and an annotator's assignment), with the reason."""
+    ann, sa = login(server.base, "ann")
+    rita, sr = login(server.base, "rita")
+    ada, sd = login(server.base, "ada")
+    assert "review" not in sa["permissions"] and "reviewers" in sa["refusals"]["review"]
+    assert "edit" not in sa["refusals"] and "split" not in sa["refusals"]
+    assert set(sr["refusals"]) >= {"create", "split", "merge", "delete"} and "review" not in sr["refusals"]
+    assert sd["refusals"] == {}
+    mine = ann.get("/api/clip/v_1").json()["refused"]
+    assert set(mine) == {"review", "comment", "create"}  # edit, split, delete, merge with v_2: all ann's clips
+    assert mine["create"].startswith("video v is not assigned to ann")  # her clips were assigned, not the video
+    other = ann.get("/api/clip/w_1").json()["refused"]
+    assert {"edit", "split", "merge", "delete", "undo", "create"} <= set(other)
+    assert other["edit"] == "clip w_1 is not assigned to ann; ask an admin to assign it"
+    assert other["create"].startswith("video w is not assigned to ann")
+    # what the page is told matches what the server does
+    r = post(ann, sa, "/api/clip/w_1/split", {"at": 5, "base_version": _version(team_ds)})
+    assert r.status_code == 403 and r.json()["error"] == other["split"]
+    theirs = rita.get("/api/clip/w_1").json()["refused"]
+    assert "edit" not in theirs and "review" not in theirs and "split" in theirs
+    assert ada.get("/api/clip/w_1").json()["refused"] == {}
+
+
+def test_a_reviewers_edit_is_one_batch(server, team_ds):
+    """The edit and the ``fixed`` it brings are one audited change: one version, one history
+    step, and one undo takes both back."""
+    rita, sr = login(server.base, "rita")
+    before = Dataset.open(team_ds).read("clips").to_pylist()
+    old = next(r for r in before if r["clip_id"] == "w_1")["command"]
+    v = _version(team_ds)
+    r = post(rita, sr, "/api/clip/w_1/edit", {"base_version": v, "command": "bothhand pour water", "reason": "fix"})
+    assert r.status_code == 200, r.text
+    assert r.json()["version"] == v + 1 and r.json()["view"]["review"]["status"] == "fixed"
+    batch = r.json()["batch_id"]
+    events = [e for e in an.history(team_ds, "w_1") if e.version > v]
+    assert {e.batch_id for e in events} == {batch}
+    assert {e.field for e in events} >= {"command", "status", "reviewer"}
+    assert next(e for e in events if e.field == "status").new == "fixed"
+    hist = rita.get("/api/clip/w_1/history").json()
+    assert hist["last_batch"] == batch and hist["undo"]["command"] == "edit"
+    r = post(rita, sr, "/api/clip/w_1/undo", {"base_version": _version(team_ds), "reason": "one step"})
+    assert r.status_code == 200, r.text
+    assert r.json()["clip"]["command"] == old and r.json()["view"]["review"]["status"] != "fixed"

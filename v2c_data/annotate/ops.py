@@ -64,11 +64,13 @@ def _apply_command(ds: Dataset, new: dict[str, Any], command: str, action: str |
 
 def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | None = None, end: int | None = None,
               command: str | None = None, action: str | None = None, base_version: int | None,
-              actor: str | None = None, reason: str) -> EditResult:
+              actor: str | None = None, reason: str, marks_fixed: bool = False) -> EditResult:
     """Change a clip's frames, command and/or action class: one batch, one new version.
 
     A changed command is re-tagged (its verb and action follow, as tag-actions sets them)
     unless ``action`` is given; changed frames mark a cut clip file and its features stale.
+    An accepted or rejected clip becomes ``fixed``; with ``marks_fixed`` (an edit made at
+    review) any clip does, in the same batch.
 
     >>> import tempfile
     >>> from v2c_data.annotations.importer import import_annotations
@@ -100,7 +102,7 @@ def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | Non
         check_base(ds, lv, clip_id, base_version, {k: new[k] for k in asked})
         changes = _updates(clip_id, old, new, "update")
         if changes:
-            changes += review_changes_for_edit(ds, clip_id, who)
+            changes += review_changes_for_edit(ds, clip_id, who, always=marks_fixed)
         return ds.commit(changes, command="edit", actor=who, reason=why, base_version=base_version)
 
 

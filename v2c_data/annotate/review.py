@@ -39,12 +39,14 @@ def _review_change(clip_id: str, old: dict[str, Any] | None, status: str, review
     return [Change(clip_id, REVIEW_OPERATION, k, old.get(k), v) for k, v in new.items() if old.get(k) != v]
 
 
-def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str) -> list[Change]:
-    """The review events an edit brings: an accepted or rejected clip becomes ``fixed``."""
+def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str, *, always: bool = False) -> list[Change]:
+    """The review events an edit brings: an accepted or rejected clip becomes ``fixed``; with
+    ``always`` (a reviewer's edit: changed at review) any clip not yet ``fixed`` does."""
     old = live(ds.root, "reviews").row(clip_id)
-    if old is None or old["status"] not in _EDIT_FIXES:
+    status = (old or {}).get("status", "unreviewed")
+    if status == "fixed" or not (always or status in _EDIT_FIXES):
         return []
-    return _review_change(clip_id, old, "fixed", actor, old.get("comment"))
+    return _review_change(clip_id, old, "fixed", actor, (old or {}).get("comment"))
 
 
 def set_review(ds: Dataset | str | os.PathLike, clip_id: str, status: str, *, base_version: int | None,

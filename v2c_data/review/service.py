@@ -239,14 +239,16 @@ class ReviewService:
 
     # -- writes (all through the annotation API) ---------------------------------------------
     def edit(self, clip_id: str, *, base_version: int, reason: str | None, start: int | None = None,
-             end: int | None = None, command: str | None = None, action: str | None = None) -> dict[str, Any]:
+             end: int | None = None, command: str | None = None, action: str | None = None,
+             marks_fixed: bool = False) -> dict[str, Any]:
         """Change a clip's range, command or action as one batch; refused edits raise and change nothing.
-        No ``reason`` (None) logs :data:`DEFAULT_REASON`."""
+        No ``reason`` (None) logs :data:`DEFAULT_REASON`; ``marks_fixed``: the clip becomes ``fixed``
+        in the same batch (an edit made at review)."""
         kw = {k: v for k, v in (("start", start), ("end", end), ("command", command), ("action", action)) if v is not None}
         if not kw:
             raise ConfigError("nothing to change: give start, end, command or action")
         res = an.edit_clip(self.ds, clip_id, base_version=int(base_version), actor=self.actor,
-                           reason=DEFAULT_REASON if reason is None else reason, **kw)
+                           reason=DEFAULT_REASON if reason is None else reason, marks_fixed=marks_fixed, **kw)
         return self._written(clip_id, res)
 
     def review(self, clip_id: str, *, status: str, base_version: int, comment: str | None = None) -> dict[str, Any]:

@@ -33,7 +33,6 @@ from urllib.parse import parse_qs, urlsplit
 
 from starlette.concurrency import run_in_threadpool
 
-from ..review.restructure import next_clip
 from ..review.security import SECURITY_HEADERS, cookie_token
 from .live import LiveFeed, stream
 from .policy import SAFE, check_request
@@ -148,8 +147,8 @@ class TeamApp:
             await send_json(send, req, 200, {"logged_out": True, "login": "/login"},
                             cookie=self._cookie_header(req, "", max_age=0))
             return
-        reason = await run_in_threadpool(check_request, self.svc.db, session, req.method, req.path, self._video_of,
-                                          self._next_of)
+        reason = await run_in_threadpool(check_request, self.svc.db, session, req.method, req.path, self.svc.video_of,
+                                          self.svc.next_of)
         if reason is not None:
             await send_json(send, req, 403, {"error": reason, "forbidden": True})
             return
@@ -169,13 +168,6 @@ class TeamApp:
         cookie = self._session_cookie(req)
         await stream(self.feed, send, receive, video=video, headers=_security(req),
                      alive=lambda: self.store.lookup(cookie, touch=False) is not None)
-
-    def _video_of(self, clip_id: str) -> str | None:
-        return (self.svc.state().by_id.get(clip_id) or {}).get("video_id")
-
-    def _next_of(self, clip_id: str) -> str | None:
-        nxt = next_clip(self.svc.state(), clip_id)  # what the page's merge-next would join it with
-        return nxt["clip_id"] if nxt is not None else None
 
     def _cookie_header(self, req: Request, value: str, *, max_age: int | None = None) -> str:
         parts = [f"{req.cookie_name(self.cookie)}={value}", "HttpOnly", "SameSite=Strict", "Path=/"]

@@ -19,8 +19,9 @@ and CSRF token, lets people undo only their own batches (admins anyone's), marks
 ...     v = svc.clip_view("v_1")["version"]
 ...     svc.edit("v_1", base_version=v, reason="late end", end=8)["view"]["review"]["status"]
 'fixed'
->>> [e["actor"] for e in svc.history("v_1")["events"]][-2:]
-['rita', 'rita']
+>>> h = svc.history("v_1")["events"]
+>>> sorted({(e["actor"], e["field"]) for e in h if e["batch_id"] == h[-1]["batch_id"]})[:3]
+[('rita', 'end_frame'), ('rita', 'reviewer'), ('rita', 'status')]
 """
 from __future__ import annotations
 
@@ -28,14 +29,17 @@ import contextvars
 import os
 from contextlib import contextmanager
 from typing import Any, Iterator
+from urllib.parse import quote
 
 from .. import annotate as an
 from ..dataset import Dataset
+from ..review.restructure import next_clip
 from ..review.service import ReviewService
 from .assignments import assigned_clips
 from .db import TeamDB
 from .errors import AccessDenied, TeamError
-from .roles import PERMISSIONS, allowed
+from .policy import check_request
+from .roles import ALL, PERMISSIONS, allowed, refusal
 from .sessions import Session
 from .users import list_users
 from .assignments import assign
@@ -43,6 +47,10 @@ from .assignments import assign
 #: Queues only a team server has (see :meth:`TeamService.queue`), and their menu labels.
 TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to review"))
 TEAM_QUEUES = tuple(q for q, _ in TEAM_QUEUE_MENU)
+
+#: The page's writes on a clip, as (permission, route under /api/clip/ID/): what ``refused`` covers.
+PAGE_ACTIONS = (("edit", "edit"), ("review", "review"), ("comment", "comment"), ("split", "split"),
+                ("merge", "merge-next"), ("delete", "delete"), ("undo", "undo"))
 
 _CURRENT: contextvars.ContextVar[Session | None] = contextvars.ContextVar("v2c_team_session", default=None)
 
@@ -89,12 +97,43 @@ class TeamService(ReviewService):
         pass
 
     def session(self) -> dict[str, Any]:
-        """The review page's session, plus the user, their role, permissions and CSRF token."""
+        """The review page's session, plus the user, their role, permissions (and, for the ones
+        the role lacks, the reason the server would give: ``refusals``) and CSRF token."""
         s = current()
         out = super().session()
-        out.update(user=s.user.name, role=s.user.role, permissions=sorted(PERMISSIONS[s.user.role]), csrf=s.csrf,
-                   team=True)
+        role = s.user.role
+        out.update(user=s.user.name, role=role, permissions=sorted(PERMISSIONS[role]), csrf=s.csrf, team=True,
+                   refusals={p: refusal(role, p) for p in ALL if not allowed(role, p)})
         return out
+
+    def clip_view(self, clip_id: str) -> dict[str, Any]:
+        """The review page's clip view, plus ``refused``: each page action the user may not take
+        on this clip, with the reason (the server's own check: role, and an annotator's assignment)."""
+        out = super().clip_view(clip_id)
+        out["refused"] = self.refusals_for(clip_id, out["clip"]["video_id"])
+        return out
+
+    def refusals_for(self, clip_id: str, video_id: str) -> dict[str, str]:
+        """``{permission: reason}`` for the page's writes on ``clip_id`` the user would be refused
+        (asked of :func:`~v2c_data.team.policy.check_request`, the check every request passes)."""
+        s = current()
+        paths = {perm: f"/api/clip/{quote(clip_id, safe='')}/{route}" for perm, route in PAGE_ACTIONS}
+        paths["create"] = f"/api/video/{quote(video_id, safe='')}/create"
+        out = {}
+        for perm, path in paths.items():
+            why = check_request(self.db, s, "POST", path, self.video_of, self.next_of)
+            if why is not None:
+                out[perm] = why
+        return out
+
+    def video_of(self, clip_id: str) -> str | None:
+        """The video of ``clip_id`` (None for an unknown clip)."""
+        return (self.state().by_id.get(clip_id) or {}).get("video_id")
+
+    def next_of(self, clip_id: str) -> str | None:
+        """The clip the page's merge-next would join ``clip_id`` with (None for the last)."""
+        nxt = next_clip(self.state(), clip_id)
+        return nxt["clip_id"] if nxt is not None else None
 
     def queue(self, spec: str | None) -> dict[str, Any]:
         """The review queues, plus two of a team, alone or joined with the others by commas:
@@ -133,13 +172,10 @@ class TeamService(ReviewService):
         return out
 
     def edit(self, clip_id: str, **kw: Any) -> dict[str, Any]:
-        """The review service's edit; a reviewer's edit also marks the clip ``fixed``."""
-        out = super().edit(clip_id, **kw)
-        if current().user.role == "reviewer" and out["view"]["review"]["status"] != "fixed":
-            an.set_review(self.ds, clip_id, "fixed", base_version=out["version"], actor=self.actor,
-                          comment=out["view"]["review"].get("comment"))
-            out = self._written(clip_id, None) | {"batch_id": out["batch_id"], "events": out["events"]}
-        return out
+        """The review service's edit; a reviewer's edit also marks the clip ``fixed``, in the
+        same batch (one step in the history, one undo)."""
+        kw["marks_fixed"] = current().user.role == "reviewer"
+        return super().edit(clip_id, **kw)
 
     def undo_last(self, clip_id: str, *, base_version: int, reason: str | None = None) -> dict[str, Any]:
         """Undo the clip's newest batch, when it is the user's own (admins: anyone's)."""
