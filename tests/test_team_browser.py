@@ -7,6 +7,7 @@ the buttons the role cannot use; the name never runs as markup; logout ends the 
 """
 from __future__ import annotations
 
+import tempfile
 import time
 from pathlib import Path
 
@@ -25,6 +26,12 @@ pytestmark = pytest.mark.slow
 weak_hashing()
 EVIL = "<img src=x onerror=window.__pwned=1>ann"
 CLIP = "P03_cam01_P03_coffee_2"
+SHOTS = Path(tempfile.gettempdir()) / "v2c-team-browser-shots"  # screenshots of the pages, to look at
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _shots():
+    SHOTS.mkdir(exist_ok=True)
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +81,11 @@ def logged_in(browser, base: str, name: str, clip: str):
     return pg
 
 
+def help_keys(pg) -> set[str]:
+    """The keys the help overlay lists (rows the role cannot use are hidden)."""
+    return set(pg.eval_on_selector_all("#keys tr:not([hidden])", "trs => trs.map(tr => tr.cells[0].textContent)"))
+
+
 def text(pg, sel: str) -> str:
     return pg.text_content(sel) or ""
 
@@ -87,6 +99,7 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     rev = logged_in(browser, server.base, "rita", CLIP)
     assert text(ann, "#actor") == f"{EVIL} (annotator)" and text(rev, "#actor") == "rita (reviewer)"
     assert not ann.is_visible("#btn-accept") and not ann.is_visible("#comment") and ann.is_visible("#logout")
+    assert ann.is_visible("#btn-undo") and not ann.is_visible("#btn-reject")
     assert rev.is_visible("#btn-accept") and rev.is_visible("#comment")
     menu = ann.eval_on_selector_all("#queue-status option", "os => os.map(o => o.textContent)")
     assert "assigned to me (4)" in menu and any(m.startswith("annotated, to review") for m in menu)
@@ -106,17 +119,24 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     assert text(rev, "#live").startswith(f"{EVIL} changed {CLIP}")
     rev.wait_for_function("(n) => document.getElementById('history').textContent.includes(n)", arg=EVIL)
     print(f"live update shown {delay:.2f} s after the annotator's save was acknowledged")
-    # the annotator's accept goes to the server and is refused there
+    # the annotator's A key says why instead of writing; the server refuses the request itself
     kb.press("Escape")
     kb.press("a")
-    settle(ann)
-    ann.wait_for_function("() => !document.getElementById('error').hidden")
-    assert "annotators may not do this" in text(ann, "#error")
+    assert ann.evaluate("() => document.body.dataset.refusedKey") == "a:review"
+    assert "annotators may not do this: only reviewers and admins accept" in text(ann, "#t-save")
     status = ann.evaluate("""async () => {
         try { await api("POST", "/api/clip/%s/review", {status: "accepted", base_version: 1e6}); return 200; }
         catch (e) { return e.status; } }""" % CLIP)
     assert status == 403
     assert [e for e in an.history(team_ds, CLIP) if e.operation == "review"] == []
+    # the reviewer may not split: the S key says why, the help lists no S, M, Delete or N
+    rev.keyboard.press("s")
+    assert "reviewers may not do this: only annotators" in text(rev, "#t-save")
+    assert [e for e in an.history(team_ds, CLIP) if e.command == "split-clip"] == []
+    assert help_keys(rev) >= {"A / R", "C"} and not help_keys(rev) & {"S", "M", "Delete", "N"}
+    assert help_keys(ann) >= {"S", "M", "Delete", "N"} and not help_keys(ann) & {"A / R", "C"}
+    ann.screenshot(path=str(SHOTS / "annotator.png"))
+    rev.screenshot(path=str(SHOTS / "reviewer.png"))
     # the reviewer accepts it
     rev.keyboard.press("a")
     settle(rev)
@@ -145,15 +165,25 @@ def test_unassigned_clip_throttled_form_and_a_comment_with_markup(browser, serve
     settle(una)
     assert f"clip {clip} is not assigned to una" in text(una, "#error")
     assert [e for e in an.history(team_ds, clip) if e.actor == "una"] == []
-    # a reviewer's comment with markup reaches the annotator's open page as text
+    refused = una.evaluate("() => document.body.dataset.refused").split(",")
+    assert {"edit", "split", "merge", "delete", "review"} <= set(refused)  # the clip view said so
+    assert not una.is_visible("#btn-undo") and not una.is_visible("#btn-accept")  # nothing of hers to undo here
+    # a reviewer's comment with markup reaches the annotator's open page as text; una is
+    # still in the command field, so the page waits until she leaves it
     rev.keyboard.press("c")
     rev.keyboard.type(PAYLOAD)
     rev.keyboard.press("Enter")
     settle(rev)
+    una.wait_for_function("() => document.getElementById('live').textContent.startsWith('rita changed')", timeout=5000)
+    assert una.evaluate("() => document.activeElement.id") == "command"
+    assert "shown once you leave the field" in text(una, "#live") and PAYLOAD not in text(una, "#review-info")
     una.keyboard.press("Escape")
-    una.evaluate("() => document.activeElement.blur()")
     una.wait_for_function("(p) => document.getElementById('review-info').textContent.includes(p)", arg=PAYLOAD,
                           timeout=5000)
+    assert "shown once" not in text(una, "#live")
+    una.keyboard.press("s")  # not her clip: the S key says so, nothing is sent
+    assert f"clip {clip} is not assigned to una" in text(una, "#t-save")
+    una.screenshot(path=str(SHOTS / "unassigned.png"))
     for pg in (una, rev):
         assert pg.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
         assert pg.errors == []

@@ -68,7 +68,7 @@ async function api(method, path, body) {
   }
   if (S.session && S.session.csrf) opt.headers["X-CSRF-Token"] = S.session.csrf;  // team server
   const r = await fetch(path, opt);
-  if (r.status === 401 && S.session && S.session.team) { location.assign("/login"); }
+  if (r.status === 401 && S.session && S.session.team) { toLogin(); }
   let data = null;
   try { data = await r.json(); } catch (_) { data = null; }
   if (!r.ok) {
@@ -291,6 +291,7 @@ function renderClip() {
   ];
   for (const t of S.view.flags || []) lines.push(`validate: ${t}`);
   for (const t of lines) { const d = document.createElement("div"); d.textContent = t; info.append(d); }
+  applyClipRole();
 }
 
 function renderSelected() {
@@ -442,6 +443,7 @@ function enqueueWrite(clipId, label, send) {
     } finally {
       pendingWrites -= 1;
       document.body.dataset.pending = String(pendingWrites);
+      if (LIVE.deferred) setTimeout(catchUpLive, 0);
     }
   };
   const p = writeChain.then(run);
@@ -801,6 +803,7 @@ function onKey(e) {
   if (e.ctrlKey || e.metaKey) return;
   const k = e.key;
   const done = () => e.preventDefault();
+  if (refusedKey(k, e.altKey)) return done();
   if (e.altKey && (k === "ArrowLeft" || k === "ArrowRight")) { nudge(k === "ArrowLeft" ? -1 : 1); return done(); }
   switch (k) {
     case " ": togglePlay(); return done();
@@ -868,7 +871,7 @@ function wireFields() {
 
 // Live updates (team server): the server pushes every batch that touches the video on
 // screen; a change by someone else reloads the clip view unless this page is mid-edit.
-const LIVE = { source: null, video: null, own: new Set() };
+const LIVE = { source: null, video: null, own: new Set(), deferred: null, leaving: false };
 
 function follow(videoId) {
   if (!S.session || !S.session.team || LIVE.video === videoId) return;
@@ -877,7 +880,7 @@ function follow(videoId) {
   const es = new EventSource(`/api/events?video=${encodeURIComponent(videoId)}`);
   LIVE.source = es;
   es.addEventListener("change", (ev) => onLiveChange(JSON.parse(ev.data)));
-  es.addEventListener("bye", () => { es.close(); location.assign("/login"); });
+  es.addEventListener("bye", () => { es.close(); toLogin(); });
 }
 
 function onLiveChange(m) {
@@ -890,22 +893,77 @@ function onLiveChange(m) {
   const cur = S.view.clip.clip_id;
   const editing = [$("command"), $("comment"), $("why")].includes(document.activeElement);
   if (pendingWrites > 0 || editing || S.nudge) {
-    if (m.clips.includes(cur)) $("live").textContent += ": reload the clip to see it";
+    if (m.clips.includes(cur)) { LIVE.deferred = cur; $("live").textContent += ": shown once you leave the field"; }
     return;
   }
   openClip(cur, { keepFrame: true }).then(refreshCounts).catch((e) => showError(e.message));
+}
+
+// A change that came in while this page was mid-edit is shown once the person leaves the
+// field and this page's own writes are answered (a stale edit's panel waits for its reload).
+function catchUpLive() {
+  const cur = S.view && S.view.clip.clip_id;
+  if (!LIVE.deferred || LIVE.deferred !== cur) { LIVE.deferred = null; return; }
+  const editing = [$("command"), $("comment"), $("why")].includes(document.activeElement);
+  if (pendingWrites > 0 || editing || S.nudge || !$("stale").hidden) return;
+  LIVE.deferred = null;
+  $("live").textContent = $("live").textContent.replace(": shown once you leave the field", "");
+  openClip(cur, { keepFrame: true }).then(refreshCounts).catch((e) => showError(e.message));
+}
+
+// One way out to the login form (logout, the stream's bye, a 401): a second navigation
+// would abort the first one.
+function toLogin() {
+  if (LIVE.leaving) return;
+  LIVE.leaving = true;
+  if (LIVE.source) LIVE.source.close();
+  location.assign("/login");
 }
 
 // The team server (v2c-data serve) says who is logged in and what their role may do; the
 // page hides the rest. The server checks every request itself: this is only the view.
 function can(perm) { return !S.session.permissions || S.session.permissions.includes(perm); }
 
+// On this clip: the server's clip view lists the actions refused here (role, and an
+// annotator's assignment); on a gap, creating needs the role's permission.
+function canHere(perm) {
+  if (!can(perm)) return false;
+  return !(S.view && S.view.refused && perm in S.view.refused);
+}
+
+function whyNot(perm) {
+  return (S.view && S.view.refused && S.view.refused[perm]) || (S.session.refusals || {})[perm] || `not allowed: ${perm}`;
+}
+
+// Keys of actions the user may not take here say why instead of sending a write the server refuses.
+const KEY_PERMS = { a: "review", r: "review", c: "comment", n: "create", s: "split", m: "merge", delete: "delete",
+                    u: "undo" };
+const KEY_ROW_PERMS = { "A / R": "review", "C": "comment", "[ / ] on a gap": "create", "N": "create", "S": "split",
+                        "M": "merge", "Delete": "delete" };
+
+function refusedKey(k, alt) {
+  if (!S.session || !S.session.team || !S.view) return false;
+  const boundary = k === "[" || k === "]" || (alt && (k === "ArrowLeft" || k === "ArrowRight"));
+  const perm = boundary ? (S.view.gap ? (alt ? null : "create") : "edit") : KEY_PERMS[k.toLowerCase()];
+  if (!perm || canHere(perm)) return false;
+  setSave(`not done: ${whyNot(perm)}`);
+  document.body.dataset.refusedKey = `${k}:${perm}`;
+  return true;
+}
+
+// The clip's own refusals hide the controls marked data-perm (the role's are hidden for good).
+function applyClipRole() {
+  if (!S.session || !S.session.team) return;
+  for (const el of document.querySelectorAll("[data-perm]")) el.hidden = !canHere(el.dataset.perm);
+  document.body.dataset.refused = Object.keys((S.view && S.view.refused) || {}).sort().join(",");
+}
+
 function applyRole(sess) {
   $("actor").textContent = `${sess.user} (${sess.role})`;
   document.body.dataset.role = sess.role;
-  $("btn-accept").hidden = !can("review");
-  $("btn-reject").hidden = !can("review");
-  $("comment").closest("label").hidden = !can("comment");
+  for (const el of document.querySelectorAll("[data-perm]")) el.hidden = !can(el.dataset.perm);
+  for (const tr of $("keys").rows) if (KEY_ROW_PERMS[tr.cells[0].textContent] && !can(KEY_ROW_PERMS[tr.cells[0].textContent])) tr.hidden = true;
+  for (const id of ["command", "comment", "why"]) $(id).addEventListener("blur", () => setTimeout(catchUpLive, 0));
   if (can("assign")) {
     $("team-btn").hidden = false;
     $("team-btn").addEventListener("click", showTeam);
@@ -914,6 +972,8 @@ function applyRole(sess) {
   const out = $("logout");
   out.hidden = false;
   out.addEventListener("click", async () => {
+    LIVE.leaving = true;  // the stream's bye and the answer's 401 are this logout's own
+    if (LIVE.source) LIVE.source.close();
     try { await api("POST", "/logout", {}); } catch (_) { /* the session is gone either way */ }
     location.assign("/login");
   });
@@ -1040,6 +1100,7 @@ function structural(url, body, label, after) {
     } finally {
       pendingWrites -= 1;
       document.body.dataset.pending = String(pendingWrites);
+      if (LIVE.deferred) setTimeout(catchUpLive, 0);
     }
   };
   const p = writeChain.then(run);
