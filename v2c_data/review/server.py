@@ -329,8 +329,6 @@ def bind(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
 def serve(svc: ReviewService, *, host: str = "127.0.0.1", port: int = 0, token: str | None = None,
           on_ready: Callable[[str], None] | None = None) -> None:
     """Run the server until interrupted; ``on_ready`` gets the URL (with the token) once it listens."""
-    import uvicorn
-
     where = listen_address(host)  # a wildcard is refused here (the Host check needs the page's one name)
     sock = bind(where.address, port)
     real_port = sock.getsockname()[1]
@@ -339,14 +337,21 @@ def serve(svc: ReviewService, *, host: str = "127.0.0.1", port: int = 0, token: 
     app = create_app(svc, token=token, hosts=hosts, cookie=f"{COOKIE}_{real_port}")
     shown = f"[{where.address}]" if ":" in where.address else where.address
     url = f"http://{shown}:{real_port}/?token={token}"
+    run_server(app, sock, svc, url, on_ready)
+
+
+def run_server(app: Any, sock: socket.socket, svc: Any, url: str, on_ready: Callable[[str], None] | None = None,
+               **uvicorn_options: Any) -> None:
+    """Serve ``app`` on the bound ``sock`` until stopped (the review page's and the team
+    server's one uvicorn set-up): ``svc`` is warmed up first and closed at the end, ``url``
+    goes to ``on_ready`` (default: printed). ``uvicorn_options``: TLS, proxy headers ..."""
+    import uvicorn
+
     svc.warm_up()
     config = uvicorn.Config(app, log_level=os.environ.get("V2C_REVIEW_LOG", "warning"), access_log=False,
-                            server_header=False, date_header=False, lifespan="off")
+                            server_header=False, date_header=False, lifespan="off", **uvicorn_options)
     server = uvicorn.Server(config)
-    if on_ready is not None:
-        on_ready(url)
-    else:
-        print(url, flush=True)
+    (on_ready or (lambda u: print(u, flush=True)))(url)
     try:
         server.run(sockets=[sock])
     finally:
@@ -355,4 +360,4 @@ def serve(svc: ReviewService, *, host: str = "127.0.0.1", port: int = 0, token: 
         sys.stdout.flush()
 
 
-__all__ = ["create_app", "serve", "bind", "static_dir", "listen_address", "ListenAddress"]
+__all__ = ["create_app", "serve", "run_server", "bind", "static_dir", "listen_address", "ListenAddress"]

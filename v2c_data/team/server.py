@@ -17,7 +17,7 @@ from urllib.parse import urlsplit
 
 from ..errors import ConfigError
 from ..review.security import allowed_hosts
-from ..review.server import bind, create_app
+from ..review.server import bind, create_app, run_server
 from .app import COOKIE, TeamApp
 from .db import TeamDB
 from .passwords import TEST_ENV, weak_for_tests
@@ -78,8 +78,6 @@ def build_app(svc: TeamService, *, hosts: set[str], idle: float = DEFAULT_IDLE, 
 
 def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str], None] | None = None) -> None:
     """Serve until interrupted; ``on_ready`` gets the login URL once the socket listens."""
-    import uvicorn
-
     _checked(opts)
     if not list_users(svc.db):
         raise ConfigError(f"{svc.db.path}: no users yet; add one first (an admin, to manage the rest)")
@@ -93,19 +91,8 @@ def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str]
     scheme = "https" if opts.tls_cert else "http"
     shown = "127.0.0.1" if opts.host in WILDCARDS else (f"[{opts.host}]" if ":" in opts.host else opts.host)
     url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{shown}:{port}/login"
-    svc.warm_up()
-    config = uvicorn.Config(app, log_level=os.environ.get("V2C_REVIEW_LOG", "warning"), access_log=False,
-                            server_header=False, date_header=False, lifespan="off", proxy_headers=True,
-                            forwarded_allow_ips=opts.forwarded_allow_ips, ssl_certfile=opts.tls_cert,
-                            ssl_keyfile=opts.tls_key, timeout_graceful_shutdown=5)
-    server = uvicorn.Server(config)
-    (on_ready or (lambda u: print(u, flush=True)))(url)
-    try:
-        server.run(sockets=[sock])
-    finally:
-        svc.close()
-        sock.close()
-        sys.stdout.flush()
+    run_server(app, sock, svc, url, on_ready, proxy_headers=True, forwarded_allow_ips=opts.forwarded_allow_ips,
+               ssl_certfile=opts.tls_cert, ssl_keyfile=opts.tls_key, timeout_graceful_shutdown=5)
 
 
 __all__ = ["ServeOptions", "serve_team", "build_app", "public_hosts"]
