@@ -2,6 +2,7 @@
 history, diff, tag, revert, accept, reject, review-queue, compact — thin over v2c_data.annotate."""
 from __future__ import annotations
 
+import functools
 import json
 from typing import Any
 
@@ -11,14 +12,21 @@ from rich.table import Table
 
 from v2c_data import annotate as an
 from v2c_data.dataset import Dataset
+from v2c_data.team.local import local_actor
 
 from .common import console, dataset_arg, kv_table
 
-_ACTOR_HELP = "Who makes the change (default: $V2C_ACTOR, else the login name)."
+_ACTOR_HELP = ("Who makes the change (default: $V2C_ACTOR, else the login name). On a team dataset "
+               "(team.sqlite) it must be one of the team's admins; the team works through `v2c-data serve`.")
 
 
 def actor_opt(f):
-    return click.option("--actor", default=None, help=_ACTOR_HELP)(f)
+    """``--actor``; on a team dataset it must name one of the team's admins (checked before the command runs)."""
+    @functools.wraps(f)
+    def checked(*args: Any, **kw: Any) -> Any:
+        kw["actor"] = local_actor(kw["dataset"], kw.get("actor"))
+        return f(*args, **kw)
+    return click.option("--actor", default=None, help=_ACTOR_HELP)(checked)
 
 
 def base_opt(f):
@@ -262,7 +270,7 @@ def diff_cmd(dataset, a, b, max_shown, as_json):
 @dataset_arg()
 @click.argument("name", required=False)
 @click.option("--version", "version", default=None, help="Version to name (default: the current one).")
-@actor_opt
+@click.option("--actor", default=None, help=_ACTOR_HELP)
 @json_opt
 def tag_cmd(dataset, name, version, actor, as_json):
     """Name the current version (or --version) NAME; without NAME list the tags.
@@ -280,7 +288,7 @@ def tag_cmd(dataset, name, version, actor, as_json):
                                    [(k, f"version {v['version']} by {v['actor']} at {v['time']}")
                                     for k, v in sorted(tg.items())]))
         return
-    v = an.tag(dataset, name, version, actor=actor)
+    v = an.tag(dataset, name, version, actor=local_actor(dataset, actor))  # listing tags needs no actor
     click.echo(json.dumps({"tag": name, "version": v})) if as_json else console.print(f"tagged version {v} as {name}")
 
 

@@ -23,7 +23,8 @@ from .common import console, dataset_arg, err_console
               help="First queue: unreviewed|accepted|rejected|fixed|uncertain|flagged|all, and/or "
                    "action:NAME, verb:V, person:P, camera:C, activity:A, video:ID, split:S, since:TAG, "
                    "joined with commas.")
-@click.option("--actor", default=None, help="Reviewer name written to the audit log. [default: $V2C_ACTOR, else login]")
+@click.option("--actor", default=None, help="Reviewer name written to the audit log; on a team dataset (team.sqlite) "
+              "one of the team's admins (the team works through `v2c-data serve`). [default: $V2C_ACTOR, else login]")
 @click.option("--context", default=15, show_default=True, type=click.IntRange(0, 900),
               help="Frames of context shown before and after each clip.")
 @click.option("--prepare", is_flag=True, help="Make the previews of the whole first queue before serving.")
@@ -55,6 +56,9 @@ def review_cmd(dataset, port, host, queue, actor, context, prepare, as_json):
     if not where.loopback:
         err_console.print(f"[bold yellow]warning:[/] listening on {escape(where.address)}: other machines can reach "
                           "this page; anyone with the printed URL can edit the dataset", highlight=False)
+    from v2c_data.team.local import local_actor
+
+    actor = local_actor(dataset, actor)  # a team dataset: one of its admins, or the team server
     svc = ReviewService(dataset, actor=actor, context=context, default_queue=queue)
     if prepare:
         _prepare(svc, queue)

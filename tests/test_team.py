@@ -525,3 +525,20 @@ def test_a_reviewers_edit_is_one_batch(server, team_ds):
     r = post(rita, sr, "/api/clip/w_1/undo", {"base_version": _version(team_ds), "reason": "one step"})
     assert r.status_code == 200, r.text
     assert r.json()["clip"]["command"] == old and r.json()["view"]["review"]["status"] != "fixed"
+
+
+def test_local_commands_on_a_team_dataset_write_as_an_admin_only(team_ds):
+    """No free-text actor on a team dataset: the local page and edit commands take one of its
+    admins, and refuse anyone else (made up, or a member whose role the server would check)."""
+    v = _version(team_ds)
+    r = _cli("accept", str(team_ds), "v_1", "--actor", "rita")
+    assert r.exit_code == 1 and "'rita' is a team reviewer" in r.stderr and "admins (ada)" in r.stderr
+    r = _cli("edit", str(team_ds), "v_1", "--command", "wait", "--why", "x", "--actor", "mallory")
+    assert r.exit_code == 1 and "'mallory' is not one of its users" in r.stderr and "v2c-data serve" in r.stderr
+    r = _cli("review", str(team_ds), "--actor", "ann")  # refused before anything listens
+    assert r.exit_code == 1 and "'ann' is a team annotator" in r.stderr
+    assert _version(team_ds) == v
+    assert _cli("tag", str(team_ds)).exit_code == 0  # listing writes nothing: no actor needed
+    r = _cli("tag", str(team_ds), "checked-by-ada", "--actor", "ADA")  # names match as the login does
+    assert r.exit_code == 0, r.stderr
+    assert an.tags(team_ds)["checked-by-ada"]["actor"] == "ada"
