@@ -23,9 +23,16 @@ Measured:
   ``_edit_ms`` (median of N), and ``serve_team_layer_p50_ms`` / ``_p95_ms``: the team
   layer's own work per request (session lookup and role / assignment check in SQLite).
 
-Not measured here (yet): the load with ``segment`` running on the same dataset.
+``segment`` runs on the same dataset during the load (``--segment cut``, the default:
+``segment --write-clips`` over real videos, one small MJPG AVI written with OpenCV and
+hard-linked as every video of the dataset, flat layout; ``index``: without cutting clip
+files; ``none``: not at all). It starts with the users; when it outlasts the load the check
+waits for it, so the lost / duplicated figures hold for the log and ``clips.parquet`` after
+segment's own commits. ``serve_segment_s`` is its wall time, ``serve_segment_overlap`` the
+share of the load it ran through (1.0: the whole load).
 
-Run: ``python bench/bench_serve.py [--clips 11000] [--users 20] [--seconds 60] [--kill]``.
+Run: ``python bench/bench_serve.py [--clips 11000] [--users 20] [--seconds 60] [--kill] [--segment cut]``
+(the issue's size is the default, with ``--kill``).
 """
 from __future__ import annotations
 
@@ -40,6 +47,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 import httpx
 
@@ -59,7 +67,7 @@ PER_VIDEO = 25
 
 
 def build(root: Path, n: int) -> tuple[Path, list[str]]:
-    """An imported dataset of ``n`` clips (25 per video, 20 frames each)."""
+    """An imported dataset of ``n`` clips (25 per video, 20 frames each; videos: :func:`write_videos`)."""
     videos = [f"P{p:02d}_cam01_P{p:02d}_{a}" for p in range(3, 55) for a in ACTIVITIES]
     lines, ids = [], []
     for i in range(n):
@@ -72,6 +80,46 @@ def build(root: Path, n: int) -> tuple[Path, list[str]]:
     (root / "train.txt").write_text("".join(lines))
     import_annotations(root / "ds", [root / "train.txt"], "iit-v2c")
     return root / "ds", ids
+
+
+def write_videos(root: Path, video_ids: list[str], frames: int) -> Path:
+    """One real ``frames``-frame MJPG AVI (64x48, the frame number drawn in), hard-linked as
+    ``<video_id>.avi`` for every id: segment decodes each of them, as it would IIT-V2C's."""
+    import cv2
+    import numpy as np
+
+    out = root / "avi_video"
+    out.mkdir()
+    first = out / f"{video_ids[0]}.avi"
+    w = cv2.VideoWriter(str(first), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (64, 48))
+    for i in range(frames):
+        img = np.full((48, 64, 3), (i * 5) % 256, np.uint8)
+        cv2.putText(img, str(i), (2, 40), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1)
+        w.write(img)
+    w.release()
+    for vid in video_ids[1:]:
+        os.link(first, out / f"{vid}.avi")
+    return out
+
+
+def start_segment(ds: Path, videos: Path, mode: str) -> subprocess.Popen | None:
+    """``v2c-data segment`` on the dataset in a subprocess (None for mode ``none``)."""
+    if mode == "none":
+        return None
+    cmd = [sys.executable, "-m", "v2c_data.cli.main", "segment", str(ds), "--videos", str(videos), "--layout", "flat"]
+    p = subprocess.Popen(cmd + (["--write-clips", "--codec", "mjpg"] if mode == "cut" else []) + ["--json"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    p.started = time.monotonic()  # type: ignore[attr-defined]
+    threading.Thread(target=_drain, args=(p,), daemon=True).start()
+    return p
+
+
+def _drain(p: subprocess.Popen) -> None:
+    """Keep segment's progress lines (stderr) flowing, the last ones kept for the report."""
+    tail: list[str] = []
+    for line in p.stderr:
+        tail = (tail + [line])[-5:]
+    p.tail = "".join(tail)  # type: ignore[attr-defined]
 
 
 def start(ds: Path, port: int) -> tuple[subprocess.Popen, str]:
@@ -190,8 +238,10 @@ def team(ds: Path, ids: list[str], n: int) -> tuple[list[tuple[str, str]], dict[
     return names, work
 
 
-def load(ds: Path, names, work, seconds: float, kill: bool) -> tuple[dict, dict, float]:
-    """Run the users against a fresh server for ``seconds``; returns the log, event arrivals and the time."""
+def load(ds: Path, names, work, seconds: float, kill: bool,
+         segment_run: Callable[[], subprocess.Popen | None] = lambda: None) -> tuple[dict, dict, float]:
+    """Run the users against a fresh server for ``seconds`` (``segment_run`` starts segment with
+    them); returns the log, event arrivals and the time."""
     port = free_port()
     proc, base = start(ds, port)
     log: dict = {"lat": {}, "acks": [], "errors": [], "refused": []}
@@ -206,6 +256,7 @@ def load(ds: Path, names, work, seconds: float, kill: bool) -> tuple[dict, dict,
     t0 = time.monotonic()
     for u in users:
         u.start()
+    seg = segment_run()
     if kill:
         time.sleep(seconds / 2)
         proc.send_signal(signal.SIGKILL)
@@ -218,11 +269,25 @@ def load(ds: Path, names, work, seconds: float, kill: bool) -> tuple[dict, dict,
     for u in users:
         u.join(30)
     elapsed = time.monotonic() - t0
+    log["segment"] = finish_segment(seg, t0, elapsed)
     time.sleep(2.0)
     heard.set()
     proc.send_signal(signal.SIGTERM)
     proc.wait(30)
     return log, arrivals, elapsed
+
+
+def finish_segment(seg: subprocess.Popen | None, t0: float, elapsed: float) -> dict | None:
+    """Wait for segment (it may outlast the load): its seconds, exit code and the share of the load it ran through."""
+    if seg is None:
+        return None
+    while seg.poll() is None:  # polled, so its end is seen within 0.1 s however long it runs
+        time.sleep(0.1)
+    took = time.monotonic() - seg.started
+    time.sleep(0.2)
+    err = getattr(seg, "tail", "")
+    overlap = (min(seg.started + took, t0 + elapsed) - seg.started) / elapsed
+    return {"seconds": took, "rc": seg.returncode, "overlap": overlap, "stderr": err[-500:]}
 
 
 def single(ds: Path, work: dict[str, list[str]], n: int) -> None:
@@ -268,15 +333,20 @@ def main() -> None:
     ap.add_argument("--kill", action="store_true", help="SIGKILL the server half-way and start it again")
     ap.add_argument("--single", type=int, default=20, metavar="N",
                     help="first, the baseline: one client alone, N open+edit pairs (0: skip)")
+    ap.add_argument("--segment", choices=("cut", "index", "none"), default="cut",
+                    help="segment during the load: cut (--write-clips), index (no clip files), none")
     a = ap.parse_args()
     print_machine()
     with tempfile.TemporaryDirectory() as tmp:
         ds, ids = build(Path(tmp), a.clips)
+        vids = sorted({r["video_id"] for r in Dataset.open(ds).read("clips").select(["video_id"]).to_pylist()})
+        videos = write_videos(Path(tmp), vids, PER_VIDEO * 20)
         names, work = team(ds, ids, a.users)
         if a.single:
             single(ds, work, a.single)
-        log, arrivals, elapsed = load(ds, names, work, a.seconds, a.kill)
+        log, arrivals, elapsed = load(ds, names, work, a.seconds, a.kill, lambda: start_segment(ds, videos, a.segment))
         lost, dup = verify(ds, log["acks"])
+        cut = sum(bool(r.get("clip_path")) for r in Dataset.open(ds).read("clips").to_pylist())
     delays = [(arrivals[b] - t) * 1000 for t, kind, _, _, b in log["acks"] if b in arrivals]
     n_req = sum(len(v) for v in log["lat"].values())
     print(f"{a.users} users, {a.clips} clips, {elapsed:.1f} s, {n_req} requests, {len(log['errors'])} "
@@ -295,8 +365,22 @@ def main() -> None:
         after = sum(1 for t, *_ in log["acks"] if t > log["killed_at"])
         print(f"{after} writes acknowledged after the restart (the sessions outlived the server)")
         print(f"RESULT serve_acknowledged_after_restart {after} writes")
+    report_segment(log.get("segment"), cut)
     if log["refused"]:
         print("first refusals:", log["refused"][:3])
+
+
+def report_segment(seg: dict | None, cut: int) -> None:
+    """What segment did during the load."""
+    if seg is None:
+        print("segment: not run (--segment none)")
+        return
+    print(f"segment exited {seg['rc']} after {seg['seconds']:.1f} s; {cut} clip files cut")
+    if seg["rc"] != 0:
+        print("segment stderr:", seg["stderr"])
+    print(f"RESULT serve_segment_s {seg['seconds']:.1f} s")
+    print(f"RESULT serve_segment_overlap {seg['overlap']:.2f} of the load")
+    print(f"RESULT serve_segment_clips_cut {cut} clips")
 
 
 if __name__ == "__main__":
