@@ -962,7 +962,10 @@ function applyRole(sess) {
   $("actor").textContent = `${sess.user} (${sess.role})`;
   document.body.dataset.role = sess.role;
   for (const el of document.querySelectorAll("[data-perm]")) el.hidden = !can(el.dataset.perm);
-  for (const tr of $("keys").rows) if (KEY_ROW_PERMS[tr.cells[0].textContent] && !can(KEY_ROW_PERMS[tr.cells[0].textContent])) tr.hidden = true;
+  for (const tr of $("keys").rows) {
+    const perm = KEY_ROW_PERMS[tr.cells[0].textContent];
+    if (perm && !can(perm)) tr.hidden = true;
+  }
   for (const id of ["command", "comment", "why"]) $(id).addEventListener("blur", () => setTimeout(catchUpLive, 0));
   if (can("assign")) {
     $("team-btn").hidden = false;
