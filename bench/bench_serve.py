@@ -115,10 +115,17 @@ def start_segment(ds: Path, videos: Path, mode: str) -> subprocess.Popen | None:
 
 
 def _drain(p: subprocess.Popen) -> None:
-    """Keep segment's progress lines (stderr) flowing, the last ones kept for the report."""
+    """Keep segment's progress lines (stderr) flowing: when each video was done, and the last lines."""
     tail: list[str] = []
+    p.done_at = []  # type: ignore[attr-defined]
     for line in p.stderr:
         tail = (tail + [line])[-5:]
+        try:
+            ev = json.loads(line)
+        except ValueError:
+            continue
+        if ev.get("unit") == "videos" and ev.get("kind") == "advance":
+            p.done_at.append((time.monotonic(), ev["done"], ev.get("total")))  # type: ignore[attr-defined]
     p.tail = "".join(tail)  # type: ignore[attr-defined]
 
 
@@ -287,7 +294,11 @@ def finish_segment(seg: subprocess.Popen | None, t0: float, elapsed: float) -> d
     time.sleep(0.2)
     err = getattr(seg, "tail", "")
     overlap = (min(seg.started + took, t0 + elapsed) - seg.started) / elapsed
-    return {"seconds": took, "rc": seg.returncode, "overlap": overlap, "stderr": err[-500:]}
+    done = getattr(seg, "done_at", [])
+    during = max((d for t, d, _ in done if t <= t0 + elapsed), default=0)
+    total = done[-1][2] if done else None
+    return {"seconds": took, "rc": seg.returncode, "overlap": overlap, "stderr": err[-500:],
+            "videos_during_load": during, "videos": total}
 
 
 def single(ds: Path, work: dict[str, list[str]], n: int) -> None:
@@ -378,6 +389,7 @@ def report_segment(seg: dict | None, cut: int) -> None:
     print(f"segment exited {seg['rc']} after {seg['seconds']:.1f} s; {cut} clip files cut")
     if seg["rc"] != 0:
         print("segment stderr:", seg["stderr"])
+    print(f"segment finished {seg['videos_during_load']} of {seg['videos']} videos while the users worked")
     print(f"RESULT serve_segment_s {seg['seconds']:.1f} s")
     print(f"RESULT serve_segment_overlap {seg['overlap']:.2f} of the load")
     print(f"RESULT serve_segment_clips_cut {cut} clips")
