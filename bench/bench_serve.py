@@ -151,6 +151,9 @@ class User(threading.Thread):
         t0 = time.perf_counter()
         try:
             r = fn()
+        except httpx.TimeoutException:  # no answer within the client's 30 s: counted per kind, not a latency
+            self.log.setdefault("timeouts", []).append(kind)
+            return None
         except httpx.HTTPError:
             self.log["errors"].append(kind)
             time.sleep(0.2)  # the server is restarting
@@ -363,9 +366,12 @@ def main() -> None:
     print(f"{a.users} users, {a.clips} clips, {elapsed:.1f} s, {n_req} requests, {len(log['errors'])} "
           f"connection errors, {len(log['refused'])} refused writes, {len(delays)}/{len(log['acks'])} "
           f"writes seen on the event stream")
-    for kind, xs in sorted(log["lat"].items()):
-        print(f"RESULT serve_{kind}_p50_ms {statistics.median(xs):.1f} ms")
+    timeouts = log.get("timeouts", [])
+    for kind in sorted(set(log["lat"]) | set(timeouts)):
+        xs = log["lat"].get(kind, [])
+        print(f"RESULT serve_{kind}_p50_ms {statistics.median(xs) if xs else float('nan'):.1f} ms")
         print(f"RESULT serve_{kind}_p95_ms {pct(xs, 0.95):.1f} ms")
+        print(f"RESULT serve_{kind}_timeouts {timeouts.count(kind)} requests (no answer in 30 s)")
     print(f"RESULT serve_live_delay_p50_ms {statistics.median(delays) if delays else float('nan'):.1f} ms")
     print(f"RESULT serve_live_delay_p95_ms {pct(delays, 0.95):.1f} ms")
     print(f"RESULT serve_requests_per_s {n_req / elapsed:.1f} 1/s")

@@ -202,6 +202,13 @@ def test_admin_sees_the_team_progress(browser, server, team_ds):
     ada = logged_in(browser, server.base, "ada", CLIP)
     una = logged_in(browser, server.base, "una", CLIP)
     assert not una.is_visible("#team-btn")
+    # a gap of a video not assigned to una: the page knows she may not create there
+    una.keyboard.press("g")
+    una.wait_for_function("() => document.getElementById('s-clip').textContent.startsWith('gap ')", timeout=30000)
+    assert una.evaluate("() => document.body.dataset.refused") == "create"
+    una.keyboard.press("[")
+    assert "video P03_cam01_P03_coffee is not assigned to una" in text(una, "#t-save")
+    assert una.evaluate("() => document.body.dataset.mark") in (None, "")  # nothing was marked
     ada.click("#team-btn")
     ada.wait_for_selector("#team-overlay:not([hidden])")
     rows = {r[0]: r for r in ada.eval_on_selector_all(

@@ -68,7 +68,7 @@ def locate(svc: ReviewService, video_id: str, frame: int) -> dict[str, Any]:
     g = next((g for g in gaps if g.start <= frame < g.end), None)
     if g is None:
         raise ConfigError(f"frame {frame} is outside video {video_id} ({frames} frames)")
-    return {"gap": g.to_json(), "version": st.version, "frames": frames,
+    return {"gap": g.to_json(), "version": st.version, "frames": frames, "refused": svc.refused_here(video_id),
             "neighbours": [{k: r[k] for k in ("clip_id", "start_frame", "end_frame", "command", "status")}
                            for r in clips]}
 

@@ -136,6 +136,12 @@ class ReviewService:
             "uncertain": clip_id in self.uncertain_ids(st),
         }
 
+    def refused_here(self, video_id: str, clip_id: str | None = None) -> dict[str, str]:
+        """``{permission: reason}`` for the page's actions this user would be refused on the clip
+        (without one: on a gap of the video). None here: the one-person page may do everything
+        (the team server's service answers from its roles and assignments)."""
+        return {}
+
     def _video_frames(self, video_id: str) -> int | None:
         r = video_rows(self.ds).get(video_id)
         return (r["frames_decodable"] or r["frames_reported"]) if r else None

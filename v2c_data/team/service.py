@@ -110,14 +110,15 @@ class TeamService(ReviewService):
         """The review page's clip view, plus ``refused``: each page action the user may not take
         on this clip, with the reason (the server's own check: role, and an annotator's assignment)."""
         out = super().clip_view(clip_id)
-        out["refused"] = self.refusals_for(clip_id, out["clip"]["video_id"])
+        out["refused"] = self.refused_here(out["clip"]["video_id"], clip_id)
         return out
 
-    def refusals_for(self, clip_id: str, video_id: str) -> dict[str, str]:
-        """``{permission: reason}`` for the page's writes on ``clip_id`` the user would be refused
-        (asked of :func:`~v2c_data.team.policy.check_request`, the check every request passes)."""
+    def refused_here(self, video_id: str, clip_id: str | None = None) -> dict[str, str]:
+        """``{permission: reason}`` for the page's writes on ``clip_id`` (without one: creating on
+        a gap of ``video_id``) the user would be refused, asked of
+        :func:`~v2c_data.team.policy.check_request`, the check every request passes."""
         s = current()
-        paths = {perm: f"/api/clip/{quote(clip_id, safe='')}/{route}" for perm, route in PAGE_ACTIONS}
+        paths = {perm: f"/api/clip/{quote(clip_id, safe='')}/{route}" for perm, route in PAGE_ACTIONS} if clip_id else {}
         paths["create"] = f"/api/video/{quote(video_id, safe='')}/create"
         out = {}
         for perm, path in paths.items():

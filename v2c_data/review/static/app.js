@@ -1033,6 +1033,7 @@ async function openAt(videoId, frame) {
   const p = await api("GET", `/api/video/${encodeURIComponent(videoId)}/gap-preview?start=${g.start}&end=${g.end}&frame=${frame}`);
   if (token !== S.loadToken) return;
   S.view = { gap: true, version: loc.version, preview: p, neighbours: loc.neighbours, flags: [], video: { frames: loc.frames },
+             refused: loc.refused,  // the team server: creating here may be refused (an annotator's unassigned video)
              clip: { clip_id: null, video_id: videoId, start_frame: g.start, end_frame: g.end, command: "", action: null },
              review: { status: "gap", reviewer: null, comment: null } };
   S.mark = { start: null, end: null };
