@@ -221,3 +221,31 @@ def test_followed_state_equals_a_fresh_read(tmp_path):
         assert [[r["clip_id"] for r in lst] for lst in got.by_video.values()] == \
                [[r["clip_id"] for r in fresh.by_video[v]] for v in got.by_video]
     assert followed._states.rebuilds == 1
+
+
+def test_validate_flags_are_checked_one_at_a_time(tmp_path):
+    """A run of commits (segment commits once per video) starts one background check at a
+    time, not one per version; the newest version is checked once the running check ends."""
+    import threading
+
+    from conftest import write_iit
+    from v2c_data.annotations.importer import import_annotations
+    from v2c_data.review.state import FlagCache
+
+    records = [(f"v{i // 25}_{i % 25 + 1}", (i % 25) * 20, (i % 25) * 20 + 20, "righthand carry spatula")
+               for i in range(3000)]
+    import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", records)], "iit-v2c")
+    ds = tmp_path / "ds"
+    cache = FlagCache(Dataset.open(ds))
+    cache.get(an.current_version(ds), wait=True)
+    peak = 0
+    for i in range(12):
+        an.edit_clip(ds, records[i][0], command=f"lefthand take cup {i}", base_version=an.current_version(ds),
+                     reason="run of commits")
+        cache.get(an.current_version(ds))
+        peak = max(peak, sum(t.name == "v2c-validate" for t in threading.enumerate()))
+    assert peak == 1
+    newest, deadline = an.current_version(ds), time.monotonic() + 60
+    while cache.get(newest)[0] != newest:
+        assert time.monotonic() < deadline, "the newest version was never checked"
+        time.sleep(0.05)

@@ -106,7 +106,9 @@ class StateCache:
 
 
 class FlagCache:
-    """``clip id -> validate problems``, recomputed in the background when the version moves."""
+    """``clip id -> validate problems``, recomputed in the background when the version moves:
+    one check at a time (a run of commits, e.g. ``segment``'s one per video, does not start a
+    check per version; the first request after a check ends starts the next, of the newest)."""
 
     def __init__(self, ds: Dataset):
         self.ds = ds
@@ -121,7 +123,7 @@ class FlagCache:
             if res is not None and res[0] == version:
                 return res
             if res is not None and not wait:
-                if running != version:
+                if running is None:  # one check at a time: versions that come meanwhile wait for the next
                     self._running = version
                     threading.Thread(target=self._compute, args=(version,), daemon=True,
                                      name="v2c-validate").start()
