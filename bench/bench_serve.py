@@ -12,7 +12,8 @@ started again (the users' sessions live in ``team.sqlite``, so they carry on).
 Measured:
 
 - ``serve_<kind>_p50_ms`` / ``_p95_ms``: latency per request kind (``clip`` = open a
-  clip, ``edit``, ``review``), over HTTP;
+  clip, ``edit``, ``review``), over HTTP, and ``serve_<kind>_timeouts``: requests of that
+  kind with no answer within the client's 30 s (not in the percentiles);
 - ``serve_live_delay_p50_ms`` / ``_p95_ms``: from an edit's acknowledgement to its batch
   arriving on the event stream (negative when the event beat the HTTP answer);
 - ``serve_acknowledged``, ``serve_lost``, ``serve_duplicated``: every acknowledged write
