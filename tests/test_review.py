@@ -249,3 +249,12 @@ def test_validate_flags_are_checked_one_at_a_time(tmp_path):
     while cache.get(newest)[0] != newest:
         assert time.monotonic() < deadline, "the newest version was never checked"
         time.sleep(0.05)
+    # a fresh cache (a restarted server) asked by many requests at once makes one check
+    fresh = FlagCache(Dataset.open(ds))
+    got: list = []
+    threads = [threading.Thread(target=lambda: got.append(fresh.get(newest))) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert len(got) == 8 and {g[0] for g in got} == {newest} and fresh.checks == 1

@@ -219,8 +219,10 @@ class ReviewService:
             return self._tagger
 
     def warm_up(self) -> None:
-        """Load the tagger in the background so the first keystroke does not wait for it."""
+        """Load the tagger, and make the first ``validate`` check, in the background, so the first
+        keystroke and the first clip do not wait for them (or wait for that one check, not their own)."""
         threading.Thread(target=self.tagger, name="v2c-tagger", daemon=True).start()
+        threading.Thread(target=self.validate_flags, name="v2c-validate", daemon=True).start()
 
     def implied_action(self, command: str) -> dict[str, Any]:
         """The action ``command`` implies under the dataset's tagging rules (the tag-actions code)."""

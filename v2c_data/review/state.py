@@ -115,9 +115,13 @@ class FlagCache:
         self._result: tuple[int, dict[str, list[str]]] | None = None
         self._running: int | None = None
         self._lock = threading.Lock()
+        self._done = threading.Condition(self._lock)
+        self.checks = 0  # how many checks ran (for the tests)
 
     def get(self, version: int, *, wait: bool = False) -> tuple[int, dict[str, list[str]]]:
-        """The newest finished result, and its version; the first call (or ``wait``) computes it now."""
+        """The newest finished result, and its version; the first call (or ``wait``) computes it now.
+        Requests that come while the first check runs wait for it (a restarted server's first
+        requests, all at once, make one check, not one each)."""
         with self._lock:
             res, running = self._result, self._running
             if res is not None and res[0] == version:
@@ -128,18 +132,35 @@ class FlagCache:
                     threading.Thread(target=self._compute, args=(version,), daemon=True,
                                      name="v2c-validate").start()
                 return res
+            if res is None and not wait:
+                while self._result is None and self._running is not None:
+                    self._done.wait()
+                if self._result is not None:
+                    return self._result
+            if self._running is None:
+                self._running = version
         return self._compute(version)
 
     def _compute(self, version: int) -> tuple[int, dict[str, list[str]]]:
         out: dict[str, list[str]] = {}
-        for p in validate_dataset(self.ds).problems:
-            if p.clip_id:
-                out.setdefault(p.clip_id, []).append(f"{p.level} {p.code}: {p.message}")
+        try:
+            for p in validate_dataset(self.ds).problems:
+                if p.clip_id:
+                    out.setdefault(p.clip_id, []).append(f"{p.level} {p.code}: {p.message}")
+        except BaseException:
+            self._finished(version, None)  # the waiters try themselves
+            raise
+        return self._finished(version, out)
+
+    def _finished(self, version: int, out: dict[str, list[str]] | None) -> tuple[int, dict[str, list[str]]] | None:
         with self._lock:
-            if self._result is None or self._result[0] < version:
-                self._result = (version, out)
+            if out is not None:
+                self.checks += 1
+                if self._result is None or self._result[0] < version:
+                    self._result = (version, out)
             if self._running == version:
                 self._running = None
+            self._done.notify_all()
             return self._result
 
 
