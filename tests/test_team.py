@@ -478,3 +478,67 @@ def test_event_stream_ends_with_its_session(server, team_ds):
             if "bye" in names:
                 break
     assert names == ["hello", "bye"]
+
+
+def test_the_page_is_told_what_the_user_may_not_do(server, team_ds):
+    """``/api/session`` lists the role's refusals; each clip view the actions refused on that
+    clip, from the server's own check (role, and an annotator's assignment), with the reason."""
+    ann, sa = login(server.base, "ann")
+    rita, sr = login(server.base, "rita")
+    ada, sd = login(server.base, "ada")
+    assert "review" not in sa["permissions"] and "reviewers" in sa["refusals"]["review"]
+    assert "edit" not in sa["refusals"] and "split" not in sa["refusals"]
+    assert set(sr["refusals"]) >= {"create", "split", "merge", "delete"} and "review" not in sr["refusals"]
+    assert sd["refusals"] == {}
+    mine = ann.get("/api/clip/v_1").json()["refused"]
+    assert set(mine) == {"review", "comment", "create"}  # edit, split, delete, merge with v_2: all ann's clips
+    assert mine["create"].startswith("video v is not assigned to ann")  # her clips were assigned, not the video
+    other = ann.get("/api/clip/w_1").json()["refused"]
+    assert {"edit", "split", "merge", "delete", "undo", "create"} <= set(other)
+    assert other["edit"] == "clip w_1 is not assigned to ann; ask an admin to assign it"
+    assert other["create"].startswith("video w is not assigned to ann")
+    # what the page is told matches what the server does
+    r = post(ann, sa, "/api/clip/w_1/split", {"at": 5, "base_version": _version(team_ds)})
+    assert r.status_code == 403 and r.json()["error"] == other["split"]
+    theirs = rita.get("/api/clip/w_1").json()["refused"]
+    assert "edit" not in theirs and "review" not in theirs and "split" in theirs
+    assert ada.get("/api/clip/w_1").json()["refused"] == {}
+
+
+def test_a_reviewers_edit_is_one_batch(server, team_ds):
+    """The edit and the ``fixed`` it brings are one audited change: one version, one history
+    step, and one undo takes both back."""
+    rita, sr = login(server.base, "rita")
+    before = Dataset.open(team_ds).read("clips").to_pylist()
+    old = next(r for r in before if r["clip_id"] == "w_1")["command"]
+    v = _version(team_ds)
+    r = post(rita, sr, "/api/clip/w_1/edit", {"base_version": v, "command": "bothhand pour water", "reason": "fix"})
+    assert r.status_code == 200, r.text
+    assert r.json()["version"] == v + 1 and r.json()["view"]["review"]["status"] == "fixed"
+    batch = r.json()["batch_id"]
+    events = [e for e in an.history(team_ds, "w_1") if e.version > v]
+    assert {e.batch_id for e in events} == {batch}
+    assert {e.field for e in events} >= {"command", "status", "reviewer"}
+    assert next(e for e in events if e.field == "status").new == "fixed"
+    hist = rita.get("/api/clip/w_1/history").json()
+    assert hist["last_batch"] == batch and hist["undo"]["command"] == "edit"
+    r = post(rita, sr, "/api/clip/w_1/undo", {"base_version": _version(team_ds), "reason": "one step"})
+    assert r.status_code == 200, r.text
+    assert r.json()["clip"]["command"] == old and r.json()["view"]["review"]["status"] != "fixed"
+
+
+def test_local_commands_on_a_team_dataset_write_as_an_admin_only(team_ds):
+    """No free-text actor on a team dataset: the local page and edit commands take one of its
+    admins, and refuse anyone else (made up, or a member whose role the server would check)."""
+    v = _version(team_ds)
+    r = _cli("accept", str(team_ds), "v_1", "--actor", "rita")
+    assert r.exit_code == 1 and "'rita' is a team reviewer" in r.stderr and "admins (ada)" in r.stderr
+    r = _cli("edit", str(team_ds), "v_1", "--command", "wait", "--why", "x", "--actor", "mallory")
+    assert r.exit_code == 1 and "'mallory' is not one of its users" in r.stderr and "v2c-data serve" in r.stderr
+    r = _cli("review", str(team_ds), "--actor", "ann")  # refused before anything listens
+    assert r.exit_code == 1 and "'ann' is a team annotator" in r.stderr
+    assert _version(team_ds) == v
+    assert _cli("tag", str(team_ds)).exit_code == 0  # listing writes nothing: no actor needed
+    r = _cli("tag", str(team_ds), "checked-by-ada", "--actor", "ADA")  # names match as the login does
+    assert r.exit_code == 0, r.stderr
+    assert an.tags(team_ds)["checked-by-ada"]["actor"] == "ada"

@@ -136,6 +136,12 @@ class ReviewService:
             "uncertain": clip_id in self.uncertain_ids(st),
         }
 
+    def refused_here(self, video_id: str, clip_id: str | None = None) -> dict[str, str]:
+        """``{permission: reason}`` for the page's actions this user would be refused on the clip
+        (without one: on a gap of the video). None here: the one-person page may do everything
+        (the team server's service answers from its roles and assignments)."""
+        return {}
+
     def _video_frames(self, video_id: str) -> int | None:
         r = video_rows(self.ds).get(video_id)
         return (r["frames_decodable"] or r["frames_reported"]) if r else None
@@ -213,8 +219,10 @@ class ReviewService:
             return self._tagger
 
     def warm_up(self) -> None:
-        """Load the tagger in the background so the first keystroke does not wait for it."""
+        """Load the tagger, and make the first ``validate`` check, in the background, so the first
+        keystroke and the first clip do not wait for them (or wait for that one check, not their own)."""
         threading.Thread(target=self.tagger, name="v2c-tagger", daemon=True).start()
+        threading.Thread(target=self.validate_flags, name="v2c-validate", daemon=True).start()
 
     def implied_action(self, command: str) -> dict[str, Any]:
         """The action ``command`` implies under the dataset's tagging rules (the tag-actions code)."""
@@ -239,14 +247,16 @@ class ReviewService:
 
     # -- writes (all through the annotation API) ---------------------------------------------
     def edit(self, clip_id: str, *, base_version: int, reason: str | None, start: int | None = None,
-             end: int | None = None, command: str | None = None, action: str | None = None) -> dict[str, Any]:
+             end: int | None = None, command: str | None = None, action: str | None = None,
+             marks_fixed: bool = False) -> dict[str, Any]:
         """Change a clip's range, command or action as one batch; refused edits raise and change nothing.
-        No ``reason`` (None) logs :data:`DEFAULT_REASON`."""
+        No ``reason`` (None) logs :data:`DEFAULT_REASON`; ``marks_fixed``: the clip becomes ``fixed``
+        in the same batch (an edit made at review)."""
         kw = {k: v for k, v in (("start", start), ("end", end), ("command", command), ("action", action)) if v is not None}
         if not kw:
             raise ConfigError("nothing to change: give start, end, command or action")
         res = an.edit_clip(self.ds, clip_id, base_version=int(base_version), actor=self.actor,
-                           reason=DEFAULT_REASON if reason is None else reason, **kw)
+                           reason=DEFAULT_REASON if reason is None else reason, marks_fixed=marks_fixed, **kw)
         return self._written(clip_id, res)
 
     def review(self, clip_id: str, *, status: str, base_version: int, comment: str | None = None) -> dict[str, Any]:
