@@ -20,9 +20,10 @@ from .common import console, dataset_arg, err_console
                    "machine only; a wildcard (0.0.0.0, 0, ::) is refused; any other address lets other machines "
                    "reach the page (token still needed) and a warning is printed.")
 @click.option("--queue", "queue", default="unreviewed", show_default=True, metavar="SPEC",
-              help="First queue: unreviewed|accepted|rejected|fixed|uncertain|flagged|all, and/or "
-                   "action:NAME, verb:V, person:P, camera:C, activity:A, video:ID, split:S, since:TAG, "
-                   "joined with commas.")
+              help="First queue: unreviewed|accepted|rejected|fixed|proposed|uncertain|flagged|all, "
+                   "unannotated (videos without clips and gaps, longest first) or disagreement:RUN (clips "
+                   "the run disagrees with most first), and/or action:NAME, verb:V, person:P, camera:C, "
+                   "activity:A, video:ID, split:S, since:TAG, joined with commas.")
 @click.option("--actor", default=None, help="Reviewer name written to the audit log. [default: $V2C_ACTOR, else login]")
 @click.option("--context", default=15, show_default=True, type=click.IntRange(0, 900),
               help="Frames of context shown before and after each clip.")
@@ -39,6 +40,7 @@ def review_cmd(dataset, port, host, queue, actor, context, prepare, as_json):
     Examples:
       v2c-data review mydata
       v2c-data review mydata --queue uncertain --port 8765
+      v2c-data review mydata --queue unannotated
       v2c-data review mydata --queue unreviewed,action:carry,person:P03 --prepare
     """
     from v2c_data.review.queues import parse_queue
@@ -83,7 +85,7 @@ def _prepare(svc, queue: str) -> None:
 
     from .progress import make_progress
 
-    ids = svc.queue(queue)["ids"]
+    ids = [i for i in svc.queue(queue)["ids"] if i in svc.state().by_id]  # a gap's preview is cut when opened
     failed = 0
     with make_progress() as prog:
         task = prog.add_task("previews", total=len(ids))

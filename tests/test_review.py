@@ -121,6 +121,22 @@ def test_queues_filters_and_counts(ds):
         parse_queue("status:maybe")
 
 
+def test_unannotated_queue_holds_gaps_with_the_video_terms_only(ds):
+    svc = ReviewService(ds, actor="rev")
+    lengths = {v["video_id"]: v["frames_decodable"] for v in Dataset.open(ds).read("videos").to_pylist()}
+    q = svc.queue("unannotated,person:P04,action:carry")
+    assert q["spec"] == "unannotated,person:P04" and q["menu"] == "unannotated"  # no clip term on frames without clips
+    gid = "gap:P04_cam01_P04_coffee:165"
+    assert q["ids"] == [gid] and q["gaps"][gid]["end"] == lengths["P04_cam01_P04_coffee"]
+    assert dict(q["facets"]["person"]) == {"P03": 1, "P04": 1} and q["queue_counts"]["unannotated"] == 1
+    assert svc.queue("all")["queue_counts"]["unannotated"] == 2
+    assert [e[0] for e in svc.queue("all")["queues"]][-1] == "unannotated"  # no run compared: no disagreement entry
+    with pytest.raises(ConfigError, match="choose one"):
+        parse_queue("unannotated,disagreement:r1")
+    with pytest.raises(ConfigError, match="no training run"):
+        svc.queue("disagreement:r1")
+
+
 def test_edits_go_through_the_log_and_stale_edits_are_refused(tmp_path):
     ds = make_review_dataset(tmp_path, clips=(20, 30), n_videos=1, tag=False)
     page_a, page_b = client(ReviewService(ds, actor="alice")), client(ReviewService(ds, actor="bob"))

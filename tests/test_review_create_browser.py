@@ -151,3 +151,64 @@ def test_two_pages_on_one_gap_get_a_stale_refusal(browser, server, create_ds):  
     settle(pages[1])
     assert pages[1].is_visible("#stale") and "changed since version" in pages[1].text_content("#stale-text")
     assert [c[:2] for c in clips_of(create_ds, GAPPY) if c[0] >= 165] == [(166, 171)]
+
+
+def write_comparison(ds, run: str, rows: list[dict]) -> None:
+    """A run's comparison with the clips, in the file and schema ``propose`` writes."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from v2c_data.propose.disagree import _SCHEMA, FILE
+
+    clips = {c["clip_id"]: c for c in Dataset.open(ds).read("clips").to_pylist()}
+    full = [{**{k: clips[r["clip_id"]][k] for k in ("video_id", "start_frame", "end_frame", "command", "action")},
+             "model_command": "wait", "model_action": "wait", "confidence": 0.5, "version": 0, **r} for r in rows]
+    (ds / "runs" / run).mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.Table.from_pylist(full, schema=_SCHEMA), ds / "runs" / run / FILE)
+
+
+def menu_options(pg) -> dict[str, str]:
+    return dict(pg.eval_on_selector_all("#queue-status option", "os => os.map(o => [o.value, o.textContent])"))
+
+
+def test_unannotated_and_disagreement_queues_in_the_menu(browser, server, create_ds, tmp_path):  # noqa: F811
+    from v2c_data.gaps import unannotated_queue
+
+    a, b, c = "P04_cam01_P04_coffee_2", "P03_cam01_P03_coffee_3", "P04_cam01_P04_coffee_1"
+    write_comparison(create_ds, "r7", [{"clip_id": b, "action_differs": False, "bleu4": 0.1},
+                                       {"clip_id": c, "action_differs": False, "bleu4": 0.9},
+                                       {"clip_id": a, "action_differs": True, "bleu4": 0.6}])
+    gaps = unannotated_queue(create_ds)
+    assert len(gaps) >= 2 and gaps[0]["frames"] >= gaps[1]["frames"]
+    pg = page_at(browser, server, "q=all")
+    opts = menu_options(pg)
+    assert opts["unannotated"] == f"unannotated videos and gaps ({len(gaps)})"
+    assert opts["disagreement:r7"] == "disagreement with run r7 (3)"
+    # the unannotated queue: the longest gap first, opened on screen at its first frame; J goes to the next
+    pg.select_option("#queue-status", "unannotated")
+    g0, g1 = gaps[0], gaps[1]
+    pg.wait_for_function("(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
+                         "&& v.clip.start_frame === g.start; }", arg=g0)
+    check_frame(pg, g0["start"])
+    assert pg.text_content("#queue-pos") == f"1 / {len(gaps)}"
+    assert pg.text_content("#s-clip").startswith(f"gap {g0['start']}–{g0['end'] - 1}")
+    assert pg.input_value("#queue-status") == "unannotated"
+    pg.wait_for_function("() => location.hash.includes('q=unannotated')")
+    pg.screenshot(path=str(tmp_path / "unannotated.png"))
+    pg.keyboard.press("J")
+    pg.wait_for_function("(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
+                         "&& v.clip.start_frame === g.start; }", arg=g1)
+    check_frame(pg, g1["start"])
+    assert pg.text_content("#queue-pos") == f"2 / {len(gaps)}"
+    # the disagreement queue: a different action first, then the lowest BLEU-4; J / K walk it
+    pg.select_option("#queue-status", "disagreement:r7")
+    pg.wait_for_function("(id) => window.__v2c.view && window.__v2c.view.clip.clip_id === id", arg=a)
+    assert pg.evaluate("window.__v2c.queue.ids") == [a, b, c]
+    assert pg.text_content("#queue-pos") == "1 / 3"
+    pg.keyboard.press("J")
+    pg.wait_for_function("(id) => window.__v2c.view && window.__v2c.view.clip.clip_id === id", arg=b)
+    pg.wait_for_function("() => document.getElementById('model-says').textContent.includes('run r7 says: wait')")
+    assert pg.text_content("#queue-pos") == "2 / 3" and pg.input_value("#queue-status") == "disagreement:r7"
+    check_frame(pg, 50)  # its preview is in: the clip's first frame on screen
+    pg.screenshot(path=str(tmp_path / "disagreement.png"))
+    assert not pg.errors

@@ -58,10 +58,13 @@ def clip_gaps(ranges: Iterable[tuple[int, int]], length: int | None, video_id: s
     return out
 
 
-def video_lengths(ds: Dataset) -> dict[str, int | None]:
-    """``video id -> frames`` of the annotatable indexed videos (decodable, else reported; None: unknown)."""
+def video_lengths(ds: Dataset, rows: Iterable[dict[str, Any]] | None = None) -> dict[str, int | None]:
+    """``video id -> frames`` of the annotatable indexed videos (decodable, else reported; None: unknown).
+
+    ``rows``: the ``videos`` rows when the caller has them (else read).
+    """
     out: dict[str, int | None] = {}
-    for r in ds.read("videos").to_pylist():
+    for r in (ds.read("videos").to_pylist() if rows is None else rows):
         if r["status"] in ANNOTATABLE:
             n = r["frames_decodable"] if r["frames_decodable"] is not None else r["frames_reported"]
             out[r["video_id"]] = int(n) if n else None
@@ -69,17 +72,18 @@ def video_lengths(ds: Dataset) -> dict[str, int | None]:
 
 
 def find_gaps(dataset: Dataset | str | os.PathLike, *, videos: Iterable[str] | None = None,
-              min_frames: int = 1, clips: list[dict[str, Any]] | None = None) -> list[Gap]:
+              min_frames: int = 1, clips: list[dict[str, Any]] | None = None,
+              lengths: dict[str, int | None] | None = None) -> list[Gap]:
     """Every gap of the dataset's indexed videos (or of ``videos``), in video and frame order.
 
-    ``clips``: the current clip rows when the caller has them (else read).
+    ``clips``: the current clip rows, ``lengths``: :func:`video_lengths`, when the caller has them (else read).
     """
     ds = Dataset.coerce(dataset)
     rows = clips if clips is not None else ds.read("clips").select(["video_id", "start_frame", "end_frame"]).to_pylist()
     per: dict[str, list[tuple[int, int]]] = {}
     for r in rows:
         per.setdefault(r["video_id"], []).append((r["start_frame"], r["end_frame"]))
-    lengths = video_lengths(ds)
+    lengths = video_lengths(ds) if lengths is None else lengths
     wanted = sorted(set(videos)) if videos is not None else sorted(lengths)
     out: list[Gap] = []
     for vid in wanted:
@@ -88,10 +92,14 @@ def find_gaps(dataset: Dataset | str | os.PathLike, *, videos: Iterable[str] | N
     return out
 
 
-def unannotated_queue(dataset: Dataset | str | os.PathLike, *, min_frames: int = 1,
-                      limit: int | None = None) -> list[dict[str, Any]]:
-    """The ``unannotated`` queue: videos without clips and gaps, longest first (then by video, frame)."""
-    items = [g.to_json() for g in find_gaps(dataset, min_frames=min_frames)]
+def unannotated_queue(dataset: Dataset | str | os.PathLike, *, min_frames: int = 1, limit: int | None = None,
+                      clips: list[dict[str, Any]] | None = None,
+                      lengths: dict[str, int | None] | None = None) -> list[dict[str, Any]]:
+    """The ``unannotated`` queue: videos without clips and gaps, longest first (then by video, frame).
+
+    ``clips`` and ``lengths``: as for :func:`find_gaps`.
+    """
+    items = [g.to_json() for g in find_gaps(dataset, min_frames=min_frames, clips=clips, lengths=lengths)]
     items.sort(key=lambda g: (-g["frames"], g["video_id"], g["start"]))
     return items[:limit] if limit is not None else items
 

@@ -15,7 +15,7 @@ import contextlib
 import io
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import pyarrow as pa
@@ -25,6 +25,7 @@ from ..annotate.versions import current_version
 from ..dataset import Dataset
 from ..errors import ConfigError
 from ..fsutil import atomic_write_with
+from ..ids import id_problem
 from ..model.predict import Predictor, load_predictor
 from ..constants import CHECKPOINT_DEFAULT
 from .run import check_run, run_dir_for
@@ -90,20 +91,48 @@ def compare_run(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, *,
     return path
 
 
-def disagreement_queue(dataset: Dataset | str | os.PathLike, run: str | os.PathLike,
-                       limit: int | None = None) -> list[dict[str, Any]]:
-    """Clips ordered by disagreement (see the module docs); ``stale``: edited since the comparison."""
+def rank_disagreement(items: list[dict[str, Any]], commands: Mapping[str, str]) -> list[dict[str, Any]]:
+    """The compared clips that still exist (``commands``: clip id -> its command now), most
+    disagreement first; ``stale``: edited since the comparison.
+
+    >>> rows = [{"clip_id": "a", "command": "x", "action_differs": False, "bleu4": 0.2, "confidence": 0.9},
+    ...         {"clip_id": "b", "command": "y", "action_differs": True, "bleu4": 0.8, "confidence": 0.5}]
+    >>> [(r["clip_id"], r["stale"]) for r in rank_disagreement(rows, {"a": "x", "b": "z"})]
+    [('b', True), ('a', False)]
+    """
+    out = [{**it, "stale": commands.get(it["clip_id"]) != it["command"]} for it in items if it["clip_id"] in commands]
+    out.sort(key=lambda it: (not it["action_differs"], it["bleu4"],
+                             it["confidence"] if it["confidence"] is not None else np.inf, it["clip_id"]))
+    return out
+
+
+def comparison_path(dataset: Dataset | str | os.PathLike, run: str | os.PathLike) -> Path:
+    """Where ``propose`` kept its comparison of ``run`` (a name under ``DS/runs/``, or a run
+    folder) with the clips; ConfigError when there is none yet."""
     ds = Dataset.coerce(dataset)
+    if id_problem(str(run)) is None and (ds.root / "runs" / str(run) / FILE).is_file():
+        return ds.root / "runs" / str(run) / FILE  # the comparison outlives the run's checkpoints
     rdir = run_dir_for(ds, run)
     path = rdir / FILE
     if not path.exists():
         raise ConfigError(f"{rdir}: no comparison of run {rdir.name} with the clips yet; run propose with it first")
-    items = pq.read_table(path).to_pylist()
+    return path
+
+
+def compared_runs(dataset: Dataset | str | os.PathLike) -> list[str]:
+    """The runs under ``DS/runs/`` that ``propose`` compared with the clips (a ``disagreement`` queue each)."""
+    return sorted(p.parent.name for p in (Dataset.coerce(dataset).root / "runs").glob(f"*/{FILE}"))
+
+
+def disagreement_queue(dataset: Dataset | str | os.PathLike, run: str | os.PathLike,
+                       limit: int | None = None) -> list[dict[str, Any]]:
+    """Clips ordered by disagreement (see the module docs); ``stale``: edited since the comparison."""
+    ds = Dataset.coerce(dataset)
+    items = pq.read_table(comparison_path(ds, run)).to_pylist()
     now = {c["clip_id"]: c["command"] for c in ds.read("clips").select(["clip_id", "command"]).to_pylist()}
-    items = [{**it, "stale": now.get(it["clip_id"]) != it["command"]} for it in items if it["clip_id"] in now]
-    items.sort(key=lambda it: (not it["action_differs"], it["bleu4"],
-                               it["confidence"] if it["confidence"] is not None else np.inf, it["clip_id"]))
+    items = rank_disagreement(items, now)
     return items[:limit] if limit is not None else items
 
 
-__all__ = ["compare_run", "disagreement_queue", "sentence_bleu4", "FILE"]
+__all__ = ["compare_run", "disagreement_queue", "rank_disagreement", "comparison_path", "compared_runs", "sentence_bleu4",
+           "FILE"]

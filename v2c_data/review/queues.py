@@ -11,7 +11,9 @@ A queue is written as comma-separated terms, all of which a clip must meet:
 - ``since:TAG|VERSION``: the clip changed after that tag or version.
 
 Clips come in video order (video id, start frame), so a reviewer sees neighbours one after
-the other.
+the other. Two queues are not clip filters (:mod:`.worklists` fills them):
+``unannotated`` lists videos without clips and gaps between clips, longest first, and
+``disagreement:RUN`` the clips a run (``propose``) disagrees with most, most first.
 
 >>> q = parse_queue("unreviewed,action:carry,person:P03")
 >>> q.status, q.fields
@@ -19,7 +21,7 @@ the other.
 >>> parse_queue("colour:red")
 Traceback (most recent call last):
 ...
-v2c_data.errors.ConfigError: queue term 'colour:red': unknown key 'colour' (use status, action, verb, person, camera, activity, video, split, since, or uncertain / flagged)
+v2c_data.errors.ConfigError: queue term 'colour:red': unknown key 'colour' (use status, action, verb, person, camera, activity, video, split, since, disagreement, or uncertain / flagged / unannotated)
 >>> rows = [{"clip_id": "v_1", "video_id": "v", "start_frame": 0, "action": "carry", "status": "unreviewed"},
 ...         {"clip_id": "v_2", "video_id": "v", "start_frame": 9, "action": "take", "status": "accepted"}]
 >>> select(rows, parse_queue("unreviewed"))
@@ -52,9 +54,12 @@ class QueueSpec:
     flagged: bool = False
     fields: dict[str, str] = field(default_factory=dict)
     since: str | None = None
+    unannotated: bool = False  # the gaps, not clips
+    disagreement: str | None = None  # the run whose disagreement orders the clips
 
     def text(self) -> str:
-        parts = [self.status] if self.status else []
+        parts = ["unannotated"] * self.unannotated + ([f"disagreement:{self.disagreement}"] if self.disagreement else [])
+        parts += [self.status] if self.status else []
         parts += ["uncertain"] * self.uncertain + ["flagged"] * self.flagged
         parts += [f"{k}:{v}" for k, v in self.fields.items()]
         parts += [f"since:{self.since}"] if self.since else []
@@ -62,17 +67,26 @@ class QueueSpec:
 
     @property
     def menu(self) -> str:
-        """Which entry of :data:`QUEUES` this queue starts from."""
+        """Which entry of the page's queue menu this queue starts from.
+
+        >>> parse_queue("disagreement:r1,person:P03").menu
+        'disagreement:r1'
+        """
+        if self.unannotated:
+            return "unannotated"
+        if self.disagreement:
+            return f"disagreement:{self.disagreement}"
         return "uncertain" if self.uncertain else "flagged" if self.flagged else self.status or "all"
 
     def without(self, key: str) -> "QueueSpec":
         return QueueSpec(self.status, self.uncertain, self.flagged,
-                         {k: v for k, v in self.fields.items() if k != key}, self.since)
+                         {k: v for k, v in self.fields.items() if k != key}, self.since, self.unannotated,
+                         self.disagreement)
 
 
 def parse_queue(spec: str | None) -> QueueSpec:
     """Parse a queue spec (see the module docs); ConfigError names a bad term."""
-    status, uncertain, flagged, since = None, False, False, None
+    status, uncertain, flagged, since, unannotated, disagreement = None, False, False, None, False, None
     fields: dict[str, str] = {}
     for raw in (spec or "").split(","):
         term = raw.strip()
@@ -82,11 +96,13 @@ def parse_queue(spec: str | None) -> QueueSpec:
         if not sep:
             if term in STATUSES:
                 status = term
+            elif term == "unannotated":
+                unannotated = True
             elif term in ("uncertain", "flagged"):
                 uncertain, flagged = uncertain or term == "uncertain", flagged or term == "flagged"
             else:
                 raise ConfigError(f"queue term {term!r}: not a status ({', '.join(STATUSES)}), 'uncertain', "
-                                  "'flagged' or KEY:VALUE")
+                                  "'flagged', 'unannotated' or KEY:VALUE")
             continue
         if not value:
             raise ConfigError(f"queue term {term!r}: no value after ':'")
@@ -96,12 +112,16 @@ def parse_queue(spec: str | None) -> QueueSpec:
             status = value
         elif key == "since":
             since = value
+        elif key == "disagreement":
+            disagreement = value
         elif key in FIELDS:
             fields[key] = value
         else:
             raise ConfigError(f"queue term {term!r}: unknown key {key!r} (use status, {', '.join(FIELDS)}, since, "
-                              "or uncertain / flagged)")
-    return QueueSpec(status, uncertain, flagged, fields, since)
+                              "disagreement, or uncertain / flagged / unannotated)")
+    if unannotated and disagreement:
+        raise ConfigError("queue: 'unannotated' lists frames without clips, 'disagreement' lists clips: choose one")
+    return QueueSpec(status, uncertain, flagged, fields, since, unannotated, disagreement)
 
 
 def matches(row: Mapping[str, Any], q: QueueSpec, *, uncertain: set[str] | None = None,

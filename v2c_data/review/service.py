@@ -36,6 +36,7 @@ from ..errors import ConfigError, DatasetError, V2CError
 from .previews import DEFAULT_CONTEXT, Preview, ensure_preview, video_rows
 from .queues import QUEUES, QueueSpec, facet_counts, parse_queue, queue_counts, select
 from .state import FlagCache, State, StateCache
+from . import worklists
 
 CLIP_FIELDS = ("clip_id", "video_id", "start_frame", "end_frame", "command", "action", "verb", "split", "person",
                "camera", "activity", "clip_status")
@@ -84,13 +85,27 @@ class ReviewService:
                 "default_queue": self.default_queue, "context": self.context}
 
     def queue(self, spec: str | None) -> dict[str, Any]:
-        """The clip ids of a queue in review order, with counts per status, facet and queue."""
+        """The clip ids of a queue in review order, with counts per status, facet and queue.
+
+        The ``unannotated`` queue holds gaps: its ``ids`` are ``gap:VIDEO:START`` and ``gaps``
+        maps each to its frames (see :mod:`.worklists`).
+        """
         q = parse_queue(spec)
+        if q.unannotated:
+            q = worklists.gap_spec(q)  # the clip terms do not apply to frames without clips
         st = self.state()
         sets = self._sets(q, st)
-        return {"spec": q.text(), "menu": q.menu, "ids": select(st.rows, q, **sets),
-                "facets": facet_counts(st.rows, q, **sets), "queue_counts": queue_counts(st.rows, q, **sets),
-                "queues": [list(x) for x in QUEUES], "tags": sorted(an.tags(self.ds)), "version": st.version}
+        gaps = worklists.unannotated(self.ds, st.rows, q) if q.unannotated else None
+        extra, extra_counts = worklists.menu(self.ds, st.rows, q, sets["changed"], gaps)
+        out = {"spec": q.text(), "menu": q.menu, "ids": select(st.rows, q, **sets),
+               "facets": facet_counts(st.rows, q, **sets),
+               "queue_counts": {**queue_counts(st.rows, q, **sets), **extra_counts},
+               "queues": [list(x) for x in QUEUES] + extra, "tags": sorted(an.tags(self.ds)), "version": st.version}
+        if gaps is not None:
+            out.update({k: v for k, v in gaps.items() if k != "count"})
+        elif q.disagreement:
+            out.update(worklists.disagreement(self.ds, st.rows, q, sets))
+        return out
 
     def _sets(self, q: QueueSpec, st: State) -> dict[str, set[str] | None]:
         out: dict[str, set[str] | None] = {"uncertain": None, "flagged": None, "changed": None}

@@ -123,7 +123,7 @@ function renderFilters(q) {
   const spec = parseSpec(q.spec);
   const sc = Object.fromEntries(q.facets.status || []);
   const qopts = q.queues.map(([val, label]) => [val, `${label} (${q.queue_counts[val] ?? 0})`]);
-  fillSelect($("queue-status"), qopts, spec.status || "all");
+  fillSelect($("queue-status"), qopts, q.menu || spec.status || "all");
   for (const f of FACETS) {
     const counts = q.facets[f] || [];
     fillSelect($(`f-${f}`), [["", "any"], ...counts.map(([v, n]) => [v, `${v} (${n})`])], spec[f] || "");
@@ -135,7 +135,7 @@ function renderFilters(q) {
 
 async function loadQueue(spec, wantClip) {
   const q = await api("GET", `/api/queue?spec=${encodeURIComponent(spec)}`);
-  S.queue = { spec: q.spec, ids: q.ids, pos: -1 };
+  S.queue = { spec: q.spec, ids: q.ids, pos: -1, gaps: q.gaps || null };
   renderFilters(q);
   let pos = wantClip ? q.ids.indexOf(wantClip) : -1;
   if (pos < 0) {
@@ -150,7 +150,7 @@ async function loadQueue(spec, wantClip) {
 async function refreshCounts() {
   try {
     const q = await api("GET", `/api/queue?spec=${encodeURIComponent(S.queue.spec)}`);
-    if (q.spec === S.queue.spec) mergeQueue(q.ids);
+    if (q.spec === S.queue.spec) { S.queue.gaps = q.gaps || null; mergeQueue(q.ids); }
     renderFilters(q);
     renderQueuePos();
   } catch (_) { /* counts are a convenience; the next queue load shows them */ }
@@ -159,7 +159,7 @@ async function refreshCounts() {
 // The queue after a write: a clip that left it (accepted, say) is shown off-queue, and J / K
 // go on from where it was, so header, menu and position count the same clips.
 function mergeQueue(fresh) {
-  const q = S.queue, cur = S.view ? S.view.clip.clip_id : null;
+  const q = S.queue, cur = viewKey();
   const at = cur ? q.ids.indexOf(cur) : -1;
   if (cur && at >= 0 && fresh.indexOf(cur) < 0) {
     const index = new Map(fresh.map((id, k) => [id, k]));
@@ -171,7 +171,7 @@ function mergeQueue(fresh) {
 
 function renderQueuePos() {
   const q = S.queue;
-  const inq = S.view ? q.ids.indexOf(S.view.clip.clip_id) : -1;
+  const inq = S.view ? q.ids.indexOf(viewKey()) : -1;
   if (inq >= 0) q.pos = inq;
   const el = $("queue-pos");
   el.dataset.inQueue = inq >= 0 ? "1" : "0";
@@ -182,7 +182,7 @@ function renderQueuePos() {
 
 function rememberPosition() {
   if (!S.view) return;
-  const h = S.view.gap ? new URLSearchParams({ video: S.view.clip.video_id, frame: String(S.shown ?? S.view.clip.start_frame) })
+  const h = S.view.gap ? new URLSearchParams({ video: S.view.clip.video_id, frame: String(S.shown ?? S.view.clip.start_frame), q: S.queue.spec })
     : new URLSearchParams({ q: S.queue.spec, clip: S.view.clip.clip_id });
   history.replaceState(null, "", `#${h.toString()}`);
   localStorage.setItem(`v2c-pos:${S.queue.spec}`, String(Math.max(S.queue.pos, 0)));
@@ -779,11 +779,11 @@ function neighbour(d) {
 function queueStep(d) {
   const q = S.queue;
   if (!q.ids.length) return;
-  const off = !S.view || q.ids.indexOf(S.view.clip.clip_id) < 0;  // off-queue: pos is where the clip was
+  const off = !S.view || q.ids.indexOf(viewKey()) < 0;  // off-queue: pos is where the clip was
   const p = Math.max(0, Math.min(q.ids.length - 1, off ? (d > 0 ? q.pos : q.pos - 1) : q.pos + d));
-  if (p === q.pos && S.view && q.ids[p] === S.view.clip.clip_id) { setSave(d > 0 ? "end of the queue" : "start of the queue"); return; }
+  if (p === q.pos && S.view && q.ids[p] === viewKey()) { setSave(d > 0 ? "end of the queue" : "start of the queue"); return; }
   q.pos = p;
-  openClip(q.ids[p]).catch((e) => showError(e.message));
+  openItem(q.ids[p]).catch((e) => showError(e.message));
 }
 
 // ---------------------------------------------------------------- keys
@@ -853,7 +853,7 @@ function wireFields() {
   for (const id of ["queue-status", ...FACETS.map((f) => `f-${f}`), "f-since"]) {
     $(id).addEventListener("change", async () => {
       const first = await loadQueue(buildSpec(), null);
-      await openClip(first);
+      await openItem(first);
       $(id).blur();
     });
   }
@@ -950,7 +950,7 @@ async function main() {
     const first = await loadQueue(spec, h.get("clip"));
     api("GET", "/api/vocabulary").then((v) => { S.vocab = v; }).catch(() => {});
     if (h.has("video")) await openAt(h.get("video"), Number(h.get("frame") || 0));
-    else await openClip(first);
+    else await openItem(first);
   } catch (e) {
     showError(e.message);
   }
@@ -977,8 +977,21 @@ async function openAt(videoId, frame) {
   renderClip();
   $("s-clip").textContent = `gap ${g.start}–${g.end - 1} (${g.frames} frames, no clip)`;
   loadHistory();
+  renderQueuePos();
   await loadPreview(S.view, token, frame);
   rememberPosition();
+}
+
+// The unannotated queue holds gaps, not clips: its ids are "gap:VIDEO:START" and S.queue.gaps
+// has their frames. The item on screen is named the same way, so J / K and the position count it.
+function viewKey() {
+  if (!S.view) return null;
+  return S.view.gap ? `gap:${S.view.clip.video_id}:${S.view.clip.start_frame}` : S.view.clip.clip_id;
+}
+
+function openItem(id) {
+  const g = id && S.queue.gaps ? S.queue.gaps[id] : null;
+  return g ? openAt(g.video_id, g.start) : openClip(id);
 }
 
 function nextGap() {
