@@ -212,3 +212,37 @@ def test_unannotated_and_disagreement_queues_in_the_menu(browser, server, create
     check_frame(pg, 50)  # its preview is in: the clip's first frame on screen
     pg.screenshot(path=str(tmp_path / "disagreement.png"))
     assert not pg.errors
+
+
+RECORD_IMPLIED = """() => { window.__rec = []; const c = document.getElementById('command');
+    const rec = () => window.__rec.push([c.value, document.getElementById('implied').textContent,
+                                         document.getElementById('implied-note').textContent]);
+    c.addEventListener('input', rec);
+    new MutationObserver(rec).observe(document.getElementById('implied').parentElement,
+                                      {subtree: true, childList: true, characterData: true}); }"""
+
+
+def test_a_gap_has_no_clip_buttons_and_the_implied_line_follows_the_typing(browser, server, tmp_path):  # noqa: F811
+    pg = page_at(browser, server, f"video={NEW}&frame=60")
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true && window.__v2c.preview")
+    check_frame(pg, 60)
+    for b in ("#btn-accept", "#btn-reject", "#btn-undo"):
+        assert not pg.is_visible(b) and pg.is_disabled(b), b
+    pg.wait_for_function("() => document.getElementById('implied-note').textContent === 'empty command'")
+    pg.evaluate(RECORD_IMPLIED)
+    pg.keyboard.press("[")
+    pg.keyboard.press("N")  # the command field opens for the new clip
+    pg.keyboard.type("righthand take cup", delay=40)
+    pg.wait_for_function("() => document.getElementById('implied').dataset.command === 'righthand take cup'")
+    rec = pg.evaluate("window.__rec")
+    assert rec and rec[-1][0] == "righthand take cup"
+    stale = [r for r in rec if r[0].strip() and ("empty command" in r[2] or r[1] == "—")]
+    assert not stale, stale[:3]  # never the empty field's answer while the field holds text
+    want = pg.evaluate("() => api('POST', '/api/implied-action', {command: 'righthand take cup'})")
+    assert pg.text_content("#implied") == want["action"] == "take"
+    pg.screenshot(path=str(tmp_path / "gap-typing.png"))
+    pg.keyboard.press("Escape")
+    pg.evaluate("() => openClip('P04_cam01_P04_coffee_1')")
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id === 'P04_cam01_P04_coffee_1'")
+    assert pg.is_visible("#btn-accept") and pg.is_enabled("#btn-accept") and pg.is_visible("#btn-undo")
+    assert not pg.errors

@@ -291,6 +291,16 @@ function renderClip() {
   ];
   for (const t of S.view.flags || []) lines.push(`validate: ${t}`);
   for (const t of lines) { const d = document.createElement("div"); d.textContent = t; info.append(d); }
+  renderGapButtons();
+}
+
+// On a gap there is no clip to accept, reject or undo: those buttons are disabled, and the
+// style sheet hides them while body[data-gap] is "1" (roles hide them with the hidden attribute).
+function renderGapButtons() {
+  const gap = Boolean(S.view && S.view.gap);
+  document.body.dataset.gap = gap ? "1" : "0";
+  for (const id of ["btn-accept", "btn-reject"]) $(id).disabled = gap;
+  if (gap) { $("btn-undo").disabled = true; $("btn-undo").title = "no clip here: nothing to undo"; }
 }
 
 function renderSelected() {
@@ -546,7 +556,7 @@ async function saveCommand() {
 }
 
 function review(status) {
-  if (!S.view) return null;
+  if (!S.view || S.view.gap) return null;
   const comment = $("comment").value;
   return enqueueWrite(S.view.clip.clip_id, (r) => `${status} → version ${r.version}`,
                       { path: "review", body: () => ({ status, comment }) });
@@ -560,21 +570,42 @@ function saveComment() {
 }
 
 function undoLast() {
-  if (!S.view) return null;
+  if (!S.view || S.view.gap) return null;
   if ($("btn-undo").disabled) { setSave(`not undone: ${$("btn-undo").title}`); return null; }
   const reason = reasonFor("undo");
   return enqueueWrite(S.view.clip.clip_id, (r) => `undid batch ${r.undone} → version ${r.version}`,
                       { path: "undo", body: () => ({ reason }) });
 }
 
+// The implied-action line says which text its answer is for (data-command). While the field
+// holds other text it shows "…", never the answer for the text before; an empty field needs
+// no server ("empty command" at once).
+function commandKey(text) { return text.trim().split(/\s+/).filter(Boolean).join(" ").toLowerCase(); }
+
+function impliedPending(text) {
+  const el = $("implied"), key = commandKey(text);
+  if (!key) {
+    el.textContent = "—"; el.dataset.action = ""; el.dataset.command = "";
+    $("implied-note").textContent = "empty command";
+    return true;
+  }
+  if (el.dataset.command !== key || el.textContent === "…") {
+    el.textContent = "…"; el.dataset.action = ""; delete el.dataset.command;
+    $("implied-note").textContent = "";
+  }
+  return false;
+}
+
 let impliedTimer = null;
 function impliedLater(delay = 120) {
   clearTimeout(impliedTimer);
+  if (impliedPending($("command").value)) return;
   impliedTimer = setTimeout(async () => {
     const text = $("command").value;
     try {
       const r = await api("POST", "/api/implied-action", { command: text });
       if ($("command").value !== text) return;
+      $("implied").dataset.command = commandKey(text);
       $("implied").textContent = r.action ?? "—";
       $("implied").dataset.action = r.action ?? "";
       const notes = [];
