@@ -246,3 +246,58 @@ def test_a_gap_has_no_clip_buttons_and_the_implied_line_follows_the_typing(brows
     pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id === 'P04_cam01_P04_coffee_1'")
     assert pg.is_visible("#btn-accept") and pg.is_enabled("#btn-accept") and pg.is_visible("#btn-undo")
     assert not pg.errors
+
+
+def drag_frames(pg, a: int, b: int) -> None:
+    """Press the mouse on frame ``a`` of the whole-video timeline, move, release on frame ``b``."""
+    xs = pg.evaluate("""([a, b]) => { const c = document.getElementById('tl-video'), r = c.getBoundingClientRect();
+        const to = window.__v2c.view.video.frames, w = c.clientWidth;
+        return [a, (a + b) / 2, b].map((f) => r.left + c.clientLeft + (f + 0.5) / to * w); }""", [a, b])
+    box = pg.locator("#tl-video").bounding_box()
+    y = box["y"] + box["height"] / 2
+    pg.mouse.move(xs[0], y)
+    pg.mouse.down()
+    pg.mouse.move(xs[1], y)
+    pg.mouse.move(xs[2], y)
+    pg.mouse.up()
+
+
+def test_drag_on_the_timeline_creates_a_clip_on_the_gap(browser, server, create_ds, tmp_path):  # noqa: F811
+    assert clips_of(create_ds, NEW) == []
+    late = page_at(browser, server, f"video={NEW}&frame=70")  # opened before anything is created: a stale base
+    late.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true && window.__v2c.preview")
+    pg = page_at(browser, server, f"video={NEW}&frame=5")
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true && window.__v2c.preview")
+    drag_frames(pg, 10, 29)  # down on frame 10, up on frame 29: [ ] N
+    pg.wait_for_function("() => document.activeElement.id === 'command'")
+    assert pg.get_attribute("body", "data-mark") == "10-30"
+    assert pg.text_content("#t-save").startswith("new clip 10–29: type its command")
+    pg.keyboard.type("righthand take cup")
+    pg.keyboard.press("Enter")
+    settle(pg)
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+    assert clips_of(create_ds, NEW) == [(10, 30, f"{NEW}_1")]
+    assert [e.command for e in an.history(create_ds, f"{NEW}_1")][:1] == ["add"]  # one batch of the annotate API
+    # on the gap after it, a drag from frame 60 back over the new clip is clamped to the gap, and says so
+    pg.keyboard.press("G")
+    pg.wait_for_function("() => window.__v2c.view.gap === true && window.__v2c.view.clip.start_frame === 30 "
+                         "&& window.__v2c.preview")
+    drag_frames(pg, 60, 20)
+    pg.wait_for_function("() => document.activeElement.id === 'command'")
+    assert pg.get_attribute("body", "data-mark") == "30-61"
+    msg = pg.text_content("#t-save")
+    assert "clamped to the gap 30–89" in msg and f"{NEW}_1" in msg, msg
+    pg.screenshot(path=str(tmp_path / "drag-clamped.png"))
+    pg.keyboard.type("lefthand open lid")
+    pg.keyboard.press("Enter")
+    settle(pg)
+    assert [c[:2] for c in clips_of(create_ds, NEW)] == [(10, 30), (30, 61)]
+    # the page opened before either creation drags over the same frames: refused as stale, no overlap
+    drag_frames(late, 50, 70)
+    late.wait_for_function("() => document.activeElement.id === 'command'")
+    late.keyboard.type("wait")
+    late.keyboard.press("Enter")
+    settle(late)
+    assert late.is_visible("#stale") and "changed since version" in late.text_content("#stale-text")
+    assert [c[:2] for c in clips_of(create_ds, NEW)] == [(10, 30), (30, 61)]
+    assert not pg.errors and not late.errors

@@ -759,14 +759,14 @@ function drawTimelines() {
 function attachDrag(canvas, key) {
   canvas.addEventListener("pointerdown", (ev) => {
     const t = TL[key];
-    if (!t || !S.view) return;
+    if (!t || !S.view || S.view.gap) return;  // on a gap a drag marks a new clip (attachGapDrag)
     const x = ev.offsetX, c = pending(S.view.clip);
     const near = (f) => Math.abs(t.X(f) - x) <= 6;
     const which = near(c.start_frame) ? "start" : near(c.end_frame) ? "end" : null;
     if (!which) {  // a click elsewhere jumps there (inside the preview) or opens the clip under it
       const f = Math.floor(t.from + (x / t.w) * (t.to - t.from));
       if (S.preview && f >= S.preview.frames[0] && f <= S.preview.frames.at(-1)) jumpTo(f);
-      else { const hit = S.view.neighbours.find((n) => n.start_frame <= f && f < n.end_frame); if (hit) openClip(hit.clip_id); }
+      else { const hit = S.view.neighbours.find((n) => n.start_frame <= f && f < n.end_frame); if (hit) openClip(hit.clip_id); else openAt(S.view.clip.video_id, f); }
       return;
     }
     S.selected = which;
@@ -894,6 +894,8 @@ function wireFields() {
   }
   attachDrag($("tl-video"), "video");
   attachDrag($("tl-detail"), "detail");
+  attachGapDrag($("tl-video"), "video");
+  attachGapDrag($("tl-detail"), "detail");
   window.addEventListener("resize", drawTimelines);
 }
 
@@ -1054,14 +1056,70 @@ function drawMarks(g, X, top, h) {
   for (const f of [m.start, m.end]) if (f !== null) g.fillRect(X(f) - 1, top, 2, h - top);
 }
 
-function startCreate() {
+function startCreate(note = "") {
   const m = S.mark, g = S.view.clip;
   if (m.start === null && m.end === null) { setSave("mark the new clip first: [ at its first frame, ] at its last"); return; }
   if (m.start === null) m.start = g.start_frame;
   if (m.end === null) m.end = g.end_frame;
+  document.body.dataset.mark = `${m.start}-${m.end}`;
+  drawTimelines();
   $("command").value = "";
   $("command").focus();
-  setSave(`new clip ${m.start}–${m.end - 1}: type its command, Enter creates it`);
+  impliedLater(0);
+  setSave(`new clip ${m.start}–${m.end - 1}${note}: type its command, Enter creates it`);
+}
+
+// On a gap, a drag across either timeline marks a new clip: the frame under the pointer going
+// down and the one going up are its first and last ([ and ]), then N (the command field opens;
+// Enter creates it through the same path as the keys). A drag reaching over a clip is clamped
+// to the open gap, and says so; a drag that starts on a clip or another gap opens that instead.
+function frameAtX(t, x) { return Math.max(0, Math.min(t.to - 1, Math.floor(t.from + (x / t.w) * (t.to - t.from)))); }
+
+function gapDragRange(a, b) {
+  const g = S.view.clip;
+  let start = Math.min(a, b), end = Math.max(a, b) + 1, note = "";
+  if (start < g.start_frame || end > g.end_frame) {
+    const hit = S.view.neighbours.filter((n) => n.start_frame < end && start < n.end_frame).map((n) => n.clip_id);
+    start = Math.max(start, g.start_frame); end = Math.min(end, g.end_frame);
+    note = ` (clamped to the gap ${g.start_frame}–${g.end_frame - 1}: the drag reached over ${hit.join(", ") || "the gap's end"})`;
+  }
+  return { start, end, note };
+}
+
+function attachGapDrag(canvas, key) {
+  canvas.addEventListener("pointerdown", (ev) => {
+    const t = TL[key];
+    if (!t || !S.view || !S.view.gap || ev.button !== 0) return;
+    const f = frameAtX(t, ev.offsetX), g = S.view.clip;
+    if (f < g.start_frame || f >= g.end_frame) {
+      const hit = S.view.neighbours.find((n) => n.start_frame <= f && f < n.end_frame);
+      if (hit) openClip(hit.clip_id); else openAt(g.video_id, f);
+      return;
+    }
+    canvas.setPointerCapture(ev.pointerId);
+    TL.make = { key, from: f, to: f };
+  });
+  canvas.addEventListener("pointermove", (ev) => {
+    const d = TL.make, t = TL[key];
+    if (!d || d.key !== key) return;
+    d.to = frameAtX(t, ev.offsetX);
+    const r = gapDragRange(d.from, d.to);
+    S.mark = { start: r.start, end: r.end };
+    drawTimelines();
+  });
+  canvas.addEventListener("pointerup", (ev) => {
+    const d = TL.make, t = TL[key];
+    if (!d || d.key !== key) return;
+    TL.make = null;
+    d.to = frameAtX(t, ev.offsetX);
+    if (d.to === d.from) {  // a click: go to that frame
+      if (S.preview && d.from >= S.preview.frames[0] && d.from <= S.preview.frames.at(-1)) jumpTo(d.from);
+      return;
+    }
+    const r = gapDragRange(d.from, d.to);
+    S.mark = { start: r.start, end: r.end };
+    startCreate(r.note);
+  });
 }
 
 // Structural writes are queued with the others (one at a time, each with the version read).
