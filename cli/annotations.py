@@ -7,8 +7,10 @@ import click
 from rich.markup import escape
 from rich.table import Table
 
+from v2c_data import Dataset
 from v2c_data.annotations import FORMATS
 from v2c_data.annotations.export import EXPORT_FORMATS, export_dataset
+from v2c_data.annotations.proposed import left_out_note, proposed_count
 from v2c_data.annotations.tools import NOT_EXPORTED
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.info import dataset_info
@@ -87,6 +89,9 @@ def export_cmd(dataset, fmt, out, features, version, media_url, playable):
     options = {"features": features, "media_url": media_url, "playable": playable}
     for p in export_dataset(dataset, fmt, out, **{k: v for k, v in options.items() if v}):
         console.print(f"wrote {p}")
+    left_out = left_out_note(proposed_count(Dataset.coerce(dataset)))
+    if left_out:
+        err_console.print(f"[yellow]not exported:[/] {escape(left_out)}", highlight=False)
     for what in NOT_EXPORTED.get(fmt, ()):
         err_console.print(f"[yellow]not in a {fmt} export:[/] {escape(what)}", highlight=False)
 

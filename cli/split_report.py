@@ -8,6 +8,7 @@ from click.core import ParameterSource
 from rich.markup import escape
 from rich.table import Table
 
+from v2c_data.annotations.proposed import left_out_note
 from v2c_data.errors import ConfigError
 from v2c_data.report import REPORT_FORMATS, write_report
 from v2c_data.split import (GROUP_CHOICES, STRATIFY_CHOICES, SplitOptionsConflict, SplitResult, SplitSummary,
@@ -35,7 +36,8 @@ def split_cmd(dataset, ratio, seed, stratify, group, keep_released):
 
     The same clips and seed give a byte-identical clips.parquet on any machine. With
     stratification every action class is within one clip of its share; a class with a
-    single clip goes to train (with a warning).
+    single clip goes to train (with a warning). Clips a run proposed that nobody accepted
+    yet (review status proposed) are left out, and counted.
 
     The released IIT-V2C split is per clip, so it leaks: nearly every video has clips in
     both train and test. Use --group video (or person) to keep videos (people) apart;
@@ -63,6 +65,9 @@ def split_cmd(dataset, ratio, seed, stratify, group, keep_released):
     for w in r.warnings:
         err_console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False, soft_wrap=True)
     _print_split(dataset, r)
+    if r.proposed_left_out:
+        console.print(f"not split: {escape(left_out_note(r.proposed_left_out))}; accept them (review page, A) "
+                      "and split again", highlight=False, soft_wrap=True)
 
 
 def _print_split(dataset: str, r: SplitResult) -> None:

@@ -59,6 +59,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .actions.tag import recount_actions
+from .annotations.proposed import proposed_mask
 from .dataset import Dataset
 from .errors import ConfigError
 from .schemas import get_schema
@@ -605,6 +606,7 @@ class SplitResult:
     written: bool
     warnings: list[str]
     summary: SplitSummary
+    proposed_left_out: int = 0  # a run's proposals nobody accepted: not split (see annotations.proposed)
 
     @property
     def achieved_ratio(self) -> float | None:
@@ -627,7 +629,9 @@ def split_dataset(dataset: Dataset | str | os.PathLike, ratio: float | None = No
     ``dataset.json`` under ``"split"``. When the dataset has an ``actions.parquet`` (after
     ``tag-actions``), its per-split counts (``count_train`` / ``count_test`` /
     ``count_other``) are recomputed from the new split and the file rewritten. Warnings are returned and also issued as
-    :class:`SplitWarning`.
+    :class:`SplitWarning`. Clips a run proposed that nobody accepted yet (review status
+    ``proposed``) are left out: not assigned, not counted, their split kept as it was;
+    ``proposed_left_out`` says how many (see :mod:`v2c_data.annotations.proposed`).
 
     >>> import tempfile, pathlib, warnings
     >>> from v2c_data.annotations.importer import import_annotations
@@ -654,17 +658,24 @@ def split_dataset(dataset: Dataset | str | os.PathLike, ratio: float | None = No
     clips, base_version = ds.read_versioned("clips")
     if clips.num_rows == 0:
         raise ConfigError(f"{ds.path('clips')}: no clips to split; import annotations first (v2c-data import)")
+    proposal = proposed_mask(ds, clips)  # a run's proposals nobody accepted: not split, their split kept
+    data = clips.filter(pc.invert(proposal))
+    if data.num_rows == 0:
+        raise ConfigError(f"{ds.path('clips')}: all {clips.num_rows} clips are proposals a run made that nobody "
+                          "accepted yet (review status 'proposed'); accept or fix some first")
     if keep_released:
-        new_split, msgs, params = _released(clips), [], {"method": "released"}
+        new_split, msgs, params = _released(data), [], {"method": "released"}
     else:
-        a = assign_split(clips, **opts)
+        a = assign_split(data, **opts)
         new_split, msgs = a.split_array(), a.warnings
         method = "grouped" if a.group != "none" else ("stratified" if a.stratify == "action" else "random")
         params = {"method": method, "ratio": float(opts["ratio"]), "seed": int(opts["seed"]),
                   "stratify": a.stratify, "group": a.group}
+    if data.num_rows < clips.num_rows:
+        new_split = pc.replace_with_mask(clips.column("split").combine_chunks(), pc.invert(proposal), new_split)
     with ds.lock():
         changed, out = _write_split(ds, clips, new_split, base_version)
-        summary = split_summary(out, params.get("ratio"))
+        summary = split_summary(out.filter(pc.invert(proposal)), params.get("ratio"))
         params["achieved_ratio"] = summary.ratio_achieved
         if changed or ds.meta.get("split") != params:
             ds.meta["split"] = params
@@ -673,9 +684,10 @@ def split_dataset(dataset: Dataset | str | os.PathLike, ratio: float | None = No
         warnings.warn(m, SplitWarning, stacklevel=2)
     train, test = summary.splits.get(TRAIN), summary.splits.get(TEST)
     return SplitResult(method=params["method"], ratio=params.get("ratio"), seed=params.get("seed"),
-                       stratify=params.get("stratify"), group=params.get("group"), clips=clips.num_rows,
+                       stratify=params.get("stratify"), group=params.get("group"), clips=data.num_rows,
                        train=train.clips if train else 0, test=test.clips if test else 0, changed=changed,
-                       written=bool(changed), warnings=msgs, summary=summary)
+                       written=bool(changed), warnings=msgs, summary=summary,
+                       proposed_left_out=clips.num_rows - data.num_rows)
 
 
 def _released(clips: pa.Table) -> pa.Array:

@@ -24,7 +24,7 @@ from .tabular import parse_tabular
 
 # The built-in modules first, so the order of the choices stays the same; any other module after.
 _FIRST = ("iit_v2c", "breakfast", "tabular")
-_NOT_FORMATS = {"common", "importer", "export", "validate",  # the stages that use the formats
+_NOT_FORMATS = {"common", "importer", "export", "validate", "proposed",  # the stages that use the formats
                 "segments", "timecode"}  # shared by the annotation-tool formats
 
 

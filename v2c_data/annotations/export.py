@@ -15,6 +15,7 @@ from typing import Any
 
 from . import format_iit_v2c
 from ..dataset import Dataset
+from .proposed import without_proposed
 from ..errors import ConfigError
 from ..fsutil import atomic_write_bytes
 from ..records import ADDED_FORMAT, PROPOSED_FORMAT, ClipRecord
@@ -30,8 +31,7 @@ def _ordered_rows(ds: Dataset) -> list[ClipRecord]:
     from a run's proposals) right after the clip of its video that starts last before it (it
     comes from no file). A run's proposals (review status ``proposed``) are not annotations
     until a person accepts or fixes them: left out."""
-    proposed = {r["clip_id"] for r in ds.read("reviews").to_pylist() if r["status"] == "proposed"}
-    rows = [ClipRecord.from_row(r) for r in ds.read("clips").to_pylist() if r["clip_id"] not in proposed]
+    rows = [ClipRecord.from_row(r) for r in without_proposed(ds, ds.read("clips"))[0].to_pylist()]
     added = (ADDED_FORMAT, PROPOSED_FORMAT)
     imported: dict[str, list[ClipRecord]] = {}
     for r in rows:

@@ -25,8 +25,10 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
+import pyarrow.compute as pc
 import torch
 
+from ..annotations.proposed import without_proposed
 from ..dataset import Dataset
 from ..errors import ConfigError, FeatureError
 from ..features.store import FeatureStore
@@ -42,6 +44,7 @@ class ClipList:
     commands: list[str]
     actions: np.ndarray  # int64 class ids, IGNORE_ACTION where a clip has no label
     action_names: list[str | None]
+    proposed_left_out: int = 0  # proposals nobody accepted that the part would otherwise hold (load_clips)
 
     def __len__(self) -> int:
         return len(self.clip_ids)
@@ -53,9 +56,17 @@ class ClipList:
 
 
 def load_clips(ds: Dataset, split: str | None, store: FeatureStore, need_features: bool = True) -> tuple[ClipList, list[str]]:
-    """Clips of ``split`` (all clips when None) that have features, and the ids that have none."""
-    t = ds.read("clips").select(["clip_id", "command", "split", "action", "action_id"]).to_pydict()
-    rows = [i for i, s in enumerate(t["split"]) if split is None or s == split]
+    """Clips of ``split`` (all clips when None) that have features, and the ids that have none.
+
+    A run's proposals that nobody accepted are no training or test data: left out, and
+    counted in ``proposed_left_out`` (:mod:`v2c_data.annotations.proposed`).
+    """
+    table = ds.read("clips").select(["clip_id", "command", "split", "action", "action_id"])
+    if split is not None:
+        table = table.filter(pc.equal(table.column("split"), split))
+    table, left_out = without_proposed(ds, table)
+    t = table.to_pydict()
+    rows = list(range(table.num_rows))
     missing = [t["clip_id"][i] for i in rows if t["clip_id"][i] not in store]
     if need_features:
         rows = [i for i in rows if t["clip_id"][i] in store]
@@ -63,7 +74,7 @@ def load_clips(ds: Dataset, split: str | None, store: FeatureStore, need_feature
     acts = np.array([IGNORE_ACTION if t["action_id"][i] is None else int(t["action_id"][i]) for i in rows],
                     dtype=np.int64)
     return ClipList([t["clip_id"][i] for i in rows], [t["command"][i] for i in rows], acts,
-                    [t["action"][i] for i in rows]), missing
+                    [t["action"][i] for i in rows], left_out), missing
 
 
 def class_names(ds: Dataset) -> list[str]:

@@ -47,6 +47,7 @@ import numpy as np
 import torch
 
 from .. import __version__
+from ..annotations.proposed import left_out_note
 from ..dataset import Dataset
 from ..constants import AMP_CHOICES, CHECKPOINT_DEFAULT, INIT_STATE_CHOICES, VAL_CHOICES, WORD_INPUT_CHOICES
 from ..errors import ConfigError, DatasetError
@@ -499,11 +500,13 @@ def _load_data(ds: Dataset, store: Any, config: TrainConfig) -> _Data:
                               "first, or train EDNet with --no-classifier")
         if not (train_clips.actions != IGNORE_ACTION).any():
             raise ConfigError("no training clip has an action label; run 'v2c-data tag-actions' first")
+    left_out = train_clips.proposed_left_out  # a run's proposals nobody accepted: no training data
     val_clips: ClipList | None = None
     if config.val == "holdout":
         train_clips, val_clips = holdout_split(train_clips, config.val_fraction, config.seed)
     elif config.val == "test":
         val_clips, _ = load_clips(ds, config.test_split, store)
+        left_out += val_clips.proposed_left_out
         if not len(val_clips):
             raise ConfigError(f"--val test: no '{config.test_split}' clips with features")
     train_clips = cap_words(train_clips, config.max_words)
@@ -522,6 +525,8 @@ def _load_data(ds: Dataset, store: Any, config: TrainConfig) -> _Data:
             "max_len": max_len, "features": {k: v for k, v in store.meta.items() if k != "complete"},
             "clips": {"train": len(train_clips), "val": len(val_clips) if val_clips is not None else 0,
                       "train_without_features": len(missing)}}
+    if left_out:  # only then: the clips of a run made before proposals existed compare equal
+        conf["clips"]["proposed_left_out"] = left_out
     return _Data(train_clips, val_clips, classes, vocab, model_cfg, conf)
 
 
@@ -672,6 +677,9 @@ def _train(ds: Dataset, store, run_dir: Path, config: TrainConfig, resume: bool,
         return done
     if resume and not old_conf:
         reporter("train-baseline", emit).note(f"no run {config.run_name} yet: starting it")
+    left_out = left_out_note(data.conf["clips"].get("proposed_left_out", 0))
+    if left_out:
+        reporter("train-baseline", emit).note(left_out)
     st = _build(store, config, data, ckpt, device, run_dir)
     if st.precision is not None and st.precision.warning:
         reporter("train-baseline", emit).note(f"warning: {st.precision.warning}")
@@ -697,7 +705,7 @@ def _train(ds: Dataset, store, run_dir: Path, config: TrainConfig, resume: bool,
     _epochs(run_dir, config, data, st, train_data=train_data, val_data=val_data, device=device, emit=emit,
             epochs=epochs)
     epochs.finish()
-    return TrainResult(run_dir, config.epochs, st.best_epoch, st.best_val, st.history)
+    return TrainResult(run_dir, config.epochs, st.best_epoch, st.best_val, st.history, note=left_out)
 
 
 def load_run_model(run_dir: str | os.PathLike, checkpoint: str = "auto", device: str | torch.device = "cpu"

@@ -21,6 +21,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..annotations.proposed import proposed_ids
 from ..annotate.versions import current_version
 from ..dataset import Dataset
 from ..errors import ConfigError
@@ -51,7 +52,7 @@ def sentence_bleu4(references: list[str], predictions: list[str]) -> list[float]
 
 
 def _rows(ds: Dataset, pr: Predictor) -> list[dict[str, Any]]:
-    proposed = {r["clip_id"] for r in ds.read("reviews").to_pylist() if r["status"] == "proposed"}
+    proposed = proposed_ids(ds)
     cols = ["clip_id", "video_id", "start_frame", "end_frame", "command", "action"]
     clips = [c for c in ds.read("clips").select(cols).to_pylist() if c["clip_id"] not in proposed
              and c["clip_id"] in pr.store]

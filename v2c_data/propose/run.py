@@ -27,6 +27,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..annotations.proposed import proposed_ids
 from ..annotate.consequences import retag
 from ..annotate.rules import normalise_command
 from ..annotations.common import make_record
@@ -196,7 +197,7 @@ def propose(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, *, vid
     gaps = find_gaps(ds, videos=videos, min_frames=min_frames or 2 * every)
     res = ProposeResult(name, f"model:{name}", frame_set_name(pr.conf["train"]["features"], every))
     res.gaps = len(gaps)
-    proposed = {r["clip_id"] for r in ds.read("reviews").to_pylist() if r["status"] == "proposed"}
+    proposed = proposed_ids(ds)
     all_vids = sorted({g.video_id for g in gaps} | set(lengths))
     job = _Job(ds, pr, bb, pr.device, video_paths(ds, all_vids, None, "auto", "ch0"), lengths, res.frame_set)
     tracks = _fit_tracks(job, fit_videos, proposed)
