@@ -24,20 +24,19 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from machine import drop_scratch, print_machine  # noqa: E402
+from machine import drop_scratch  # noqa: E402
+from proposal_common import proposal_setup, results as emit  # noqa: E402
 from review_helpers import CHROMIUM, CHROMIUM_ARGS, start_server  # noqa: E402
 
 from v2c_data import Dataset  # noqa: E402
 from v2c_data.annotate.agree import temporal_iou  # noqa: E402
 from v2c_data.propose import propose  # noqa: E402
-from v2c_data.synthetic.proposals import make_proposal_setup  # noqa: E402
 from v2c_data.synthetic.videos import make_synthetic  # noqa: E402
 from v2c_data.video.register import add_videos  # noqa: E402
 
@@ -203,14 +202,9 @@ def main() -> None:
     ap.add_argument("--clips", type=int, default=110, help="clips of the long video (about 26 frames each)")
     ap.add_argument("--keep", action="store_true")
     a = ap.parse_args()
-    import torch
     from playwright.sync_api import sync_playwright
 
-    torch.set_num_threads(1)
-    print_machine()
-    work = Path(tempfile.mkdtemp(prefix="bench-session-"))
-    s = make_proposal_setup(work / "setup", n_videos=8, held_out=1, clips_per_video=8, epochs=60, input_size=64,
-                            frames=8)
+    work, s = proposal_setup("bench-session-", "setup", n_videos=8, held_out=1, clips_per_video=8, epochs=60)
     long = make_synthetic(work / "long", n_videos=1, clips_per_video=a.clips, seed=77, layouts=("flat",),
                           gap_prob=0.0, min_len=12, max_len=40)
     src = next(iter(long.videos.values()))
@@ -234,10 +228,11 @@ def main() -> None:
         pw.stop()
     for name, m in res.items():
         print(f"{name} proposals: {m}")
-        print(f"RESULT session_{name}_keys_per_clip {m['keys'] / max(m['clips'], 1):.2f} keys")
-        print(f"RESULT session_{name}_seconds_per_clip {m['seconds'] / max(m['clips'], 1):.2f} s")
-    print(f"RESULT session_with_accepted_proposals {res['with']['accepted_proposals']} clips")
-    print(f"RESULT session_time_ratio {res['with']['seconds'] / res['without']['seconds']:.2f} ratio")
+        n = max(m["clips"], 1)
+        emit(f"session_{name}", {"keys_per_clip": (m["keys"] / n, "keys", 2),
+                                 "seconds_per_clip": (m["seconds"] / n, "s", 2)})
+    emit("session", {"with_accepted_proposals": (int(res["with"]["accepted_proposals"]), "clips"),
+                     "time_ratio": (res["with"]["seconds"] / res["without"]["seconds"], "ratio", 2)})
     drop_scratch(work, keep=a.keep)
 
 

@@ -23,14 +23,14 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
-import tempfile
 import time
 from collections import Counter
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from machine import drop_scratch, print_machine  # noqa: E402
+from machine import drop_scratch  # noqa: E402
+from proposal_common import proposal_setup, results as emit  # noqa: E402
 
 from v2c_data import Dataset  # noqa: E402
 from v2c_data.model.evaluate import caption_scores  # noqa: E402
@@ -39,7 +39,6 @@ from v2c_data.propose import propose, segment_scores  # noqa: E402
 from v2c_data.propose.boundaries import prf  # noqa: E402
 from v2c_data.annotate.agree import temporal_iou  # noqa: E402
 from v2c_data.synthetic.features import simple_verb  # noqa: E402
-from v2c_data.synthetic.proposals import make_proposal_setup  # noqa: E402
 from v2c_data.video.register import add_videos  # noqa: E402
 
 
@@ -99,15 +98,8 @@ def main() -> None:
     ap.add_argument("--input-size", type=int, default=64)
     ap.add_argument("--keep", action="store_true", help="keep the scratch folder")
     a = ap.parse_args()
-    import torch
-
-    torch.set_num_threads(1)
-    print_machine()
-    work = Path(tempfile.mkdtemp(prefix="bench-propose-"))
-    t0 = time.perf_counter()
-    s = make_proposal_setup(work, n_videos=a.videos, held_out=a.held_out, clips_per_video=a.clips, epochs=a.epochs,
-                            input_size=a.input_size, frames=8)
-    print(f"setup (videos, segment, features, training): {time.perf_counter() - t0:.1f} s")
+    work, s = proposal_setup("bench-propose-", n_videos=a.videos, held_out=a.held_out, clips_per_video=a.clips,
+                             epochs=a.epochs, input_size=a.input_size)
     add_videos(s.dataset, list(s.held_out.values()))
     results = {}
     for method in ("changepoint", "model", "auto"):
@@ -125,20 +117,13 @@ def main() -> None:
     clips = Dataset.open(s.dataset).read("clips").to_pylist()
     common = Counter(c["command"] for c in clips if c["split"] == "train").most_common(1)[0][0]
     pairs = [(t.command, common) for tr in s.truth.values() for t in tr]
-    bb, bv, b1 = _command_scores(pairs)
+    baseline = _command_scores(pairs)
     for m, r in results.items():
-        for k in ("precision", "recall", "f1"):
-            print(f"RESULT propose_{m}_boundary_{k} {r[k]:.3f} ratio")
-        print(f"RESULT propose_{m}_bleu4 {r['bleu4']:.3f} bleu")
-        print(f"RESULT propose_{m}_bleu1 {r['bleu1']:.3f} bleu")
-        print(f"RESULT propose_{m}_verb_accuracy {r['verb_acc']:.3f} ratio")
-        print(f"RESULT propose_{m}_seconds {r['seconds']:.1f} s")
-    print(f"RESULT propose_oracle_boundaries_bleu4 {ob:.3f} bleu")
-    print(f"RESULT propose_oracle_boundaries_verb_accuracy {ov:.3f} ratio")
-    print(f"RESULT propose_oracle_boundaries_bleu1 {o1:.3f} bleu")
-    print(f"RESULT propose_most_frequent_command_bleu4 {bb:.3f} bleu")
-    print(f"RESULT propose_most_frequent_command_verb_accuracy {bv:.3f} ratio")
-    print(f"RESULT propose_most_frequent_command_bleu1 {b1:.3f} bleu")
+        emit(f"propose_{m}", {**{f"boundary_{k}": (r[k], "ratio") for k in ("precision", "recall", "f1")},
+                              "bleu4": (r["bleu4"], "bleu"), "bleu1": (r["bleu1"], "bleu"),
+                              "verb_accuracy": (r["verb_acc"], "ratio"), "seconds": (r["seconds"], "s", 1)})
+    for name, (b4, verb, b1) in (("oracle_boundaries", (ob, ov, o1)), ("most_frequent_command", baseline)):
+        emit(f"propose_{name}", {"bleu4": (b4, "bleu"), "verb_accuracy": (verb, "ratio"), "bleu1": (b1, "bleu")})
     drop_scratch(work, keep=a.keep)
 
 

@@ -52,12 +52,14 @@ def review_cmd(dataset, port, host, queue, actor, context, prepare, as_json):
                           "pip install 'v2c-data[review]'") from None
     from v2c_data.review.service import ReviewService
 
-    parse_queue(queue)  # a bad spec stops here, before anything listens
+    spec = parse_queue(queue)  # a bad spec stops here, before anything listens
     where = listen_address(host)  # resolved first: a wildcard is refused before any warning
     if not where.loopback:
         err_console.print(f"[bold yellow]warning:[/] listening on {escape(where.address)}: other machines can reach "
                           "this page; anyone with the printed URL can edit the dataset", highlight=False)
     svc = ReviewService(dataset, actor=actor, context=context, default_queue=queue)
+    if spec.disagreement:
+        svc.queue(queue)  # a run with no comparison stops here too
     if prepare:
         _prepare(svc, queue)
 

@@ -182,6 +182,8 @@ def test_cli_warns_for_another_host_and_rejects_bad_queue(ds):
 
     p = run_cli("review", str(ds), "--queue", "colour:red")
     assert p.returncode == 1 and "unknown key 'colour'" in p.stderr
+    p = run_cli("review", str(ds), "--queue", "disagreement:nope")  # no such run compared: before anything listens
+    assert p.returncode == 1 and "no training run 'nope'" in p.stderr and "http" not in p.stdout
     p = run_cli("review", str(ds), "--host", "0.0.0.0")  # refused before any warning (tests/test_review_probes.py)
     assert p.returncode == 1 and "wildcard" in p.stderr and "warning" not in p.stderr
 

@@ -51,17 +51,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-import cv2
 import numpy as np
 import torch
 
 from ..dataset import Dataset
-from ..errors import ConfigError, VideoError
+from ..errors import ConfigError
 from ..hardware import PRECISION_CHOICES, Capabilities, PrecisionChoice, choose_precision
 from ..progress import ProgressFn
 from ..sampling import IMAGENET_MEAN_BGR, sample_frame_indices
 from ..video.layout import LAYOUTS
-from ..video.reader import iter_frames
+from ..video.reader import read_rgb_frames
 from .assemble import ClipAssembler
 from .decode import padding_frame
 from .backbones import RANDOM_WARNING, Backbone, resolve_weights, tensor_sha256
@@ -89,14 +88,7 @@ def clip_frames(path: str | os.PathLike, start: int, end: int, frames: int = 30,
     VideoError when a sampled frame does not decode.
     """
     sample = sample_frame_indices(start, end, frames)
-    real = sample.indices[: sample.real]
-    got: dict[int, np.ndarray] = {}
-    for i, f in iter_frames(path, wanted=real, stop=int(real[-1]) + 1):
-        if f is not None:
-            got[i] = cv2.cvtColor(f, cv2.COLOR_BGR2RGB)
-    missing = [int(i) for i in real if int(i) not in got]
-    if missing:
-        raise VideoError(f"{path}: frame {missing[0]} of clip [{start}, {end}) does not decode")
+    got = read_rgb_frames(path, sample.indices[: sample.real], f" of clip [{start}, {end})")
     h, w = next(iter(got.values())).shape[:2]
     pad = padding_frame((h, w), tuple(mean_bgr))[0]
     out = np.stack([got[int(i)] if i >= 0 else pad for i in sample.indices])

@@ -14,15 +14,13 @@ import os
 from pathlib import Path
 from typing import Any, Sequence
 
-import cv2
 import numpy as np
 
 from ..dataset import Dataset
-from ..errors import VideoError
 from ..features.encode import preprocess
 from ..features.store import FeatureWriter, open_features
 from ..model.predict import embed
-from ..video.reader import iter_frames
+from ..video.reader import read_rgb_frames
 
 CHUNK = 64  # grid frames per store entry
 #: meta.json keys of the run's set that do not describe how one frame's features are made
@@ -62,13 +60,7 @@ def grid(length: int, every: int) -> np.ndarray:
 def _compute(path: Path, frames: np.ndarray, backbone: Any, meta: dict[str, Any], device: Any,
              batch: int = 32) -> np.ndarray:
     """``(len(frames), dim)`` features of the given frames of ``path`` (one sequential decode)."""
-    got: dict[int, np.ndarray] = {}
-    for i, f in iter_frames(path, wanted=frames, stop=int(frames[-1]) + 1):
-        if f is not None:
-            got[i] = cv2.cvtColor(f, cv2.COLOR_BGR2RGB)
-    missing = [int(i) for i in frames if int(i) not in got]
-    if missing:
-        raise VideoError(f"{path}: frame {missing[0]} does not decode")
+    got = read_rgb_frames(path, frames)
     out = []
     for s in range(0, len(frames), batch):
         rgb = np.stack([got[int(i)] for i in frames[s:s + batch]])

@@ -81,6 +81,36 @@ def iter_frames(path: str | os.PathLike, wanted: np.ndarray | None = None,
         cap.release()
 
 
+def read_rgb_frames(path: str | os.PathLike, frames: np.ndarray, what: str = "") -> dict[int, np.ndarray]:
+    """``frame index -> RGB image`` of the given frames of ``path`` (indices >= 0; one
+    sequential decode up to the last one); VideoError names the first that does not decode
+    (``what``: words after it, e.g. ``" of clip [0, 9)"``).
+
+    >>> import tempfile, cv2, numpy as np
+    >>> p = tempfile.mkdtemp() + "/v.avi"
+    >>> w = cv2.VideoWriter(p, cv2.VideoWriter_fourcc(*"MJPG"), 15, (32, 24))
+    >>> for i in range(3): _ = w.write(np.full((24, 32, 3), 40 * i, np.uint8))
+    >>> w.release()
+    >>> sorted(read_rgb_frames(p, np.array([0, 2])))
+    [0, 2]
+    >>> read_rgb_frames(p, np.array([1, 7]), " of clip [1, 8)")
+    Traceback (most recent call last):
+    ...
+    v2c_data.errors.VideoError: ...: frame 7 of clip [1, 8) does not decode
+    """
+    real = [int(i) for i in np.asarray(frames).ravel() if i >= 0]
+    got: dict[int, np.ndarray] = {}
+    if not real:
+        return got
+    for i, f in iter_frames(path, wanted=np.asarray(real), stop=max(real) + 1):
+        if f is not None:
+            got[i] = cv2.cvtColor(f, cv2.COLOR_BGR2RGB)
+    missing = [i for i in real if i not in got]
+    if missing:
+        raise VideoError(f"{path}: frame {missing[0]}{what} does not decode")
+    return got
+
+
 def count_decodable(path: str | os.PathLike) -> int:
     """Frames that really decode (one full pass of ``grab()``, nothing converted)."""
     n = 0

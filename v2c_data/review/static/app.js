@@ -29,6 +29,7 @@ const KEYS = [
   ["F", "the queue and filter menus (Tab moves between them, Esc goes back)"],
   ["[ / ] on a gap", "mark the start / end of a new clip at the current frame"],
   ["N", "on a gap: type the new clip's command (Enter creates the clip)"],
+  ["drag on a timeline", "on a gap: mark a new clip from the frame pressed to the frame released ([ ] N)"],
   ["S", "split the clip at the current frame"],
   ["M", "merge the clip with the next clip of the video"],
   ["Delete", "delete the clip (asks once)"],
@@ -430,11 +431,26 @@ function reasonFor(what) {
 // that clip, and the next one is sent only after the previous one's answer moved it on.
 let writeChain = Promise.resolve();
 let pendingWrites = 0;
-function enqueueWrite(clipId, label, send) {
+// Queue one write (``run``: async, sends it and handles its answer): counted as pending
+// (body[data-pending]) from now until it is answered, sent after the writes before it.
+function chainWrite(run) {
   pendingWrites += 1;
   document.body.dataset.pending = String(pendingWrites);
   setSave("saving…");
-  const run = async () => {
+  const p = writeChain.then(async () => {
+    try {
+      return await run();
+    } finally {
+      pendingWrites -= 1;
+      document.body.dataset.pending = String(pendingWrites);
+    }
+  });
+  writeChain = p.catch(() => null);
+  return p;
+}
+
+function enqueueWrite(clipId, label, send) {
+  return chainWrite(async () => {
     const body = send.body();
     body.base_version = S.bases[clipId];
     try {
@@ -449,14 +465,8 @@ function enqueueWrite(clipId, label, send) {
       if (S.view && S.view.clip.clip_id === clipId) writeFailed(e, body);
       else showError(`not saved (${clipId}): ${e.message}`);
       return null;
-    } finally {
-      pendingWrites -= 1;
-      document.body.dataset.pending = String(pendingWrites);
     }
-  };
-  const p = writeChain.then(run);
-  writeChain = p.catch(() => null);
-  return p;
+  });
 }
 
 function saveEdit(fields, what) {
@@ -1124,29 +1134,19 @@ function attachGapDrag(canvas, key) {
 
 // Structural writes are queued with the others (one at a time, each with the version read).
 function structural(url, body, label, after) {
-  pendingWrites += 1;
-  document.body.dataset.pending = String(pendingWrites);
-  setSave("saving…");
-  const run = async () => {
+  return chainWrite(async () => {
     try {
       const r = await api("POST", url, body);
       if (r.batch_id) LIVE.own.add(r.batch_id);
       setSave(label(r));
       await after(r);
+      refreshCounts();  // the queue (a gap filled, a clip gone) and the menu's counts
       return r;
     } catch (e) {
-      setSave("not saved");
-      if (e.status === 409 && e.data && e.data.stale) showStale(e.data, body);
-      else showError(`not saved: ${e.message}`);
+      writeFailed(e, body);
       return null;
-    } finally {
-      pendingWrites -= 1;
-      document.body.dataset.pending = String(pendingWrites);
     }
-  };
-  const p = writeChain.then(run);
-  writeChain = p.catch(() => null);
-  return p;
+  });
 }
 
 function createClip() {
