@@ -102,9 +102,14 @@ def rank_disagreement(items: list[dict[str, Any]], commands: Mapping[str, str]) 
     [('b', True), ('a', False)]
     """
     out = [{**it, "stale": commands.get(it["clip_id"]) != it["command"]} for it in items if it["clip_id"] in commands]
-    out.sort(key=lambda it: (not it["action_differs"], it["bleu4"],
-                             it["confidence"] if it["confidence"] is not None else np.inf, it["clip_id"]))
+    out.sort(key=disagreement_key)
     return out
+
+
+def disagreement_key(item: Mapping[str, Any]) -> tuple:
+    """How a compared clip ranks: a different action first, then low BLEU-4, then low confidence."""
+    conf = item["confidence"]
+    return (not item["action_differs"], item["bleu4"], conf if conf is not None else np.inf, item["clip_id"])
 
 
 def comparison_path(dataset: Dataset | str | os.PathLike, run: str | os.PathLike) -> Path:
@@ -135,5 +140,5 @@ def disagreement_queue(dataset: Dataset | str | os.PathLike, run: str | os.PathL
     return items[:limit] if limit is not None else items
 
 
-__all__ = ["compare_run", "disagreement_queue", "rank_disagreement", "comparison_path", "compared_runs", "sentence_bleu4",
+__all__ = ["compare_run", "disagreement_queue", "rank_disagreement", "disagreement_key", "comparison_path", "compared_runs", "sentence_bleu4",
            "FILE"]

@@ -96,7 +96,7 @@ class ReviewService:
         st = self.state()
         sets = self._sets(q, st)
         gaps = worklists.unannotated(self.ds, st.rows, q) if q.unannotated else None
-        extra, extra_counts = worklists.menu(self.ds, st.rows, q, sets["changed"], gaps)
+        extra, extra_counts = worklists.menu(self.ds, st, q, sets["changed"], gaps)
         out = {"spec": q.text(), "menu": q.menu, "ids": select(st.rows, q, **sets),
                "facets": facet_counts(st.rows, q, **sets),
                "queue_counts": {**queue_counts(st.rows, q, **sets), **extra_counts},
@@ -104,7 +104,7 @@ class ReviewService:
         if gaps is not None:
             out.update({k: v for k, v in gaps.items() if k != "count"})
         elif q.disagreement:
-            out.update(worklists.disagreement(self.ds, st.rows, q, sets))
+            out.update(worklists.disagreement(self.ds, st, q, sets))
         return out
 
     def _sets(self, q: QueueSpec, st: State) -> dict[str, set[str] | None]:

@@ -25,13 +25,13 @@ import pyarrow.parquet as pq
 
 from ..gaps import unannotated_queue, video_lengths
 from ..ids import parse_video_id
-from ..propose.disagree import comparison_path, compared_runs, rank_disagreement
+from ..propose.disagree import comparison_path, compared_runs, disagreement_key
 from .previews import video_rows
 from .queues import FACETS, QueueSpec, facet_counts, matches
 
 #: The terms of a queue that a gap (frames of a video) can meet.
 GAP_FIELDS = ("video", "person", "camera", "activity")
-_COMPARISONS: dict[str, tuple[tuple[int, int], list[dict[str, Any]]]] = {}
+_COMPARISONS: dict[str, tuple[tuple[int, int], list[str]]] = {}
 
 
 def gap_id(gap: Mapping[str, Any]) -> str:
@@ -75,49 +75,48 @@ def unannotated(ds: Any, rows: Sequence[Mapping[str, Any]], q: QueueSpec) -> dic
             "facets": {f: sorted(c.items()) for f, c in counts.items()}, "count": len(out)}
 
 
-def _comparison(path: Path) -> list[dict[str, Any]]:
-    """The rows of a run's comparison file, reread only when it changes."""
+def _ranked(path: Path) -> list[str]:
+    """The clip ids of a run's comparison file, most disagreement first; reread only when it changes."""
     st = path.stat()
     stamp = (st.st_mtime_ns, st.st_size)
     hit = _COMPARISONS.get(str(path))
     if hit is None or hit[0] != stamp:
-        hit = (stamp, pq.read_table(path, columns=["clip_id", "command", "action_differs", "bleu4",
-                                                   "confidence"]).to_pylist())
+        items = pq.read_table(path, columns=["clip_id", "action_differs", "bleu4", "confidence"]).to_pylist()
+        hit = (stamp, [it["clip_id"] for it in sorted(items, key=disagreement_key)])
         _COMPARISONS[str(path)] = hit
     return hit[1]
 
 
-def disagreement_rows(ds: Any, run: str, rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    """The clip rows that run ``run`` was compared on, most disagreement first."""
-    by_id = {r["clip_id"]: r for r in rows}
-    ranked = rank_disagreement(_comparison(comparison_path(ds, run)),
-                               {cid: r["command"] for cid, r in by_id.items()})
-    return [by_id[it["clip_id"]] for it in ranked]
+def disagreement_rows(ds: Any, run: str, by_id: Mapping[str, Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The current rows (``by_id``: clip id -> row) of the clips run ``run`` was compared on, most disagreement first."""
+    return [by_id[cid] for cid in _ranked(comparison_path(ds, run)) if cid in by_id]
 
 
-def disagreement(ds: Any, rows: Sequence[Mapping[str, Any]], q: QueueSpec,
-                 sets: Mapping[str, Any]) -> dict[str, Any]:
+def disagreement(ds: Any, st: Any, q: QueueSpec, sets: Mapping[str, Any]) -> dict[str, Any]:
     """The ``disagreement:RUN`` queue for the page: ``ids`` in disagreement order, ``facets``.
 
-    ``sets``: the uncertain / flagged / changed clip sets a clip queue is matched with.
+    ``st``: the page's state (rows by id); ``sets``: the uncertain / flagged / changed clip
+    sets a clip queue is matched with.
     """
-    ranked = disagreement_rows(ds, str(q.disagreement), rows)
+    ranked = disagreement_rows(ds, str(q.disagreement), st.by_id)
     return {"ids": [str(r["clip_id"]) for r in ranked if matches(r, q, **sets)],
             "facets": facet_counts(ranked, q, **sets)}
 
 
-def menu(ds: Any, rows: Sequence[Mapping[str, Any]], q: QueueSpec, changed: set[str] | None,
+def menu(ds: Any, st: Any, q: QueueSpec, changed: set[str] | None,
          gaps: Mapping[str, Any] | None = None) -> tuple[list[list[str]], dict[str, int]]:
     """The extra queue-menu entries (``unannotated``, a ``disagreement:RUN`` per compared run)
     and their counts, with ``q``'s other terms kept as the clip queues' counts keep them.
-    ``gaps``: :func:`unannotated` of ``q`` when the caller has it."""
+    ``st``: the page's state; ``gaps``: :func:`unannotated` of ``q`` when the caller has it."""
     entries = [["unannotated", "unannotated videos and gaps"]]
-    counts = {"unannotated": (gaps or unannotated(ds, rows, q))["count"]}
+    counts = {"unannotated": (gaps or unannotated(ds, st.rows, q))["count"]}
     rest = QueueSpec(fields=q.fields, since=q.since)
+    plain = not rest.fields and rest.since is None  # every compared clip that still exists counts
     for run in compared_runs(ds):
         key = f"disagreement:{run}"
         entries.append([key, f"disagreement with run {run}"])
-        counts[key] = sum(matches(r, rest, changed=changed) for r in disagreement_rows(ds, run, rows))
+        rows = disagreement_rows(ds, run, st.by_id)
+        counts[key] = len(rows) if plain else sum(matches(r, rest, changed=changed) for r in rows)
     return entries, counts
 
 
