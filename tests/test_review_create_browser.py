@@ -200,6 +200,12 @@ def test_unannotated_and_disagreement_queues_in_the_menu(browser, server, create
                          "&& v.clip.start_frame === g.start; }", arg=g1)
     check_frame(pg, g1["start"])
     assert pg.text_content("#queue-pos") == f"2 / {len(gaps)}"
+    pg.wait_for_function("(s) => location.hash.includes('frame=' + s)", arg=str(g1["start"]))
+    pg.reload()  # the address keeps the queue and the gap
+    ready(pg)
+    pg.wait_for_function("(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
+                         "&& v.clip.start_frame === g.start; }", arg=g1)
+    assert pg.input_value("#queue-status") == "unannotated" and pg.text_content("#queue-pos") == f"2 / {len(gaps)}"
     # the disagreement queue: a different action first, then the lowest BLEU-4; J / K walk it
     pg.select_option("#queue-status", "disagreement:r7")
     pg.wait_for_function("(id) => window.__v2c.view && window.__v2c.view.clip.clip_id === id", arg=a)
