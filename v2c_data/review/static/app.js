@@ -29,6 +29,7 @@ const KEYS = [
   ["F", "the queue and filter menus (Tab moves between them, Esc goes back)"],
   ["[ / ] on a gap", "mark the start / end of a new clip at the current frame"],
   ["N", "on a gap: type the new clip's command (Enter creates the clip)"],
+  ["drag on a timeline", "on a gap: mark a new clip from the frame pressed to the frame released ([ ] N)"],
   ["S", "split the clip at the current frame"],
   ["M", "merge the clip with the next clip of the video"],
   ["Delete", "delete the clip (asks once)"],
@@ -123,7 +124,7 @@ function renderFilters(q) {
   const spec = parseSpec(q.spec);
   const sc = Object.fromEntries(q.facets.status || []);
   const qopts = q.queues.map(([val, label]) => [val, `${label} (${q.queue_counts[val] ?? 0})`]);
-  fillSelect($("queue-status"), qopts, spec.status || "all");
+  fillSelect($("queue-status"), qopts, q.menu || spec.status || "all");
   for (const f of FACETS) {
     const counts = q.facets[f] || [];
     fillSelect($(`f-${f}`), [["", "any"], ...counts.map(([v, n]) => [v, `${v} (${n})`])], spec[f] || "");
@@ -135,7 +136,7 @@ function renderFilters(q) {
 
 async function loadQueue(spec, wantClip) {
   const q = await api("GET", `/api/queue?spec=${encodeURIComponent(spec)}`);
-  S.queue = { spec: q.spec, ids: q.ids, pos: -1 };
+  S.queue = { spec: q.spec, ids: q.ids, pos: -1, gaps: q.gaps || null };
   renderFilters(q);
   let pos = wantClip ? q.ids.indexOf(wantClip) : -1;
   if (pos < 0) {
@@ -150,7 +151,7 @@ async function loadQueue(spec, wantClip) {
 async function refreshCounts() {
   try {
     const q = await api("GET", `/api/queue?spec=${encodeURIComponent(S.queue.spec)}`);
-    if (q.spec === S.queue.spec) mergeQueue(q.ids);
+    if (q.spec === S.queue.spec) { S.queue.gaps = q.gaps || null; mergeQueue(q.ids); }
     renderFilters(q);
     renderQueuePos();
   } catch (_) { /* counts are a convenience; the next queue load shows them */ }
@@ -159,7 +160,7 @@ async function refreshCounts() {
 // The queue after a write: a clip that left it (accepted, say) is shown off-queue, and J / K
 // go on from where it was, so header, menu and position count the same clips.
 function mergeQueue(fresh) {
-  const q = S.queue, cur = S.view ? S.view.clip.clip_id : null;
+  const q = S.queue, cur = viewKey();
   const at = cur ? q.ids.indexOf(cur) : -1;
   if (cur && at >= 0 && fresh.indexOf(cur) < 0) {
     const index = new Map(fresh.map((id, k) => [id, k]));
@@ -171,7 +172,7 @@ function mergeQueue(fresh) {
 
 function renderQueuePos() {
   const q = S.queue;
-  const inq = S.view ? q.ids.indexOf(S.view.clip.clip_id) : -1;
+  const inq = S.view ? q.ids.indexOf(viewKey()) : -1;
   if (inq >= 0) q.pos = inq;
   const el = $("queue-pos");
   el.dataset.inQueue = inq >= 0 ? "1" : "0";
@@ -182,7 +183,7 @@ function renderQueuePos() {
 
 function rememberPosition() {
   if (!S.view) return;
-  const h = S.view.gap ? new URLSearchParams({ video: S.view.clip.video_id, frame: String(S.shown ?? S.view.clip.start_frame) })
+  const h = S.view.gap ? new URLSearchParams({ video: S.view.clip.video_id, frame: String(S.shown ?? S.view.clip.start_frame), q: S.queue.spec })
     : new URLSearchParams({ q: S.queue.spec, clip: S.view.clip.clip_id });
   history.replaceState(null, "", `#${h.toString()}`);
   localStorage.setItem(`v2c-pos:${S.queue.spec}`, String(Math.max(S.queue.pos, 0)));
@@ -292,6 +293,16 @@ function renderClip() {
   for (const t of S.view.flags || []) lines.push(`validate: ${t}`);
   for (const t of lines) { const d = document.createElement("div"); d.textContent = t; info.append(d); }
   applyClipRole();
+  renderGapButtons();
+}
+
+// On a gap there is no clip to accept, reject or undo: those buttons are disabled, and the
+// style sheet hides them while body[data-gap] is "1" (roles hide them with the hidden attribute).
+function renderGapButtons() {
+  const gap = Boolean(S.view && S.view.gap);
+  document.body.dataset.gap = gap ? "1" : "0";
+  for (const id of ["btn-accept", "btn-reject"]) $(id).disabled = gap;
+  if (gap) { $("btn-undo").disabled = true; $("btn-undo").title = "no clip here: nothing to undo"; }
 }
 
 function renderSelected() {
@@ -421,11 +432,27 @@ function reasonFor(what) {
 // that clip, and the next one is sent only after the previous one's answer moved it on.
 let writeChain = Promise.resolve();
 let pendingWrites = 0;
-function enqueueWrite(clipId, label, send) {
+// Queue one write (``run``: async, sends it and handles its answer): counted as pending
+// (body[data-pending]) from now until it is answered, sent after the writes before it.
+function chainWrite(run) {
   pendingWrites += 1;
   document.body.dataset.pending = String(pendingWrites);
   setSave("saving…");
-  const run = async () => {
+  const p = writeChain.then(async () => {
+    try {
+      return await run();
+    } finally {
+      pendingWrites -= 1;
+      document.body.dataset.pending = String(pendingWrites);
+      if (LIVE.deferred) setTimeout(catchUpLive, 0);  // a live change held back while this page wrote
+    }
+  });
+  writeChain = p.catch(() => null);
+  return p;
+}
+
+function enqueueWrite(clipId, label, send) {
+  return chainWrite(async () => {
     const body = send.body();
     body.base_version = S.bases[clipId];
     try {
@@ -440,15 +467,8 @@ function enqueueWrite(clipId, label, send) {
       if (S.view && S.view.clip.clip_id === clipId) writeFailed(e, body);
       else showError(`not saved (${clipId}): ${e.message}`);
       return null;
-    } finally {
-      pendingWrites -= 1;
-      document.body.dataset.pending = String(pendingWrites);
-      if (LIVE.deferred) setTimeout(catchUpLive, 0);
     }
-  };
-  const p = writeChain.then(run);
-  writeChain = p.catch(() => null);
-  return p;
+  });
 }
 
 function saveEdit(fields, what) {
@@ -548,7 +568,7 @@ async function saveCommand() {
 }
 
 function review(status) {
-  if (!S.view) return null;
+  if (!S.view || S.view.gap) return null;
   const comment = $("comment").value;
   return enqueueWrite(S.view.clip.clip_id, (r) => `${status} → version ${r.version}`,
                       { path: "review", body: () => ({ status, comment }) });
@@ -562,21 +582,42 @@ function saveComment() {
 }
 
 function undoLast() {
-  if (!S.view) return null;
+  if (!S.view || S.view.gap) return null;
   if ($("btn-undo").disabled) { setSave(`not undone: ${$("btn-undo").title}`); return null; }
   const reason = reasonFor("undo");
   return enqueueWrite(S.view.clip.clip_id, (r) => `undid batch ${r.undone} → version ${r.version}`,
                       { path: "undo", body: () => ({ reason }) });
 }
 
+// The implied-action line says which text its answer is for (data-command). While the field
+// holds other text it shows "…", never the answer for the text before; an empty field needs
+// no server ("empty command" at once).
+function commandKey(text) { return text.trim().split(/\s+/).filter(Boolean).join(" ").toLowerCase(); }
+
+function impliedPending(text) {
+  const el = $("implied"), key = commandKey(text);
+  if (!key) {
+    el.textContent = "—"; el.dataset.action = ""; el.dataset.command = "";
+    $("implied-note").textContent = "empty command";
+    return true;
+  }
+  if (el.dataset.command !== key || el.textContent === "…") {
+    el.textContent = "…"; el.dataset.action = ""; delete el.dataset.command;
+    $("implied-note").textContent = "";
+  }
+  return false;
+}
+
 let impliedTimer = null;
 function impliedLater(delay = 120) {
   clearTimeout(impliedTimer);
+  if (impliedPending($("command").value)) return;
   impliedTimer = setTimeout(async () => {
     const text = $("command").value;
     try {
       const r = await api("POST", "/api/implied-action", { command: text });
       if ($("command").value !== text) return;
+      $("implied").dataset.command = commandKey(text);
       $("implied").textContent = r.action ?? "—";
       $("implied").dataset.action = r.action ?? "";
       const notes = [];
@@ -730,14 +771,14 @@ function drawTimelines() {
 function attachDrag(canvas, key) {
   canvas.addEventListener("pointerdown", (ev) => {
     const t = TL[key];
-    if (!t || !S.view) return;
+    if (!t || !S.view || S.view.gap) return;  // on a gap a drag marks a new clip (attachGapDrag)
     const x = ev.offsetX, c = pending(S.view.clip);
     const near = (f) => Math.abs(t.X(f) - x) <= 6;
     const which = near(c.start_frame) ? "start" : near(c.end_frame) ? "end" : null;
     if (!which) {  // a click elsewhere jumps there (inside the preview) or opens the clip under it
       const f = Math.floor(t.from + (x / t.w) * (t.to - t.from));
       if (S.preview && f >= S.preview.frames[0] && f <= S.preview.frames.at(-1)) jumpTo(f);
-      else { const hit = S.view.neighbours.find((n) => n.start_frame <= f && f < n.end_frame); if (hit) openClip(hit.clip_id); }
+      else { const hit = S.view.neighbours.find((n) => n.start_frame <= f && f < n.end_frame); if (hit) openClip(hit.clip_id); else openAt(S.view.clip.video_id, f); }
       return;
     }
     S.selected = which;
@@ -781,11 +822,11 @@ function neighbour(d) {
 function queueStep(d) {
   const q = S.queue;
   if (!q.ids.length) return;
-  const off = !S.view || q.ids.indexOf(S.view.clip.clip_id) < 0;  // off-queue: pos is where the clip was
+  const off = !S.view || q.ids.indexOf(viewKey()) < 0;  // off-queue: pos is where the clip was
   const p = Math.max(0, Math.min(q.ids.length - 1, off ? (d > 0 ? q.pos : q.pos - 1) : q.pos + d));
-  if (p === q.pos && S.view && q.ids[p] === S.view.clip.clip_id) { setSave(d > 0 ? "end of the queue" : "start of the queue"); return; }
+  if (p === q.pos && S.view && q.ids[p] === viewKey()) { setSave(d > 0 ? "end of the queue" : "start of the queue"); return; }
   q.pos = p;
-  openClip(q.ids[p]).catch((e) => showError(e.message));
+  openItem(q.ids[p]).catch((e) => showError(e.message));
 }
 
 // ---------------------------------------------------------------- keys
@@ -856,7 +897,7 @@ function wireFields() {
   for (const id of ["queue-status", ...FACETS.map((f) => `f-${f}`), "f-since"]) {
     $(id).addEventListener("change", async () => {
       const first = await loadQueue(buildSpec(), null);
-      await openClip(first);
+      await openItem(first);
       $(id).blur();
     });
   }
@@ -866,6 +907,8 @@ function wireFields() {
   }
   attachDrag($("tl-video"), "video");
   attachDrag($("tl-detail"), "detail");
+  attachGapDrag($("tl-video"), "video");
+  attachGapDrag($("tl-detail"), "detail");
   window.addEventListener("resize", drawTimelines);
 }
 
@@ -1013,7 +1056,7 @@ async function main() {
     const first = await loadQueue(spec, h.get("clip"));
     api("GET", "/api/vocabulary").then((v) => { S.vocab = v; }).catch(() => {});
     if (h.has("video")) await openAt(h.get("video"), Number(h.get("frame") || 0));
-    else await openClip(first);
+    else await openItem(first);
   } catch (e) {
     showError(e.message);
   }
@@ -1041,8 +1084,21 @@ async function openAt(videoId, frame) {
   renderClip();
   $("s-clip").textContent = `gap ${g.start}–${g.end - 1} (${g.frames} frames, no clip)`;
   loadHistory();
+  renderQueuePos();
   await loadPreview(S.view, token, frame);
   rememberPosition();
+}
+
+// The unannotated queue holds gaps, not clips: its ids are "gap:VIDEO:START" and S.queue.gaps
+// has their frames. The item on screen is named the same way, so J / K and the position count it.
+function viewKey() {
+  if (!S.view) return null;
+  return S.view.gap ? `gap:${S.view.clip.video_id}:${S.view.clip.start_frame}` : S.view.clip.clip_id;
+}
+
+function openItem(id) {
+  const g = id && S.queue.gaps ? S.queue.gaps[id] : null;
+  return g ? openAt(g.video_id, g.start) : openClip(id);
 }
 
 function nextGap() {
@@ -1074,42 +1130,87 @@ function drawMarks(g, X, top, h) {
   for (const f of [m.start, m.end]) if (f !== null) g.fillRect(X(f) - 1, top, 2, h - top);
 }
 
-function startCreate() {
+function startCreate(note = "") {
   const m = S.mark, g = S.view.clip;
   if (m.start === null && m.end === null) { setSave("mark the new clip first: [ at its first frame, ] at its last"); return; }
   if (m.start === null) m.start = g.start_frame;
   if (m.end === null) m.end = g.end_frame;
+  document.body.dataset.mark = `${m.start}-${m.end}`;
+  drawTimelines();
   $("command").value = "";
   $("command").focus();
-  setSave(`new clip ${m.start}–${m.end - 1}: type its command, Enter creates it`);
+  impliedLater(0);
+  setSave(`new clip ${m.start}–${m.end - 1}${note}: type its command, Enter creates it`);
+}
+
+// On a gap, a drag across either timeline marks a new clip: the frame under the pointer going
+// down and the one going up are its first and last ([ and ]), then N (the command field opens;
+// Enter creates it through the same path as the keys). A drag reaching over a clip is clamped
+// to the open gap, and says so; a drag that starts on a clip or another gap opens that instead.
+function frameAtX(t, x) { return Math.max(0, Math.min(t.to - 1, Math.floor(t.from + (x / t.w) * (t.to - t.from)))); }
+
+function gapDragRange(a, b) {
+  const g = S.view.clip;
+  let start = Math.min(a, b), end = Math.max(a, b) + 1, note = "";
+  if (start < g.start_frame || end > g.end_frame) {
+    const hit = S.view.neighbours.filter((n) => n.start_frame < end && start < n.end_frame).map((n) => n.clip_id);
+    start = Math.max(start, g.start_frame); end = Math.min(end, g.end_frame);
+    note = ` (clamped to the gap ${g.start_frame}–${g.end_frame - 1}: the drag reached over ${hit.join(", ") || "the gap's end"})`;
+  }
+  return { start, end, note };
+}
+
+function attachGapDrag(canvas, key) {
+  canvas.addEventListener("pointerdown", (ev) => {
+    const t = TL[key];
+    if (!t || !S.view || !S.view.gap || ev.button !== 0) return;
+    const f = frameAtX(t, ev.offsetX), g = S.view.clip;
+    if (f < g.start_frame || f >= g.end_frame) {
+      const hit = S.view.neighbours.find((n) => n.start_frame <= f && f < n.end_frame);
+      if (hit) openClip(hit.clip_id); else openAt(g.video_id, f);
+      return;
+    }
+    canvas.setPointerCapture(ev.pointerId);
+    TL.make = { key, from: f, to: f };
+  });
+  canvas.addEventListener("pointermove", (ev) => {
+    const d = TL.make, t = TL[key];
+    if (!d || d.key !== key) return;
+    d.to = frameAtX(t, ev.offsetX);
+    const r = gapDragRange(d.from, d.to);
+    S.mark = { start: r.start, end: r.end };
+    drawTimelines();
+  });
+  canvas.addEventListener("pointerup", (ev) => {
+    const d = TL.make, t = TL[key];
+    if (!d || d.key !== key) return;
+    TL.make = null;
+    d.to = frameAtX(t, ev.offsetX);
+    if (d.to === d.from) {  // a click: go to that frame
+      if (S.preview && d.from >= S.preview.frames[0] && d.from <= S.preview.frames.at(-1)) jumpTo(d.from);
+      return;
+    }
+    const r = gapDragRange(d.from, d.to);
+    S.mark = { start: r.start, end: r.end };
+    startCreate(r.note);
+  });
 }
 
 // Structural writes are queued with the others (one at a time, each with the version read).
 function structural(url, body, label, after) {
-  pendingWrites += 1;
-  document.body.dataset.pending = String(pendingWrites);
-  setSave("saving…");
-  const run = async () => {
+  return chainWrite(async () => {
     try {
       const r = await api("POST", url, body);
       if (r.batch_id) LIVE.own.add(r.batch_id);
       setSave(label(r));
       await after(r);
+      refreshCounts();  // the queue (a gap filled, a clip gone) and the menu's counts
       return r;
     } catch (e) {
-      setSave("not saved");
-      if (e.status === 409 && e.data && e.data.stale) showStale(e.data, body);
-      else showError(`not saved: ${e.message}`);
+      writeFailed(e, body);
       return null;
-    } finally {
-      pendingWrites -= 1;
-      document.body.dataset.pending = String(pendingWrites);
-      if (LIVE.deferred) setTimeout(catchUpLive, 0);
     }
-  };
-  const p = writeChain.then(run);
-  writeChain = p.catch(() => null);
-  return p;
+  });
 }
 
 function createClip() {
