@@ -184,7 +184,8 @@ def serve_cmd(dataset, host, port, public_urls, tls_cert, tls_key, idle_minutes,
 @dataset_arg()
 @click.option("--to", "to", required=True, metavar="NAME", help="The user who gets the work.")
 @click.option("--queue", "queue", default=None, metavar="SPEC",
-              help="Assign the clips of this queue (review's queue specs, e.g. unreviewed,person:P03).")
+              help="Assign the clips of this queue (review's queue specs, e.g. unreviewed,person:P03); "
+                   "unannotated assigns the videos its gaps are in.")
 @click.option("--video", "videos", multiple=True, metavar="ID",
               help="Assign a whole video (its clips, and clips created in it later); repeatable.")
 @click.option("--by", default=None, help="Who assigns (written with the assignment). [default: $V2C_ACTOR, else login]")

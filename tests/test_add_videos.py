@@ -16,6 +16,10 @@ from v2c_data.errors import AnnotationError
 from v2c_data.gaps import find_gaps, unannotated_queue
 from v2c_data.info import dataset_info
 from v2c_data.synthetic.videos import make_synthetic
+from v2c_data.team.assignments import assignment_counts, is_assigned
+from v2c_data.team.db import TeamDB
+from v2c_data.team.service import assign_queue
+from v2c_data.team.users import add_user, get_user
 from v2c_data.video.register import add_videos
 from v2c_data.video.segment import segment
 
@@ -97,3 +101,21 @@ def test_cli_add_videos(raw, tmp_path):
     assert "3 added" in p.stdout
     p = run_cli("add-videos", tmp_path / "ds", tmp_path / "nothing-here.avi")
     assert p.returncode != 0
+
+
+def test_assigning_the_unannotated_queue_assigns_the_gaps_videos(raw, tmp_path):
+    """Creating a clip in a gap needs its video assigned: `assign --queue unannotated` assigns
+    the videos the gaps are in, never a gap id as if it were a clip."""
+    _, s = raw
+    vids = sorted(s.videos)
+    ds = Dataset.open(tmp_path / "ds", create=True)
+    add_videos(ds, [s.flat_root])
+    add_clip(ds, video_id=vids[0], start=10, end=20, command="righthand take cup", reason="first clip",
+             base_version=current_version(ds), actor="ann")
+    db = TeamDB(ds.root)
+    add_user(db, "ann", "annotator", "a long enough password")
+    got = assign_queue(ds, db, "ann", spec="unannotated", by="ann")
+    assert got == {"clips": 0, "videos": 3}  # vids[0]'s two gaps and the two videos without clips
+    uid = get_user(db, "ann").id
+    assert all(is_assigned(db, uid, clip_id=None, video_id=v) for v in vids)
+    assert assignment_counts(db) == {"ann": {"clips": 0, "videos": 3}}

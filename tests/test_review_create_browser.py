@@ -55,15 +55,23 @@ def goto_frame(pg, f: int) -> None:
 
 
 def create_here(pg, last: int, command: str) -> None:
-    """[ at the frame shown, ] at ``last``, N, the command, Enter: a new clip, opened."""
+    """[ at the frame shown, ] at ``last``, N, the command, Enter: a new clip, opened.
+
+    The transport's "selected" line follows the marks (a gap has no clip edge to select)."""
+    assert pg.text_content("#t-selected") == "nothing yet: [ and ] mark a new clip"
+    assert pg.text_content("#t-range-kind") == "gap"
+    first = int(pg.text_content("#frame-no"))
     pg.keyboard.press("[")
+    assert pg.text_content("#t-selected") == f"new clip (first frame {first}, last ?)"
     goto_frame(pg, last)
     pg.keyboard.press("]")
+    assert pg.text_content("#t-selected") == f"new clip (first frame {first}, last {last})"
     pg.keyboard.press("N")
     pg.keyboard.type(command)
     pg.keyboard.press("Enter")
     settle(pg)
     pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+    assert pg.text_content("#t-range-kind") == "clip"
 
 
 def clips_of(ds, vid):

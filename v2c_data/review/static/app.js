@@ -272,6 +272,7 @@ function renderClip() {
   const st = $("s-status");
   st.textContent = r.status;
   st.className = `v badge st-${r.status}`;
+  $("t-range-kind").textContent = S.view.gap ? "gap" : "clip";
   $("t-range").textContent = `${c.start_frame}–${c.end_frame - 1} (end ${c.end_frame} excl., ${c.end_frame - c.start_frame} frames)`;
   renderSelected();
   const cmd = $("command");
@@ -307,6 +308,12 @@ function renderGapButtons() {
 
 function renderSelected() {
   const c = S.view.clip;
+  if (S.view.gap) {  // no clip to select the edges of: the marks of the clip to create
+    const m = S.mark || { start: null, end: null };
+    $("t-selected").textContent = m.start === null && m.end === null ? "nothing yet: [ and ] mark a new clip"
+      : `new clip (first frame ${m.start ?? "?"}, last ${m.end === null ? "?" : m.end - 1})`;
+    return;
+  }
   const f = S.selected === "start" ? c.start_frame : c.end_frame - 1;
   $("t-selected").textContent = `${S.selected} (${S.selected === "start" ? "first" : "last"} frame ${f})`;
 }
@@ -893,7 +900,7 @@ function wireFields() {
   $("btn-undo").addEventListener("click", undoLast);
   $("help-btn").addEventListener("click", () => { $("overlay").hidden = false; });
   $("stale-reload").addEventListener("click", () => openClip(S.view.clip.clip_id, { keepFrame: true }));
-  $("stale-dismiss").addEventListener("click", () => { $("stale").hidden = true; });
+  $("stale-dismiss").addEventListener("click", () => { $("stale").hidden = true; setTimeout(catchUpLive, 0); });
   for (const id of ["queue-status", ...FACETS.map((f) => `f-${f}`), "f-since"]) {
     $(id).addEventListener("change", async () => {
       const first = await loadQueue(buildSpec(), null);
@@ -1118,6 +1125,7 @@ function markAt(which) {
   const m = S.mark;
   document.body.dataset.mark = `${m.start ?? ""}-${m.end ?? ""}`;
   setSave(`new clip: ${m.start ?? "?"}–${m.end === null ? "?" : m.end - 1}`);
+  renderSelected();
   drawTimelines();
 }
 
@@ -1179,6 +1187,7 @@ function attachGapDrag(canvas, key) {
     d.to = frameAtX(t, ev.offsetX);
     const r = gapDragRange(d.from, d.to);
     S.mark = { start: r.start, end: r.end };
+    renderSelected();
     drawTimelines();
   });
   canvas.addEventListener("pointerup", (ev) => {
