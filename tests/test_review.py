@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -244,8 +245,6 @@ def test_followed_state_equals_a_fresh_read(tmp_path):
 def test_validate_flags_are_checked_one_at_a_time(tmp_path):
     """A run of commits (segment commits once per video) starts one background check at a
     time, not one per version; the newest version is checked once the running check ends."""
-    import threading
-
     from conftest import write_iit
     from v2c_data.annotations.importer import import_annotations
     from v2c_data.review.state import FlagCache
@@ -276,3 +275,32 @@ def test_validate_flags_are_checked_one_at_a_time(tmp_path):
     for t in threads:
         t.join(60)
     assert len(got) == 8 and {g[0] for g in got} == {newest} and fresh.checks == 1
+
+
+def test_background_checks_rest_between_runs(tmp_path):
+    """After a check of d seconds the next background check waits REST * d: a stream of edits
+    (20 users, segment's commits) no longer keeps validate running in the page's process all
+    the time. Requests meanwhile get the newest finished result, never wait."""
+    from conftest import write_iit
+    from v2c_data.annotations.importer import import_annotations
+    from v2c_data.review.state import FlagCache
+
+    records = [(f"v_{i + 1}", i * 10, i * 10 + 10, "righthand carry spatula") for i in range(200)]
+    import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", records)], "iit-v2c")
+    ds = tmp_path / "ds"
+    cache = FlagCache(Dataset.open(ds))
+    cache.REST = 10_000.0  # a rest that cannot end during the test
+    first = an.current_version(ds)
+    assert cache.get(first, wait=True)[0] == first and cache.checks == 1
+    an.edit_clip(ds, "v_1", command="lefthand take cup", base_version=first, reason="a new version")
+    newer = an.current_version(ds)
+    for _ in range(5):
+        assert cache.get(newer)[0] == first  # resting: the old result, at once
+    time.sleep(0.2)
+    assert cache.checks == 1 and not any(t.name == "v2c-validate" for t in threading.enumerate())
+    cache._next_at = 0.0  # the rest is over
+    deadline = time.monotonic() + 60
+    while cache.get(newer)[0] != newer:
+        assert time.monotonic() < deadline, "the newer version was never checked"
+        time.sleep(0.05)
+    assert cache.checks == 2

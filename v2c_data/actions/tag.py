@@ -594,7 +594,12 @@ def actions_for_commands(dataset: Dataset | str | os.PathLike, commands: Sequenc
     >>> actions_for_commands(root, ["lefthand carry cup", "garbage", "righthand pour milk"])
     ['carry', 'garbage', 'pour']
     """
-    ds = Dataset.coerce(dataset)
+    return [a for a, _r in _classified(Dataset.coerce(dataset), commands, tagger)]
+
+
+def _classified(ds: Dataset, commands: Sequence[str], tagger: "str | Tagger | None") -> list[tuple[str, VerbResult]]:
+    """Each command's action class and its verb result (a curator's override applied), one
+    tagging pass for both (:func:`actions_for_commands`, :func:`derive_tags`)."""
     meta = ds.meta.get("tagging")
     if not meta:
         raise DatasetError(f"{ds.root}: not tagged yet; run 'v2c-data tag-actions {ds.root}' first")
@@ -612,7 +617,7 @@ def actions_for_commands(dataset: Dataset | str | os.PathLike, commands: Sequenc
         if key in cmd_ov:
             r = _override_result(r, cmd_ov[key])
         v = r.phrase(particles)
-        out.append(GARBAGE if v is None else verb_ov.get(v, v))
+        out.append((GARBAGE if v is None else verb_ov.get(v, v), r))
     return out
 
 
@@ -629,12 +634,9 @@ def derive_tags(ds: Dataset, commands: list[str]) -> dict[str, dict[str, Any]]:
     meta = ds.meta.get("tagging")
     if not meta or not commands:
         return {}
-    tagger = get_tagger(meta["tagger"], model=meta.get("model") or None)
-    actions = actions_for_commands(ds, commands, tagger=tagger)
-    verbs = extract_verbs(commands, tagger, cache=TagCache(ds.root / CACHE_FILE))
     ids = action_ids(ds)
     out = {}
-    for cmd, a, r in zip(commands, actions, verbs):
+    for cmd, (a, r) in zip(commands, _classified(ds, commands, None)):
         out[cmd] = {"verb": None if a == GARBAGE else r.phrase(meta.get("particles", "drop")), "action": a,
                     "action_id": ids.get(a), "pos_tags": r.pos_tags or None}
     return out

@@ -25,6 +25,7 @@ so a run whose commands are all cached never loads a tagger at all.
 """
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import importlib.util
 import json
@@ -65,7 +66,11 @@ class Availability:
     how_to_get: str = ""
 
 
+@functools.lru_cache(maxsize=64)
 def _dist_version(name: str) -> str | None:
+    # Remembered: every tag-cache lookup names the model's version, and reading a package's
+    # metadata was a third of an edit's time on the review page; what is installed does not
+    # change under a running process.
     for candidate in (name, name.replace("_", "-")):
         try:
             return importlib.metadata.version(candidate)

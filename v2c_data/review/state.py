@@ -22,6 +22,7 @@ labelled with the version it is of.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,12 +109,19 @@ class StateCache:
 class FlagCache:
     """``clip id -> validate problems``, recomputed in the background when the version moves:
     one check at a time (a run of commits, e.g. ``segment``'s one per video, does not start a
-    check per version; the first request after a check ends starts the next, of the newest)."""
+    check per version; the first request after a check ends starts the next, of the newest).
+    A check of 11,000 clips takes ~0.5 s of the one Python thread that also answers the page,
+    so after a check of ``d`` seconds the next waits until ``REST * d`` have passed: under a
+    stream of edits the checks take at most a third of the process, not all of it."""
+
+    #: rest between background checks, in multiples of the last check's duration
+    REST = 2.0
 
     def __init__(self, ds: Dataset):
         self.ds = ds
         self._result: tuple[int, dict[str, list[str]]] | None = None
         self._running: int | None = None
+        self._next_at = 0.0  # monotonic time before which no background check starts
         self._lock = threading.Lock()
         self._done = threading.Condition(self._lock)
         self.checks = 0  # how many checks ran (for the tests)
@@ -127,7 +135,7 @@ class FlagCache:
             if res is not None and res[0] == version:
                 return res
             if res is not None and not wait:
-                if running is None:  # one check at a time: versions that come meanwhile wait for the next
+                if running is None and time.monotonic() >= self._next_at:  # one at a time, rested
                     self._running = version
                     threading.Thread(target=self._compute, args=(version,), daemon=True,
                                      name="v2c-validate").start()
@@ -143,6 +151,7 @@ class FlagCache:
 
     def _compute(self, version: int) -> tuple[int, dict[str, list[str]]]:
         out: dict[str, list[str]] = {}
+        t0 = time.monotonic()
         try:
             for p in validate_dataset(self.ds).problems:
                 if p.clip_id:
@@ -150,6 +159,8 @@ class FlagCache:
         except BaseException:
             self._finished(version, None)  # the waiters try themselves
             raise
+        t1 = time.monotonic()
+        self._next_at = t1 + self.REST * (t1 - t0)
         return self._finished(version, out)
 
     def _finished(self, version: int, out: dict[str, list[str]] | None) -> tuple[int, dict[str, list[str]]] | None:
