@@ -93,6 +93,7 @@ class Tagger(ABC):
     def __init__(self, model: str | None = None):
         self.model: str = model or ""
         self._loaded = False
+        self._read_as_verb: dict[str, bool] = {}  # read_as_verbs' answers, per word
 
     # -- description (cheap, loads nothing) ---------------------------------------
     @abstractmethod
@@ -166,7 +167,7 @@ class Tagger(ABC):
         >>> sorted(get_tagger("spacy").read_as_verbs(["search", "milk"]))
         ['search']
         """
-        memo = self.__dict__.setdefault("_read_as_verb", {})
+        memo = self._read_as_verb
         words = [w.lower() for w in words]
         todo = [w for w in dict.fromkeys(words) if w not in memo]
         if todo:
