@@ -254,6 +254,7 @@ def test_validate_flags_are_checked_one_at_a_time(tmp_path):
     import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", records)], "iit-v2c")
     ds = tmp_path / "ds"
     cache = FlagCache(Dataset.open(ds))
+    cache.REST = 0.0  # no rest between checks here (test_background_checks_rest_between_runs has it)
     cache.get(an.current_version(ds), wait=True)
     peak = 0
     for i in range(12):
