@@ -298,7 +298,7 @@ def test_background_checks_rest_between_runs(tmp_path):
     for _ in range(5):
         assert cache.get(newer)[0] == first  # resting: the old result, at once
     time.sleep(0.2)
-    assert cache.checks == 1 and not any(t.name == "v2c-validate" for t in threading.enumerate())
+    assert cache.checks == 1 and cache._running is None  # no check was started while resting
     cache._next_at = 0.0  # the rest is over
     deadline = time.monotonic() + 60
     while cache.get(newer)[0] != newer:
