@@ -38,6 +38,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from v2c_data.errors import ConfigError  # noqa: E402
 from v2c_data.features.store import open_features  # noqa: E402
 from v2c_data.model.data import load_clips  # noqa: E402
 from v2c_data.model.reference import ClipFeatures, reference_from, reference_train  # noqa: E402
@@ -120,8 +121,15 @@ def run(args: argparse.Namespace, dev: torch.device, work: Path) -> None:
 
     # like for like: both in float32 (TF32 allowed on GPU for neither); then ours with mixed precision
     variants: dict[str, tuple] = {"ours": (None,)}
-    mixed = amp_dtype(dev, "on")
-    if mixed is not None and not args.no_amp:
+    mixed = None
+    if not args.no_amp:
+        # "on" refuses where the hardware has no fast mixed precision (a CPU without bf16
+        # units): the bench then times fp32 only and says so, instead of ending in a traceback.
+        try:
+            mixed = amp_dtype(dev, "on")
+        except ConfigError as e:
+            print(f"mixed precision skipped: {e}")
+    if mixed is not None:
         variants["ours_amp"] = (mixed,)
     scalers = {k: (torch.amp.GradScaler("cuda") if v[0] == torch.float16 else None) for k, v in variants.items()}
 

@@ -1,6 +1,7 @@
 """Shared CLI pieces: consoles, the error boundary, small renderers."""
 from __future__ import annotations
 
+import os
 import sys
 from typing import Any
 
@@ -9,6 +10,10 @@ from rich.console import Console
 from rich.table import Table
 
 from v2c_data.errors import V2CError
+from v2c_data.extras import MissingExtra, install_hint, missing_extra
+
+#: commands that need an extra as a whole (their other imports may be named by another extra)
+COMMAND_EXTRAS = {"serve": "team", "users": "team", "review": "review", "query": "duckdb"}
 
 console = Console()
 err_console = Console(stderr=True)
@@ -22,10 +27,17 @@ class GuardedGroup(click.Group):
     """
 
     def invoke(self, ctx: click.Context) -> Any:
-        import os
-
         try:
             return super().invoke(ctx)
+        except (MissingExtra, ModuleNotFoundError) as e:
+            # An optional package missing in the base install: one line naming the extra, for
+            # a lazily imported module too (an import that fails deep inside a command).
+            missing = missing_extra(e, COMMAND_EXTRAS.get(ctx.invoked_subcommand or ""))
+            if missing is None or os.environ.get("V2C_DEBUG"):
+                raise
+            print_error(f"v2c-data {ctx.invoked_subcommand} needs the {missing.extra} extra "
+                        f"(no module '{missing.module}'): {install_hint(missing.extra)}")
+            sys.exit(missing.exit_code)
         except V2CError as e:
             if os.environ.get("V2C_DEBUG"):
                 raise

@@ -46,11 +46,9 @@ def review_cmd(dataset, port, host, queue, actor, context, prepare, as_json):
     """
     from v2c_data.review.queues import parse_queue
 
-    try:
-        from v2c_data.review.server import listen_address, serve
-    except ImportError as e:  # the server stack is an optional extra
-        raise ConfigError(f"the review page needs Starlette and uvicorn ({e.name} is missing): "
-                          "pip install 'v2c-data[review]'") from None
+    # the server stack is the review extra: without it, the command line's error boundary
+    # names the extra (cli/common.py)
+    from v2c_data.review.server import listen_address, serve
     from v2c_data.review.service import ReviewService
 
     spec = parse_queue(queue)  # a bad spec stops here, before anything listens

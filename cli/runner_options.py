@@ -11,7 +11,7 @@ def ray_options(cnn: bool):
     opts = [
         click.option("--runner", type=click.Choice(RUNNER_CHOICES), default="local", show_default=True,
                      help="local: this process (threads / worker processes); ray: Ray tasks and actors on this "
-                          "machine or a cluster (needs the extra: pip install 'v2c-data[ray]')."),
+                          "machine or a cluster (needs the ray extra: pip install -c constraints.txt -e '.[ray]')."),
         click.option("--ray-address", default=None,
                      help="With --runner ray: auto (the cluster this machine joined with `ray start`) or HOST:PORT "
                           "[default: $RAY_ADDRESS, else a Ray instance started for this command]."),
@@ -32,7 +32,12 @@ def ray_options(cnn: bool):
 
 
 def check_ray_options(runner: str, **given) -> None:
-    """Ray's options mean nothing to the local runner: say so instead of ignoring them."""
+    """Ray must be installed for ``--runner ray``; Ray's options mean nothing to the local runner:
+    say so instead of ignoring them."""
+    if runner == "ray":  # checked before any work or output: without the extra, one line says so
+        from v2c_data.runners.ray_session import require_ray
+
+        require_ray()
     used = [k for k, v in given.items() if v is not None]
     if runner != "ray" and used:
         names = ", ".join("--" + k.replace("_", "-") for k in used)

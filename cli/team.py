@@ -9,6 +9,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from v2c_data.errors import ConfigError
+from v2c_data.extras import require
 
 from .common import console, dataset_arg, err_console
 
@@ -151,11 +152,10 @@ def serve_cmd(dataset, host, port, public_urls, tls_cert, tls_key, idle_minutes,
       v2c-data serve mydata --host 10.0.0.5 --port 8443 --tls-cert cert.pem --tls-key key.pem
       v2c-data serve mydata --port 8800 --public-url https://team.example.org   # behind nginx/Caddy
     """
-    try:
-        from v2c_data.team.server import ServeOptions, serve_team
-    except ImportError as e:  # the server stack is an optional extra
-        raise ConfigError(f"the team server needs Starlette, uvicorn and argon2-cffi ({e.name} is missing): "
-                          "pip install 'v2c-data[team]'") from None
+    # the team extra: the server stack, and argon2 for logins (checked before anything listens;
+    # without them the command line's error boundary names the extra, cli/common.py)
+    require("argon2", "team")
+    from v2c_data.team.server import ServeOptions, serve_team
     from v2c_data.team.service import TeamService
 
     svc = TeamService(dataset, _db(dataset), context=context, default_queue=queue)  # a bad spec stops here

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import pytest
 
-# The shared fixtures, resolved once here (tests use ``FIXTURES`` or the ``fixtures_dir``
-# fixture, never a path of their own): $V2C_FIXTURES, else ``shared/fixtures`` next to the
-# checkout (``../shared/fixtures`` from the repository root, as in CI).
-FIXTURES = Path(os.environ.get("V2C_FIXTURES") or Path(__file__).resolve().parents[1].parent / "shared" / "fixtures")
+# The fixtures (real excerpts of the IIT-V2C and Breakfast annotation files), resolved once
+# here (tests use ``FIXTURES`` or the ``fixtures_dir`` fixture, never a path of their own):
+# $V2C_FIXTURES, else ``tests/fixtures`` in this repository, so a clone in any folder runs
+# the suite (their provenance: ``tests/fixtures/README.md``).
+FIXTURES = Path(os.environ.get("V2C_FIXTURES") or Path(__file__).resolve().parent / "fixtures")
 
 
 def iit_text(records: list[tuple[str, int, int, str]]) -> str:
@@ -36,7 +37,7 @@ def run_cli(*args: str, cwd: str | os.PathLike | None = None, check: bool = Fals
 @pytest.fixture
 def fixtures_dir() -> Path:
     if not FIXTURES.exists():
-        pytest.fail(f"shared fixtures not found at {FIXTURES}")
+        pytest.fail(f"test fixtures not found at {FIXTURES} (tests/fixtures, or $V2C_FIXTURES)")
     return FIXTURES
 
 

@@ -29,9 +29,9 @@ How a block is read (the README says the same near its top):
   - ``DS``: a dataset of 52 synthetic IIT-V2C-style clips (train and test, tagged), with
     one feature set named as the demo names its own, ``resnet50-f8-random-112px``
     (8 frames × 2048); absent for ``new-ds`` blocks.
-  - ``train.txt``, ``test.txt``: the shared fixture ``iit-v2c-sample`` (real records of
+  - ``train.txt``, ``test.txt``: the fixture ``tests/fixtures/iit-v2c-sample`` (real records of
     the IIT-V2C release: three whole videos).
-  - ``groundTruth/*.txt``: the shared fixture ``breakfast`` (real frame-wise ground
+  - ``groundTruth/*.txt``: the fixture ``tests/fixtures/breakfast`` (real frame-wise ground
     truth, label names per frame), ``mapping.txt`` (``id label`` lines of their labels,
     as the MS-TCN release ships it) and ``P03/cam01/P03_coffee.avi.labels`` (the same
     ground truth as ``1-30 SIL`` segment lines).
@@ -192,7 +192,7 @@ def workdir(tmp_path_factory) -> Path:
     from v2c_data.synthetic.features import make_command_dataset, write_synthetic_features
 
     if not (FIXTURES / "iit-v2c-sample").is_dir():
-        pytest.fail(f"shared fixtures not found at {FIXTURES}")
+        pytest.fail(f"test fixtures not found at {FIXTURES} (tests/fixtures, or $V2C_FIXTURES)")
     root = tmp_path_factory.mktemp("readme")
     (root / "inputs").mkdir()
     _write_inputs(root / "inputs")

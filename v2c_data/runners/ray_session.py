@@ -18,6 +18,7 @@ from typing import Any
 import torch
 
 from ..errors import ConfigError
+from ..extras import MissingExtra, install_hint
 
 #: The tested Ray version (pinned in pyproject's ``ray`` extra and constraints.txt).
 RAY_EXTRA = "ray[data]==2.61.0"
@@ -30,9 +31,8 @@ def require_ray() -> Any:
         import ray
         import ray.data  # noqa: F401
     except ImportError as e:
-        raise ConfigError(f"runner 'ray' needs Ray, which is not installed here ({e}); install the extra with "
-                          f"`pip install -c constraints.txt -e '.[ray]'` ({RAY_EXTRA}), or use the local runner"
-                          ) from None
+        raise MissingExtra(f"runner 'ray' needs the ray extra ({e}): {install_hint('ray')} ({RAY_EXTRA}), "
+                           f"or use the local runner", module="ray", extra="ray") from None
     return ray
 
 

@@ -17,11 +17,13 @@ warning when it is set) switches to one pass over 1 MiB. Nothing else weakens th
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
-from argon2 import PasswordHasher
-from argon2.exceptions import InvalidHashError, VerificationError
-
+from ..extras import require
 from .errors import TeamError
+
+if TYPE_CHECKING:  # argon2-cffi is the team extra: imported when a password is hashed, so
+    from argon2 import PasswordHasher  # reading team.sqlite (info, validate, users list) needs only sqlite3
 
 TEST_ENV = "V2C_TEAM_TEST_WEAK_HASH"
 MIN_PASSWORD, MAX_PASSWORD = 8, 1024
@@ -34,16 +36,18 @@ def weak_for_tests() -> bool:
 
 def hasher() -> PasswordHasher:
     """The Argon2id hasher: argon2-cffi's defaults, or the test-only fast parameters."""
+    argon2 = require("argon2", "team")
     if weak_for_tests():
-        return PasswordHasher(time_cost=1, memory_cost=1024, parallelism=1)
-    return PasswordHasher()
+        return argon2.PasswordHasher(time_cost=1, memory_cost=1024, parallelism=1)
+    return argon2.PasswordHasher()
 
 
 def verify(h: PasswordHasher, digest: str, password: str) -> bool:
     """True when ``password`` matches ``digest``; False for a wrong password or a damaged hash."""
+    exceptions = require("argon2.exceptions", "team")
     try:
         return h.verify(digest, password)
-    except (VerificationError, InvalidHashError):
+    except (exceptions.VerificationError, exceptions.InvalidHashError):
         return False
 
 
