@@ -206,3 +206,28 @@ def test_a_command_that_needs_a_missing_extra_says_so_in_one_line(tmp_path, extr
         assert f"needs the {extra} extra" in lines[0], _show(r)
         assert f"pip install -c constraints.txt -e '.[{extra}]'" in lines[0], _show(r)
         assert f"v2c-data {r['args'][0]}" in lines[0] or r["args"][0] == "extract-features", _show(r)
+
+
+# -- a run name means the dataset's run first (issue 29 item 6) -----------------------------
+
+def test_a_run_name_resolves_under_the_dataset_before_the_current_folder(tmp_path, monkeypatch):
+    """``v2c-data demo demo`` leaves ``./demo`` (no run in it) and ``demo/dataset/runs/demo``:
+    ``--run demo`` beside it is the dataset's run, for evaluate, propose and review's queue."""
+    from v2c_data.dataset import Dataset
+    from v2c_data.errors import ConfigError
+    from v2c_data.propose.run import run_dir_for
+
+    ds_root = _fixture_dataset(tmp_path / "demo" / "dataset")
+    run = ds_root / "runs" / "demo"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text("{}")
+    monkeypatch.chdir(tmp_path)
+    ds = Dataset.open("demo/dataset")
+    assert ds.run_dir("demo") == ds.root / "runs" / "demo"
+    assert run_dir_for(ds, "demo").resolve() == run.resolve()
+    assert ds.run_dir("demo/dataset/runs/demo").resolve() == run.resolve()  # a path still works
+    # a folder of that name that is itself a run does not shadow the dataset's run either
+    (tmp_path / "demo" / "config.json").write_text("{}")
+    assert ds.run_dir("demo") == ds.root / "runs" / "demo"
+    with pytest.raises(ConfigError, match="no training run 'nope'"):
+        ds.run_dir("nope")

@@ -266,7 +266,7 @@ def test_cli_errors_and_help(small_ds):
     assert p.exit_code == 1 and "no feature set 'nosuch'" in p.output and "Traceback" not in p.output
     assert "the feature sets here:" in p.output  # the names one can give instead
     p = runner.invoke(cli, ["evaluate", str(small_ds.root), "--run", "nosuch"])
-    assert p.exit_code == 1 and "not a training run" in p.output
+    assert p.exit_code == 1 and "no training run 'nosuch'" in p.output
     p = runner.invoke(cli, ["predict", "--run", str(small_ds.root)])
     assert p.exit_code == 1 and "--clip" in p.output
     p = runner.invoke(cli, ["predict", "--run", str(small_ds.root), "--clip", "x_1"])

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Iterator
 import pyarrow as pa
 
 from . import __version__
-from .errors import DatasetError
+from .errors import ConfigError, DatasetError
 from .fsutil import atomic_write_bytes, dataset_lock, holds_lock, sha256_file
 from .journal.log import default_actor
 from .journal.snapshot import write_snapshot
@@ -103,6 +103,31 @@ class Dataset:
         False
         """
         return ds if isinstance(ds, Dataset) else cls.open(ds)
+
+    # -- training runs ------------------------------------------------------------
+    def run_dir(self, run: str | os.PathLike) -> Path:
+        """The folder of the training run ``run``: ``DS/runs/<run>`` when it holds a run, else
+        ``run`` itself as a path to a run folder; :class:`ConfigError` when neither is one.
+
+        The dataset's own run comes first, so ``--run demo`` means ``DS/runs/demo`` even where a
+        folder ``./demo`` (the demo's output, say) sits in the current directory.
+
+        >>> import tempfile
+        >>> ds = Dataset.create(tempfile.mkdtemp() + "/d")
+        >>> (ds.root / "runs" / "r1").mkdir(parents=True); (ds.root / "runs" / "r1" / "config.json").write_text("{}")
+        2
+        >>> ds.run_dir("r1") == ds.root / "runs" / "r1", ds.run_dir(ds.root / "runs" / "r1").name
+        (True, 'r1')
+        """
+        own = self.root / "runs" / str(run)
+        if "/" not in str(run) and os.sep not in str(run) and (own / "config.json").is_file():
+            return own
+        given = Path(run)
+        if (given / "config.json").is_file():
+            return given
+        raise ConfigError(f"{self.root}: no training run {str(run)!r} (no {own / 'config.json'}"
+                          + (f", no {given / 'config.json'}" if given != own else "")
+                          + "); train one with 'v2c-data train-baseline'")
 
     # -- metadata -----------------------------------------------------------------
     def save_meta(self) -> None:

@@ -50,7 +50,7 @@ from ..fsutil import atomic_write_bytes, atomic_write_with
 from ..progress import ProgressFn, reporter
 from .data import ClipList, FeatureTable, check_store, epoch_batches, load_clips
 from .success import TABLE2_DEFINITION, correct, success_rates
-from .train import TrainConfig, load_run_model, recipe_of, run_dir_of
+from .train import TrainConfig, load_run_model, recipe_of
 from .v2cnet import IGNORE_ACTION, V2CNet
 
 # the punctuation tokens coco-caption's PTBTokenizer removes
@@ -262,14 +262,8 @@ class EvalResult:
 
 
 def _resolve_run(ds: Dataset, run: str | os.PathLike) -> Path:
-    """A run name means ``DS/runs/NAME``; only something that looks like a path is a path."""
-    s = str(run)
-    if "/" in s or os.sep in s:
-        p = Path(run)
-        if (p / "config.json").exists():
-            return p
-        raise ConfigError(f"{p}: not a run folder (no config.json)")
-    return run_dir_of(ds, s)
+    """``DS/runs/NAME`` first, else a run folder's path (:meth:`Dataset.run_dir`)."""
+    return ds.run_dir(run)
 
 
 def _trained_clips(run_dir: Path) -> set[str] | None:

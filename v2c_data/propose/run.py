@@ -68,11 +68,7 @@ class ProposeResult:
 
 def run_dir_for(ds: Dataset, run: str | os.PathLike) -> Path:
     """``DS/runs/<run>`` (or a run folder given as a path); it must belong to ``ds``."""
-    d = Path(run)
-    if not d.is_dir():
-        d = ds.root / "runs" / str(run)
-    if not (d / "config.json").is_file():
-        raise ConfigError(f"{ds.root}: no training run {str(run)!r} (no {d / 'config.json'})")
+    d = ds.run_dir(run)
     if d.resolve().parent.parent != ds.root.resolve():
         raise ConfigError(f"run {d} belongs to another dataset ({d.resolve().parent.parent}); train one on {ds.root}")
     return d
