@@ -199,7 +199,7 @@ def assign_cmd(dataset, to, queue, videos, by):
       v2c-data assign mydata --to bob --queue unreviewed,person:P03
       v2c-data assign mydata --to bob --video P03_cam01_P03_coffee
     """
-    from v2c_data.team.service import assign_queue
+    from v2c_data.team.queue_assign import assign_queue
 
     if queue is None and not videos:
         raise click.UsageError("give --queue SPEC and/or --video ID")

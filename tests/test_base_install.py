@@ -166,6 +166,8 @@ def test_every_base_command_runs_with_every_extra_missing(tmp_path):
         ["validate", "demo/dataset"], ["info", "demo/dataset"],
         ["evaluate", "demo/dataset", "--run", "demo"],
         ["info", str(team)], ["validate", str(team)], ["users", "list", str(team)],
+        ["assign", str(team), "--to", "ann", "--video", "P03_cam01_P03_coffee", "--by", "ada"],
+        ["assign", str(team), "--to", "ann", "--queue", "unreviewed", "--by", "ada"],
         ["review-queue", str(team)], ["doctor"],
     ]
     results = run_blocked(blocked, runs, work, tmp_path)

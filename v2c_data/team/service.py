@@ -42,7 +42,7 @@ from .policy import check_request
 from .roles import ALL, PERMISSIONS, allowed, refusal
 from .sessions import Session
 from .users import list_users
-from .assignments import assign
+from .queue_assign import assign_queue  # noqa: F401 (kept importable from here)
 
 #: Queues only a team server has (see :meth:`TeamService.queue`), and their menu labels.
 TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to review"))
@@ -188,34 +188,6 @@ class TeamService(ReviewService):
                 raise AccessDenied(f"the last change of clip {clip_id} was made by {', '.join(sorted(who))}; "
                                    "you can undo only your own changes")
         return super().undo_last(clip_id, base_version=base_version, reason=reason)
-
-
-def assign_queue(dataset: Dataset | str | os.PathLike, db: TeamDB, name: str, *, spec: str | None = None,
-                 videos: list[str] | None = None, by: str | None = None) -> dict[str, int]:
-    """Assign the clips of queue ``spec`` (review's queue specs) and whole ``videos`` to user ``name``.
-
-    A queue of gaps (``unannotated``) assigns the videos the gaps are in: creating a clip in a
-    gap needs its video assigned. Returns ``{"clips": n, "videos": m}``; an unknown video is
-    refused before anything is written.
-    """
-    ds = Dataset.coerce(dataset)
-    svc = ReviewService(ds, actor=by)
-    videos = list(videos or [])
-    try:
-        q = svc.queue(spec) if spec is not None else {"ids": []}
-        gaps = q.get("gaps") or {}
-        ids = [i for i in q["ids"] if i not in gaps]
-        videos += [gaps[i]["video_id"] for i in q["ids"] if i in gaps]
-        known = set(svc.state().by_video)
-        if ds.has("videos"):
-            known |= set(ds.read("videos").column("video_id").to_pylist())
-    finally:
-        svc.close()
-    unknown = [v for v in videos if v not in known]
-    if unknown:
-        raise TeamError(f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else ""))
-    assign(db, name, clips=ids, videos=videos, by=an.resolve_actor(by))
-    return {"clips": len(ids), "videos": len(set(videos))}
 
 
 __all__ = ["TeamService", "as_user", "current", "assign_queue"]
