@@ -233,3 +233,25 @@ def test_a_run_name_resolves_under_the_dataset_before_the_current_folder(tmp_pat
     assert ds.run_dir("demo") == ds.root / "runs" / "demo"
     with pytest.raises(ConfigError, match="no training run 'nope'"):
         ds.run_dir("nope")
+
+
+# -- the README says it, and CI runs what the README says ------------------------------------
+
+def test_ci_runs_the_readme_commands_and_the_readme_names_every_dependency():
+    sys.path.insert(0, str(REPO / ".ci"))
+    try:
+        from readme_command import two_commands
+    finally:
+        sys.path.pop(0)
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    demo, suite = two_commands(readme)
+    assert "pip install -c constraints.txt -e . " in demo and "[" not in demo and "v2c-data demo" in demo
+    assert "'.[test]'" in suite and "pytest" in suite
+    ci = (REPO / ".ci" / "run").read_text()
+    assert "readme_command.py 1" in ci and "readme_command.py 2" in ci
+    table = readme.split("## Why each dependency", 1)[1].split("\n## ", 1)[0]
+    named = {canonicalize_name(w) for row in table.splitlines() if row.startswith("| ")
+             for w in row.split("|")[1].replace("`", " ").replace(",", " ").replace("+", " ").replace("[", " ").split()}
+    wanted = {canonicalize_name(Requirement(r).name) for r in PYPROJECT["dependencies"]}
+    wanted |= {canonicalize_name(Requirement(r).name) for reqs in OPTIONAL.values() for r in reqs}
+    assert wanted - named == set(), f"say in the README's dependency table why these are here: {wanted - named}"
