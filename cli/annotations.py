@@ -46,6 +46,10 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
                            mapping=mapping, video_id=video_id, fps=fps)
     console.print(f"imported [bold]{r.added}[/] new clip(s), {r.unchanged} unchanged, "
                   f"{r.rejected} rejected; dataset has {r.total_clips} clip(s)")
+    if r.deleted:
+        err_console.print(f"{len(r.deleted)} clip(s) of the files were deleted here and are not imported again "
+                          f"(ids are never reused; `v2c-data revert` brings a deleted clip back): "
+                          f"{escape(', '.join(r.deleted[:5]))}" + (" …" if len(r.deleted) > 5 else ""), highlight=False)
     if r.problems:
         for loc, msg in r.problems[:10]:
             err_console.print(f"[yellow]skipped[/] {escape(str(loc))}: {escape(msg)}", highlight=False)

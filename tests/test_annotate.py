@@ -131,9 +131,10 @@ def test_add_delete_split_merge(ds):
     assert row(ds, f"{V}_4") is None and (row(ds, f"{V}_3")["start_frame"], row(ds, f"{V}_3")["end_frame"]) == (90, 130)
     with pytest.raises(EditRefused, match="different splits"):
         an.merge_clips(ds, f"{V}_2", f"{V}_3", base_version=an.current_version(ds), reason="x")
-    an.add_clip(ds, video_id=V, start=130, end=135, command="wait", split="test", reason="x")
+    # _4 was merged away: its id is never given to another clip
+    assert an.add_clip(ds, video_id=V, start=130, end=135, command="wait", split="test", reason="x").clip_ids == [f"{V}_5"]
     far = an.add_clip(ds, video_id=V, start=140, end=150, command="wait", split="test", reason="x").clip_ids[0]
-    with pytest.raises(EditRefused, match=f"not neighbours: {V}_4 lies between"):
+    with pytest.raises(EditRefused, match=f"not neighbours: {V}_5 lies between"):
         an.merge_clips(ds, f"{V}_3", far, base_version=an.current_version(ds), reason="x")
     with pytest.raises(EditRefused, match="different videos"):
         an.merge_clips(ds, f"{V}_1", f"{W}_1", base_version=an.current_version(ds), reason="x")

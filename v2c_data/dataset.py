@@ -250,7 +250,7 @@ class Dataset:
             res = commit_changes(self.root, merged.changes, command=command, actor=who, reason=reason,
                                  base_version=base_version)
             if not self.has(manifest) and manifest == "clips":
-                write_snapshot(self.root, manifest, lv.table(), res.version)
+                write_snapshot(self.root, manifest, lv.table(), res.version, lv.retired)
             return TableCommit(res, merged, lv.table())
 
     @contextlib.contextmanager

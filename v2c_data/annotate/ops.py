@@ -107,11 +107,8 @@ def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | Non
 
 
 def _next_clip_id(lv: Live, video_id: str, taken: Iterable[str] = ()) -> str:
-    """``<video_id>_<k>`` with k one past the largest k of that video."""
-    t = lv.table()
-    ids = t.filter(pc.equal(t.column("video_id"), video_id)).column("clip_id").to_pylist()
-    ks = [p[1] for p in map(split_clip_id, [*ids, *taken]) if p is not None and p[0] == video_id]
-    return f"{video_id}_{max(ks, default=0) + 1}"
+    """``<video_id>_<k>`` with k past every k the video's clips ever had (ids are never reused)."""
+    return lv.fresh_clip_ids(video_id, 1, taken)[0]
 
 
 def _video_rows(lv: Live, video_id: str) -> list[dict[str, Any]]:
@@ -136,6 +133,10 @@ def add_clip(ds: Dataset | str | os.PathLike, *, video_id: str, start: int, end:
         cid = clip_id or _next_clip_id(lv, video_id)
         if lv.row(cid) is not None:
             raise EditRefused(f"clip {cid} already exists", cid)
+        if cid in lv.retired:
+            raise EditRefused(f"clip id {cid} belonged to a deleted clip, and ids are never reused (its review "
+                              "state and history stay its own): leave the id out to get a new one, or revert "
+                              "the delete to bring that clip back", cid)
         if split is not None:
             split = checked_text(split, "split", max_len=50, clip_id=cid)
         first = frame(start, "start frame", cid)

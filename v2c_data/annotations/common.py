@@ -50,6 +50,9 @@ class ParseResult:
     problems: list[tuple[Location, str]] = field(default_factory=list)
     # Raw text of the rejected records, for rejects.jsonl: Location -> text
     rejected_text: dict[Location, str] = field(default_factory=dict)
+    # ids the parser made up (a segment of a tool's file that named no clip of ours): an import
+    # into a dataset matches these by content or gives them fresh ids, never a used one
+    generated_ids: set[str] = field(default_factory=set)
 
 
 class DocumentProblem(Exception):

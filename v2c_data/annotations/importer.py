@@ -14,6 +14,7 @@ nothing; a clip id that exists with other content is an error naming both source
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
@@ -26,12 +27,17 @@ from .common import CONTENT_FIELDS
 from ..dataset import Dataset
 from ..errors import AnnotationError, Location
 from ..fsutil import atomic_write_bytes
+from ..ids import split_clip_id
+from ..journal.live import live
 from ..records import ClipRecord
 from ..schemas import get_schema
 
 
 @dataclass
 class ImportResult:
+    """What an import did. ``deleted``: clips of the files that were deleted in this dataset since
+    (ids are never reused, so an import does not bring them back; ``revert`` does)."""
+
     added: int = 0
     unchanged: int = 0
     rejected: int = 0
@@ -39,6 +45,7 @@ class ImportResult:
     problems: list[tuple[Location, str]] = field(default_factory=list)
     rejects_path: Path | None = None
     total_clips: int = 0
+    deleted: list[str] = field(default_factory=list)
 
 
 def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str | os.PathLike], fmt: str,
@@ -58,10 +65,12 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
     mapping_d = read_mapping(mapping) if mapping else None
     result = ImportResult(files=[str(f) for f in files])
     new_records: list[ClipRecord] = []
+    generated: set[int] = set()  # positions in new_records of records whose id the parser made up
     rejects: list[dict[str, Any]] = []
     for f in files:
         parsed = parse_file(Path(f), fmt, split=split, keep_silence=keep_silence, mapping=mapping_d, video_id=video_id,
                             fps=fps)
+        generated |= {len(new_records) + i for i, r in enumerate(parsed.records) if r.clip_id in parsed.generated_ids}
         new_records.extend(parsed.records)
         result.problems.extend(parsed.problems)
         for loc, msg in parsed.problems:
@@ -80,8 +89,23 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
     by_id = {r.clip_id: r for r in existing}
     merged = list(existing)
     batch: dict[str, ClipRecord] = {}
-    for rec in new_records:
+    lv = live(ds.root)
+    by_content = {_content_key(r): r for r in existing}
+    for i, rec in enumerate(new_records):
         cid = rec.clip_id
+        if i in generated:
+            # a segment without an id of ours (a region added in another tool): the clip it equals,
+            # else a new clip, with a fresh id where the made-up one is used (never a used id: that
+            # would read as a move of another clip)
+            if _content_key(rec) in by_content:
+                result.unchanged += 1
+                continue
+            if cid in by_id or cid in batch or cid in lv.retired:
+                cid = lv.fresh_clip_ids(rec.video_id, 1, taken=batch)[0]
+                rec = dataclasses.replace(rec, clip_id=cid, clip_index=split_clip_id(cid)[1])
+        elif cid in lv.retired and cid not in by_id:
+            result.deleted.append(cid)  # deleted here since: not brought back by an import
+            continue
         old = by_id.get(cid) or batch.get(cid)
         if old is None:
             batch[cid] = rec
@@ -113,6 +137,10 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
             text = "".join(json.dumps(r, sort_keys=True) + "\n" for r in rejects)
             atomic_write_bytes(result.rejects_path, text.encode())
     return result
+
+
+def _content_key(rec: ClipRecord) -> tuple[Any, ...]:
+    return (rec.video_id, rec.start_frame, _annotated(rec, "end_frame"), rec.command)
 
 
 def _source_files(p: Path) -> list[Path]:

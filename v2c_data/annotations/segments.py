@@ -90,6 +90,7 @@ def segments_to_records(segments: list[Segment], fmt: str, file: str, split: str
                 k += 1
             next_k[s.video_id] = k + 1
             cid = f"{s.video_id}_{k}"
+            res.generated_ids.add(cid)
         if cid in seen:
             other = seen[cid]
             _problem(res, file, s, f"clip id {cid} is used twice (also {other.where or f'line {other.line}'})")

@@ -29,7 +29,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from ..errors import StaleEditError
+from ..errors import DatasetError, StaleEditError
 from ..fsutil import dataset_lock
 from ..schemas import get_schema
 from .events import REVIEW_OPERATION, Change, EditResult
@@ -57,6 +57,7 @@ def commit_changes(root: Path, changes: list[Change], *, command: str, actor: st
     head = read_head(root)
     if not changes:
         return EditResult(head.version, None, 0, [])
+    _check_no_reused_id(views["clips"], changes)
     batch_id, events = stamp(changes, head, command=command, actor=actor, reason=reason, base_version=base_version)
     append_batch(root, events)
     version = head.version + 1
@@ -74,12 +75,22 @@ def commit_changes(root: Path, changes: list[Change], *, command: str, actor: st
     return EditResult(version, batch_id, len(events), list(dict.fromkeys(c.clip_id for c in changes)))
 
 
+def _check_no_reused_id(clips: Live, changes: list[Change]) -> None:
+    """Refuse a new clip under the id of a deleted one, whatever path made it: ids are never
+    reused (only reverting that very delete brings the id back, as the same clip)."""
+    for c in changes:
+        if (c.operation != REVIEW_OPERATION and c.old is None and c.new is not None and c.field is None
+                and c.operation != "revert" and c.clip_id in clips.retired):
+            raise DatasetError(f"clip id {c.clip_id} belonged to a deleted clip; ids are never reused (a new "
+                               "clip gets a new id; revert the delete to bring that clip back)")
+
+
 def write_current_files(root: Path, views: dict[str, Live]) -> list[str]:
     """Rewrite the snapshot files that are behind their current table (caller holds the lock)."""
     written = []
     for name, lv in views.items():
         if _file_behind(root, lv):
-            write_snapshot(root, name, lv.table(), lv.version)
+            write_snapshot(root, name, lv.table(), lv.version, lv.retired)
             written.append(name)
     return written
 
@@ -156,8 +167,9 @@ def table_changes(old: pa.Table, new: pa.Table, name: str, command: str) -> list
     changes: list[Change] = []
     added = new.filter(pc.invert(pc.is_in(new_ids, value_set=old_ids)))
     for row in added.to_pylist():
-        changes.append(Change(row[pk], op if review else ("import" if command == "import" else "create"),
-                              None, None, row))
+        # a clip brought back by a revert keeps its id, and says so (only a revert may: ids are never reused)
+        made = {"import": "import", "revert": "revert"}.get(command, "create")
+        changes.append(Change(row[pk], op if review else made, None, None, row))
     removed = old.filter(pc.invert(pc.is_in(old_ids, value_set=new_ids)))
     for row in removed.to_pylist():
         changes.append(Change(row[pk], op if review else "delete", None, row, None))

@@ -30,7 +30,7 @@ def compact(root: Path) -> dict[str, Any]:
         if (p.exists() and snapshot_version(p) >= lv.changed_at) or (not p.exists() and lv.table().num_rows == 0
                                                                    and name == "reviews"):
             continue
-        write_snapshot(root, name, lv.table(), head.version)
+        write_snapshot(root, name, lv.table(), head.version, lv.retired)
         written.append(name)
     seal_active(root)
     for name in LOGGED:

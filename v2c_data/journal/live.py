@@ -13,15 +13,16 @@ import json
 import os
 import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from ..ids import split_clip_id
 from .events import Event
 from .log import ACTIVE, _batch_line, log_dir, read_events, read_head
 from .replay import apply_events
-from .snapshot import check_snapshot_file, read_snapshot, snapshot_path, snapshot_version
+from .snapshot import check_snapshot_file, read_snapshot, snapshot_path, snapshot_retired, snapshot_version
 
 _LIVE: dict[tuple[str, str], "Live"] = {}
 _GUARD = threading.Lock()
@@ -58,6 +59,8 @@ class Live:
         self.version = 0  # the log version the table is at
         self.start_version = 0  # events after this one are kept in ``by_clip``
         self.by_clip: dict[str, list[Event]] = {}
+        #: every clip id deleted in the log (``clips``): with the current ids, the ids ever used
+        self.retired: set[str] = set()
         self.changed_at = 0  # the last version that changed this manifest (as far as this view knows)
         self._pos: dict[str, int] | None = None
         self._lookups = 0
@@ -87,9 +90,22 @@ class Live:
         table, snap = read_snapshot(self.root, self.name)
         self._table, self.version, self.start_version, self.changed_at = table, snap, snap, snap
         self.by_clip, self._pos, self._active = {}, None, (None, 0)
+        self.retired = self._retired_at(snap)
         head = read_head(self.root).version
         self._apply(self._new_events(head))
         self.version = max(self.version, head)
+
+    def _retired_at(self, snap: int) -> set[str]:
+        """The clip ids deleted up to version ``snap``: recorded in the snapshot, or (a snapshot
+        written before they were) read from the log once."""
+        if self.name != "clips":
+            return set()
+        recorded = snapshot_retired(snapshot_path(self.root, self.name))
+        if recorded is not None:
+            return recorded
+        if snap == 0:
+            return set()
+        return {e.clip_id for e in read_events(self.root, upto=snap) if e.kind == "delete" and not e.is_review}
 
     def _catch_up(self) -> None:
         head = read_head(self.root).version
@@ -164,6 +180,8 @@ class Live:
                     self._pos[cid] = i
         for e in mine:
             self.by_clip.setdefault(e.clip_id, []).append(e)
+            if e.kind == "delete" and self.name == "clips":
+                self.retired.add(e.clip_id)
 
     def committed(self, events: list[Event], version: int) -> None:
         """This process appended ``events`` as ``version`` (holding the lock): apply them."""
@@ -198,6 +216,27 @@ class Live:
                 self._pos = {c: i for i, c in enumerate(self._table.column(0).to_pylist())}
             p = self._pos.get(clip_id)
             return self._table.slice(p, 1).to_pylist()[0] if p is not None else None
+
+    def used(self, clip_id: str) -> bool:
+        """Whether ``clip_id`` names a clip now or named one that was deleted (ids are never reused)."""
+        with self.lock:
+            return clip_id in self.retired or self.row(clip_id) is not None
+
+    def fresh_clip_ids(self, video_id: str, n: int = 1, taken: Iterable[str] = ()) -> list[str]:
+        """``n`` new ids ``<video_id>_<k>``, k past the largest k this video's clips ever had
+        (current, deleted, and ``taken``: ids about to be made in the same batch).
+
+        An id once in the log names that clip forever: a clip made after a delete, a merge or
+        a split never gets an old id, so it inherits no review state and no history.
+        """
+        with self.lock:
+            t = self._table
+            ids = t.filter(pc.equal(t.column("video_id"), video_id)).column("clip_id").to_pylist()
+            prefix = f"{video_id}_"
+            old = [c for c in self.retired if c.startswith(prefix)]
+            ks = [p[1] for p in map(split_clip_id, [*ids, *old, *taken]) if p is not None and p[0] == video_id]
+            top = max(ks, default=0)
+            return [f"{video_id}_{top + 1 + i}" for i in range(n)]
 
     def events_since(self, base_version: int, clip_id: str | None = None) -> list[Event]:
         """This manifest's events after ``base_version`` (of one clip, or all), in log order."""

@@ -5,7 +5,9 @@ files are what any outside reader (pandas, DuckDB, polars, ``datasets``) should 
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Iterable
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -17,6 +19,12 @@ from ..schemas import META_LOG_VERSION, get_schema
 #: The manifests kept as snapshot + log (the one list of them): every commit rewrites their files.
 LOGGED = ("clips", "reviews")
 SNAPSHOTS = LOGGED
+
+
+#: Parquet metadata key of ``clips.parquet``: the ids of every clip deleted in the log up to the
+#: snapshot's version (JSON list). Ids are never reused, so a new clip's id must avoid these as well
+#: as the current ones; keeping them here spares a scan of the whole log at every start.
+META_RETIRED = b"v2c.retired_clip_ids"
 
 
 def snapshot_path(root: Path, name: str) -> Path:
@@ -55,10 +63,31 @@ def read_snapshot(root: Path, name: str) -> tuple[pa.Table, int]:
     return read_parquet_checked(path, name), version
 
 
-def write_snapshot(root: Path, name: str, table: pa.Table, version: int) -> pa.Table:
-    """Write ``table`` atomically as the snapshot of ``name`` at ``version``."""
+def snapshot_retired(path: Path) -> set[str] | None:
+    """The deleted clip ids a ``clips`` snapshot records; None for a file written before they were
+    recorded (the caller then reads them from the log)."""
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except (pa.ArrowInvalid, OSError):
+        return None
+    raw = meta.get(META_RETIRED)
+    if raw is None:
+        return None
+    try:
+        ids = json.loads(raw)
+    except ValueError:
+        return None
+    return {str(i) for i in ids} if isinstance(ids, list) else None
+
+
+def write_snapshot(root: Path, name: str, table: pa.Table, version: int,
+                   retired: Iterable[str] | None = None) -> pa.Table:
+    """Write ``table`` atomically as the snapshot of ``name`` at ``version`` (``retired``: the
+    deleted clip ids up to that version, recorded in a ``clips`` snapshot)."""
     sch = get_schema(name)
     meta = {**(sch.arrow.metadata or {}), META_LOG_VERSION: str(version).encode()}
+    if name == "clips":
+        meta[META_RETIRED] = json.dumps(sorted(retired or ())).encode()
     # write_parquet_checked conforms the table and sets the metadata: once is enough.
     # keys are unique by construction: checked when a table is committed, kept by replay
     return write_parquet_checked(snapshot_path(root, name), table, name, metadata=meta, check_keys=False)

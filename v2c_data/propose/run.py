@@ -37,8 +37,8 @@ from ..errors import ConfigError, V2CError
 from ..features.plan import video_paths
 from ..fsutil import atomic_write_bytes
 from ..gaps import Gap, clip_gaps, find_gaps, video_lengths
-from ..ids import split_clip_id
 from ..journal.events import REVIEW_OPERATION, Change
+from ..journal.live import live
 from ..journal.log import default_actor
 from ..model.predict import Predictor, load_predictor, store_backbone, video_features
 from ..progress import ProgressFn, reporter
@@ -98,15 +98,14 @@ def check_run(ds: Dataset, pr: Predictor, run: str) -> None:
 
 
 def _proposal_rows(ds: Dataset, video_id: str, segs: list[tuple[int, int]], commands: list[tuple[str, str | None]],
-                   taken: Sequence[str]) -> list[dict[str, Any]]:
-    """Clip rows of the proposals (ids ``<video>_<k>`` after the video's largest k); the action is
-    tag-actions' for the command when the dataset was tagged so, else the run's."""
-    ks = [p[1] for p in map(split_clip_id, taken) if p is not None and p[0] == video_id]
+                   new_ids: Sequence[str]) -> list[dict[str, Any]]:
+    """Clip rows of the proposals, named ``new_ids`` (fresh ids of the video: past every k it ever
+    had); the action is tag-actions' for the command when the dataset was tagged so, else the run's."""
     tags = retag(ds, sorted({c for c, _ in commands}))
     ids = {r["name"]: r["action_id"] for r in ds.read("actions").select(["name", "action_id"]).to_pylist()}
     rows = []
     for i, ((s, e), (cmd, action)) in enumerate(zip(segs, commands)):
-        cid = f"{video_id}_{max(ks, default=0) + 1 + i}"
+        cid = new_ids[i]
         row = make_record(clip_id=cid, video_id=video_id, start=s, end=e, command=cmd, split=None, fmt=PROPOSED_FORMAT,
                           file=PROPOSED_FORMAT, line=0).to_row()
         row["released_split"] = None
@@ -126,7 +125,8 @@ def _commit_video(ds: Dataset, video_id: str, length: int,
         ok = [(seg, c) for seg, c in proposals if any(g.start <= seg[0] and seg[1] <= g.end for g in free)]
         if not ok:
             return []
-        rows = _proposal_rows(ds, video_id, [s for s, _ in ok], [c for _, c in ok], [r["clip_id"] for r in mine])
+        rows = _proposal_rows(ds, video_id, [s for s, _ in ok], [c for _, c in ok],
+                              live(ds.root).fresh_clip_ids(video_id, len(ok)))
         changes = [Change(r["clip_id"], "create", None, None, r) for r in rows]
         for r in rows:
             changes += [Change(r["clip_id"], REVIEW_OPERATION, "status", "unreviewed", "proposed"),
