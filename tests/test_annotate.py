@@ -112,7 +112,7 @@ def test_unknown_clip_and_frames_past_the_video(ds):
     ds.write("videos", get_schema("videos").table_from_rows([{"video_id": V, "status": "ok", "frames_decodable": 120}]))
     with pytest.raises(EditRefused, match="past the 120 decodable frames"):
         an.edit_clip(ds, f"{V}_2", end=121, base_version=1, reason="x")
-    an.edit_clip(ds, f"{V}_2", end=120, base_version=1, reason="x")
+    an.edit_clip(ds, f"{V}_3", end=120, base_version=1, reason="x")
     with pytest.raises(EditRefused, match="unsafe|characters other than"):
         an.add_clip(ds, video_id="../etc", start=0, end=5, command="wait", reason="x")
 

@@ -24,7 +24,7 @@ from .conflicts import check_base
 from .consequences import checked_action, range_consequences, retag
 from .errors import EditRefused
 from .review import review_changes_for_edit
-from .rules import check_row, frame, normalise_command
+from .rules import check_clip, frame, normalise_command
 from .text import checked_text
 
 CONTENT = ("start_frame", "end_frame", "command", "verb", "action", "action_id", "pos_tags", "video_id", "split",
@@ -95,11 +95,11 @@ def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | Non
         if action is not None:
             new["action"], new["action_id"] = checked_action(ds, checked_text(action, "action", clip_id=clip_id),
                                                              clip_id)
-        check_row(new, ds.root)
         range_consequences(old, new)
         asked = [k for k, v in (("start_frame", start), ("end_frame", end), ("command", command),
                                 ("action", action)) if v is not None]
-        check_base(ds, lv, clip_id, base_version, {k: new[k] for k in asked})
+        check_base(ds, lv, clip_id, base_version, {k: new[k] for k in asked})  # a stale edit says so first
+        check_clip(lv, ds.root, new, held=[(old["start_frame"], old["end_frame"])])
         changes = _updates(clip_id, old, new, "update")
         if changes:
             changes += review_changes_for_edit(ds, clip_id, who, always=marks_fixed)
@@ -147,7 +147,7 @@ def add_clip(ds: Dataset | str | os.PathLike, *, video_id: str, start: int, end:
                           split=split if split is not None else (nb or {}).get("split"), fmt=ADDED_FORMAT,
                           file=f"{ADDED_FORMAT}:{who}", line=lv.version + 1).to_row()
         row["released_split"] = None
-        check_row(row, ds.root)
+        check_clip(lv, ds.root, row)
         _apply_command(ds, row, row["command"], action)
         if action is not None:
             row["action"], row["action_id"] = checked_action(ds, action, cid)
@@ -193,7 +193,7 @@ def split_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, at: int, base_v
         first["end_frame_original"] = None
         range_consequences(old, first)
         for r in (first, second):
-            check_row(r, ds.root)
+            check_clip(lv, ds.root, r, held=[(old["start_frame"], old["end_frame"])], ignore=[clip_id])
         if old.get("clip_status") is not None:
             second["clip_status"], second["clip_reason"] = first["clip_status"], first["clip_reason"]
         changes = _updates(clip_id, old, first, "split") + [Change(second["clip_id"], "split", None, None, second)]
@@ -227,7 +227,8 @@ def merge_clips(ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version
                               "between them", a)
         if rb["end_frame"] >= ra["end_frame"]:
             merged["end_frame_original"] = rb.get("end_frame_original")
-        check_row(merged, ds.root)
+        check_clip(lv, ds.root, merged, held=[(ra["start_frame"], ra["end_frame"]), (rb["start_frame"], rb["end_frame"])],
+                   ignore=[a, b])
         range_consequences(ra, merged)
         check_base(ds, lv, a, base_version, {k: merged[k] for k in ("start_frame", "end_frame")})
         check_base(ds, lv, b, base_version, {}, whole_clip=True)

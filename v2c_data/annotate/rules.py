@@ -1,15 +1,21 @@
-"""Validation of edited clips: exactly the rules import applies, plus the video's frames."""
+"""Validation of edited clips: the rules import applies, plus the video's frames, a known video and
+no new overlap (:func:`check_clip`, the one check every path that makes or moves a clip calls:
+edit, add, split, merge, the page's create / edit / split / merge and the team API, which all go
+through :mod:`.ops`)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
-from ..annotations.common import INT64_MAX, check_ids, command_problem
+import pyarrow.compute as pc
+
+from ..annotations.common import INT64_MAX, check_ids, command_problem, markup_problem
 from ..dataset import read_parquet_checked
+from ..journal import Live
 from .errors import EditRefused
 from .text import MAX_COMMAND, checked_text
 
-_VIDEOS: dict[str, tuple[tuple, dict[str, int]]] = {}
+_VIDEOS: dict[str, tuple[tuple, dict[str, int], frozenset[str]]] = {}
 
 
 def normalise_command(command: str, clip_id: str | None = None) -> str:
@@ -22,7 +28,7 @@ def normalise_command(command: str, clip_id: str | None = None) -> str:
     text = " ".join(text.split()).lower()
     if not text.isascii():
         raise EditRefused(f"command {text!r} is not ASCII (commands are lower-case English words)", clip_id)
-    bad = command_problem(text)
+    bad = command_problem(text) or markup_problem(text)
     if bad:
         raise EditRefused(bad, clip_id)
     return text
@@ -42,21 +48,65 @@ def frame(value: Any, what: str, clip_id: str | None) -> int:
     return value
 
 
-def decodable_frames(root: Path) -> dict[str, int]:
-    """``video_id -> frames_decodable`` from videos.parquet (cached while the file is unchanged)."""
+def _videos_file(root: Path) -> tuple[dict[str, int], frozenset[str]]:
+    """``(video_id -> frames_decodable, every video id)`` of videos.parquet (cached while unchanged)."""
     p = Path(root) / "videos.parquet"
     if not p.exists():
-        return {}
+        return {}, frozenset()
     st = p.stat()
     sig = (st.st_mtime_ns, st.st_size, st.st_ino)
     hit = _VIDEOS.get(str(p))
     if hit and hit[0] == sig:
-        return hit[1]
+        return hit[1], hit[2]
     t = read_parquet_checked(p, "videos")
-    out = {v: n for v, n in zip(t.column("video_id").to_pylist(), t.column("frames_decodable").to_pylist())
-           if n is not None}
-    _VIDEOS[str(p)] = (sig, out)
-    return out
+    ids = t.column("video_id").to_pylist()
+    out = {v: n for v, n in zip(ids, t.column("frames_decodable").to_pylist()) if n is not None}
+    _VIDEOS[str(p)] = (sig, out, frozenset(ids))
+    return out, frozenset(ids)
+
+
+def decodable_frames(root: Path) -> dict[str, int]:
+    """``video_id -> frames_decodable`` from videos.parquet (cached while the file is unchanged)."""
+    return _videos_file(root)[0]
+
+
+def known_videos(root: Path) -> frozenset[str]:
+    """The video ids of videos.parquet (indexed by segment, or registered by add-videos)."""
+    return _videos_file(root)[1]
+
+
+def check_clip(lv: Live, root: Path, row: dict[str, Any], *, held: Iterable[tuple[int, int]] = (),
+               ignore: Iterable[str] = ()) -> None:
+    """Refuse a clip row that breaks the dataset's clip rules (raises :class:`EditRefused`):
+
+    * what import refuses (ids, frames, command) and frames past the video's decodable ones
+      (:func:`check_row`);
+    * a video the dataset does not know (neither in videos.parquet nor holding a clip);
+    * an overlap with another clip of the video, unless the dataset already holds it: ``held``
+      are the ranges the change replaces (an edited clip's old frames, a split or merged clip's),
+      and an overlap one of them already had is kept; ``ignore`` are clips the change removes.
+
+    Shared boundaries are no overlap (the end frame is exclusive).
+    """
+    check_row(row, root)
+    cid, vid, s, e = row["clip_id"], row["video_id"], row["start_frame"], row["end_frame"]
+    with lv.lock:
+        t = lv.table()
+        same = t.filter(pc.equal(t.column("video_id"), vid)).select(["clip_id", "start_frame", "end_frame"])
+        rows = same.to_pylist()
+    if not rows and vid not in known_videos(root):
+        raise EditRefused(f"clip {cid}: video {vid!r} is not known to this dataset (no clip of it, not in "
+                          "videos.parquet); register it with `v2c-data add-videos` or import its annotations", cid)
+    skip = {cid, *ignore}
+    held = list(held)
+    for o in rows:
+        if o["clip_id"] in skip or not (o["start_frame"] < e and s < o["end_frame"]):
+            continue
+        if any(hs < o["end_frame"] and o["start_frame"] < he for hs, he in held):
+            continue  # an overlap the dataset already holds (imported so): kept, not made
+        raise EditRefused(f"clip {cid}: frames [{s}, {e}) overlap clip {o['clip_id']} [{o['start_frame']}, "
+                          f"{o['end_frame']}) of video {vid}; clips of a video do not overlap (move that clip's "
+                          "boundary first)", cid)
 
 
 def check_row(row: dict[str, Any], root: Path) -> None:

@@ -1,6 +1,8 @@
 """Shared pieces of the annotation parsers and exporters: reading with precise problems, records."""
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, TypeVar
@@ -175,6 +177,25 @@ def command_problem(command: str) -> str | None:
     if command != command.strip() or "  " in command:
         return f"stray whitespace in command {command!r} (words are separated by single spaces)"
     return None
+
+
+_MARKUP = re.compile(r"[<>&\"'`]|[\x00-\x1f\x7f]")
+
+
+def markup_problem(command: str) -> str | None:
+    """Why ``command`` holds what is no word: markup (``<script>``, ``<img onerror=…>``: ``< > & " ' ```)
+    or control characters; None for words. The page shows commands as text either way; a
+    command like that is a paste or an attack, not an annotation.
+
+    >>> markup_problem("righthand carry spatula") is None
+    True
+    >>> markup_problem('<img src=x onerror=alert(1)>')
+    "command '<img src=x onerror=alert(1)>' holds markup or control characters ('<'); commands are words"
+    """
+    m = _MARKUP.search(command)
+    if m is None:
+        return None
+    return f"command {command!r} holds markup or control characters ({m.group()!r}); commands are words"
 
 
 def annotated_end(row: dict[str, Any]) -> int:

@@ -18,6 +18,7 @@ from ..features.store import stored_ranges
 from ..errors import SchemaError, VideoError
 from ..ids import id_problem, split_clip_id
 from ..records import ClipRecord
+from .common import markup_problem
 from ..video.cut import WRITE_MODES, clip_file_frames
 
 
@@ -111,7 +112,12 @@ def _check_clip(c: ClipRecord, seen: dict[str, str], videos: dict[str, dict], ad
         err("non-ascii", f"command {cmd!r} is not ASCII")
     elif cmd != " ".join(cmd.split()):
         err("whitespace", f"command {cmd!r} has stray whitespace", "warning")
+    if cmd.strip() and markup_problem(cmd):
+        err("markup", markup_problem(cmd), "warning")
     v = videos.get(c.video_id)
+    if v is None and videos:
+        err("unknown-video", f"video {c.video_id} is not in videos.parquet: the dataset does not know it (index it "
+            "with `v2c-data segment`, or register it with `v2c-data add-videos`)")
     if v is not None and v.get("frames_decodable") is not None:
         limit = v["frames_decodable"]
         if c.annotated_end > limit:
