@@ -136,3 +136,30 @@ def test_an_annotator_on_the_team_server_cannot_edit_over_clips_of_others(tmp_pa
         assert r.status_code == 200, r.text
     finally:
         srv.stop()
+
+
+# -- review states follow their workflow (item 3) ----------------------------------------------------
+
+def test_a_person_review_accepts_rejects_or_comments_never_proposes(tmp_path):
+    """The issue's probe: a reviewer's ``{"status": "proposed"}`` answered 200 and export then left
+    the clip out. Now the library refuses it, so the page, the team API and scripts do."""
+    from v2c_data.annotations.export import export_dataset
+    from v2c_data.review.service import ReviewService
+
+    ds = make_ds(tmp_path)
+    cid = f"{V}_7"
+    for status in ("proposed", "fixed"):  # "unreviewed" as it is: a comment
+        with pytest.raises(EditRefused, match=f"cannot set '{status}'"):
+            an.set_review(ds, cid, status, base_version=an.current_version(ds), actor="rita")
+    svc = ReviewService(ds, actor="rita")
+    try:
+        with pytest.raises(EditRefused, match="cannot set 'proposed'"):
+            svc.review(cid, status="proposed", base_version=an.current_version(ds))
+        svc.review(cid, status="rejected", base_version=an.current_version(ds), comment="late start")
+        svc.comment(cid, comment="start is at 241", base_version=an.current_version(ds))  # keeps 'rejected'
+    finally:
+        svc.close()
+    row = [r for r in ds.read("reviews").to_pylist() if r["clip_id"] == cid][0]
+    assert (row["status"], row["comment"]) == ("rejected", "start is at 241")
+    export_dataset(ds, "csv", tmp_path / "out")
+    assert cid in (tmp_path / "out" / "clips.csv").read_text()
