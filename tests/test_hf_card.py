@@ -153,7 +153,7 @@ def test_missing_datasets_says_how_to_install(ds, tmp_path):
             f"sys.argv = ['v2c-data', 'export', {str(ds.root)!r}, '--format', 'hf', '--out', {str(tmp_path)!r}]; "
             "main()")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "COLUMNS": "200"})
-    assert p.returncode == 1 and "pip install 'v2c-data[hf]'" in p.stderr and "Traceback" not in p.stderr
+    assert p.returncode == 1 and "needs the hf extra" in p.stderr and "pip install -c constraints.txt -e '.[hf]'" in p.stderr and "Traceback" not in p.stderr
 
 
 # -- v2c-data card ---------------------------------------------------------------------------------

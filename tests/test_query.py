@@ -132,4 +132,4 @@ def test_missing_duckdb_says_how_to_install(ds):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env={**os.environ, "COLUMNS": "200"})
     assert p.returncode == 1
-    assert "pip install 'v2c-data[duckdb]'" in p.stderr and "Traceback" not in p.stderr
+    assert "needs the duckdb extra" in p.stderr and "pip install -c constraints.txt -e '.[duckdb]'" in p.stderr and "Traceback" not in p.stderr

@@ -301,7 +301,7 @@ def test_local_runner_works_and_ray_runner_says_how_to_install_without_ray(raw, 
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert f"local {len(raw.clips)}" in p.stdout
-    assert "needs Ray" in p.stdout and "pip install -c constraints.txt -e '.[ray]'" in p.stdout
+    assert "needs the ray extra" in p.stdout and "pip install -c constraints.txt -e '.[ray]'" in p.stdout
 
 
 def test_cli_ray_options_need_the_ray_runner(tmp_path):
