@@ -13,7 +13,7 @@ from v2c_data.errors import V2CError
 from v2c_data.extras import MissingExtra, install_hint, missing_extra
 
 #: commands that need an extra as a whole (their other imports may be named by another extra)
-COMMAND_EXTRAS = {"serve": "team", "users": "team", "review": "review", "query": "duckdb"}
+COMMAND_EXTRAS = {"serve": "team", "users": "team", "review": "review", "serve-media": "review", "query": "duckdb"}
 
 console = Console()
 err_console = Console(stderr=True)

@@ -45,6 +45,7 @@ COMMANDS = [
     ("annotate", "compact_cmd"),
     ("annotate", "agree_cmd"),
     ("review", "review_cmd"),
+    ("review", "serve_media_cmd"),
     ("team", "users_cmd"),
     ("team", "serve_cmd"),
     ("team", "assign_cmd"),

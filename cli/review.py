@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import click
 from rich.markup import escape
@@ -72,8 +73,6 @@ def review_cmd(dataset, port, host, queue, actor, context, prepare, as_json):
             console.print(f"reviewing [bold]{escape(str(dataset))}[/] as [bold]{escape(svc.actor)}[/]; open:",
                           highlight=False)
             click.echo(url)
-        import sys
-
         sys.stdout.flush()
 
     try:
@@ -102,3 +101,41 @@ def _prepare(svc, queue: str) -> None:
             prog.advance(task)
     if failed:
         err_console.print(f"[yellow]{failed} preview(s) could not be made; the page says why when it opens them[/]")
+
+
+@click.command("serve-media")
+@click.argument("folder", type=click.Path(exists=True, file_okay=False))
+@click.option("--port", default=8081, show_default=True, type=click.IntRange(0, 65535), help="TCP port; 0 picks a free one.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to listen on; a wildcard (0.0.0.0, ::) is refused. Another address lets other machines "
+                   "fetch the files.")
+@click.option("--allow-origin", "origins", multiple=True, metavar="ORIGIN",
+              help="A page origin allowed to play the media (repeatable), e.g. http://localhost:8080. "
+                   "[default: Label Studio's http://localhost:8080 and http://127.0.0.1:8080]")
+def serve_media_cmd(folder, port, host, origins):
+    """Serve FOLDER (an export's --out) so another tool's page can play and seek its media.
+
+    Label Studio's player (<video crossorigin="anonymous">) needs CORS for its origin and HTTP
+    Range to seek; `python -m http.server` gives neither. Prints the URL prefix to give
+    `export --media-url`. Loopback only by default; stop with Ctrl+C.
+
+    \b
+    Example:
+      v2c-data export mydata --format label-studio --out ls --playable --media-url http://127.0.0.1:8081
+      v2c-data serve-media ls --port 8081
+      v2c-data serve-media ls --allow-origin http://labelstudio.lab:8080
+    """
+    from v2c_data.review.media_server import DEFAULT_ORIGINS, serve_media
+
+    def ready(url: str) -> None:
+        console.print(f"serving [bold]{escape(str(folder))}[/] to {escape(', '.join(origins or DEFAULT_ORIGINS))}; "
+                      f"media URL prefix (export --media-url):", highlight=False)
+        click.echo(url, nl=True)
+        sys.stdout.flush()
+
+    try:
+        serve_media(folder, host=host, port=port, origins=list(origins) or DEFAULT_ORIGINS, on_ready=ready)
+    except KeyboardInterrupt:
+        pass
+    except OSError as e:
+        raise ConfigError(f"cannot serve on {host}:{port}: {e}") from None

@@ -183,7 +183,7 @@ def test_every_base_command_runs_with_every_extra_missing(tmp_path):
 
 #: extra -> command lines that need it (run on the example dataset ``ds``)
 NEEDS = {
-    "review": [["review", "ds", "--port", "0"]],
+    "review": [["review", "ds", "--port", "0"], ["serve-media", "ds", "--port", "0"]],
     "team": [["serve", "ds", "--port", "0"], ["users", "add", "ds", "zed", "--role", "annotator",
                                               "--password-file", "pw.txt"]],
     "duckdb": [["query", "ds", "select count(*) from clips"]],
