@@ -90,8 +90,8 @@ def test_exports_are_what_the_tools_read(src, tmp_path):
     values = [int(s.getAttribute("TIME_VALUE")) for s in doc.getElementsByTagName("TIME_SLOT")]
     assert values == sorted(values) and all(v == frame_to_ms(ms_to_frame(v, 15), 15) for v in values)
     via = export_dataset(src, "via", tmp_path)[0].read_text().splitlines()
-    assert via[5] == "# CSV_HEADER = metadata_id,file_list,flags,temporal_coordinates,spatial_coordinates,metadata"
-    assert via[6].split(",")[2] == "0" and '"[]"' in via[6]
+    assert via[6] == "# CSV_HEADER = metadata_id,file_list,flags,temporal_coordinates,spatial_coordinates,metadata"
+    assert via[7].split(",")[2] == "0" and '"[]"' in via[7]
 
 
 # -- rounding of times to frames -------------------------------------------------------------------
@@ -439,3 +439,44 @@ def test_export_points_the_tools_at_playable_videos(tmp_path):
     assert not back.problems and len(back.records) == 2
     with pytest.raises(ConfigError, match="media_url"):
         export_dataset(ds, "via", out, media_url="http://x")
+
+
+# -- VIA: the ids and frame rates of the export come back (issue 30 item 7) ------------------------------
+
+def test_via_round_trip_keeps_breakfast_video_ids_and_each_videos_frame_rate(tmp_path):
+    """Two cameras of one recording (``P03/cam01/P03_coffee.avi`` at 15 fps, ``cam02`` at 30 fps) share
+    a file name: they stay two videos, with their own ids and frames (were merged, 30 fps halved)."""
+    from v2c_data import Dataset
+    from v2c_data.schemas import get_schema
+
+    recs = [("P03_cam01_P03_coffee_1", 0, 40, "righthand take cup"), ("P03_cam01_P03_coffee_2", 40, 90, "wait"),
+            ("P03_cam02_P03_coffee_1", 10, 50, "righthand take cup"), ("P03_cam02_P03_coffee_2", 50, 97, "wait")]
+    import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", recs)], "iit-v2c")
+    ds = Dataset.open(tmp_path / "ds")
+    ds.write("videos", get_schema("videos").table_from_rows([
+        {"video_id": "P03_cam01_P03_coffee", "path": "P03/cam01/P03_coffee.avi", "fps": 15.0, "status": "ok"},
+        {"video_id": "P03_cam02_P03_coffee", "path": "P03/cam02/P03_coffee.avi", "fps": 30.0, "status": "ok"}]))
+    csv_path = export_dataset(ds, "via", tmp_path / "out")[0]
+    back = parse_file(csv_path, "via")
+    assert not back.problems
+    assert sorted((r.clip_id, r.video_id, r.start_frame, r.end_frame) for r in back.records) == sorted(
+        (c, c.rsplit("_", 1)[0], s, e) for c, s, e, _ in recs)
+    # a segment drawn in VIA (no clip id) in the cam02 file belongs to cam02, at 30 fps
+    text = csv_path.read_text()
+    text += '"1_new","[""P03/cam02/P03_coffee.avi""]",0,"[4,5]","[]","{""1"":""righthand put cup""}"\n'
+    csv_path.write_text(text)
+    new = [r for r in parse_file(csv_path, "via").records if r.command == "righthand put cup"]
+    assert [(r.video_id, r.start_frame, r.end_frame) for r in new] == [("P03_cam02_P03_coffee", 120, 150)]
+
+
+def test_via_files_that_would_merge_into_one_video_are_refused(tmp_path):
+    p = tmp_path / "foreign.csv"
+    p.write_text('# CSV_HEADER = metadata_id,file_list,flags,temporal_coordinates,spatial_coordinates,metadata\n'
+                 '"1_a","[""a/coffee.mp4""]",0,"[0,1]","[]","{""1"":""wait""}"\n'
+                 '"2_b","[""b/coffee.mp4""]",0,"[0,2]","[]","{""1"":""wait""}"\n'
+                 '"3_c","[""P04/cam01/P04_tea.avi""]",0,"[0,2]","[]","{""1"":""wait""}"\n')
+    res = parse_file(p, "via")
+    assert [r.video_id for r in res.records] == ["P04_cam01_P04_tea"]  # the Breakfast layout gives the id
+    msgs = [m for _, m in res.problems]
+    assert len(msgs) == 2 and all("'a/coffee.mp4' and 'b/coffee.mp4'" in m or "'b/coffee.mp4' and 'a/coffee.mp4'" in m
+                                  for m in msgs) and all("both read as video coffee" in m for m in msgs)
