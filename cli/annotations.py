@@ -63,11 +63,11 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
 @click.option("--features", default=None, help="hf: include this feature set (features/NAME; a bare CNN name picks its only set) as Array2D.")
 @click.option("--version", "version", default=None, help="Export the clips as they were at this version or tag.")
 @click.option("--media-url", default=None, metavar="PREFIX",
-              help="label-studio, elan: the URL the tool loads each video from is PREFIX + its path (relative to "
+              help="label-studio, elan, via: the URL the tool loads each video from is PREFIX + its path (relative to "
                    "the video root, or to --out with --playable), e.g. http://host:8081 or "
                    "/data/local-files/?d= (Label Studio's local files).")
 @click.option("--playable", is_flag=True,
-              help="label-studio, elan: also write browser-playable VP8 WebM copies of the videos to OUT/media/ "
+              help="label-studio, elan, via: also write browser-playable VP8 WebM copies of the videos to OUT/media/ "
                    "(the review page's encoder; frame offsets in OUT/media/<video>.json and the task's "
                    "frame_offset) and point the export at them.")
 def export_cmd(dataset, fmt, out, features, version, media_url, playable):

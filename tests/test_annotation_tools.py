@@ -89,7 +89,7 @@ def test_exports_are_what_the_tools_read(src, tmp_path):
     assert doc.documentElement.tagName == "ANNOTATION_DOCUMENT"
     values = [int(s.getAttribute("TIME_VALUE")) for s in doc.getElementsByTagName("TIME_SLOT")]
     assert values == sorted(values) and all(v == frame_to_ms(ms_to_frame(v, 15), 15) for v in values)
-    via = export_dataset(src, "via", tmp_path)[0].read_text().splitlines()
+    via = [p for p in export_dataset(src, "via", tmp_path) if p.suffix == ".csv"][0].read_text().splitlines()
     assert via[6] == "# CSV_HEADER = metadata_id,file_list,flags,temporal_coordinates,spatial_coordinates,metadata"
     assert via[7].split(",")[2] == "0" and '"[]"' in via[7]
 
@@ -438,7 +438,7 @@ def test_export_points_the_tools_at_playable_videos(tmp_path):
     back = parse_file(out / "label-studio" / "tasks.json", "label-studio")
     assert not back.problems and len(back.records) == 2
     with pytest.raises(ConfigError, match="media_url"):
-        export_dataset(ds, "via", out, media_url="http://x")
+        export_dataset(ds, "csv", out, media_url="http://x")
 
 
 # -- VIA: the ids and frame rates of the export come back (issue 30 item 7) ------------------------------
@@ -456,7 +456,8 @@ def test_via_round_trip_keeps_breakfast_video_ids_and_each_videos_frame_rate(tmp
     ds.write("videos", get_schema("videos").table_from_rows([
         {"video_id": "P03_cam01_P03_coffee", "path": "P03/cam01/P03_coffee.avi", "fps": 15.0, "status": "ok"},
         {"video_id": "P03_cam02_P03_coffee", "path": "P03/cam02/P03_coffee.avi", "fps": 30.0, "status": "ok"}]))
-    csv_path = export_dataset(ds, "via", tmp_path / "out")[0]
+    csv_path = tmp_path / "out" / "via" / "clips.csv"
+    assert csv_path in export_dataset(ds, "via", tmp_path / "out")
     back = parse_file(csv_path, "via")
     assert not back.problems
     assert sorted((r.clip_id, r.video_id, r.start_frame, r.end_frame) for r in back.records) == sorted(
@@ -480,3 +481,91 @@ def test_via_files_that_would_merge_into_one_video_are_refused(tmp_path):
     msgs = [m for _, m in res.problems]
     assert len(msgs) == 2 and all("'a/coffee.mp4' and 'b/coffee.mp4'" in m or "'b/coffee.mp4' and 'a/coffee.mp4'" in m
                                   for m in msgs) and all("both read as video coffee" in m for m in msgs)
+
+
+# -- VIA 3 project JSON: what "Open a VIA Project" loads (issue 30 item 6) ---------------------------
+
+def _via3_loads(doc: dict) -> list[str]:
+    """What VIA 3.0.10's project load reads (``_via_data.project_load_json``, the view manager's
+    ``_on_event_project_loaded``, ``_view_init``, the temporal segmenter), and how it fails: a missing
+    key throws inside its try ("Failed to load project!"), a type compared with === shows nothing."""
+    bad = []
+    p = doc.get("project")
+    if not isinstance(p, dict) or "data_format_version" not in p or not isinstance(p.get("vid_list"), list):
+        return ["project, project.data_format_version, project.vid_list"]
+    if (p.get("pid"), p.get("rev"), p.get("rev_timestamp")) != ("__VIA_PROJECT_ID__", "__VIA_PROJECT_REV_ID__",
+                                                                "__VIA_PROJECT_REV_TIMESTAMP__"):
+        bad.append("not a local project: VIA would look for it on its server")
+    if not isinstance(doc.get("config", {}).get("ui"), dict) or "loc_prefix" not in doc["config"].get("file", {}):
+        bad.append("config.ui / config.file.loc_prefix")
+    anchored = [k for k, a in doc.get("attribute", {}).items() if a.get("anchor_id") == "FILE1_Z2_XY0"]
+    if not anchored or any(not isinstance(doc["attribute"][k]["type"], int) for k in anchored):
+        bad.append("a temporal-segment attribute with a numeric type")
+    for vid in p["vid_list"]:
+        fids = doc.get("view", {}).get(vid, {}).get("fid_list")
+        if not fids:
+            bad.append(f"view {vid}")
+            continue
+        f = doc.get("file", {}).get(str(fids[0]), {})
+        if not (f.get("fid") == str(fids[0]) and isinstance(f.get("fname"), str) and f.get("type") == 4
+                and isinstance(f.get("loc"), int) and isinstance(f.get("src"), str)):
+            bad.append(f"file {fids[0]}: fid, fname, type 4 (video), numeric loc, src")
+        try:
+            from urllib.parse import unquote
+            unquote(f.get("fname", ""), errors="strict")
+        except UnicodeDecodeError:
+            bad.append(f"file {fids[0]}: fname does not decodeURI")
+    first = anchored[0] if anchored else None
+    for mid, m in doc.get("metadata", {}).items():
+        if not (m.get("vid") in p["vid_list"] and m.get("flg") == 0 and m.get("xy") == [] and len(m.get("z", [])) == 2
+                and all(isinstance(t, float) for t in m["z"]) and first in m.get("av", {})):
+            bad.append(f"metadata {mid}: vid, flg 0, xy [], z two numbers, the first attribute set")
+    return bad
+
+
+def test_via_project_json_is_what_via_3_opens_and_comes_back(tmp_path):
+    from v2c_data import Dataset
+    from v2c_data.schemas import get_schema
+
+    recs = [("P03_cam01_P03_coffee_1", 0, 40, "righthand take cup"), ("P03_cam01_P03_coffee_2", 40, 90, "wait"),
+            ("P03_cam02_P03_coffee_1", 10, 50, "righthand take cup")]
+    import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", recs)], "iit-v2c")
+    ds = Dataset.open(tmp_path / "ds")
+    ds.write("videos", get_schema("videos").table_from_rows([
+        {"video_id": "P03_cam01_P03_coffee", "path": "P03/cam01/P03_coffee.avi", "fps": 15.0, "status": "ok"},
+        {"video_id": "P03_cam02_P03_coffee", "path": "P03/cam02/P03_coffee.avi", "fps": 30.0, "status": "ok"}]))
+    files = export_dataset(ds, "via", tmp_path / "out", media_url="http://127.0.0.1:8081")
+    project = tmp_path / "out" / "via" / "project.json"
+    assert project in files
+    doc = json.loads(project.read_text())
+    assert _via3_loads(doc) == []
+    assert {f["src"] for f in doc["file"].values()} == {"http://127.0.0.1:8081/P03/cam01/P03_coffee.avi",
+                                                        "http://127.0.0.1:8081/P03/cam02/P03_coffee.avi"}
+    back = parse_file(project, "via")
+    assert not back.problems
+    assert sorted((r.clip_id, r.video_id, r.start_frame, r.end_frame, r.command) for r in back.records) == sorted(
+        (c, c.rsplit("_", 1)[0], s, e, cmd) for c, s, e, cmd in recs)
+    # a segment drawn in VIA and saved (Project → Save): VIA's own id, no clip id, VIA's rounding
+    fid = next(k for k, f in doc["file"].items() if "cam02" in f["fname"])
+    doc["metadata"]["2_Ab-d3F9x"] = {"vid": fid, "flg": 0, "z": [3.33333, 4.0], "xy": [],
+                                     "av": {"1": "clips", "2": "righthand put cup"}}
+    project.write_text(json.dumps(doc))
+    new = [r for r in parse_file(project, "via").records if r.command == "righthand put cup"]
+    assert [(r.video_id, r.start_frame, r.end_frame) for r in new] == [("P03_cam02_P03_coffee", 100, 120)]
+    # and into the dataset: a new clip with a fresh id
+    r = import_annotations(ds, [project], "via")
+    assert r.added == 1 and r.unchanged == 3
+
+
+def test_via_project_with_playable_copies_times_them_on_the_copy(tmp_path):
+    from review_helpers import make_review_dataset
+
+    ds = make_review_dataset(tmp_path, clips=(20, 30), n_videos=1, tag=False)
+    export_dataset(ds, "via", tmp_path / "out", playable=True, media_url="http://127.0.0.1:8081")
+    doc = json.loads((tmp_path / "out" / "via" / "project.json").read_text())
+    assert _via3_loads(doc) == []
+    (f,) = doc["file"].values()
+    assert f["src"].startswith("http://127.0.0.1:8081/media/") and f["src"].endswith(".webm")
+    assert (tmp_path / "out" / f["src"].split("8081/", 1)[1]).exists()
+    back = parse_file(tmp_path / "out" / "via" / "project.json", "via")
+    assert [(r.start_frame, r.end_frame) for r in back.records] == [(0, 20), (20, 50)]

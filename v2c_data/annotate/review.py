@@ -30,6 +30,8 @@ REVIEW_STATUSES = ("unreviewed", "accepted", "rejected", "fixed", "proposed")
 NEEDS_LOOK = ("rejected", "fixed", "unreviewed", "proposed")
 #: the statuses a person's review sets (a comment keeps the status the clip has)
 PERSON_STATUSES = ("accepted", "rejected")
+#: the actor prefix of a trained run (``model:RUN``): the only one that may set ``proposed``
+MODEL_ACTOR = "model:"
 #: statuses an edit turns into ``fixed`` (a proposal a person edited is theirs, and was fixed)
 _EDIT_FIXES = ("accepted", "rejected", "proposed")
 
@@ -58,13 +60,14 @@ def set_review(ds: Dataset | str | os.PathLike, clip_id: str, status: str, *, ba
     if status not in REVIEW_STATUSES:
         raise EditRefused(f"review status must be one of {', '.join(REVIEW_STATUSES)}, not {status!r}", clip_id)
     current = (live(ds.root, "reviews").row(clip_id) or {}).get("status", "unreviewed")
-    if status not in PERSON_STATUSES and status != current:
+    who = resolve_actor(actor)
+    model = who.startswith(MODEL_ACTOR) and status == "proposed"  # a run's proposal (propose's own path)
+    if status not in PERSON_STATUSES and status != current and not model:
         # the workflow: a person accepts, rejects or comments (keeping the status); ``proposed``
         # comes only from ``propose`` (reviewer model:RUN), ``fixed`` from an edit of a reviewed clip
         raise EditRefused(f"clip {clip_id}: a review accepts or rejects (or comments, keeping the status "
                           f"{current!r}), it cannot set {status!r}: 'proposed' is set by `v2c-data propose`, "
                           "'fixed' by an edit of a reviewed clip", clip_id)
-    who = resolve_actor(actor)
     if comment is not None:
         comment = checked_text(comment, "comment", clip_id=clip_id, allow_empty=True) or None
     with ds.lock():

@@ -78,7 +78,7 @@ def export_dataset(dataset: Dataset | str | os.PathLike, fmt: str, out: str | os
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     if fmt not in EXPORT_FORMATS:
         raise ConfigError(f"unknown export format {fmt!r}; choose one of {', '.join(EXPORT_FORMATS)}")
-    allowed = {"hf": None, "label-studio": MEDIA_OPTIONS, "elan": MEDIA_OPTIONS}.get(fmt, ())
+    allowed = {"hf": None, "label-studio": MEDIA_OPTIONS, "elan": MEDIA_OPTIONS, "via": MEDIA_OPTIONS}.get(fmt, ())
     extra = [k for k, v in options.items() if v not in (None, False) and allowed is not None and k not in allowed]
     if extra:
         raise ConfigError(f"the {fmt} export takes no option {', '.join(extra)}")

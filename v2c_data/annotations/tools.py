@@ -14,7 +14,7 @@ from urllib.parse import quote
 
 from .. import __version__
 from ..fsutil import atomic_write_bytes
-from . import elan, label_studio, via
+from . import elan, label_studio, via, via_project
 from .common import AnnotationFormat, ParseOptions, ParseResult
 from ..review.previews import playable_copy
 
@@ -78,11 +78,22 @@ def _export_elan(ds: Any, rows: list[Any], out: Path, media_url: str | None = No
                             ds.meta.get("created"))
 
 
-def _export_via(ds: Any, rows: list[Any], out: Path, **_: Any) -> list[Path]:
-    p = out / "via" / "clips.csv"
-    p.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(p, via.export_via(_dicts(rows), out, _videos(ds)))
-    return [p]
+def _export_via(ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False,
+                **_: Any) -> list[Path]:
+    """``via/project.json`` (VIA 3 opens it: Project → Open a VIA Project) and ``via/clips.csv``
+    (VIA's own CSV export format, which VIA cannot open but other scripts read)."""
+    rows = _dicts(rows)
+    d = out / "via"
+    d.mkdir(parents=True, exist_ok=True)
+    videos = media_videos(ds, rows, out, media_url, playable)
+    vids = sorted({r["video_id"] for r in rows})
+    media_of = {v: (videos.get(v, {}).get("path") if playable else None) for v in vids}
+    names = via.media_files(vids, _videos(ds))
+    media_of = {v: media_of[v] or names[v] for v in vids}
+    p_json, p_csv = d / "project.json", d / "clips.csv"
+    atomic_write_bytes(p_json, via_project.export_via_project(rows, videos, media_of))
+    atomic_write_bytes(p_csv, via.export_via(rows, out, _videos(ds)))
+    return [p_json, p_csv]
 
 
 def _export_hf(ds: Any, rows: list[Any], out: Path, **options: Any) -> list[Path]:

@@ -29,7 +29,7 @@ from ..errors import Location
 from ..ids import split_clip_id
 from .breakfast import video_id_for
 from .common import ParseResult, annotated_end, read_text_lines
-from .segments import Segment, segments_to_records, tool_format
+from .segments import Segment, segments_to_records
 from .timecode import DEFAULT_FPS, fps_problem, frame_to_seconds, seconds_to_frame
 
 FORMAT = "via"
@@ -277,5 +277,5 @@ def _value(attr: dict[str, Any] | None, v: Any) -> Any:
     return v
 
 
-ANNOTATION_FORMATS = (tool_format("via", parse_via,
-                                  "VIA 3 temporal-segment CSV export (--fps)"),)
+# the ``via`` import format is registered in :mod:`.via_project`, which reads a project JSON and
+# hands a CSV to :func:`parse_via`
