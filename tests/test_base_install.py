@@ -130,6 +130,7 @@ def _team_dataset(path: Path) -> Path:
     from v2c_data.team.users import add_user
 
     _fixture_dataset(path)
+    before = os.environ.get("V2C_TEAM_TEST_WEAK_HASH")  # other modules set it for the whole process
     os.environ["V2C_TEAM_TEST_WEAK_HASH"] = "1"
     try:
         db = TeamDB(path)
@@ -137,7 +138,10 @@ def _team_dataset(path: Path) -> Path:
         add_user(db, "ann", "annotator", "correct horse battery")
         assign(db, "ann", clips=[Dataset.open(path).read("clips").column("clip_id")[0].as_py()], by="ada")
     finally:
-        os.environ.pop("V2C_TEAM_TEST_WEAK_HASH", None)
+        if before is None:
+            os.environ.pop("V2C_TEAM_TEST_WEAK_HASH", None)
+        else:
+            os.environ["V2C_TEAM_TEST_WEAK_HASH"] = before
     return path
 
 
