@@ -273,15 +273,20 @@ class ListenAddress:
     host: str
     address: str
     loopback: bool
+    wildcard: bool = False  # every interface (only with ``allow_wildcard``)
 
 
-def listen_address(host: str) -> ListenAddress:
+def listen_address(host: str, *, allow_wildcard: bool = False) -> ListenAddress:
     """Resolve ``host`` first, then decide: loopback is fine, a wildcard (every interface,
-    however it is spelled: ``0``, ``0.0.0.0``, ``::0``, ``0x0`` …) is refused, and any other
-    address is allowed (the caller warns that other machines can reach it).
+    however it is spelled: ``0``, ``0.0.0.0``, ``::0``, ``[::]``, ``0x0`` …) is refused unless
+    ``allow_wildcard`` (then ``wildcard`` is set), and any other address is allowed (the caller
+    warns that other machines can reach it). The one host rule of ``review``, ``serve`` and
+    ``serve-media``.
 
     >>> listen_address("127.1")
-    ListenAddress(host='127.1', address='127.0.0.1', loopback=True)
+    ListenAddress(host='127.1', address='127.0.0.1', loopback=True, wildcard=False)
+    >>> listen_address("0x0", allow_wildcard=True).wildcard
+    True
     >>> listen_address("::0")
     Traceback (most recent call last):
     ...
@@ -290,6 +295,8 @@ def listen_address(host: str) -> ListenAddress:
     name = host.strip()
     name = name[1:-1] if name.startswith("[") and name.endswith("]") else name
     if not name:
+        if allow_wildcard:
+            return ListenAddress(host, "0.0.0.0", False, True)
         raise ConfigError(f"host {host!r} is a wildcard address (every interface): give the one address to listen "
                           "on (127.0.0.1, or this machine's LAN address)")
     try:
@@ -303,6 +310,8 @@ def listen_address(host: str) -> ListenAddress:
         addrs.append((str(info[4][0]), mapped or ip))
     for raw, ip in addrs:
         if ip.is_unspecified:
+            if allow_wildcard:
+                return ListenAddress(host, raw, False, True)
             raise ConfigError(f"host {host!r} is a wildcard address ({raw}, every interface): the page checks the one "
                               "name it is reached by, so give that address (127.0.0.1, or this machine's LAN "
                               "address)")

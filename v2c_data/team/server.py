@@ -17,7 +17,7 @@ from urllib.parse import urlsplit
 
 from ..errors import ConfigError
 from ..review.security import allowed_hosts
-from ..review.server import bind, create_app, run_server
+from ..review.server import ListenAddress, bind, create_app, listen_address, run_server
 from .app import COOKIE, TeamApp
 from .db import TeamDB
 from .passwords import TEST_ENV, weak_for_tests
@@ -26,7 +26,6 @@ from .sessions import DEFAULT_IDLE, SessionStore
 from .throttle import LoginThrottle
 from .users import list_users
 
-WILDCARDS = ("0.0.0.0", "::", "")
 
 
 @dataclass
@@ -57,15 +56,20 @@ def public_hosts(urls: list[str]) -> set[str]:
     return out
 
 
-def _checked(opts: ServeOptions) -> None:
-    if opts.host in WILDCARDS and not opts.public_urls:
-        raise ConfigError(f"host {opts.host!r} is a wildcard: give the public URL(s) the page is reached by "
-                          "(the Host check needs the names), or listen on one address")
+def _checked(opts: ServeOptions) -> ListenAddress:
+    """The address to listen on (every spelling of a wildcard is one: ``::0``, ``0``, ``0x0``,
+    ``[::]`` …, allowed only with the public URLs the page is reached by); TLS files checked."""
+    where = listen_address(opts.host, allow_wildcard=True)
+    if where.wildcard and not opts.public_urls:
+        raise ConfigError(f"host {opts.host!r} is a wildcard address (every interface): give the public URL(s) the "
+                          "page is reached by (--public-url; the Host check needs the names), or listen on one "
+                          "address (127.0.0.1, or this machine's LAN address)")
     if bool(opts.tls_cert) != bool(opts.tls_key):
         raise ConfigError("TLS needs both a certificate and its key (PEM files)")
     for p in (opts.tls_cert, opts.tls_key):
         if p and not os.path.isfile(p):
             raise ConfigError(f"{p}: no such file (TLS certificate or key)")
+    return where
 
 
 def build_app(svc: TeamService, *, hosts: set[str], idle: float = DEFAULT_IDLE, cookie: str = COOKIE) -> Any:
@@ -78,18 +82,19 @@ def build_app(svc: TeamService, *, hosts: set[str], idle: float = DEFAULT_IDLE, 
 
 def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str], None] | None = None) -> None:
     """Serve until interrupted; ``on_ready`` gets the login URL once the socket listens."""
-    _checked(opts)
+    where = _checked(opts)
     if not list_users(svc.db):
         raise ConfigError(f"{svc.db.path}: no users yet; add one first (an admin, to manage the rest)")
     if weak_for_tests():
         print(f"warning: {TEST_ENV}=1: passwords are hashed with test-only weak parameters", file=sys.stderr)
-    sock = bind(opts.host, opts.port)
+    sock = bind(where.address, opts.port)
     port = sock.getsockname()[1]
-    hosts = public_hosts(opts.public_urls) | (allowed_hosts(opts.host, port) if opts.host not in WILDCARDS
-                                              else allowed_hosts("127.0.0.1", port))
+    hosts = public_hosts(opts.public_urls) | (
+        allowed_hosts("127.0.0.1", port) if where.wildcard
+        else allowed_hosts(where.address, port) | allowed_hosts(where.host.strip("[]"), port))
     app = build_app(svc, hosts=hosts, idle=opts.idle, cookie=f"{COOKIE}_{port}")
     scheme = "https" if opts.tls_cert else "http"
-    shown = "127.0.0.1" if opts.host in WILDCARDS else (f"[{opts.host}]" if ":" in opts.host else opts.host)
+    shown = "127.0.0.1" if where.wildcard else (f"[{where.address}]" if ":" in where.address else where.address)
     url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{shown}:{port}/login"
     run_server(app, sock, svc, url, on_ready, proxy_headers=True, forwarded_allow_ips=opts.forwarded_allow_ips,
                ssl_certfile=opts.tls_cert, ssl_keyfile=opts.tls_key, timeout_graceful_shutdown=5)
