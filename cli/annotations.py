@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import click
 from rich.markup import escape
@@ -15,6 +16,7 @@ from v2c_data.annotations.tools import NOT_EXPORTED
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.info import dataset_info
 from v2c_data.annotations.validate import validate_dataset
+from v2c_data.team.local import local_actor
 
 from .common import console, dataset_arg, err_console, kv_table
 
@@ -29,7 +31,14 @@ from .common import console, dataset_arg, err_console, kv_table
 @click.option("--mapping", type=click.Path(exists=True, dir_okay=False), help="breakfast-framewise: mapping.txt ('id label').")
 @click.option("--video-id", default=None, help="Breakfast formats: video id when the file name does not give it.")
 @click.option("--fps", type=float, default=None, help="label-studio, elan, via: the videos' frame rate (default: the file's, else 15).")
-def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, video_id, fps):
+@click.option("--update", is_flag=True,
+              help="Apply the files' changes to existing clips (frames, command, a Label Studio label's action class, "
+                   "split) as audited edits, checked as `edit` checks them; without it such a difference is an error.")
+@click.option("--actor", default=None, help="With --update: who makes the edits (default: $V2C_ACTOR, else the "
+                                            "login name; on a team dataset one of its admins).")
+@click.option("--why", "reason", default=None, help="With --update: the reason recorded in the log "
+                                                    "(default: 'import --update from FILES').")
+def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, video_id, fps, update, actor, reason):
     """Import annotation FILES into DATASET (created when missing).
 
     By default one malformed record rejects the whole import and nothing is written.
@@ -41,10 +50,16 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
       v2c-data import mydata --format iit-v2c train.txt test.txt
       v2c-data import mydata --format label-studio project-export.json
       v2c-data import mydata --format hf exported/hf
+      v2c-data import mydata --format label-studio export.json --update --why "labels fixed in Label Studio"
     """
+    if (actor or reason) and not update:
+        raise click.UsageError("--actor and --why go with --update (the edits an import makes)")
+    if update and (Path(dataset) / "dataset.json").exists():
+        actor = local_actor(dataset, actor)
     r = import_annotations(dataset, files, fmt, split=split, skip_bad=skip_bad, keep_silence=keep_silence,
-                           mapping=mapping, video_id=video_id, fps=fps)
-    console.print(f"imported [bold]{r.added}[/] new clip(s), {r.unchanged} unchanged, "
+                           mapping=mapping, video_id=video_id, fps=fps, update=update, actor=actor, reason=reason)
+    updated = f"{r.updated} updated, " if update else ""
+    console.print(f"imported [bold]{r.added}[/] new clip(s), {updated}{r.unchanged} unchanged, "
                   f"{r.rejected} rejected; dataset has {r.total_clips} clip(s)")
     if r.deleted:
         err_console.print(f"{len(r.deleted)} clip(s) of the files were deleted here and are not imported again "

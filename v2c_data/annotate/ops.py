@@ -106,6 +106,53 @@ def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | Non
         return ds.commit(changes, command="edit", actor=who, reason=why, base_version=base_version)
 
 
+def plan_updates(ds: Dataset, lv: Live, updates: dict[str, dict[str, Any]], who: str) -> list[Change]:
+    """The changes that set the given fields of existing clips, each checked as :func:`edit_clip`
+    checks an edit (an import's ``--update``): ``updates`` maps a clip id to any of
+    ``start_frame``, ``end_frame``, ``command``, ``action``, ``split``. Nothing is written; a
+    refusal (:class:`EditRefused`) names the clip. Call under ``ds.lock()`` and commit the
+    result with :meth:`Dataset.commit` in the same lock.
+    """
+    olds = {cid: _current(lv, cid) for cid in updates}
+    news: dict[str, dict[str, Any]] = {}
+    for cid, want in updates.items():
+        old = olds[cid]
+        new = dict(old)
+        unknown = set(want) - {"start_frame", "end_frame", "command", "action", "split"}
+        if unknown:
+            raise EditRefused(f"clip {cid}: cannot update {', '.join(sorted(unknown))}", cid)
+        for k in ("start_frame", "end_frame"):
+            if k in want:
+                new[k] = frame(want[k], k.replace("_", " "), cid)
+        if "command" in want:
+            _apply_command(ds, new, want["command"], want.get("action"))
+        if want.get("action") is not None:
+            new["action"], new["action_id"] = checked_action(ds, checked_text(want["action"], "action",
+                                                                              clip_id=cid), cid)
+        if "split" in want:
+            new["split"] = checked_text(want["split"], "split", max_len=50, clip_id=cid)
+        range_consequences(old, new)
+        news[cid] = new
+    moved = [cid for cid in news if (olds[cid]["start_frame"], olds[cid]["end_frame"])
+             != (news[cid]["start_frame"], news[cid]["end_frame"])]
+    for cid in moved:  # each against the dataset, the other moved clips in their new places
+        new = news[cid]
+        check_clip(lv, ds.root, new, held=[(olds[cid]["start_frame"], olds[cid]["end_frame"])],
+                   ignore=[c for c in moved if c != cid])
+        for other in moved:
+            o = news[other]
+            if other != cid and o["video_id"] == new["video_id"] and o["start_frame"] < new["end_frame"] \
+                    and new["start_frame"] < o["end_frame"]:
+                raise EditRefused(f"clip {cid}: frames [{new['start_frame']}, {new['end_frame']}) would overlap "
+                                  f"clip {other} [{o['start_frame']}, {o['end_frame']}), also updated", cid)
+    changes: list[Change] = []
+    for cid, new in news.items():
+        ch = _updates(cid, olds[cid], new, "update")
+        if ch:
+            changes += ch + review_changes_for_edit(ds, cid, who)
+    return changes
+
+
 def _next_clip_id(lv: Live, video_id: str, taken: Iterable[str] = ()) -> str:
     """``<video_id>_<k>`` with k past every k the video's clips ever had (ids are never reused)."""
     return lv.fresh_clip_ids(video_id, 1, taken)[0]

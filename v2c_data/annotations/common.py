@@ -55,6 +55,10 @@ class ParseResult:
     # ids the parser made up (a segment of a tool's file that named no clip of ours): an import
     # into a dataset matches these by content or gives them fresh ids, never a used one
     generated_ids: set[str] = field(default_factory=set)
+    # an annotation tool's file (Label Studio, ELAN, VIA): where each clip was read (task, region,
+    # tier …, for messages: these files have no useful line) and the action class the tool gave it
+    where: dict[str, str] = field(default_factory=dict)
+    actions: dict[str, str] = field(default_factory=dict)
 
 
 class DocumentProblem(Exception):

@@ -24,6 +24,7 @@ from typing import Any, Sequence
 
 from . import parse_file, read_mapping
 from .common import CONTENT_FIELDS
+from ..actions.tag import action_ids
 from ..dataset import Dataset
 from ..errors import AnnotationError, Location
 from ..fsutil import atomic_write_bytes
@@ -46,15 +47,21 @@ class ImportResult:
     rejects_path: Path | None = None
     total_clips: int = 0
     deleted: list[str] = field(default_factory=list)
+    updated: int = 0  # existing clips changed as the files say (``update``)
 
 
 def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str | os.PathLike], fmt: str,
                        split: str | None = None, skip_bad: bool = False, keep_silence: bool = False,
                        mapping: str | os.PathLike | None = None, video_id: str | None = None,
-                       *, fps: float | None = None) -> ImportResult:
+                       *, fps: float | None = None, update: bool = False, actor: str | None = None,
+                       reason: str | None = None) -> ImportResult:
     """Import annotation ``files`` of format ``fmt`` into ``dataset`` (created if missing).
 
     ``fps``: the videos' frame rate, for formats that count time (ELAN, VIA, Label Studio).
+    A file that gives an existing clip other frames, command, action class (a Label Studio
+    label) or split is refused, naming the clip, where in the file and what differs; with
+    ``update`` those changes are applied as audited edits by ``actor`` with ``reason`` (one
+    batch, checked as ``edit`` checks them, all before anything is written).
     Files that give no clip at all (every record bad, even with ``skip_bad``, or none in
     them) raise :class:`~v2c_data.errors.AnnotationError`: an import never "succeeds" empty.
     """
@@ -66,11 +73,19 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
     result = ImportResult(files=[str(f) for f in files])
     new_records: list[ClipRecord] = []
     generated: set[int] = set()  # positions in new_records of records whose id the parser made up
+    where_of: dict[int, str] = {}  # position -> task/region/tier (a tool's file: no useful line)
+    action_of: dict[int, str] = {}  # position -> the action class the tool's file gives
     rejects: list[dict[str, Any]] = []
     for f in files:
         parsed = parse_file(Path(f), fmt, split=split, keep_silence=keep_silence, mapping=mapping_d, video_id=video_id,
                             fps=fps)
-        generated |= {len(new_records) + i for i, r in enumerate(parsed.records) if r.clip_id in parsed.generated_ids}
+        n = len(new_records)
+        generated |= {n + i for i, r in enumerate(parsed.records) if r.clip_id in parsed.generated_ids}
+        for i, r in enumerate(parsed.records):
+            if r.clip_id in parsed.where:
+                where_of[n + i] = parsed.where[r.clip_id]
+            if r.clip_id in parsed.actions:
+                action_of[n + i] = parsed.actions[r.clip_id]
         new_records.extend(parsed.records)
         result.problems.extend(parsed.problems)
         for loc, msg in parsed.problems:
@@ -91,6 +106,10 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
     batch: dict[str, ClipRecord] = {}
     lv = live(ds.root)
     by_content = {_content_key(r): r for r in existing}
+    known_actions = action_ids(ds) if action_of else {}
+    updates: dict[str, dict[str, Any]] = {}
+    new_actions: dict[str, str] = {}
+    update_where: dict[str, tuple[Location, str]] = {}
     for i, rec in enumerate(new_records):
         cid = rec.clip_id
         if i in generated:
@@ -108,27 +127,44 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
             continue
         old = by_id.get(cid) or batch.get(cid)
         if old is None:
+            if action_of.get(i) in known_actions:  # else not a class here (yet): tag-actions derives one
+                new_actions[cid] = action_of[i]
             batch[cid] = rec
             continue
-        diff = [k for k in CONTENT_FIELDS if _annotated(old, k) != getattr(rec, k)]
+        diff = _differences(old, rec, action_of.get(i), tool=i in where_of)
         if not diff:
             result.unchanged += 1
             continue
-        loc = Location(rec.source_file, rec.source_line)
-        what = ", ".join(f"{k}: {getattr(old, k)!r} vs {getattr(rec, k)!r}" for k in diff)
-        msg = f"clip {cid} differs from the one imported from {old.where} ({what})"
+        loc = Location(rec.source_file, None if i in where_of else rec.source_line)
+        at = f"{where_of[i]}: " if i in where_of else ""
+        if update and cid in by_id:
+            updates[cid] = {k: new for k, _, new in diff}
+            update_where[cid] = (loc, at)
+            continue
+        what = ", ".join(f"{k}: {o!r} vs {n!r}" for k, o, n in diff)
+        hint = "; pass --update to apply the file's changes as audited edits" if cid in by_id else ""
+        msg = f"{at}clip {cid} differs from the one imported from {old.where} ({what}){hint}"
         result.problems.append((loc, msg))
         rejects.append({"file": loc.file, "line": loc.line, "reason": msg, "text": None})
     if result.problems and not skip_bad:
         raise AnnotationError(result.problems)
+    for cid, a in new_actions.items():  # a new clip keeps the tool's action class (a known one)
+        batch[cid] = dataclasses.replace(batch[cid], action=a, action_id=known_actions[a])
     merged.extend(batch.values())
     result.added = len(batch)
     result.rejected = len(rejects)
     result.total_clips = len(merged)
     with ds.lock():
+        changes = _planned_updates(ds, updates, update_where, actor) if updates else []
         if batch or not ds.has("clips"):
             new = get_schema("clips").table_from_rows([r.to_row() for r in merged])
             ds.commit_table("clips", new, command="import", base=base, base_version=base_version)
+        if changes:
+            from ..annotate.actor import resolve_actor
+            from ..annotate.text import checked_text
+            why = checked_text(reason or f"import --update from {', '.join(Path(f).name for f in files)}", "reason")
+            ds.commit(changes, command="import", actor=resolve_actor(actor), reason=why)
+        result.updated = len(updates)
         for f in (q for f in files for q in _source_files(Path(f))):
             ds.add_source(f, kind=f"annotations:{fmt}")
         ds.save_meta()
@@ -137,6 +173,47 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
             text = "".join(json.dumps(r, sort_keys=True) + "\n" for r in rejects)
             atomic_write_bytes(result.rejects_path, text.encode())
     return result
+
+
+def _differences(old: ClipRecord, rec: ClipRecord, action: str | None, *, tool: bool) -> list[tuple[str, Any, Any]]:
+    """``(field, ours, the file's)`` for each field the file gives the clip otherwise. A tool's
+    file (Label Studio, ELAN, VIA) was exported from the clips as they are now, so its split is
+    the clip's current split; a release file's is the released split."""
+    out = [(k, _annotated(old, k), getattr(rec, k)) for k in ("video_id", "start_frame", "end_frame", "command")
+           if _annotated(old, k) != getattr(rec, k)]
+    if tool:
+        if rec.released_split is not None and rec.released_split != old.split:
+            out.append(("split", old.split, rec.released_split))
+    elif old.released_split != rec.released_split:
+        out.append(("released_split", old.released_split, rec.released_split))
+    if action is not None and action != old.action:
+        out.append(("action", old.action, action))
+    return out
+
+
+def _planned_updates(ds: Dataset, updates: dict[str, dict[str, Any]], where: dict[str, tuple[Location, str]],
+                     actor: str | None) -> list[Any]:
+    """The edits ``update`` makes, all checked first: a refusal is a problem naming the file's place."""
+    # imported here: the edit operations build on this package (records, rules)
+    from ..annotate.actor import resolve_actor
+    from ..annotate.errors import EditRefused
+    from ..annotate.ops import plan_updates
+
+    problems = []
+    for cid, want in updates.items():
+        for k in ("video_id", "released_split"):
+            if k in want:
+                loc, at = where[cid]
+                problems.append((loc, f"{at}clip {cid}: the file gives it another {k} ({want[k]!r}); an import does "
+                                      "not move a clip to another video or change what was released (add a clip "
+                                      "of that video instead, or edit the split)"))
+    if problems:
+        raise AnnotationError(problems)
+    try:
+        return plan_updates(ds, live(ds.root), updates, resolve_actor(actor))
+    except EditRefused as e:
+        loc, at = where.get(e.clip_id or "", (Location(str(ds.root)), ""))
+        raise AnnotationError([(loc, f"{at}{e}")]) from None
 
 
 def _content_key(rec: ClipRecord) -> tuple[Any, ...]:

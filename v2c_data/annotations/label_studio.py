@@ -17,11 +17,13 @@ The label config sets ``frameRate`` from each task's ``fps`` so the two frame co
 **Import** reads Label Studio's JSON export (a list of tasks, or one task): per task the
 newest annotation that was not cancelled (by ``id``), else the newest prediction. The
 video id is ``data.video_id`` or the video file's name without extension. A region
-without a ``command`` text uses its label as the command. Legacy audio-synced ``labels``
+without a ``command`` text uses its label as the command; beside a command, the label is
+the clip's action class (so relabelling a region in Label Studio changes the class: an import
+into the dataset says so, and applies it with ``--update``). Legacy audio-synced ``labels``
 regions (``start``/``end`` in seconds) are read too, rounded to frames as in
 :mod:`.timecode`. Other result types (``videorectangle`` …) are not segments and are skipped.
 When a task's ``fps`` differs from the frame rate asked for, frames are converted
-through time (nearest frame).
+through time (nearest frame). The JSON_MIN export is refused with what it lacks.
 """
 from __future__ import annotations
 
@@ -40,6 +42,8 @@ from .segments import Segment, segments_to_records, tool_format
 from .timecode import DEFAULT_FPS, fps_problem, seconds_to_frame
 
 FORMAT = "label-studio"
+#: The label of a region whose clip has no action class yet (before tag-actions).
+UNLABELLED = "unlabelled"
 MAX_BYTES = 512 * 2**20
 #: What a Label Studio export does not carry (derived columns come back with tag-actions).
 NOT_EXPORTED = ("verb/pos_tags (derived; rerun tag-actions)",
@@ -60,7 +64,7 @@ def export_label_studio(rows: list[dict[str, Any]], out: Path, videos: dict[str,
             rng = {"start": int(r["start_frame"]) + 1, "end": annotated_end(r)}
             base = {"id": r["clip_id"], "to_name": "video", "origin": "prediction"}
             result.append({**base, "from_name": "action", "type": "timelinelabels",
-                           "value": {"ranges": [rng], "timelinelabels": [r.get("action") or "unlabelled"]}})
+                           "value": {"ranges": [rng], "timelinelabels": [r.get("action") or UNLABELLED]}})
             result.append({**base, "from_name": "command", "type": "textarea", "value": {"text": [r["command"]]}})
             if r.get("split"):
                 result.append({**base, "from_name": "split", "type": "choices", "value": {"choices": [r["split"]]}})
@@ -69,7 +73,7 @@ def export_label_studio(rows: list[dict[str, Any]], out: Path, videos: dict[str,
         if v.get("frame_offset") is not None:  # a playable copy: the source frame of its first frame
             data["frame_offset"] = int(v["frame_offset"])
         tasks.append({"data": data, "predictions": [{"model_version": model_version, "result": result}]})
-    labels = sorted({r.get("action") or "unlabelled" for r in rows})
+    labels = sorted({r.get("action") or UNLABELLED for r in rows})
     splits = sorted({r["split"] for r in rows if r.get("split")})
     p_tasks, p_conf = d / "tasks.json", d / "label_config.xml"
     atomic_write_bytes(p_tasks, (json.dumps(tasks, indent=1, ensure_ascii=False) + "\n").encode())
@@ -108,6 +112,9 @@ def parse_label_studio(path: str | os.PathLike, split: str | None = None, fps: f
     if doc is None:
         return res
     tasks = doc if isinstance(doc, list) else [doc]
+    if tasks and all(isinstance(t, dict) and "data" not in t for t in tasks) and any(map(_looks_min, tasks)):
+        res.problems.append((Location(name), JSON_MIN))
+        return res
     segs: list[Segment] = []
     for i, task in enumerate(tasks, start=1):
         where = f"task {i}"
@@ -119,6 +126,21 @@ def parse_label_studio(path: str | os.PathLike, split: str | None = None, fps: f
         segs.extend(_task_segments(task, where, fps, name, res))
     segments_to_records(segs, FORMAT, name, split, res)
     return res
+
+
+#: What a JSON_MIN export lacks (said instead of "no 'data' object" for each of its tasks).
+JSON_MIN = ("this looks like Label Studio's JSON_MIN export (each task flattened: its data and one annotation's "
+            "values side by side, no 'data', 'annotations' or region ids), which drops the region ids that name our "
+            "clips and the link between a range and its command and split; export the project as JSON instead "
+            "(Export → JSON, or GET /api/projects/ID/export?exportType=JSON)")
+
+
+def _looks_min(task: dict[str, Any]) -> bool:
+    """A JSON_MIN task: annotation fields at the top, or a region list (``[{"ranges": …}]``) as a value."""
+    if {"annotation_id", "annotator", "lead_time"} & set(task):
+        return True
+    return any(isinstance(v, list) and v and all(isinstance(x, dict) and "ranges" in x for x in v)
+               for v in task.values())
 
 
 def _task_segments(task: dict[str, Any], where: str, fps: float | None, name: str,
@@ -223,11 +245,17 @@ def _region_segment(rid: str, parts: dict[str, dict[str, Any]], video_id: str, s
     else:
         return None  # not a timeline segment (a box track, a task-level choice …)
     command: Any = None
+    action = None
     if "textarea" in parts:
         text = parts["textarea"]["value"].get("text")
         command = text[0] if isinstance(text, list) and len(text) == 1 else text
         if not isinstance(command, str):
             return bad(f"command text {text!r} is not one string")
+        # with a command beside it, the region's label is its action class (as our export writes it)
+        if isinstance(labels, list) and len(labels) == 1 and isinstance(labels[0], str) and labels[0] != UNLABELLED:
+            action = labels[0]
+        elif isinstance(labels, list) and len(labels) > 1:
+            return bad(f"more than one action label ({labels!r}); a clip has one action class")
     elif isinstance(labels, list) and len(labels) == 1 and isinstance(labels[0], str):
         command = labels[0]
     else:
@@ -239,7 +267,7 @@ def _region_segment(rid: str, parts: dict[str, dict[str, Any]], video_id: str, s
             return bad(f"split choice {ch!r} is not one value")
         split = ch[0]
     ours = rid if rid.startswith(video_id + "_") and rid[len(video_id) + 1:].isdigit() else None
-    return Segment(video_id, start, end, command, clip_id=ours, split=split, where=where)
+    return Segment(video_id, start, end, command, clip_id=ours, split=split, where=where, action=action)
 
 
 def _stem_of_url(url: Any) -> str | None:

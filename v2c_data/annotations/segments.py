@@ -37,6 +37,7 @@ class Segment:
     split: str | None = None
     line: int | None = None  # where in the file, for messages
     where: str = ""  # more context for messages (task, tier, region)
+    action: str | None = None  # the action class the tool labelled it with (Label Studio's label)
 
 
 def segment_problem(s: Segment) -> str | None:
@@ -96,6 +97,10 @@ def segments_to_records(segments: list[Segment], fmt: str, file: str, split: str
             _problem(res, file, s, f"clip id {cid} is used twice (also {other.where or f'line {other.line}'})")
             continue
         seen[cid] = s
+        if s.where:
+            res.where[cid] = s.where
+        if s.action:
+            res.actions[cid] = s.action
         out.append(make_record(clip_id=cid, video_id=s.video_id, start=s.start, end=s.end, command=s.command,
                                split=s.split or split, fmt=fmt, file=file, line=s.line or 1))
     out.sort(key=lambda r: (r.source_line, r.clip_id))
