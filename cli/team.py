@@ -131,8 +131,9 @@ def users_reset_password_cmd(dataset, name, password_file):
 @click.option("--tls-key", default=None, metavar="PEM", help="The certificate's private key.")
 @click.option("--idle-minutes", default=30.0, show_default=True, type=click.FloatRange(0.05, 24 * 60),
               help="A session ends after this long without a request.")
-@click.option("--forwarded-allow-ips", default="127.0.0.1", show_default=True, metavar="IPS",
-              help="Proxies whose X-Forwarded-For/-Proto headers are trusted (comma-separated, or *).")
+@click.option("--forwarded-allow-ips", default=None, metavar="IPS",
+              help="The reverse proxies whose X-Forwarded-For/-Proto headers are trusted (comma-separated), e.g. "
+                   "127.0.0.1 for nginx on this machine. Default: none (a client's own headers never count).")
 @click.option("--queue", "queue", default="unreviewed", show_default=True, metavar="SPEC",
               help="First queue the page opens: review's specs, plus mine (assigned to the user) and annotated (changed since the last review).")
 @click.option("--context", default=15, show_default=True, type=click.IntRange(0, 900),

@@ -39,8 +39,10 @@ class TeamServer:
         self.svc.close()
 
 
-def start_team(ds: Path, *, idle: float = 600.0, public: set[str] = frozenset()) -> TeamServer:
-    """``build_app`` over ``ds`` on uvicorn, on a free loopback port (also answering to ``public`` hosts)."""
+def start_team(ds: Path, *, idle: float = 600.0, public: set[str] = frozenset(),
+               forwarded: str | None = None) -> TeamServer:
+    """``build_app`` over ``ds`` on uvicorn, on a free loopback port (also answering to ``public`` hosts;
+    trusting X-Forwarded-* from the ``forwarded`` proxies only, as ``serve --forwarded-allow-ips``)."""
     import uvicorn
 
     from v2c_data.review.security import allowed_hosts
@@ -54,6 +56,7 @@ def start_team(ds: Path, *, idle: float = 600.0, public: set[str] = frozenset())
     port = sock.getsockname()[1]
     app = build_app(svc, hosts=allowed_hosts("127.0.0.1", port) | set(public), idle=idle)
     server = uvicorn.Server(uvicorn.Config(app, lifespan="off", log_level="warning", access_log=False,
+                                           proxy_headers=bool(forwarded), forwarded_allow_ips=forwarded or "",
                                            timeout_graceful_shutdown=1))
     t = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True, name="team-server")
     t.start()

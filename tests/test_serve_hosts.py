@@ -24,7 +24,8 @@ def test_every_wildcard_spelling_is_refused_by_serve_without_public_urls_and_by_
     with pytest.raises(ConfigError, match="wildcard"):
         listen_address(host)
     # behind a proxy that names the public URL, a wildcard may be what the admin wants
-    assert _checked(ServeOptions(host=host, port=0, public_urls=["https://team.example.org"])).wildcard
+    assert _checked(ServeOptions(host=host, port=0, public_urls=["https://team.example.org"],
+                                 forwarded_allow_ips="127.0.0.1")).wildcard
 
 
 def test_bracketed_and_plain_loopback_addresses_listen(tmp_path):

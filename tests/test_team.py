@@ -299,9 +299,49 @@ def test_serve_over_tls(tmp_path, team_ds):
         proc.wait(15)
 
 
+def _serve(ds: Path, *args: str) -> tuple[subprocess.Popen, str]:
+    import os
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "serve", str(ds), "--json", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, TEST_ENV: "1"})
+    line = proc.stdout.readline()
+    assert line, proc.stderr.read()
+    return proc, json.loads(line)["url"].rsplit("/login", 1)[0]
+
+
+def test_serve_trusts_forwarded_headers_only_from_the_proxies_it_is_told(team_ds):
+    """A local client's own X-Forwarded-For does not move it to another address in the login throttle."""
+    proc, base = _serve(team_ds)
+    try:
+        r = httpx.post(base + "/login", data={"username": "rita", "password": "wrong one"},
+                       headers={"origin": base, "x-forwarded-for": "10.9.9.9"}, timeout=30)
+        assert r.status_code == 401
+        with sqlite3.connect(team_ds / "team.sqlite") as db:
+            keys = {k for kind, k in db.execute("SELECT kind, key FROM login_failures") if kind == "address"}
+        assert keys == {"127.0.0.1"}, keys
+    finally:
+        proc.terminate()
+        proc.wait(15)
+    _forget_failures(team_ds)
+    proc, base = _serve(team_ds, "--forwarded-allow-ips", "127.0.0.1")
+    try:  # named: the proxy's header is the client's address
+        httpx.post(base + "/login", data={"username": "rita", "password": "wrong one"},
+                   headers={"origin": base, "x-forwarded-for": "203.0.113.7"}, timeout=30)
+        with sqlite3.connect(team_ds / "team.sqlite") as db:
+            assert ("address", "203.0.113.7") in db.execute("SELECT kind, key FROM login_failures").fetchall()
+    finally:
+        proc.terminate()
+        proc.wait(15)
+        _forget_failures(team_ds)
+    # an https public URL behind a proxy that is not named: refused with what to do
+    r = _cli("serve", str(team_ds), "--public-url", "https://team.example.org")
+    assert r.exit_code != 0 and "--forwarded-allow-ips" in r.output, r.output
+
+
 def test_behind_a_tls_proxy(team_ds):
     """What nginx or Caddy sends (README's config): the public Host, X-Forwarded-Proto/-For from 127.0.0.1."""
-    srv = start_team(team_ds, public={"team.example.org"})
+    srv = start_team(team_ds, public={"team.example.org"}, forwarded="127.0.0.1")
     try:
         pub = "https://team.example.org"
         proxied = {"host": "team.example.org", "x-forwarded-proto": "https", "x-forwarded-for": "203.0.113.9",
@@ -389,7 +429,9 @@ def test_serve_options_are_checked_before_anything_listens(team_ds, tmp_path):
 
     with pytest.raises(ConfigError, match="wildcard"):
         _checked(ServeOptions(host="0.0.0.0"))
-    _checked(ServeOptions(host="0.0.0.0", public_urls=["https://team.example.org"]))
+    _checked(ServeOptions(host="0.0.0.0", public_urls=["https://team.example.org"], forwarded_allow_ips="127.0.0.1"))
+    with pytest.raises(ConfigError, match="forwarded-allow-ips"):
+        _checked(ServeOptions(host="0.0.0.0", public_urls=["https://team.example.org"]))
     with pytest.raises(ConfigError, match="both a certificate and its key"):
         _checked(ServeOptions(tls_cert=str(tmp_path / "c.pem")))
     with pytest.raises(ConfigError, match="no such file"):

@@ -3,8 +3,8 @@
 Unlike the one-person ``review`` server it may listen beyond loopback. TLS either comes
 from uvicorn itself (``tls_cert`` / ``tls_key``: PEM files) or from a reverse proxy in
 front (nginx, Caddy) that sets ``X-Forwarded-Proto`` / ``X-Forwarded-For``; uvicorn
-trusts those headers only from ``forwarded_allow_ips`` (default: the proxy on this
-machine, 127.0.0.1). The names the page is reached by behind a proxy are given as
+trusts those headers only from the proxies named in ``forwarded_allow_ips`` (default: none,
+so no local client can pose as another address to the login throttle). The names the page is reached by behind a proxy are given as
 ``public_urls`` (the Host check needs them).
 """
 from __future__ import annotations
@@ -38,7 +38,7 @@ class ServeOptions:
     tls_cert: str | None = None
     tls_key: str | None = None
     idle: float = DEFAULT_IDLE
-    forwarded_allow_ips: str = "127.0.0.1"
+    forwarded_allow_ips: str | None = None  # proxies whose X-Forwarded-* headers count; None: no one's
 
 
 def public_hosts(urls: list[str]) -> set[str]:
@@ -64,6 +64,12 @@ def _checked(opts: ServeOptions) -> ListenAddress:
         raise ConfigError(f"host {opts.host!r} is a wildcard address (every interface): give the public URL(s) the "
                           "page is reached by (--public-url; the Host check needs the names), or listen on one "
                           "address (127.0.0.1, or this machine's LAN address)")
+    if (not opts.tls_cert and not opts.forwarded_allow_ips
+            and any(urlsplit(u).scheme == "https" for u in opts.public_urls)):
+        # behind a TLS proxy the page's https Origin must meet the scheme the proxy forwards
+        raise ConfigError("an https public URL without --tls-cert means a proxy terminates TLS: name it with "
+                          "--forwarded-allow-ips (e.g. 127.0.0.1 for a proxy on this machine) so its "
+                          "X-Forwarded-Proto/-For are trusted, and only its")
     if bool(opts.tls_cert) != bool(opts.tls_key):
         raise ConfigError("TLS needs both a certificate and its key (PEM files)")
     for p in (opts.tls_cert, opts.tls_key):
@@ -96,7 +102,8 @@ def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str]
     scheme = "https" if opts.tls_cert else "http"
     shown = "127.0.0.1" if where.wildcard else (f"[{where.address}]" if ":" in where.address else where.address)
     url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{shown}:{port}/login"
-    run_server(app, sock, svc, url, on_ready, proxy_headers=True, forwarded_allow_ips=opts.forwarded_allow_ips,
+    run_server(app, sock, svc, url, on_ready, proxy_headers=bool(opts.forwarded_allow_ips),
+               forwarded_allow_ips=opts.forwarded_allow_ips or "",
                ssl_certfile=opts.tls_cert, ssl_keyfile=opts.tls_key, timeout_graceful_shutdown=5)
 
 
