@@ -160,5 +160,5 @@ def report_cmd(dataset, out, formats, max_items):
     ]
     console.print(f"[bold]report {escape(dataset)}[/]", highlight=False, soft_wrap=True)
     console.print(kv_table("", [(k, escape(str(x))) for k, x in rows]))
-    for kind, p in r.files.items():
+    for p in r.files.values():
         console.print(f"[green]wrote[/] {escape(str(p))}", highlight=False, soft_wrap=True)

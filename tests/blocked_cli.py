@@ -9,7 +9,6 @@ package anywhere on a command's path fails as it would in the base install.
 """
 from __future__ import annotations
 
-import importlib.abc
 import json
 import os
 import sys

@@ -10,7 +10,6 @@ import pytest
 
 from v2c_data import Dataset
 from v2c_data.annotate import add_clip, current_version
-from v2c_data.annotations.importer import import_annotations
 from v2c_data.annotations.validate import validate_dataset
 from v2c_data.errors import AnnotationError
 from v2c_data.gaps import find_gaps, unannotated_queue
@@ -63,7 +62,7 @@ def test_bad_names_and_collisions_refuse_everything(raw, tmp_path):
         add_videos(tmp_path / "ds", [s.flat_root, other / src.name, bad])
     msg = str(e.value)
     assert "bad name (1).avi" in msg and "letters, digits" in msg
-    assert f"also the name of" in msg and src.stem in msg
+    assert "also the name of" in msg and src.stem in msg
     assert not (tmp_path / "ds" / "videos.parquet").exists()
     add_videos(tmp_path / "ds", [s.flat_root])
     with pytest.raises(AnnotationError, match="already registered"):

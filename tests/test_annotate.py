@@ -339,7 +339,7 @@ def test_manifests_equal_import_snapshot_plus_replayed_log(ops):
             assert key(current) == key(replayed)
             assert key(Dataset.open(ds.root).read("clips")) == key(current)
         assert validate_dataset(ds.root).count("error") == 0
-        for name, t in sorted(an.tags(ds).items()):
+        for name in sorted(an.tags(ds)):
             want = exported(an.versions.at_version(ds, name), Path(d) / f"at-{name}")
             an.revert(ds, to=name)
             assert exported(ds, Path(d) / f"rev-{name}") == want

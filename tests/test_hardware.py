@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from conftest import run_cli
-from v2c_data import Dataset, open_features
+from v2c_data import open_features
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.errors import ConfigError
 from v2c_data.features.backbones import RANDOM_WARNING, Backbone

@@ -197,7 +197,7 @@ def test_many_people_are_limited_in_figures_and_tables(tmp_path):
 
 
 def test_json_report_is_the_stats_dict(ds, tmp_path):
-    r = write_report(ds, out=tmp_path / "j", formats=["json"])
+    write_report(ds, out=tmp_path / "j", formats=["json"])
     assert sorted(p.name for p in (tmp_path / "j").iterdir()) == ["report.json"]
     doc = json.loads((tmp_path / "j" / "report.json").read_text())
     assert doc["format"] == "v2c-data-report"

@@ -1,7 +1,6 @@
 """segment: layouts, stereo naming, bad videos, clamping, clip pixels, sampling, resume."""
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -99,7 +98,7 @@ def test_both_layouts_and_stereo_naming(tmp_path):
 def test_missing_zero_byte_truncated_nonvideo(tmp_path):
     root = tmp_path / "videos"
     _write_video(root / "good_v.avi", 40)
-    full = _write_video(root / "trunc_v.avi", 100, seed=1, fourcc="MJPG")
+    _write_video(root / "trunc_v.avi", 100, seed=1, fourcc="MJPG")
     data = (root / "trunc_v.avi").read_bytes()
     (root / "trunc_v.avi").write_bytes(data[: len(data) // 2])
     (root / "empty_v.avi").write_bytes(b"")

@@ -11,7 +11,6 @@ soon as ``edit`` returns.
 from __future__ import annotations
 
 import json
-import os
 import random
 import signal
 import subprocess

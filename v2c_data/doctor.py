@@ -29,7 +29,7 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 from .actions.taggers import AUTO_ORDER, TaggerUnavailable, get_tagger
 from .quiet import quiet_stderr

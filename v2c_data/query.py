@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from .dataset import MANIFESTS, Dataset, read_parquet_checked
 from .errors import V2CError

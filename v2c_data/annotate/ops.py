@@ -375,12 +375,12 @@ def relabel(ds: Dataset | str | os.PathLike, mapping: dict[str, str] | list[tupl
         rows = {r["clip_id"]: r for r in t.filter(pc.is_in(t.column("clip_id"), value_set=hit_ids)).to_pylist()}
         if field == "action":
             ids_of = {n: checked_action(ds, n)[1] for n in {n for _, _, n in hits}}
-            for cid, old, new in hits:
+            for cid, _old, new in hits:
                 row = rows[cid]
                 changes += _updates(cid, row, {**row, "action": new, "action_id": ids_of[new]}, "update")
         else:
             tags = retag(ds, sorted({n for _, _, n in hits}))
-            for cid, old, new in hits:
+            for cid, _old, new in hits:
                 row = rows[cid]
                 nrow = {**row, "command": normalise_command(new, cid), **tags.get(new, {})}
                 changes += _updates(cid, row, nrow, "update")

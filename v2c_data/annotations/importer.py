@@ -23,7 +23,6 @@ from typing import Any, Sequence
 
 
 from . import parse_file, read_mapping
-from .common import CONTENT_FIELDS
 from ..actions.tag import action_ids
 from ..dataset import Dataset
 from ..errors import AnnotationError, Location
@@ -165,8 +164,8 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
             why = checked_text(reason or f"import --update from {', '.join(Path(f).name for f in files)}", "reason")
             ds.commit(changes, command="import", actor=resolve_actor(actor), reason=why)
         result.updated = len(updates)
-        for f in (q for f in files for q in _source_files(Path(f))):
-            ds.add_source(f, kind=f"annotations:{fmt}")
+        for src in (q for f in files for q in _source_files(Path(f))):
+            ds.add_source(src, kind=f"annotations:{fmt}")
         ds.save_meta()
         if rejects:
             result.rejects_path = ds.root / "rejects.jsonl"

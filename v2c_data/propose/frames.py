@@ -95,7 +95,7 @@ def read_frame_features(dataset: Dataset | str | os.PathLike, name: str, video_i
     every = int(store.meta["every"])
     g = grid(length, every)
     parts = []
-    for i, s in enumerate(range(0, len(g), CHUNK)):
+    for i, _ in enumerate(range(0, len(g), CHUNK)):
         arr, mask = store.get(_chunk_id(video_id, i))
         parts.append(np.asarray(arr, np.float32)[: int(mask.sum())])
     feats = np.concatenate(parts) if parts else np.zeros((0, store.dim), np.float32)

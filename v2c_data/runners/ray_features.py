@@ -21,7 +21,7 @@ Exceptions raised by our own code are not retried: a bug stops the run.
 """
 from __future__ import annotations
 
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import torch

@@ -19,7 +19,6 @@ from ..errors import ConfigError
 from ..review.security import allowed_hosts
 from ..review.server import ListenAddress, bind, create_app, listen_address, run_server
 from .app import COOKIE, TeamApp
-from .db import TeamDB
 from .passwords import TEST_ENV, weak_for_tests
 from .service import TeamService
 from .sessions import DEFAULT_IDLE, SessionStore

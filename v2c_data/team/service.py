@@ -37,7 +37,7 @@ from ..review.restructure import next_clip
 from ..review.service import ReviewService
 from .assignments import assigned_clips
 from .db import TeamDB
-from .errors import AccessDenied, TeamError
+from .errors import AccessDenied
 from .policy import check_request
 from .roles import ALL, PERMISSIONS, allowed, refusal
 from .sessions import Session
