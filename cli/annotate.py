@@ -1,5 +1,6 @@
 """Annotation management commands: edit, add, delete, split-clip, merge-clips, relabel,
 history, diff, tag, revert, accept, reject, review-queue, compact — thin over v2c_data.annotate."""
+
 from __future__ import annotations
 
 import functools
@@ -16,23 +17,31 @@ from v2c_data.team.local import local_actor
 
 from .common import console, dataset_arg, kv_table
 
-_ACTOR_HELP = ("Who makes the change (default: $V2C_ACTOR, else the login name). On a team dataset "
-               "(team.sqlite) it must be one of the team's admins; the team works through `v2c-data serve`.")
+_ACTOR_HELP = (
+    "Who makes the change (default: $V2C_ACTOR, else the login name). On a team dataset "
+    "(team.sqlite) it must be one of the team's admins; the team works through `v2c-data serve`."
+)
 
 
 def actor_opt(f):
     """``--actor``; on a team dataset it must name one of the team's admins (checked before the command runs)."""
+
     @functools.wraps(f)
     def checked(*args: Any, **kw: Any) -> Any:
         kw["actor"] = local_actor(kw["dataset"], kw.get("actor"))
         return f(*args, **kw)
+
     return click.option("--actor", default=None, help=_ACTOR_HELP)(checked)
 
 
 def base_opt(f):
-    return click.option("--base-version", type=int, default=None,
-                        help="Version the edit is based on (default: the current one). Refused when a field "
-                             "it changes was changed after that version by someone else.")(f)
+    return click.option(
+        "--base-version",
+        type=int,
+        default=None,
+        help="Version the edit is based on (default: the current one). Refused when a field "
+        "it changes was changed after that version by someone else.",
+    )(f)
 
 
 def json_opt(f):
@@ -42,12 +51,14 @@ def json_opt(f):
 def edit_opts(base: bool = True):
     """The options of every logged edit: a required ``--why``, ``--actor``, ``--base-version``
     (where the edit can go stale) and ``--json``."""
+
     def apply(f):
         f = json_opt(f)
         if base:
             f = base_opt(f)
         f = actor_opt(f)
         return click.option("--why", required=True, help="Reason, recorded in the log (one line).")(f)
+
     return apply
 
 
@@ -63,8 +74,9 @@ def _done(r: an.EditResult, as_json: bool, what: str) -> None:
         console.print(f"nothing changed; dataset stays at version {r.version}")
         return
     clips = ", ".join(r.clip_ids[:5]) + (f" and {len(r.clip_ids) - 5} more" if len(r.clip_ids) > 5 else "")
-    console.print(f"{what}: {escape(clips)} — version {r.version}, batch {r.batch_id} ({r.events} event(s))",
-                  highlight=False)
+    console.print(
+        f"{what}: {escape(clips)} — version {r.version}, batch {r.batch_id} ({r.events} event(s))", highlight=False
+    )
 
 
 @click.command("edit")
@@ -86,8 +98,17 @@ def edit_cmd(dataset, clip, start, end, command_text, action, why, actor, base_v
       v2c-data edit mydata P03_cam01_P03_coffee_2 --end 88 --why "hand leaves cup at 88"
     """
     ds = Dataset.open(dataset)
-    r = an.edit_clip(ds, clip, start=start, end=end, command=command_text, action=action,
-                     base_version=_base(ds, base_version), actor=actor, reason=why)
+    r = an.edit_clip(
+        ds,
+        clip,
+        start=start,
+        end=end,
+        command=command_text,
+        action=action,
+        base_version=_base(ds, base_version),
+        actor=actor,
+        reason=why,
+    )
     _done(r, as_json, "edited")
 
 
@@ -108,8 +129,17 @@ def add_cmd(dataset, video_id, start, end, command_text, split, clip_id, why, ac
       v2c-data add mydata --video P03_cam01_P03_coffee --start 130 --end 160 \\
           --command "righthand stir milk" --why "missing segment"
     """
-    r = an.add_clip(dataset, video_id=video_id, start=start, end=end, command=command_text, split=split,
-                    clip_id=clip_id, actor=actor, reason=why)
+    r = an.add_clip(
+        dataset,
+        video_id=video_id,
+        start=start,
+        end=end,
+        command=command_text,
+        split=split,
+        clip_id=clip_id,
+        actor=actor,
+        reason=why,
+    )
     _done(r, as_json, "added")
 
 
@@ -141,8 +171,9 @@ def split_clip_cmd(dataset, clip, at, why, actor, base_version, as_json):
       v2c-data split-clip mydata P03_cam01_P03_coffee_2 --at 60 --why "two actions"
     """
     ds = Dataset.open(dataset)
-    _done(an.split_clip(ds, clip, at=at, base_version=_base(ds, base_version), actor=actor, reason=why),
-          as_json, "split")
+    _done(
+        an.split_clip(ds, clip, at=at, base_version=_base(ds, base_version), actor=actor, reason=why), as_json, "split"
+    )
 
 
 @click.command("merge-clips")
@@ -165,8 +196,13 @@ def merge_clips_cmd(dataset, a, b, why, actor, base_version, as_json):
 @dataset_arg()
 @click.option("--map", "maps", multiple=True, help="OLD=NEW (repeatable).")
 @click.option("--map-file", type=click.Path(exists=True, dir_okay=False), help="File of OLD=NEW lines.")
-@click.option("--field", type=click.Choice(["command", "action"]), default="command", show_default=True,
-              help="Relabel commands or action classes.")
+@click.option(
+    "--field",
+    type=click.Choice(["command", "action"]),
+    default="command",
+    show_default=True,
+    help="Relabel commands or action classes.",
+)
 @click.option("--whole-word", is_flag=True, help="Commands: replace OLD as a whole word/phrase inside commands.")
 @edit_opts(base=False)
 def relabel_cmd(dataset, maps, map_file, field, whole_word, why, actor, as_json):
@@ -203,8 +239,17 @@ def _event_row(e: an.Event) -> list[str]:
 
     what = e.field if e.field else ("created" if e.new is not None else "deleted")
     change = f"{show(e.old)} → {show(e.new)}" if e.field else ""
-    return [str(e.version), e.time[:19].replace("T", " "), e.actor, e.command, e.clip_id, what, change,
-            e.reason or "", e.batch_id]
+    return [
+        str(e.version),
+        e.time[:19].replace("T", " "),
+        e.actor,
+        e.command,
+        e.clip_id,
+        what,
+        change,
+        e.reason or "",
+        e.batch_id,
+    ]
 
 
 @click.command("history")
@@ -227,8 +272,11 @@ def history_cmd(dataset, clip, since, batch, limit, as_json):
         click.echo(json.dumps([e.to_json() for e in events], sort_keys=True))
         return
     t = Table(title=f"history of {clip or dataset}: {len(events)} event(s)", title_justify="left")
-    columns = [c for c in ("ver", "time (UTC)", "actor", "command", "clip", "field", "change", "why")
-               if not (clip and c == "clip")]  # one clip: its id is in the title
+    columns = [
+        c
+        for c in ("ver", "time (UTC)", "actor", "command", "clip", "field", "change", "why")
+        if not (clip and c == "clip")
+    ]  # one clip: its id is in the title
     for c in columns:
         t.add_column(c)
     t.add_column("batch", no_wrap=True, min_width=12)  # whole, in any width: revert --batch needs it
@@ -255,8 +303,10 @@ def diff_cmd(dataset, a, b, max_shown, as_json):
     if as_json:
         click.echo(json.dumps(d.to_json(), sort_keys=True))
         return
-    console.print(f"version {d.a} → {d.b}: {len(d.added)} added, {len(d.removed)} removed, "
-                  f"{len(d.changed)} changed, {len(d.reviews)} review change(s)")
+    console.print(
+        f"version {d.a} → {d.b}: {len(d.added)} added, {len(d.removed)} removed, "
+        f"{len(d.changed)} changed, {len(d.reviews)} review change(s)"
+    )
     for cid in d.added[:max_shown]:
         console.print(f"[green]+ {escape(cid)}[/]", highlight=False)
     for cid in d.removed[:max_shown]:
@@ -284,9 +334,12 @@ def tag_cmd(dataset, name, version, actor, as_json):
         if as_json:
             click.echo(json.dumps(tg, sort_keys=True))
         else:
-            console.print(kv_table(f"tags of {dataset} (now version {an.current_version(dataset)})",
-                                   [(k, f"version {v['version']} by {v['actor']} at {v['time']}")
-                                    for k, v in sorted(tg.items())]))
+            console.print(
+                kv_table(
+                    f"tags of {dataset} (now version {an.current_version(dataset)})",
+                    [(k, f"version {v['version']} by {v['actor']} at {v['time']}") for k, v in sorted(tg.items())],
+                )
+            )
         return
     v = an.tag(dataset, name, version, actor=local_actor(dataset, actor))  # listing tags needs no actor
     click.echo(json.dumps({"tag": name, "version": v})) if as_json else console.print(f"tagged version {v} as {name}")
@@ -327,9 +380,11 @@ def _review_cmd(name: str, status: str):
             r = an.set_review(ds, clip, status, base_version=base, actor=actor, comment=comment)
             _done(r, as_json, status)
 
-    cmd.help = (f"Mark CLIPS {status} (refused when a clip changed after --base-version).\n\n"
-                f"\b\nExample:\n  v2c-data {name} mydata P03_cam01_P03_coffee_2"
-                + (' --comment "end too late"' if status == "rejected" else ""))
+    cmd.help = (
+        f"Mark CLIPS {status} (refused when a clip changed after --base-version).\n\n"
+        f"\b\nExample:\n  v2c-data {name} mydata P03_cam01_P03_coffee_2"
+        + (' --comment "end too late"' if status == "rejected" else "")
+    )
     return cmd
 
 
@@ -341,13 +396,26 @@ reject_cmd = _review_cmd("reject", "rejected")
 @dataset_arg()
 @click.option("--action", default=None, help="Only clips of this action class.")
 @click.option("--uncertain", is_flag=True, help="Only clips whose command tag-actions flagged.")
-@click.option("--status", "statuses", multiple=True, type=click.Choice(an.REVIEW_STATUSES),
-              help="Statuses to list (repeatable; default: all but accepted).")
+@click.option(
+    "--status",
+    "statuses",
+    multiple=True,
+    type=click.Choice(an.REVIEW_STATUSES),
+    help="Statuses to list (repeatable; default: all but accepted).",
+)
 @click.option("--limit", type=int, default=50, show_default=True, help="Clips listed.")
-@click.option("--unannotated", is_flag=True,
-              help="List what has no clip yet instead: videos without clips and gaps between clips, longest first.")
-@click.option("--disagreement", "disagreement", default=None, metavar="RUN",
-              help="List the clips where the run's command (v2c-data propose) disagrees most with the annotation.")
+@click.option(
+    "--unannotated",
+    is_flag=True,
+    help="List what has no clip yet instead: videos without clips and gaps between clips, longest first.",
+)
+@click.option(
+    "--disagreement",
+    "disagreement",
+    default=None,
+    metavar="RUN",
+    help="List the clips where the run's command (v2c-data propose) disagrees most with the annotation.",
+)
 @json_opt
 def review_queue_cmd(dataset, action, uncertain, statuses, limit, unannotated, disagreement, as_json):
     """What needs a look: flagged tags first, then rejected, fixed, unreviewed clips.
@@ -369,13 +437,28 @@ def review_queue_cmd(dataset, action, uncertain, statuses, limit, unannotated, d
         click.echo(json.dumps(items[:limit], sort_keys=True))
         return
     p = an.review_progress(dataset)
-    t = Table(title=f"review queue: {len(items)} clip(s); reviewed {p['reviewed_share']:.0%} "
-                    f"({p['accepted']} accepted, {p['rejected']} rejected, {p['fixed']} fixed)", title_justify="left")
+    t = Table(
+        title=f"review queue: {len(items)} clip(s); reviewed {p['reviewed_share']:.0%} "
+        f"({p['accepted']} accepted, {p['rejected']} rejected, {p['fixed']} fixed)",
+        title_justify="left",
+    )
     for c in ("clip", "frames", "command", "action", "status", "flags", "comment"):
         t.add_column(c)
     for it in items[:limit]:
-        t.add_row(*map(escape, [it["clip_id"], f"{it['start_frame']}-{it['end_frame']}", it["command"],
-                                it["action"] or "", it["status"], it["flags"] or "", it["comment"] or ""]))
+        t.add_row(
+            *map(
+                escape,
+                [
+                    it["clip_id"],
+                    f"{it['start_frame']}-{it['end_frame']}",
+                    it["command"],
+                    it["action"] or "",
+                    it["status"],
+                    it["flags"] or "",
+                    it["comment"] or "",
+                ],
+            )
+        )
     console.print(t)
 
 
@@ -392,7 +475,8 @@ def compact_cmd(dataset, as_json):
     """
     r = an.compact(dataset)
     click.echo(json.dumps(r, sort_keys=True)) if as_json else console.print(
-        f"compacted at version {r['version']} in {r['seconds']:.2f} s ({', '.join(r['written']) or 'already compact'})")
+        f"compacted at version {r['version']} in {r['seconds']:.2f} s ({', '.join(r['written']) or 'already compact'})"
+    )
 
 
 @click.command("agree")
@@ -425,13 +509,33 @@ def agree_cmd(dataset, other, fmt, min_iou, version, as_json):
         return f"{v:.1%}" if pct else (f"{v:.3f}" if isinstance(v, float) else str(v))
 
     t = Table(title=f"agreement of {dataset} with {other} (pairs need IoU ≥ {min_iou})", title_justify="left")
-    for c in ("video", "clips A", "clips B", "matched", "mean IoU", "boundary err (frames)", "kappa (actions)",
-              "commands exact", "BLEU-1", "BLEU-4"):
+    for c in (
+        "video",
+        "clips A",
+        "clips B",
+        "matched",
+        "mean IoU",
+        "boundary err (frames)",
+        "kappa (actions)",
+        "commands exact",
+        "BLEU-1",
+        "BLEU-4",
+    ):
         t.add_column(c, justify="right" if c != "video" else "left")
     rows = list(rep.videos.items()) + [("[bold]overall[/]", rep.overall)]
     for vid, a in rows:
-        t.add_row(vid if vid.startswith("[") else escape(vid), str(a.clips_a), str(a.clips_b), str(a.matched),
-                  f(a.mean_iou), f(a.boundary_error), f(a.action_kappa), f(a.command_exact, True), f(a.bleu1), f(a.bleu4))
+        t.add_row(
+            vid if vid.startswith("[") else escape(vid),
+            str(a.clips_a),
+            str(a.clips_b),
+            str(a.matched),
+            f(a.mean_iou),
+            f(a.boundary_error),
+            f(a.action_kappa),
+            f(a.command_exact, True),
+            f(a.bleu1),
+            f(a.bleu4),
+        )
     console.print(t)
     for n in rep.notes:
         console.print(f"note: {escape(n)}", highlight=False)
@@ -444,8 +548,10 @@ def _unannotated(dataset: str, limit: int, as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps(items[:limit], sort_keys=True))
         return
-    t = Table(title=f"unannotated: {len(items)} video(s) and gap(s), "
-                    f"{sum(i['frames'] for i in items):,} frames", title_justify="left")
+    t = Table(
+        title=f"unannotated: {len(items)} video(s) and gap(s), {sum(i['frames'] for i in items):,} frames",
+        title_justify="left",
+    )
     for c in ("video", "kind", "frames", "length"):
         t.add_column(c)
     for it in items[:limit]:
@@ -460,12 +566,20 @@ def _disagreement(dataset: str, run: str, limit: int, as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps(items, sort_keys=True))
         return
-    t = Table(title=f"disagreement with run {escape(run)}: different action first, then low BLEU-4, then low "
-                    "confidence", title_justify="left")
+    t = Table(
+        title=f"disagreement with run {escape(run)}: different action first, then low BLEU-4, then low confidence",
+        title_justify="left",
+    )
     for c in ("clip", "annotated", "run says", "actions", "BLEU-4", "confidence"):
         t.add_column(c)
     for it in items:
         conf = "" if it["confidence"] is None else f"{it['confidence']:.2f}"
-        t.add_row(escape(it["clip_id"] + (" (edited since)" if it["stale"] else "")), escape(it["command"]),
-                  escape(it["model_command"]), escape(f"{it['action']} / {it['model_action']}"), f"{it['bleu4']:.2f}", conf)
+        t.add_row(
+            escape(it["clip_id"] + (" (edited since)" if it["stale"] else "")),
+            escape(it["command"]),
+            escape(it["model_command"]),
+            escape(f"{it['action']} / {it['model_action']}"),
+            f"{it['bleu4']:.2f}",
+            conf,
+        )
     console.print(t)

@@ -1,4 +1,5 @@
 """import / export / validate / info: thin wrappers over the library."""
+
 from __future__ import annotations
 
 import json
@@ -26,18 +27,38 @@ from .common import console, dataset_arg, err_console, kv_table
 @click.argument("files", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--format", "fmt", required=True, type=click.Choice(FORMATS), help="Annotation format of FILES.")
 @click.option("--split", default=None, help="Split for every clip (default: from the file name, train/test/val).")
-@click.option("--skip-bad", is_flag=True, help="Import the good records; write bad ones with reasons to DATASET/rejects.jsonl.")
+@click.option(
+    "--skip-bad", is_flag=True, help="Import the good records; write bad ones with reasons to DATASET/rejects.jsonl."
+)
 @click.option("--keep-silence", is_flag=True, help="Breakfast formats: keep SIL segments as clips.")
-@click.option("--mapping", type=click.Path(exists=True, dir_okay=False), help="breakfast-framewise: mapping.txt ('id label').")
+@click.option(
+    "--mapping", type=click.Path(exists=True, dir_okay=False), help="breakfast-framewise: mapping.txt ('id label')."
+)
 @click.option("--video-id", default=None, help="Breakfast formats: video id when the file name does not give it.")
-@click.option("--fps", type=float, default=None, help="label-studio, elan, via: the videos' frame rate (default: the file's, else 15).")
-@click.option("--update", is_flag=True,
-              help="Apply the files' changes to existing clips (frames, command, a Label Studio label's action class, "
-                   "split) as audited edits, checked as `edit` checks them; without it such a difference is an error.")
-@click.option("--actor", default=None, help="With --update: who makes the edits (default: $V2C_ACTOR, else the "
-                                            "login name; on a team dataset one of its admins).")
-@click.option("--why", "reason", default=None, help="With --update: the reason recorded in the log "
-                                                    "(default: 'import --update from FILES').")
+@click.option(
+    "--fps",
+    type=float,
+    default=None,
+    help="label-studio, elan, via: the videos' frame rate (default: the file's, else 15).",
+)
+@click.option(
+    "--update",
+    is_flag=True,
+    help="Apply the files' changes to existing clips (frames, command, a Label Studio label's action class, "
+    "split) as audited edits, checked as `edit` checks them; without it such a difference is an error.",
+)
+@click.option(
+    "--actor",
+    default=None,
+    help="With --update: who makes the edits (default: $V2C_ACTOR, else the "
+    "login name; on a team dataset one of its admins).",
+)
+@click.option(
+    "--why",
+    "reason",
+    default=None,
+    help="With --update: the reason recorded in the log (default: 'import --update from FILES').",
+)
 def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, video_id, fps, update, actor, reason):
     """Import annotation FILES into DATASET (created when missing).
 
@@ -56,15 +77,32 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
         raise click.UsageError("--actor and --why go with --update (the edits an import makes)")
     if update and (Path(dataset) / "dataset.json").exists():
         actor = local_actor(dataset, actor)
-    r = import_annotations(dataset, files, fmt, split=split, skip_bad=skip_bad, keep_silence=keep_silence,
-                           mapping=mapping, video_id=video_id, fps=fps, update=update, actor=actor, reason=reason)
+    r = import_annotations(
+        dataset,
+        files,
+        fmt,
+        split=split,
+        skip_bad=skip_bad,
+        keep_silence=keep_silence,
+        mapping=mapping,
+        video_id=video_id,
+        fps=fps,
+        update=update,
+        actor=actor,
+        reason=reason,
+    )
     updated = f"{r.updated} updated, " if update else ""
-    console.print(f"imported [bold]{r.added}[/] new clip(s), {updated}{r.unchanged} unchanged, "
-                  f"{r.rejected} rejected; dataset has {r.total_clips} clip(s)")
+    console.print(
+        f"imported [bold]{r.added}[/] new clip(s), {updated}{r.unchanged} unchanged, "
+        f"{r.rejected} rejected; dataset has {r.total_clips} clip(s)"
+    )
     if r.deleted:
-        err_console.print(f"{len(r.deleted)} clip(s) of the files were deleted here and are not imported again "
-                          f"(ids are never reused; `v2c-data revert` brings a deleted clip back): "
-                          f"{escape(', '.join(r.deleted[:5]))}" + (" …" if len(r.deleted) > 5 else ""), highlight=False)
+        err_console.print(
+            f"{len(r.deleted)} clip(s) of the files were deleted here and are not imported again "
+            f"(ids are never reused; `v2c-data revert` brings a deleted clip back): "
+            f"{escape(', '.join(r.deleted[:5]))}" + (" …" if len(r.deleted) > 5 else ""),
+            highlight=False,
+        )
     if r.problems:
         for loc, msg in r.problems[:10]:
             err_console.print(f"[yellow]skipped[/] {escape(str(loc))}: {escape(msg)}", highlight=False)
@@ -75,16 +113,27 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
 @dataset_arg()
 @click.option("--format", "fmt", required=True, type=click.Choice(EXPORT_FORMATS), help="Output format.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
-@click.option("--features", default=None, help="hf: include this feature set (features/NAME; a bare CNN name picks its only set) as Array2D.")
+@click.option(
+    "--features",
+    default=None,
+    help="hf: include this feature set (features/NAME; a bare CNN name picks its only set) as Array2D.",
+)
 @click.option("--version", "version", default=None, help="Export the clips as they were at this version or tag.")
-@click.option("--media-url", default=None, metavar="PREFIX",
-              help="label-studio, elan, via: the URL the tool loads each video from is PREFIX + its path (relative to "
-                   "the video root, or to --out with --playable), e.g. http://host:8081 or "
-                   "/data/local-files/?d= (Label Studio's local files).")
-@click.option("--playable", is_flag=True,
-              help="label-studio, elan, via: also write browser-playable VP8 WebM copies of the videos to OUT/media/ "
-                   "(the review page's encoder; frame offsets in OUT/media/<video>.json and the task's "
-                   "frame_offset) and point the export at them.")
+@click.option(
+    "--media-url",
+    default=None,
+    metavar="PREFIX",
+    help="label-studio, elan, via: the URL the tool loads each video from is PREFIX + its path (relative to "
+    "the video root, or to --out with --playable), e.g. http://host:8081 or "
+    "/data/local-files/?d= (Label Studio's local files).",
+)
+@click.option(
+    "--playable",
+    is_flag=True,
+    help="label-studio, elan, via: also write browser-playable VP8 WebM copies of the videos to OUT/media/ "
+    "(the review page's encoder; frame offsets in OUT/media/<video>.json and the task's "
+    "frame_offset) and point the export at them.",
+)
 def export_cmd(dataset, fmt, out, features, version, media_url, playable):
     """Export the clips of DATASET.
 
@@ -146,8 +195,11 @@ def validate_cmd(dataset, strict, max_shown):
     if len(rep.problems) > max_shown:
         console.print(f"... {len(rep.problems) - max_shown} more")
     ok = rep.ok(strict)
-    console.print("[green]valid[/]" if ok else "[red]invalid[/]"
-                  f": {rep.count('error')} error(s), {rep.count('warning')} warning(s)")
+    console.print(
+        "[green]valid[/]"
+        if ok
+        else f"[red]invalid[/]: {rep.count('error')} error(s), {rep.count('warning')} warning(s)"
+    )
     raise SystemExit(0 if ok else 1)
 
 
@@ -169,16 +221,32 @@ def info_cmd(dataset, as_json):
     def counts(c: dict[str, int]) -> str:
         return ", ".join(f"{k}={n}" for k, n in c.items())
 
-    rows = [("name", info.name), ("path", info.path), ("tool_version", info.tool_version), ("clips", info.clips),
-            ("videos", info.videos), ("videos_indexed", info.videos_indexed), ("splits", counts(info.splits)),
-            ("people", info.people), ("cameras", counts(info.cameras)), ("activities", counts(info.activities)),
-            ("vocabulary_size", info.vocabulary_size), ("distinct_commands", info.distinct_commands),
-            ("action_classes", info.action_classes), ("features", ", ".join(info.features)),
-            ("runs", ", ".join(info.runs)), ("sources", info.sources), ("version", info.version),
-            ("tags", ", ".join(info.tags)), ("review", counts(info.review)),
-            ("unannotated", counts(info.unannotated))]
+    rows = [
+        ("name", info.name),
+        ("path", info.path),
+        ("tool_version", info.tool_version),
+        ("clips", info.clips),
+        ("videos", info.videos),
+        ("videos_indexed", info.videos_indexed),
+        ("splits", counts(info.splits)),
+        ("people", info.people),
+        ("cameras", counts(info.cameras)),
+        ("activities", counts(info.activities)),
+        ("vocabulary_size", info.vocabulary_size),
+        ("distinct_commands", info.distinct_commands),
+        ("action_classes", info.action_classes),
+        ("features", ", ".join(info.features)),
+        ("runs", ", ".join(info.runs)),
+        ("sources", info.sources),
+        ("version", info.version),
+        ("tags", ", ".join(info.tags)),
+        ("review", counts(info.review)),
+        ("unannotated", counts(info.unannotated)),
+    ]
     from rich.markup import escape
 
-    rows += [(f"team: {escape(name)}", counts({k: v for k, v in p.items() if k != "role"}) + f" ({p['role']})")
-             for name, p in info.team.items()]
+    rows += [
+        (f"team: {escape(name)}", counts({k: v for k, v in p.items() if k != "role"}) + f" ({p['role']})")
+        for name, p in info.team.items()
+    ]
     console.print(kv_table(f"dataset {info.name}", rows))

@@ -1,4 +1,5 @@
 """Shared CLI pieces: consoles, the error boundary, small renderers."""
+
 from __future__ import annotations
 
 import os
@@ -35,8 +36,10 @@ class GuardedGroup(click.Group):
             missing = missing_extra(e, COMMAND_EXTRAS.get(ctx.invoked_subcommand or ""))
             if missing is None or os.environ.get("V2C_DEBUG"):
                 raise
-            print_error(f"v2c-data {ctx.invoked_subcommand} needs the {missing.extra} extra "
-                        f"(no module '{missing.module}'): {install_hint(missing.extra)}")
+            print_error(
+                f"v2c-data {ctx.invoked_subcommand} needs the {missing.extra} extra "
+                f"(no module '{missing.module}'): {install_hint(missing.extra)}"
+            )
             sys.exit(missing.exit_code)
         except V2CError as e:
             if os.environ.get("V2C_DEBUG"):

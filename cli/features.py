@@ -4,6 +4,7 @@ torch is imported only when a command runs, so the other commands start fast; th
 below mirror v2c_data.features.backbones.CNNS and extract.PRECISIONS/DEVICES/DTYPES (a
 test keeps them equal); v2c_data.hardware and v2c_data.notices import no torch.
 """
+
 from __future__ import annotations
 
 import time
@@ -67,36 +68,112 @@ def _say_precision(precision: str, device: str) -> None:
 
 @click.command("extract-features")
 @dataset_arg()
-@click.option("--cnn", type=click.Choice(CNN_CHOICES), default="resnet50", show_default=True,
-              help="resnet50: pool5 (2048); vgg16: fc2 after ReLU (4096); inception_v3: global pool (2048).")
-@click.option("--weights", default="imagenet", show_default=True,
-              help="imagenet (torchvision's IMAGENET1K_V1, cached in ~/.cache/torch/hub/checkpoints), a torchvision "
-                   "weight name (IMAGENET1K_V2), a state-dict PATH, or none (random: meaningless, tests only).")
-@click.option("--frames", type=int, default=30, show_default=True, help="Frames sampled per clip (padded with the mean frame).")
-@click.option("--batch-size", type=int, default=None, help="Frames per CNN batch, across clips and videos [default: 16 on CPU, 128 on CUDA].")
-@click.option("--precision", type=click.Choice(PRECISION_CHOICES), default="auto", show_default=True,
-              help="auto: bf16 on a CPU with native bf16 units (AMX-BF16/AVX512-BF16), else fp32; on CUDA bf16 "
-                   "where supported, else fp16 (`v2c-data doctor` shows the pick). bf16/fp16 autocast is faster "
-                   "there but changes the features slightly: stored under another name (resnet50-bf16).")
-@click.option("--device", type=click.Choice(DEVICE_CHOICES), default="auto", show_default=True, help="auto: cuda when available.")
-@click.option("--dtype", type=click.Choice(DTYPE_CHOICES), default="float32", show_default=True, help="Storage type of the features.")
-@click.option("--name", default=None, help="Feature set name (features/NAME) [default: from the settings, e.g. resnet50, resnet50-bf16].")
-@click.option("--videos", type=click.Path(exists=True, file_okay=False), default=None,
-              help="Video root [default: the one segment recorded, with videos.parquet].")
+@click.option(
+    "--cnn",
+    type=click.Choice(CNN_CHOICES),
+    default="resnet50",
+    show_default=True,
+    help="resnet50: pool5 (2048); vgg16: fc2 after ReLU (4096); inception_v3: global pool (2048).",
+)
+@click.option(
+    "--weights",
+    default="imagenet",
+    show_default=True,
+    help="imagenet (torchvision's IMAGENET1K_V1, cached in ~/.cache/torch/hub/checkpoints), a torchvision "
+    "weight name (IMAGENET1K_V2), a state-dict PATH, or none (random: meaningless, tests only).",
+)
+@click.option(
+    "--frames", type=int, default=30, show_default=True, help="Frames sampled per clip (padded with the mean frame)."
+)
+@click.option(
+    "--batch-size",
+    type=int,
+    default=None,
+    help="Frames per CNN batch, across clips and videos [default: 16 on CPU, 128 on CUDA].",
+)
+@click.option(
+    "--precision",
+    type=click.Choice(PRECISION_CHOICES),
+    default="auto",
+    show_default=True,
+    help="auto: bf16 on a CPU with native bf16 units (AMX-BF16/AVX512-BF16), else fp32; on CUDA bf16 "
+    "where supported, else fp16 (`v2c-data doctor` shows the pick). bf16/fp16 autocast is faster "
+    "there but changes the features slightly: stored under another name (resnet50-bf16).",
+)
+@click.option(
+    "--device", type=click.Choice(DEVICE_CHOICES), default="auto", show_default=True, help="auto: cuda when available."
+)
+@click.option(
+    "--dtype",
+    type=click.Choice(DTYPE_CHOICES),
+    default="float32",
+    show_default=True,
+    help="Storage type of the features.",
+)
+@click.option(
+    "--name",
+    default=None,
+    help="Feature set name (features/NAME) [default: from the settings, e.g. resnet50, resnet50-bf16].",
+)
+@click.option(
+    "--videos",
+    type=click.Path(exists=True, file_okay=False),
+    default=None,
+    help="Video root [default: the one segment recorded, with videos.parquet].",
+)
 @click.option("--layout", type=click.Choice(LAYOUTS), default="auto", show_default=True, help="Layout under --videos.")
-@click.option("--stereo-channel", type=click.Choice(["ch0", "ch1"]), default="ch0", show_default=True,
-              help="Which stereo file a 'stereo01' video id means (with --videos).")
-@click.option("--workers", type=int, default=None, help="Decode threads feeding the CNN [default: 1 on CPU, up to 8 on CUDA].")
-@click.option("--mean-bgr", default="104,117,124", show_default=True, callback=_mean,
-              help="Padding frame colour, B,G,R (the Caffe ImageNet mean the paper gives).")
+@click.option(
+    "--stereo-channel",
+    type=click.Choice(["ch0", "ch1"]),
+    default="ch0",
+    show_default=True,
+    help="Which stereo file a 'stereo01' video id means (with --videos).",
+)
+@click.option(
+    "--workers", type=int, default=None, help="Decode threads feeding the CNN [default: 1 on CPU, up to 8 on CUDA]."
+)
+@click.option(
+    "--mean-bgr",
+    default="104,117,124",
+    show_default=True,
+    callback=_mean,
+    help="Padding frame colour, B,G,R (the Caffe ImageNet mean the paper gives).",
+)
 @click.option("--retry-failed", is_flag=True, help="Try again the clips an earlier run could not extract.")
-@click.option("--shard-size", type=int, default=256, show_default=True, help="Clips per shard (an interrupted run loses at most one).")
+@click.option(
+    "--shard-size",
+    type=int,
+    default=256,
+    show_default=True,
+    help="Clips per shard (an interrupted run loses at most one).",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random weights (--weights none).")
 @ray_options(cnn=True)
 @json_option()
-def extract_features_cmd(dataset, cnn, weights, frames, batch_size, precision, device, dtype, name, videos, layout,
-                         stereo_channel, workers, mean_bgr, retry_failed, shard_size, seed, runner, ray_address,
-                         decode_workers, cnn_workers, as_json):
+def extract_features_cmd(
+    dataset,
+    cnn,
+    weights,
+    frames,
+    batch_size,
+    precision,
+    device,
+    dtype,
+    name,
+    videos,
+    layout,
+    stereo_channel,
+    workers,
+    mean_bgr,
+    retry_failed,
+    shard_size,
+    seed,
+    runner,
+    ray_address,
+    decode_workers,
+    cnn_workers,
+    as_json,
+):
     """Extract CNN features of every clip of DATASET into DATASET/features/NAME.
 
     Each video is decoded once; the sampled frames of all its clips are batched through
@@ -117,27 +194,61 @@ def extract_features_cmd(dataset, cnn, weights, frames, batch_size, precision, d
     t0 = time.monotonic()
     _say_precision(precision, device)
     with progress_renderer(as_json) as show:
-        r = extract_features(dataset, cnn, weights=weights, frames=frames, batch_size=batch_size, precision=precision,
-                             device=device, dtype=dtype, name=name, videos=videos, layout=layout,
-                             stereo_channel=stereo_channel, workers=workers, mean_bgr=mean_bgr,
-                             retry_failed=retry_failed, shard_size=shard_size, seed=seed, runner=runner,
-                             ray_address=ray_address, decode_workers=decode_workers, cnn_workers=cnn_workers,
-                             progress=show, warn=_warn)
+        r = extract_features(
+            dataset,
+            cnn,
+            weights=weights,
+            frames=frames,
+            batch_size=batch_size,
+            precision=precision,
+            device=device,
+            dtype=dtype,
+            name=name,
+            videos=videos,
+            layout=layout,
+            stereo_channel=stereo_channel,
+            workers=workers,
+            mean_bgr=mean_bgr,
+            retry_failed=retry_failed,
+            shard_size=shard_size,
+            seed=seed,
+            runner=runner,
+            ray_address=ray_address,
+            decode_workers=decode_workers,
+            cnn_workers=cnn_workers,
+            progress=show,
+            warn=_warn,
+        )
     if r.nothing_to_do:
-        extra = (f"; {r.failed_earlier} clip(s) failed earlier (--retry-failed to try them again)"
-                 if r.failed_earlier else "")
-        console.print(f"nothing to do: features/{r.name} already holds {r.already_done} of {r.clips_total} clip(s)"
-                      f"{extra}")
+        extra = (
+            f"; {r.failed_earlier} clip(s) failed earlier (--retry-failed to try them again)"
+            if r.failed_earlier
+            else ""
+        )
+        console.print(
+            f"nothing to do: features/{r.name} already holds {r.already_done} of {r.clips_total} clip(s){extra}"
+        )
     else:
         t = Table(title=f"extract-features → {r.directory}", show_header=False, title_justify="left")
-        t.add_row("clips", f"{r.computed} extracted, {r.already_done} already there, {len(r.failed)} failed"
-                           + (f", {r.failed_earlier} failed earlier" if r.failed_earlier else ""))
+        t.add_row(
+            "clips",
+            f"{r.computed} extracted, {r.already_done} already there, {len(r.failed)} failed"
+            + (f", {r.failed_earlier} failed earlier" if r.failed_earlier else ""),
+        )
         t.add_row("frames", f"{r.frames_computed:,} through the CNN, {r.frames_decoded:,} decoded")
-        t.add_row("speed", f"{r.clips_per_s:,.2f} clips/s, {r.frames_per_s:,.1f} frames/s on {r.device} "
-                           f"({time.monotonic() - t0:.1f} s in all; the CNN waited {r.waited_s:.1f} s for frames)")
+        t.add_row(
+            "speed",
+            f"{r.clips_per_s:,.2f} clips/s, {r.frames_per_s:,.1f} frames/s on {r.device} "
+            f"({time.monotonic() - t0:.1f} s in all; the CNN waited {r.waited_s:.1f} s for frames)",
+        )
         w = r.settings.get("weights", {})
-        t.add_row("model", escape(f"{r.settings.get('model')} [{r.settings.get('layer')}], {r.settings.get('precision')}, "
-                                  f"weights {w.get('name')} sha256 {str(w.get('sha256'))[:12]}"))
+        t.add_row(
+            "model",
+            escape(
+                f"{r.settings.get('model')} [{r.settings.get('layer')}], {r.settings.get('precision')}, "
+                f"weights {w.get('name')} sha256 {str(w.get('sha256'))[:12]}"
+            ),
+        )
         console.print(t)
     if r.failed:
         _failures(r.failed, r.directory)
@@ -148,14 +259,26 @@ def extract_features_cmd(dataset, cnn, weights, frames, batch_size, precision, d
 @click.command("import-features")
 @dataset_arg()
 @click.argument("source", type=click.Path(exists=True, file_okay=False))
-@click.option("--format", "fmt", type=click.Choice(["npy-per-clip"]), required=True,
-              help="npy-per-clip: SOURCE holds one <clip_id>.npy (frames, dim) array per clip.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["npy-per-clip"]),
+    required=True,
+    help="npy-per-clip: SOURCE holds one <clip_id>.npy (frames, dim) array per clip.",
+)
 @click.option("--name", default="resnet50-released", show_default=True, help="Feature set name (features/NAME).")
 @click.option("--skip-unknown", is_flag=True, help="Leave out files whose name is no clip of DATASET (default: error).")
 @click.option("--dtype", type=click.Choice(DTYPE_CHOICES), default="float32", show_default=True, help="Storage type.")
-@click.option("--model", default="resnet50 (released features)", show_default=True, help="What made the features (recorded).")
-@click.option("--frames", default=30, show_default=True, type=click.IntRange(min=1),
-              help="Frames per clip the arrays must have first (catches transposed arrays).")
+@click.option(
+    "--model", default="resnet50 (released features)", show_default=True, help="What made the features (recorded)."
+)
+@click.option(
+    "--frames",
+    default=30,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Frames per clip the arrays must have first (catches transposed arrays).",
+)
 @json_option()
 def import_features_cmd(dataset, source, fmt, name, skip_unknown, dtype, model, frames, as_json):
     """Import released per-clip feature files from SOURCE into DATASET/features/NAME.
@@ -170,15 +293,28 @@ def import_features_cmd(dataset, source, fmt, name, skip_unknown, dtype, model, 
     from v2c_data.features.import_npy import import_npy_features
 
     with progress_renderer(as_json) as show:
-        r = import_npy_features(dataset, source, name=name, fmt=fmt, skip_unknown=skip_unknown, dtype=dtype,
-                                frames=frames, model=model, progress=show)
+        r = import_npy_features(
+            dataset,
+            source,
+            name=name,
+            fmt=fmt,
+            skip_unknown=skip_unknown,
+            dtype=dtype,
+            frames=frames,
+            model=model,
+            progress=show,
+        )
     if r.skipped_unknown:
-        err_console.print(f"[yellow]skipped[/] {len(r.skipped_unknown)} file(s) of unknown clips "
-                          f"({escape(', '.join(r.skipped_unknown[:5]))}{', ...' if len(r.skipped_unknown) > 5 else ''})")
+        err_console.print(
+            f"[yellow]skipped[/] {len(r.skipped_unknown)} file(s) of unknown clips "
+            f"({escape(', '.join(r.skipped_unknown[:5]))}{', ...' if len(r.skipped_unknown) > 5 else ''})"
+        )
     if r.nothing_to_do:
         console.print(f"nothing to do: features/{r.name} already holds all {r.already_present} clip(s) of {source}")
     else:
-        console.print(f"imported [bold]{r.imported}[/] clip(s) of shape ({r.frames}, {r.dim}) into {r.directory}"
-                      f" ({r.already_present} already there)")
+        console.print(
+            f"imported [bold]{r.imported}[/] clip(s) of shape ({r.frames}, {r.dim}) into {r.directory}"
+            f" ({r.already_present} already there)"
+        )
     if r.clips_without_file:
         console.print(f"{r.clips_without_file} clip(s) of the dataset have no file in {source}")

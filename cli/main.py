@@ -1,4 +1,5 @@
 """The ``v2c-data`` command line: one group, commands registered from small modules."""
+
 from __future__ import annotations
 
 import importlib

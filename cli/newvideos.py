@@ -1,4 +1,5 @@
 """add-videos and propose: videos without annotations, and clips proposed by a trained run."""
+
 from __future__ import annotations
 
 import click
@@ -31,32 +32,63 @@ def add_videos_cmd(dataset, paths, as_json):
 
     with progress_renderer(as_json) as show:
         r = add_videos(dataset, list(paths), progress=show)
-    t = Table(title=f"add-videos: {r.added} added, {r.unchanged} already registered (video root {r.video_root})",
-              title_justify="left")
+    t = Table(
+        title=f"add-videos: {r.added} added, {r.unchanged} already registered (video root {r.video_root})",
+        title_justify="left",
+    )
     for c in ("video", "frames", "fps", "status", "reason"):
         t.add_column(c)
     for v in r.videos:
-        t.add_row(*map(escape, [v["video_id"], str(v.get("frames_decodable") or ""), f"{v.get('fps') or 0:g}",
-                                v["status"], v.get("reason") or ""]))
+        t.add_row(
+            *map(
+                escape,
+                [
+                    v["video_id"],
+                    str(v.get("frames_decodable") or ""),
+                    f"{v.get('fps') or 0:g}",
+                    v["status"],
+                    v.get("reason") or "",
+                ],
+            )
+        )
     console.print(t)
     for v in r.problems:
-        err_console.print(f"[yellow]{escape(v['video_id'])}[/]: {escape(v['status'])} ({escape(v.get('reason') or '')})",
-                          highlight=False)
+        err_console.print(
+            f"[yellow]{escape(v['video_id'])}[/]: {escape(v['status'])} ({escape(v.get('reason') or '')})",
+            highlight=False,
+        )
 
 
 @click.command("propose")
 @dataset_arg()
 @click.option("--run", "run", required=True, help="Training run (name under DATASET/runs/, or its folder).")
-@click.option("--videos", "videos", multiple=True, help="Only these video ids (repeatable; default: every indexed video).")
-@click.option("--every", type=int, default=4, show_default=True, help="Frame step of the features boundaries are found in.")
-@click.option("--method", type=click.Choice(["auto", "changepoint", "model"]), default="auto", show_default=True,
-              help="Boundary detector: change points (ruptures), a boundary model learnt from the annotated clips, "
-                   "or auto: both measured on held-out annotated videos, the better kept.")
-@click.option("--checkpoint", default="last", show_default=True, help="Checkpoint of the run (last, best, epoch-N, a path).")
-@click.option("--weights", default=None, type=click.Path(exists=True, dir_okay=False),
-              help="The CNN weights file the run's features were made with (when they came from a file).")
+@click.option(
+    "--videos", "videos", multiple=True, help="Only these video ids (repeatable; default: every indexed video)."
+)
+@click.option(
+    "--every", type=int, default=4, show_default=True, help="Frame step of the features boundaries are found in."
+)
+@click.option(
+    "--method",
+    type=click.Choice(["auto", "changepoint", "model"]),
+    default="auto",
+    show_default=True,
+    help="Boundary detector: change points (ruptures), a boundary model learnt from the annotated clips, "
+    "or auto: both measured on held-out annotated videos, the better kept.",
+)
+@click.option(
+    "--checkpoint", default="last", show_default=True, help="Checkpoint of the run (last, best, epoch-N, a path)."
+)
+@click.option(
+    "--weights",
+    default=None,
+    type=click.Path(exists=True, dir_okay=False),
+    help="The CNN weights file the run's features were made with (when they came from a file).",
+)
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
-@click.option("--no-compare", is_flag=True, help="Do not compare the run with the clips that exist (disagreement queue).")
+@click.option(
+    "--no-compare", is_flag=True, help="Do not compare the run with the clips that exist (disagreement queue)."
+)
 @json_option()
 def propose_cmd(dataset, run, videos, every, method, checkpoint, weights, device, no_compare, as_json):
     """Propose clips, with commands, for the videos and gaps that have no clip, from a trained run.
@@ -76,16 +108,36 @@ def propose_cmd(dataset, run, videos, every, method, checkpoint, weights, device
     from v2c_data.propose.disagree import compare_run
 
     with progress_renderer(as_json) as show:
-        r = propose(dataset, run, videos=list(videos) or None, every=every, method=method, checkpoint=checkpoint,
-                    device=device, weights=weights, progress=show)
+        r = propose(
+            dataset,
+            run,
+            videos=list(videos) or None,
+            every=every,
+            method=method,
+            checkpoint=checkpoint,
+            device=device,
+            weights=weights,
+            progress=show,
+        )
         path = None if no_compare else compare_run(dataset, run, checkpoint=checkpoint, device=device)
     det = r.detector
     held = (det.get("scores") or {}).get("held_out") or {}
-    t = Table(title=f"propose: {len(r.proposed)} clip(s) proposed in {r.videos_done} video(s) "
-                    f"({r.gaps} gap(s), {r.seconds:.1f} s)", show_header=False, title_justify="left")
-    t.add_row("boundaries", escape(f"{det.get('method')} (" + ", ".join(
-        f"{m} F1 {s['f1']:.2f}" for m, s in held.items()) + " on held-out annotated videos)" if held else
-        str(det.get("method"))))
+    t = Table(
+        title=f"propose: {len(r.proposed)} clip(s) proposed in {r.videos_done} video(s) "
+        f"({r.gaps} gap(s), {r.seconds:.1f} s)",
+        show_header=False,
+        title_justify="left",
+    )
+    t.add_row(
+        "boundaries",
+        escape(
+            f"{det.get('method')} ("
+            + ", ".join(f"{m} F1 {s['f1']:.2f}" for m, s in held.items())
+            + " on held-out annotated videos)"
+            if held
+            else str(det.get("method"))
+        ),
+    )
     t.add_row("actor", escape(r.actor))
     t.add_row("frame features", escape(f"features/{r.frame_set}"))
     if path is not None:

@@ -7,6 +7,7 @@ stderr (notes are printed above the bars); with ``--json`` every event is printe
 JSON line on **stderr** (:meth:`ProgressEvent.to_json`), so whatever the command prints on
 stdout (tables, or ``evaluate --json``'s metrics) stays parseable.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -16,8 +17,15 @@ from typing import Iterator
 import click
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn,
-                           TimeRemainingColumn)
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 from v2c_data.progress import ProgressEvent, ProgressFn
 
@@ -33,9 +41,17 @@ def json_option():
 
 def make_progress(*extra_columns) -> Progress:
     """A progress bar on stderr (stdout stays clean for results); hidden when not a terminal."""
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    *extra_columns, TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
-                    console=err_console, transient=False)
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        *extra_columns,
+        TimeElapsedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=False,
+    )
 
 
 def _figures(ev: ProgressEvent, elapsed: float) -> str:
@@ -75,8 +91,7 @@ class RichProgress:
         if ev.stage not in self.tasks:  # an event without its start: show it anyway
             self.tasks[ev.stage] = (self.bars.add_task(ev.stage, total=ev.total, figures=""), time.monotonic())
         task, t0 = self.tasks[ev.stage]
-        self.bars.update(task, completed=ev.done, total=ev.total,
-                         figures=escape(_figures(ev, time.monotonic() - t0)))
+        self.bars.update(task, completed=ev.done, total=ev.total, figures=escape(_figures(ev, time.monotonic() - t0)))
         if ev.kind == "finish" and ev.message:
             self.say.print(escape(ev.message), highlight=False)
 

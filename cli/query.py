@@ -1,4 +1,5 @@
 """query: read-only SQL over a dataset (DuckDB)."""
+
 from __future__ import annotations
 
 import csv
@@ -48,7 +49,9 @@ def query_cmd(dataset, sql, as_csv, as_json, max_rows):
         return
     t = Table(title_justify="left")
     for c, typ in zip(r.columns, r.types):
-        num = typ.upper() in ("BIGINT", "INTEGER", "DOUBLE", "FLOAT", "HUGEINT", "SMALLINT") or typ.startswith("DECIMAL")
+        num = typ.upper() in ("BIGINT", "INTEGER", "DOUBLE", "FLOAT", "HUGEINT", "SMALLINT") or typ.startswith(
+            "DECIMAL"
+        )
         t.add_column(escape(c), justify="right" if num else "left")
     for row in r.rows[:max_rows]:
         t.add_row(*("" if v is None else escape(str(v)) for v in row))

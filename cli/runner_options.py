@@ -1,4 +1,5 @@
 """Options of the Ray runner, shared by extract-features and segment (Ray is imported only when used)."""
+
 from __future__ import annotations
 
 import click
@@ -9,25 +10,44 @@ RUNNER_CHOICES = ("local", "ray")
 def ray_options(cnn: bool):
     """--runner / --ray-address / --decode-workers (/ --cnn-workers): shared with segment."""
     opts = [
-        click.option("--runner", type=click.Choice(RUNNER_CHOICES), default="local", show_default=True,
-                     help="local: this process (threads / worker processes); ray: Ray tasks and actors on this "
-                          "machine or a cluster (needs the ray extra: pip install -c constraints.txt -e '.[ray]')."),
-        click.option("--ray-address", default=None,
-                     help="With --runner ray: auto (the cluster this machine joined with `ray start`) or HOST:PORT "
-                          "[default: $RAY_ADDRESS, else a Ray instance started for this command]."),
-        click.option("--decode-workers", type=click.IntRange(min=1), default=None,
-                     help="With --runner ray: videos decoded at once [default: the cluster's CPUs"
-                          + (" minus the CNN workers]." if cnn else "].")),
+        click.option(
+            "--runner",
+            type=click.Choice(RUNNER_CHOICES),
+            default="local",
+            show_default=True,
+            help="local: this process (threads / worker processes); ray: Ray tasks and actors on this "
+            "machine or a cluster (needs the ray extra: pip install -c constraints.txt -e '.[ray]').",
+        ),
+        click.option(
+            "--ray-address",
+            default=None,
+            help="With --runner ray: auto (the cluster this machine joined with `ray start`) or HOST:PORT "
+            "[default: $RAY_ADDRESS, else a Ray instance started for this command].",
+        ),
+        click.option(
+            "--decode-workers",
+            type=click.IntRange(min=1),
+            default=None,
+            help="With --runner ray: videos decoded at once [default: the cluster's CPUs"
+            + (" minus the CNN workers]." if cnn else "]."),
+        ),
     ]
     if cnn:
-        opts.append(click.option("--cnn-workers", type=click.IntRange(min=1), default=None,
-                                 help="With --runner ray: CNN actors, one GPU each where the cluster has GPUs "
-                                      "[default: one per GPU, else 1]."))
+        opts.append(
+            click.option(
+                "--cnn-workers",
+                type=click.IntRange(min=1),
+                default=None,
+                help="With --runner ray: CNN actors, one GPU each where the cluster has GPUs "
+                "[default: one per GPU, else 1].",
+            )
+        )
 
     def deco(f):
         for o in reversed(opts):
             f = o(f)
         return f
+
     return deco
 
 

@@ -1,4 +1,5 @@
 """segment: index videos, check clips, cut clips (thin wrapper over v2c_data.video.segment)."""
+
 from __future__ import annotations
 
 import click
@@ -28,28 +29,83 @@ def _jobs(value: str) -> int | str:
 
 @click.command("segment")
 @dataset_arg()
-@click.option("--videos", required=True, type=click.Path(exists=True, file_okay=False), help="Root folder of the raw videos (read only).")
-@click.option("--layout", type=click.Choice(LAYOUTS), default="auto", show_default=True,
-              help="breakfast: <P>/<cam>/<P>_<activity>.avi; flat: <video_id>.avi (IIT-V2C avi_video/); auto tries both.")
-@click.option("--stereo-channel", type=click.Choice(["ch0", "ch1"]), default="ch0", show_default=True,
-              help="Which stereo file a 'stereo01' video id means (Breakfast layout).")
+@click.option(
+    "--videos",
+    required=True,
+    type=click.Path(exists=True, file_okay=False),
+    help="Root folder of the raw videos (read only).",
+)
+@click.option(
+    "--layout",
+    type=click.Choice(LAYOUTS),
+    default="auto",
+    show_default=True,
+    help="breakfast: <P>/<cam>/<P>_<activity>.avi; flat: <video_id>.avi (IIT-V2C avi_video/); auto tries both.",
+)
+@click.option(
+    "--stereo-channel",
+    type=click.Choice(["ch0", "ch1"]),
+    default="ch0",
+    show_default=True,
+    help="Which stereo file a 'stereo01' video id means (Breakfast layout).",
+)
 @click.option("--write-clips", is_flag=True, help="Write each clip to DATASET/clips/<video_id>/<clip_id>.<ext>.")
-@click.option("--codec", type=click.Choice(CODEC_CHOICES), default=COPY, show_default=True,
-              help="Clip codec. copy: the source's own codec and container, packets copied (bit-identical "
-                   "frames; a GOP codec's partial first/last GOP re-encoded), decode+encode as mjpg where that "
-                   "cannot be done exactly; or re-encode every frame: mjpg (every OpenCV build reads it), "
-                   "ffv1 (lossless), mp4v.")
-@click.option("--sample-frames", type=int, default=None, help="Also store N uniformly sampled frames per clip (samples/<video>/<clip>.npz).")
-@click.option("--jobs", "-j", default="1", show_default=True, callback=lambda c, p, v: _jobs(v),
-              help="Videos processed in parallel worker processes; auto: one per CPU core this process may use.")
-@click.option("--video-timeout", type=float, default=None,
-              help="Seconds one video may take; a worker stuck longer (a hanging decoder) is killed and the video recorded as failed.")
-@click.option("--annotations", multiple=True, type=click.Path(exists=True, dir_okay=False), help="Import these annotation files first (repeatable).")
+@click.option(
+    "--codec",
+    type=click.Choice(CODEC_CHOICES),
+    default=COPY,
+    show_default=True,
+    help="Clip codec. copy: the source's own codec and container, packets copied (bit-identical "
+    "frames; a GOP codec's partial first/last GOP re-encoded), decode+encode as mjpg where that "
+    "cannot be done exactly; or re-encode every frame: mjpg (every OpenCV build reads it), "
+    "ffv1 (lossless), mp4v.",
+)
+@click.option(
+    "--sample-frames",
+    type=int,
+    default=None,
+    help="Also store N uniformly sampled frames per clip (samples/<video>/<clip>.npz).",
+)
+@click.option(
+    "--jobs",
+    "-j",
+    default="1",
+    show_default=True,
+    callback=lambda c, p, v: _jobs(v),
+    help="Videos processed in parallel worker processes; auto: one per CPU core this process may use.",
+)
+@click.option(
+    "--video-timeout",
+    type=float,
+    default=None,
+    help="Seconds one video may take; a worker stuck longer (a hanging decoder) is killed and the video recorded as failed.",
+)
+@click.option(
+    "--annotations",
+    multiple=True,
+    type=click.Path(exists=True, dir_okay=False),
+    help="Import these annotation files first (repeatable).",
+)
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default=None, help="Format of --annotations.")
 @ray_options(cnn=False)
 @json_option()
-def segment_cmd(dataset, videos, layout, stereo_channel, write_clips, codec, sample_frames, jobs, video_timeout,
-                annotations, fmt, runner, ray_address, decode_workers, as_json):
+def segment_cmd(
+    dataset,
+    videos,
+    layout,
+    stereo_channel,
+    write_clips,
+    codec,
+    sample_frames,
+    jobs,
+    video_timeout,
+    annotations,
+    fmt,
+    runner,
+    ray_address,
+    decode_workers,
+    as_json,
+):
     """Index the source videos of DATASET's clips, check each clip, optionally cut clip files.
 
     Each video is decoded once, sequentially; clips running past the frames a video really
@@ -66,10 +122,23 @@ def segment_cmd(dataset, videos, layout, stereo_channel, write_clips, codec, sam
     """
     check_ray_options(runner, ray_address=ray_address, decode_workers=decode_workers)
     with progress_renderer(as_json) as show:
-        r = segment(dataset, videos, layout=layout, stereo_channel=stereo_channel, write_clips=write_clips,
-                    codec=codec, sample_frames=sample_frames, jobs=jobs, video_timeout=video_timeout,
-                    annotations=list(annotations) or None, fmt=fmt, progress=show, runner=runner,
-                    ray_address=ray_address, decode_workers=decode_workers)
+        r = segment(
+            dataset,
+            videos,
+            layout=layout,
+            stereo_channel=stereo_channel,
+            write_clips=write_clips,
+            codec=codec,
+            sample_frames=sample_frames,
+            jobs=jobs,
+            video_timeout=video_timeout,
+            annotations=list(annotations) or None,
+            fmt=fmt,
+            progress=show,
+            runner=runner,
+            ray_address=ray_address,
+            decode_workers=decode_workers,
+        )
     t = Table(title="segment", show_header=False, title_justify="left")
     t.add_row("videos", f"{r.videos_total} ({r.videos_done} processed, {r.videos_skipped} already done)")
     t.add_row("clips", str(r.clips))

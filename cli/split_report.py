@@ -1,4 +1,5 @@
 """split / report: thin wrappers over v2c_data.split and v2c_data.report."""
+
 from __future__ import annotations
 
 import warnings
@@ -11,8 +12,15 @@ from rich.table import Table
 from v2c_data.annotations.proposed import left_out_note
 from v2c_data.errors import ConfigError
 from v2c_data.report import REPORT_FORMATS, write_report
-from v2c_data.split import (GROUP_CHOICES, STRATIFY_CHOICES, SplitOptionsConflict, SplitResult, SplitSummary,
-                            SplitWarning, split_dataset)
+from v2c_data.split import (
+    GROUP_CHOICES,
+    STRATIFY_CHOICES,
+    SplitOptionsConflict,
+    SplitResult,
+    SplitSummary,
+    SplitWarning,
+    split_dataset,
+)
 
 from .common import console, dataset_arg, err_console, kv_table
 
@@ -21,16 +29,32 @@ MAX_CLASS_ROWS = 60
 
 @click.command("split")
 @dataset_arg()
-@click.option("--ratio", default=0.7, show_default=True, type=float,
-              help="Train share, strictly between 0 and 1 (0.7 = 70/30 train/test).")
+@click.option(
+    "--ratio",
+    default=0.7,
+    show_default=True,
+    type=float,
+    help="Train share, strictly between 0 and 1 (0.7 = 70/30 train/test).",
+)
 @click.option("--seed", default=0, show_default=True, type=int, help="Random seed (non-negative).")
-@click.option("--stratify", type=click.Choice(STRATIFY_CHOICES), default="auto", show_default=True,
-              help="Split each action class by the ratio on its own; auto = action when clips are tagged.")
-@click.option("--group", type=click.Choice(GROUP_CHOICES), default="none", show_default=True,
-              help="Keep all clips of a video / person on one side (no leakage between train and test); "
-                   "classes that end up on one side only are named in a warning.")
-@click.option("--keep-released", is_flag=True,
-              help="Use the split the annotations came with (split := released_split).")
+@click.option(
+    "--stratify",
+    type=click.Choice(STRATIFY_CHOICES),
+    default="auto",
+    show_default=True,
+    help="Split each action class by the ratio on its own; auto = action when clips are tagged.",
+)
+@click.option(
+    "--group",
+    type=click.Choice(GROUP_CHOICES),
+    default="none",
+    show_default=True,
+    help="Keep all clips of a video / person on one side (no leakage between train and test); "
+    "classes that end up on one side only are named in a warning.",
+)
+@click.option(
+    "--keep-released", is_flag=True, help="Use the split the annotations came with (split := released_split)."
+)
 def split_cmd(dataset, ratio, seed, stratify, group, keep_released):
     """Assign the clips of DATASET to train and test.
 
@@ -53,21 +77,29 @@ def split_cmd(dataset, ratio, seed, stratify, group, keep_released):
     """
     ctx = click.get_current_context()
     # Options left at their defaults are not passed: the library decides what conflicts.
-    given = {p: v for p, v in (("ratio", ratio), ("seed", seed), ("stratify", stratify), ("group", group))
-             if ctx.get_parameter_source(p) in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT)}
+    given = {
+        p: v
+        for p, v in (("ratio", ratio), ("seed", seed), ("stratify", stratify), ("group", group))
+        if ctx.get_parameter_source(p) in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT)
+    }
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SplitWarning)
         try:
             r = split_dataset(dataset, keep_released=keep_released, **given)
         except SplitOptionsConflict as e:
-            raise ConfigError("--keep-released restores the released split; "
-                              f"it cannot be combined with {', '.join('--' + o for o in e.options)}") from None
+            raise ConfigError(
+                "--keep-released restores the released split; "
+                f"it cannot be combined with {', '.join('--' + o for o in e.options)}"
+            ) from None
     for w in r.warnings:
         err_console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False, soft_wrap=True)
     _print_split(dataset, r)
     if r.proposed_left_out:
-        console.print(f"not split: {escape(left_out_note(r.proposed_left_out))}; accept them (review page, A) "
-                      "and split again", highlight=False, soft_wrap=True)
+        console.print(
+            f"not split: {escape(left_out_note(r.proposed_left_out))}; accept them (review page, A) and split again",
+            highlight=False,
+            soft_wrap=True,
+        )
 
 
 def _print_split(dataset: str, r: SplitResult) -> None:
@@ -75,8 +107,9 @@ def _print_split(dataset: str, r: SplitResult) -> None:
     if r.method == "released":
         how = "released split (from the annotation files)"
     else:
-        how = (f"{r.method}, ratio {r.ratio:g}, seed {r.seed}, stratify {r.stratify}"
-               + (f", group {r.group}" if r.group != "none" else ""))
+        how = f"{r.method}, ratio {r.ratio:g}, seed {r.seed}, stratify {r.stratify}" + (
+            f", group {r.group}" if r.group != "none" else ""
+        )
     console.print(f"[bold]split {escape(dataset)}[/]: {escape(how)}", highlight=False, soft_wrap=True)
     t = Table()
     for col in ("split", "clips", "share", "videos", "people"):
@@ -84,22 +117,39 @@ def _print_split(dataset: str, r: SplitResult) -> None:
     for name, x in s.splits.items():
         t.add_row(name, str(x.clips), f"{100 * x.share:.1f}%", str(x.videos), str(x.people))
     console.print(t)
-    console.print(f"videos with clips on both sides: [bold]{s.videos_in_several_splits}[/] of {s.videos}"
-                  + (f"; people on both sides: {s.people_in_several_splits}" if r.group == "person" or
-                     s.people_in_several_splits else ""), highlight=False, soft_wrap=True)
+    console.print(
+        f"videos with clips on both sides: [bold]{s.videos_in_several_splits}[/] of {s.videos}"
+        + (
+            f"; people on both sides: {s.people_in_several_splits}"
+            if r.group == "person" or s.people_in_several_splits
+            else ""
+        ),
+        highlight=False,
+        soft_wrap=True,
+    )
     if s.classes:
         _print_classes(s)
     w, ref = s.max_class_deviation, s.reference_ratio
     if s.ratio_achieved is not None:
-        console.print(f"train share: [bold]{s.ratio_achieved:.4f}[/]"
-                      + (f" (requested {r.ratio:g})" if r.ratio is not None else ""), highlight=False, soft_wrap=True)
+        console.print(
+            f"train share: [bold]{s.ratio_achieved:.4f}[/]"
+            + (f" (requested {r.ratio:g})" if r.ratio is not None else ""),
+            highlight=False,
+            soft_wrap=True,
+        )
     if w is not None:
-        console.print(f"largest per-class deviation: [bold]{escape(w.name)}[/] {w.clips:+.2f} clips "
-                      f"(train share {w.share + ref:.3f} vs {ref:.3f}, {w.size} clips)",
-                      highlight=False, soft_wrap=True)
+        console.print(
+            f"largest per-class deviation: [bold]{escape(w.name)}[/] {w.clips:+.2f} clips "
+            f"(train share {w.share + ref:.3f} vs {ref:.3f}, {w.size} clips)",
+            highlight=False,
+            soft_wrap=True,
+        )
     if r.written:
-        console.print(f"[green]wrote[/] {escape(dataset)}/clips.parquet: {r.changed} clip(s) changed split",
-                      highlight=False, soft_wrap=True)
+        console.print(
+            f"[green]wrote[/] {escape(dataset)}/clips.parquet: {r.changed} clip(s) changed split",
+            highlight=False,
+            soft_wrap=True,
+        )
     else:
         console.print("clips.parquet unchanged: every clip already had this split")
 
@@ -109,9 +159,13 @@ def _print_classes(s: SplitSummary) -> None:
     for col in ("class", "clips", *s.splits.keys(), "train share", "deviation"):
         ct.add_column(col, justify="left" if col == "class" else "right")
     for c in s.classes[:MAX_CLASS_ROWS]:
-        ct.add_row(escape(c.name), str(c.clips), *(str(c.splits[k]) for k in s.splits),
-                   f"{c.train_share:.3f}" if c.train_share is not None else "-",
-                   f"{c.deviation:+.2f}" if c.deviation is not None else "-")
+        ct.add_row(
+            escape(c.name),
+            str(c.clips),
+            *(str(c.splits[k]) for k in s.splits),
+            f"{c.train_share:.3f}" if c.train_share is not None else "-",
+            f"{c.deviation:+.2f}" if c.deviation is not None else "-",
+        )
     console.print(ct)
     if len(s.classes) > MAX_CLASS_ROWS:
         console.print(f"... {len(s.classes) - MAX_CLASS_ROWS} smaller classes not shown")
@@ -119,13 +173,25 @@ def _print_classes(s: SplitSummary) -> None:
 
 @click.command("report")
 @dataset_arg()
-@click.option("--out", type=click.Path(file_okay=False), default=None,
-              help="Output directory (default: DATASET/reports).")
-@click.option("--format", "formats", type=click.Choice(REPORT_FORMATS), multiple=True, default=("md",),
-              show_default=True,
-              help="md or html: report with PNG figures; json: the same numbers for machines. Repeatable.")
-@click.option("--max-items", default=50, show_default=True, type=click.IntRange(min=1),
-              help="Largest entries shown per breakdown in figures and tables (report.json has all).")
+@click.option(
+    "--out", type=click.Path(file_okay=False), default=None, help="Output directory (default: DATASET/reports)."
+)
+@click.option(
+    "--format",
+    "formats",
+    type=click.Choice(REPORT_FORMATS),
+    multiple=True,
+    default=("md",),
+    show_default=True,
+    help="md or html: report with PNG figures; json: the same numbers for machines. Repeatable.",
+)
+@click.option(
+    "--max-items",
+    default=50,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Largest entries shown per breakdown in figures and tables (report.json has all).",
+)
 def report_cmd(dataset, out, formats, max_items):
     """Write a report on DATASET: class distribution, lengths, durations, vocabulary.
 
@@ -145,17 +211,22 @@ def report_cmd(dataset, out, formats, max_items):
         ("clips", st.clips),
         ("splits", ", ".join(f"{k}={x.clips} ({100 * x.share:.1f}%)" for k, x in st.splits.items())),
         ("videos", f"{st.videos} ({st.videos_in_several_splits} in several splits)"),
-        ("people / cameras / activities", " / ".join(str(st.breakdowns[k].distinct)
-                                                      for k in ("person", "camera", "activity"))),
-        ("action classes (verbs)", f"{a.classes} ({a.untagged_clips} clips untagged)" if a.untagged_clips
-         else a.classes),
+        (
+            "people / cameras / activities",
+            " / ".join(str(st.breakdowns[k].distinct) for k in ("person", "camera", "activity")),
+        ),
+        (
+            "action classes (verbs)",
+            f"{a.classes} ({a.untagged_clips} clips untagged)" if a.untagged_clips else a.classes,
+        ),
         ("garbage clips (no verb)", a.garbage_clips),
-        ("largest class", f"{a.distribution[0]['action']} ({a.distribution[0]['clips']})"
-         if a.distribution else "-"),
+        ("largest class", f"{a.distribution[0]['action']} ({a.distribution[0]['clips']})" if a.distribution else "-"),
         ("vocabulary", f"{v.size} words, {v.test_only_count} only in test"),
         ("command length", f"{cl.min}-{cl.max} words, mean {cl.mean:.2f}"),
-        ("clip duration", f"median {d.frames['median']:g} frames ({d.seconds['median']:.2f} s), "
-                          f"max {d.frames['max']:g}"),
+        (
+            "clip duration",
+            f"median {d.frames['median']:g} frames ({d.seconds['median']:.2f} s), max {d.frames['max']:g}",
+        ),
         (f"shorter than {d.short_threshold_frames} frames", f"{d.short_clips} ({100 * d.short_share:.1f}%)"),
     ]
     console.print(f"[bold]report {escape(dataset)}[/]", highlight=False, soft_wrap=True)

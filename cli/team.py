@@ -1,4 +1,5 @@
 """users, serve, assign: thin wrappers over the team server (:mod:`v2c_data.team`)."""
+
 from __future__ import annotations
 
 import json
@@ -34,8 +35,12 @@ def _password(password_file: str | None, confirm: bool = True) -> str:
     return text.split("\n", 1)[0].rstrip("\r")
 
 
-_PWFILE = click.option("--password-file", default=None, metavar="PATH",
-                       help="Read the password from the first line of PATH ('-': stdin) instead of a prompt.")
+_PWFILE = click.option(
+    "--password-file",
+    default=None,
+    metavar="PATH",
+    help="Read the password from the first line of PATH ('-': stdin) instead of a prompt.",
+)
 
 
 @click.group("users")
@@ -81,7 +86,9 @@ def users_list_cmd(dataset, as_json):
     import datetime as dt
 
     for u in users:
-        t.add_row(escape(u.name), u.role, dt.datetime.fromtimestamp(u.created_at, dt.timezone.utc).strftime("%Y-%m-%d %H:%M"))
+        t.add_row(
+            escape(u.name), u.role, dt.datetime.fromtimestamp(u.created_at, dt.timezone.utc).strftime("%Y-%m-%d %H:%M")
+        )
     console.print(t)
 
 
@@ -122,25 +129,57 @@ def users_reset_password_cmd(dataset, name, password_file):
 
 @click.command("serve")
 @dataset_arg()
-@click.option("--host", default="127.0.0.1", show_default=True,
-              help="Address to listen on (any address: this is a team server; use TLS beyond loopback).")
-@click.option("--port", default=0, show_default=True, type=click.IntRange(0, 65535), help="TCP port; 0 picks a free one.")
-@click.option("--public-url", "public_urls", multiple=True, metavar="URL",
-              help="URL the page is reached by through a reverse proxy (e.g. https://team.example.org); repeatable.")
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Address to listen on (any address: this is a team server; use TLS beyond loopback).",
+)
+@click.option(
+    "--port", default=0, show_default=True, type=click.IntRange(0, 65535), help="TCP port; 0 picks a free one."
+)
+@click.option(
+    "--public-url",
+    "public_urls",
+    multiple=True,
+    metavar="URL",
+    help="URL the page is reached by through a reverse proxy (e.g. https://team.example.org); repeatable.",
+)
 @click.option("--tls-cert", default=None, metavar="PEM", help="Serve HTTPS with this certificate (with --tls-key).")
 @click.option("--tls-key", default=None, metavar="PEM", help="The certificate's private key.")
-@click.option("--idle-minutes", default=30.0, show_default=True, type=click.FloatRange(0.05, 24 * 60),
-              help="A session ends after this long without a request.")
-@click.option("--forwarded-allow-ips", default=None, metavar="IPS",
-              help="The reverse proxies whose X-Forwarded-For/-Proto headers are trusted (comma-separated), e.g. "
-                   "127.0.0.1 for nginx on this machine. Default: none (a client's own headers never count).")
-@click.option("--queue", "queue", default="unreviewed", show_default=True, metavar="SPEC",
-              help="First queue the page opens: review's specs, plus mine (assigned to the user) and annotated (changed since the last review).")
-@click.option("--context", default=15, show_default=True, type=click.IntRange(0, 900),
-              help="Frames of context shown before and after each clip.")
+@click.option(
+    "--idle-minutes",
+    default=30.0,
+    show_default=True,
+    type=click.FloatRange(0.05, 24 * 60),
+    help="A session ends after this long without a request.",
+)
+@click.option(
+    "--forwarded-allow-ips",
+    default=None,
+    metavar="IPS",
+    help="The reverse proxies whose X-Forwarded-For/-Proto headers are trusted (comma-separated), e.g. "
+    "127.0.0.1 for nginx on this machine. Default: none (a client's own headers never count).",
+)
+@click.option(
+    "--queue",
+    "queue",
+    default="unreviewed",
+    show_default=True,
+    metavar="SPEC",
+    help="First queue the page opens: review's specs, plus mine (assigned to the user) and annotated (changed since the last review).",
+)
+@click.option(
+    "--context",
+    default=15,
+    show_default=True,
+    type=click.IntRange(0, 900),
+    help="Frames of context shown before and after each clip.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the login URL as one JSON line ({url}).")
-def serve_cmd(dataset, host, port, public_urls, tls_cert, tls_key, idle_minutes, forwarded_allow_ips, queue,
-              context, as_json):
+def serve_cmd(
+    dataset, host, port, public_urls, tls_cert, tls_key, idle_minutes, forwarded_allow_ips, queue, context, as_json
+):
     """Serve DATASET's review page to a team: log-in, roles, assignment, audited as each user.
 
     Users come from `v2c-data users`; annotators edit what `v2c-data assign` gives them,
@@ -160,8 +199,15 @@ def serve_cmd(dataset, host, port, public_urls, tls_cert, tls_key, idle_minutes,
     from v2c_data.team.service import TeamService
 
     svc = TeamService(dataset, _db(dataset), context=context, default_queue=queue)  # a bad spec stops here
-    opts = ServeOptions(host=host, port=port, public_urls=list(public_urls), tls_cert=tls_cert, tls_key=tls_key,
-                        idle=idle_minutes * 60, forwarded_allow_ips=forwarded_allow_ips)
+    opts = ServeOptions(
+        host=host,
+        port=port,
+        public_urls=list(public_urls),
+        tls_cert=tls_cert,
+        tls_key=tls_key,
+        idle=idle_minutes * 60,
+        forwarded_allow_ips=forwarded_allow_ips,
+    )
 
     def ready(url: str) -> None:
         if as_json:
@@ -172,9 +218,11 @@ def serve_cmd(dataset, host, port, public_urls, tls_cert, tls_key, idle_minutes,
         sys.stdout.flush()
 
     if not tls_cert and host not in ("127.0.0.1", "localhost", "::1") and not public_urls:
-        err_console.print(f"[bold yellow]warning:[/] serving plain HTTP on {escape(host)}: passwords and session "
-                          "cookies cross the network unencrypted; use --tls-cert/--tls-key or a TLS proxy",
-                          highlight=False)
+        err_console.print(
+            f"[bold yellow]warning:[/] serving plain HTTP on {escape(host)}: passwords and session "
+            "cookies cross the network unencrypted; use --tls-cert/--tls-key or a TLS proxy",
+            highlight=False,
+        )
     try:
         serve_team(svc, opts, on_ready=ready)
     except KeyboardInterrupt:
@@ -184,11 +232,21 @@ def serve_cmd(dataset, host, port, public_urls, tls_cert, tls_key, idle_minutes,
 @click.command("assign")
 @dataset_arg()
 @click.option("--to", "to", required=True, metavar="NAME", help="The user who gets the work.")
-@click.option("--queue", "queue", default=None, metavar="SPEC",
-              help="Assign the clips of this queue (review's queue specs, e.g. unreviewed,person:P03); "
-                   "unannotated assigns the videos its gaps are in.")
-@click.option("--video", "videos", multiple=True, metavar="ID",
-              help="Assign a whole video (its clips, and clips created in it later); repeatable.")
+@click.option(
+    "--queue",
+    "queue",
+    default=None,
+    metavar="SPEC",
+    help="Assign the clips of this queue (review's queue specs, e.g. unreviewed,person:P03); "
+    "unannotated assigns the videos its gaps are in.",
+)
+@click.option(
+    "--video",
+    "videos",
+    multiple=True,
+    metavar="ID",
+    help="Assign a whole video (its clips, and clips created in it later); repeatable.",
+)
 @click.option("--by", default=None, help="Who assigns (written with the assignment). [default: $V2C_ACTOR, else login]")
 def assign_cmd(dataset, to, queue, videos, by):
     """Assign clips (a queue) and/or whole videos of DATASET to user NAME.

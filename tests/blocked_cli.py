@@ -7,6 +7,7 @@ command and subcommand). RESULTS gets one ``{args, code, output, traceback}`` pe
 finders are wrapped before anything of the project is imported, so an import of a blocked
 package anywhere on a command's path fails as it would in the base install.
 """
+
 from __future__ import annotations
 
 import json
@@ -69,8 +70,14 @@ def main(spec_path: str, results_path: str) -> None:
     for args in runs:
         r = CliRunner().invoke(cli, args, prog_name="v2c-data", env={"COLUMNS": "200", "V2C_OFFLINE": "1"})
         crash = r.exception if r.exception is not None and not isinstance(r.exception, SystemExit) else None
-        results.append({"args": args, "code": r.exit_code, "output": r.output,
-                        "traceback": "".join(traceback.format_exception(crash)) if crash else ""})
+        results.append(
+            {
+                "args": args,
+                "code": r.exit_code,
+                "output": r.output,
+                "traceback": "".join(traceback.format_exception(crash)) if crash else "",
+            }
+        )
     with open(results_path, "w") as f:
         json.dump(results, f)
 

@@ -1,4 +1,5 @@
 """Shared test helpers: small annotation files and datasets made in tmp_path."""
+
 from __future__ import annotations
 
 import os
@@ -27,8 +28,13 @@ def write_iit(path: Path, records: list[tuple[str, int, int, str]]) -> Path:
 
 def run_cli(*args: str, cwd: str | os.PathLike | None = None, check: bool = False) -> subprocess.CompletedProcess:
     """Run the real ``v2c-data`` entry point in a subprocess."""
-    p = subprocess.run([sys.executable, "-m", "v2c_data.cli.main", *map(str, args)], capture_output=True,
-                       text=True, cwd=cwd, env={**os.environ, "COLUMNS": "200"})
+    p = subprocess.run(
+        [sys.executable, "-m", "v2c_data.cli.main", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env={**os.environ, "COLUMNS": "200"},
+    )
     if check and p.returncode != 0:
         raise AssertionError(f"v2c-data {' '.join(map(str, args))} failed ({p.returncode}):\n{p.stdout}\n{p.stderr}")
     return p
@@ -44,15 +50,21 @@ def fixtures_dir() -> Path:
 @pytest.fixture
 def iit_files(tmp_path: Path) -> list[Path]:
     """A small IIT-V2C pair: 2 videos, shared boundaries, train and test."""
-    train = write_iit(tmp_path / "ann" / "train.txt", [
-        ("P03_cam01_P03_coffee_2", 40, 90, "righthand carry cup"),
-        ("P03_cam01_P03_coffee_1", 0, 40, "lefthand take spatula"),
-        ("P04_webcam02_P04_tea_1", 0, 25, "wait"),
-    ])
-    test = write_iit(tmp_path / "ann" / "test.txt", [
-        ("P03_cam01_P03_coffee_3", 90, 130, "bothhand pour milk to cup"),
-        ("P04_webcam02_P04_tea_2", 25, 60, "garbage"),
-    ])
+    train = write_iit(
+        tmp_path / "ann" / "train.txt",
+        [
+            ("P03_cam01_P03_coffee_2", 40, 90, "righthand carry cup"),
+            ("P03_cam01_P03_coffee_1", 0, 40, "lefthand take spatula"),
+            ("P04_webcam02_P04_tea_1", 0, 25, "wait"),
+        ],
+    )
+    test = write_iit(
+        tmp_path / "ann" / "test.txt",
+        [
+            ("P03_cam01_P03_coffee_3", 90, 130, "bothhand pour milk to cup"),
+            ("P04_webcam02_P04_tea_2", 25, 60, "garbage"),
+        ],
+    )
     return [train, test]
 
 
@@ -101,8 +113,7 @@ def check_parsed(path: Path, fmt: str, *, source_lines: bool = False) -> None:
         ids.add(r.clip_id)
 
 
-def sigkill_when(args: list[str], ready, *, stderr_path: Path, timeout: float,
-                 poll: float = 0.01) -> subprocess.Popen:
+def sigkill_when(args: list[str], ready, *, stderr_path: Path, timeout: float, poll: float = 0.01) -> subprocess.Popen:
     """Start ``args``, SIGKILL it as soon as ``ready()`` holds; fails if it ends first or times out."""
     import signal
     import time

@@ -1,4 +1,5 @@
 """Shared pieces of the review tests: an index-frame dataset and a real server process."""
+
 from __future__ import annotations
 
 import json
@@ -13,8 +14,16 @@ from pathlib import Path
 from v2c_data.synthetic.indexed import make_indexed
 
 CHROMIUM = os.environ.get("V2C_CHROMIUM", "/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def make_review_dataset(root: Path, *, clips=(20, 30, 25, 90), n_videos: int = 2, tag: bool = True) -> Path:
@@ -64,8 +73,13 @@ class Server:
 def start_server(ds: Path, *extra: str, actor: str = "reviewer-1", timeout: float = 60) -> Server:
     """``v2c-data review DS --json`` in a subprocess; waits for its URL line."""
     env = {**os.environ, "COLUMNS": "200"}
-    proc = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "review", str(ds), "--json", "--actor", actor,
-                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "v2c_data.cli.main", "review", str(ds), "--json", "--actor", actor, *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     deadline = time.monotonic() + timeout
     line = proc.stdout.readline()
     while not line.strip() and time.monotonic() < deadline and proc.poll() is None:

@@ -4,6 +4,7 @@ The tests hash passwords with the test-only weak Argon2 parameters
 (``V2C_TEAM_TEST_WEAK_HASH=1``, set by :func:`weak_hashing`); the timing test switches
 back to the real defaults.
 """
+
 from __future__ import annotations
 
 import os
@@ -39,8 +40,9 @@ class TeamServer:
         self.svc.close()
 
 
-def start_team(ds: Path, *, idle: float = 600.0, public: set[str] = frozenset(),
-               forwarded: str | None = None) -> TeamServer:
+def start_team(
+    ds: Path, *, idle: float = 600.0, public: set[str] = frozenset(), forwarded: str | None = None
+) -> TeamServer:
     """``build_app`` over ``ds`` on uvicorn, on a free loopback port (also answering to ``public`` hosts;
     trusting X-Forwarded-* from the ``forwarded`` proxies only, as ``serve --forwarded-allow-ips``)."""
     import uvicorn
@@ -55,9 +57,17 @@ def start_team(ds: Path, *, idle: float = 600.0, public: set[str] = frozenset(),
     sock = bind("127.0.0.1", 0)
     port = sock.getsockname()[1]
     app = build_app(svc, hosts=allowed_hosts("127.0.0.1", port) | set(public), idle=idle)
-    server = uvicorn.Server(uvicorn.Config(app, lifespan="off", log_level="warning", access_log=False,
-                                           proxy_headers=bool(forwarded), forwarded_allow_ips=forwarded or "",
-                                           timeout_graceful_shutdown=1))
+    server = uvicorn.Server(
+        uvicorn.Config(
+            app,
+            lifespan="off",
+            log_level="warning",
+            access_log=False,
+            proxy_headers=bool(forwarded),
+            forwarded_allow_ips=forwarded or "",
+            timeout_graceful_shutdown=1,
+        )
+    )
     t = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True, name="team-server")
     t.start()
     deadline = time.monotonic() + 20

@@ -1,5 +1,6 @@
 """add-videos: videos without clips are indexed, refused when their names are bad, and known
 to info, validate, segment and the unannotated queue."""
+
 from __future__ import annotations
 
 import json
@@ -75,11 +76,21 @@ def test_gaps_queue_info_validate_and_segment_keep_added_videos(raw, tmp_path):
     ds = Dataset.open(tmp_path / "ds", create=True)
     add_videos(ds, [s.flat_root])
     n0 = {v["video_id"]: v["frames_decodable"] for v in ds.read("videos").to_pylist()}
-    add_clip(ds, video_id=vids[0], start=10, end=20, command="righthand take cup", reason="first clip",
-             base_version=current_version(ds), actor="ann")
+    add_clip(
+        ds,
+        video_id=vids[0],
+        start=10,
+        end=20,
+        command="righthand take cup",
+        reason="first clip",
+        base_version=current_version(ds),
+        actor="ann",
+    )
     gaps = find_gaps(ds)
-    assert [(g.video_id, g.start, g.end) for g in gaps if g.video_id == vids[0]] == \
-        [(vids[0], 0, 10), (vids[0], 20, n0[vids[0]])]
+    assert [(g.video_id, g.start, g.end) for g in gaps if g.video_id == vids[0]] == [
+        (vids[0], 0, 10),
+        (vids[0], 20, n0[vids[0]]),
+    ]
     q = unannotated_queue(ds)
     assert [it["frames"] for it in q] == sorted((it["frames"] for it in q), reverse=True)
     assert {it["video_id"] for it in q if it["kind"] == "video"} == set(vids[1:])
@@ -109,8 +120,16 @@ def test_assigning_the_unannotated_queue_assigns_the_gaps_videos(raw, tmp_path):
     vids = sorted(s.videos)
     ds = Dataset.open(tmp_path / "ds", create=True)
     add_videos(ds, [s.flat_root])
-    add_clip(ds, video_id=vids[0], start=10, end=20, command="righthand take cup", reason="first clip",
-             base_version=current_version(ds), actor="ann")
+    add_clip(
+        ds,
+        video_id=vids[0],
+        start=10,
+        end=20,
+        command="righthand take cup",
+        reason="first clip",
+        base_version=current_version(ds),
+        actor="ann",
+    )
     db = TeamDB(ds.root)
     add_user(db, "ann", "annotator", "a long enough password")
     got = assign_queue(ds, db, "ann", spec="unannotated", by="ann")

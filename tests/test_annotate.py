@@ -1,4 +1,5 @@
 """Annotation manager: audited edits, versions, tags, diff, revert, reviews, replay invariant."""
+
 from __future__ import annotations
 
 import json
@@ -25,8 +26,11 @@ from v2c_data.schemas import get_schema
 
 V = "P03_cam01_P03_coffee"
 W = "P04_webcam02_P04_tea"
-RECORDS_TRAIN = [(f"{V}_1", 0, 40, "lefthand take spatula"), (f"{V}_2", 40, 90, "righthand carry cup"),
-                 (f"{W}_1", 0, 25, "wait")]
+RECORDS_TRAIN = [
+    (f"{V}_1", 0, 40, "lefthand take spatula"),
+    (f"{V}_2", 40, 90, "righthand carry cup"),
+    (f"{W}_1", 0, 25, "wait"),
+]
 RECORDS_TEST = [(f"{V}_3", 90, 130, "bothhand pour milk to cup"), (f"{W}_2", 25, 60, "garbage")]
 
 
@@ -48,8 +52,11 @@ def row(ds: Dataset, cid: str) -> dict | None:
 
 
 def files_of(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
-            and p.name != ".v2c.lock"}
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != ".v2c.lock"
+    }
 
 
 def exported(ds, out: Path) -> dict[str, bytes]:
@@ -75,22 +82,28 @@ def test_edit_frames_and_command_are_logged_and_the_file_is_current(ds, monkeypa
     got = row(Dataset.open(ds.root), f"{V}_2")
     assert (got["end_frame"], got["command"]) == (88, "righthand carry mug")
     ev = an.history(ds, f"{V}_2", since=1)
-    assert {(e.field, e.old, e.new) for e in ev} == {("end_frame", 90, 88),
-                                                     ("command", "righthand carry cup", "righthand carry mug")}
-    assert all(e.actor == "carol" and e.reason == "late end" and e.base_version == 1 and e.batch_id == r.batch_id
-               for e in ev)
+    assert {(e.field, e.old, e.new) for e in ev} == {
+        ("end_frame", 90, 88),
+        ("command", "righthand carry cup", "righthand carry mug"),
+    }
+    assert all(
+        e.actor == "carol" and e.reason == "late end" and e.base_version == 1 and e.batch_id == r.batch_id for e in ev
+    )
     assert [e.seq for e in an.history(ds)] == list(range(1, len(an.history(ds)) + 1))
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"start": 50}, "start frame 50 is not before end frame 40"),
-    ({"end": -1}, "end frame -1 is negative"),
-    ({"command": "   "}, "command is empty"),
-    ({"command": "take\ncup"}, "control character"),
-    ({"command": "take \x1b[31mcup"}, "control character"),
-    ({"command": "x" * 1_000_000}, "characters long"),
-    ({"command": "prendre café"}, "not ASCII"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"start": 50}, "start frame 50 is not before end frame 40"),
+        ({"end": -1}, "end frame -1 is negative"),
+        ({"command": "   "}, "command is empty"),
+        ({"command": "take\ncup"}, "control character"),
+        ({"command": "take \x1b[31mcup"}, "control character"),
+        ({"command": "x" * 1_000_000}, "characters long"),
+        ({"command": "prendre café"}, "not ASCII"),
+    ],
+)
 def test_bad_edits_are_refused_and_change_nothing(ds, kwargs, message):
     before = files_of(ds.root)
     with pytest.raises(EditRefused, match=message) as e:
@@ -132,7 +145,9 @@ def test_add_delete_split_merge(ds):
     with pytest.raises(EditRefused, match="different splits"):
         an.merge_clips(ds, f"{V}_2", f"{V}_3", base_version=an.current_version(ds), reason="x")
     # _4 was merged away: its id is never given to another clip
-    assert an.add_clip(ds, video_id=V, start=130, end=135, command="wait", split="test", reason="x").clip_ids == [f"{V}_5"]
+    assert an.add_clip(ds, video_id=V, start=130, end=135, command="wait", split="test", reason="x").clip_ids == [
+        f"{V}_5"
+    ]
     far = an.add_clip(ds, video_id=V, start=140, end=150, command="wait", split="test", reason="x").clip_ids[0]
     with pytest.raises(EditRefused, match=f"not neighbours: {V}_5 lies between"):
         an.merge_clips(ds, f"{V}_3", far, base_version=an.current_version(ds), reason="x")
@@ -149,8 +164,10 @@ def test_relabel_exact_whole_word_and_map_files(ds, tmp_path):
     assert r.clip_ids == [f"{W}_2"] and row(ds, f"{W}_2")["command"] == "wait"
     r = an.relabel(ds, [("cup", "mug")], whole_word=True, reason="spelling")
     assert sorted(r.clip_ids) == [f"{V}_2", f"{V}_3"]
-    assert row(ds, f"{V}_3")["command"] == "bothhand pour milk to mug" and len({e.batch_id for e in
-                                                                              an.history(ds, since=r.version - 1)}) == 1
+    assert (
+        row(ds, f"{V}_3")["command"] == "bothhand pour milk to mug"
+        and len({e.batch_id for e in an.history(ds, since=r.version - 1)}) == 1
+    )
     r = an.relabel(ds, {"carry": "lift"}, whole_word=False, reason="exact only")  # no command equals "carry"
     assert r.events == 0
     bad = tmp_path / "cycle.txt"
@@ -176,8 +193,10 @@ def test_tags_diff_and_revert(ds, tmp_path):
     an.add_clip(ds, video_id=W, start=60, end=70, command="wait", reason="d")
     d = an.diff(ds, "imported", an.current_version(ds))
     assert d.added == [f"{W}_3"] and d.removed == [f"{W}_1"]
-    assert d.changed == {f"{V}_1": {"end_frame": (40, 38)}, f"{V}_2": {"command": ("righthand carry cup",
-                                                                                     "righthand carry mug")}}
+    assert d.changed == {
+        f"{V}_1": {"end_frame": (40, 38)},
+        f"{V}_2": {"command": ("righthand carry cup", "righthand carry mug")},
+    }
     back = an.diff(ds, an.current_version(ds), "imported")
     assert back.added == [f"{W}_1"] and back.removed == [f"{W}_3"]
     with pytest.raises(Exception, match="never moved"):
@@ -194,8 +213,10 @@ def test_tags_diff_and_revert(ds, tmp_path):
     at_tag = exported(an.versions.at_version(ds, "imported"), tmp_path / "at")
     an.revert(ds, to="imported", reason="start over")
     assert exported(ds, tmp_path / "now") == at_tag
-    assert at_tag == {"test.txt": (tmp_path / "ann" / "test.txt").read_bytes(),
-                      "train.txt": (tmp_path / "ann" / "train.txt").read_bytes()}
+    assert at_tag == {
+        "test.txt": (tmp_path / "ann" / "test.txt").read_bytes(),
+        "train.txt": (tmp_path / "ann" / "train.txt").read_bytes(),
+    }
 
 
 def test_stale_edit_is_refused_with_both_values(ds):
@@ -269,15 +290,37 @@ def test_cli_edit_history_diff_tag_export_version(ds, tmp_path):
     assert stale.returncode == 1 and "changed since version 2" in stale.stderr
     q = json.loads(run_cli("review-queue", ds.root, "--json", check=True).stdout)
     assert len(q) == 5
-    for cmd in ("edit", "add", "delete", "split-clip", "merge-clips", "relabel", "history", "diff", "tag", "revert",
-                "accept", "reject", "review-queue", "compact"):
+    for cmd in (
+        "edit",
+        "add",
+        "delete",
+        "split-clip",
+        "merge-clips",
+        "relabel",
+        "history",
+        "diff",
+        "tag",
+        "revert",
+        "accept",
+        "reject",
+        "review-queue",
+        "compact",
+    ):
         assert "Example" in run_cli(cmd, "--help", check=True).stdout
 
 
 # -- the replay invariant ---------------------------------------------------------------------
-_ops = st.lists(st.tuples(st.sampled_from(["end", "start", "command", "delete", "add", "split", "merge", "accept",
-                                            "undo", "compact", "tag"]),
-                          st.integers(0, 10), st.integers(0, 200)), min_size=1, max_size=14)
+_ops = st.lists(
+    st.tuples(
+        st.sampled_from(
+            ["end", "start", "command", "delete", "add", "split", "merge", "accept", "undo", "compact", "tag"]
+        ),
+        st.integers(0, 10),
+        st.integers(0, 200),
+    ),
+    min_size=1,
+    max_size=14,
+)
 
 
 def _apply(ds: Dataset, op: str, i: int, n: int, log: list) -> None:
@@ -298,11 +341,19 @@ def _apply(ds: Dataset, op: str, i: int, n: int, log: list) -> None:
         elif op == "add":
             r = an.add_clip(ds, video_id=c["video_id"], start=n, end=n + 7, command="wait", reason="a")
         elif op == "split":
-            r = an.split_clip(ds, c["clip_id"], at=c["start_frame"] + 1 + n % max(1, c["end_frame"] - c["start_frame"] - 1),
-                              base_version=v, reason="p")
+            r = an.split_clip(
+                ds,
+                c["clip_id"],
+                at=c["start_frame"] + 1 + n % max(1, c["end_frame"] - c["start_frame"] - 1),
+                base_version=v,
+                reason="p",
+            )
         elif op == "merge":
-            other = [o for o in clips if o["video_id"] == c["video_id"] and o["split"] == c["split"]
-                     and o["clip_id"] != c["clip_id"]]
+            other = [
+                o
+                for o in clips
+                if o["video_id"] == c["video_id"] and o["split"] == c["split"] and o["clip_id"] != c["clip_id"]
+            ]
             if not other:
                 return
             r = an.merge_clips(ds, c["clip_id"], other[n % len(other)]["clip_id"], base_version=v, reason="m")

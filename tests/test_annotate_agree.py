@@ -1,4 +1,5 @@
 """Agreement between annotators on hand-made pairs with known IoU, boundary error and kappa."""
+
 from __future__ import annotations
 
 import json
@@ -16,19 +17,39 @@ V, W = "P03_cam01_P03_coffee", "P04_cam01_P04_tea"
 
 def _ds(root, clips):
     ds = Dataset.create(root)
-    rows = [{"clip_id": cid, "video_id": cid.rsplit("_", 1)[0], "start_frame": s, "end_frame": e, "command": c,
-             "action": a, "source_format": "csv", "source_file": "a.csv", "source_line": i + 1}
-            for i, (cid, s, e, c, a) in enumerate(clips)]
+    rows = [
+        {
+            "clip_id": cid,
+            "video_id": cid.rsplit("_", 1)[0],
+            "start_frame": s,
+            "end_frame": e,
+            "command": c,
+            "action": a,
+            "source_format": "csv",
+            "source_file": "a.csv",
+            "source_line": i + 1,
+        }
+        for i, (cid, s, e, c, a) in enumerate(clips)
+    ]
     commit_clips(ds, get_schema("clips").table_from_rows(rows), command="import")
     return ds
 
 
-A = [(f"{V}_1", 0, 10, "righthand take cup", "take"), (f"{V}_2", 10, 20, "righthand pour milk", "take"),
-     (f"{V}_3", 20, 30, "lefthand stir tea", "stir"), (f"{V}_4", 30, 40, "wait", "stir"),
-     (f"{W}_1", 0, 10, "righthand take cup", "take")]
-B = [(f"{V}_1", 0, 10, "righthand take cup", "take"), (f"{V}_2", 12, 20, "righthand pour water", "stir"),
-     (f"{V}_3", 20, 30, "lefthand stir tea", "stir"), (f"{V}_4", 30, 40, "wait", "stir"),
-     (f"{V}_5", 50, 60, "wait", "stir"), (f"{W}_1", 5, 15, "righthand take cup", "take")]
+A = [
+    (f"{V}_1", 0, 10, "righthand take cup", "take"),
+    (f"{V}_2", 10, 20, "righthand pour milk", "take"),
+    (f"{V}_3", 20, 30, "lefthand stir tea", "stir"),
+    (f"{V}_4", 30, 40, "wait", "stir"),
+    (f"{W}_1", 0, 10, "righthand take cup", "take"),
+]
+B = [
+    (f"{V}_1", 0, 10, "righthand take cup", "take"),
+    (f"{V}_2", 12, 20, "righthand pour water", "stir"),
+    (f"{V}_3", 20, 30, "lefthand stir tea", "stir"),
+    (f"{V}_4", 30, 40, "wait", "stir"),
+    (f"{V}_5", 50, 60, "wait", "stir"),
+    (f"{W}_1", 5, 15, "righthand take cup", "take"),
+]
 
 
 def test_known_agreement(tmp_path):
@@ -47,8 +68,12 @@ def test_known_agreement(tmp_path):
     assert loose.videos[W].boundary_error == 5.0
     same = agreement(a, a.root)
     # (BLEU-4 of commands shorter than 4 words is near 0 by definition; BLEU-1 is exact)
-    assert (same.overall.mean_iou, same.overall.action_kappa, same.overall.command_exact, same.overall.bleu1) == \
-        (1.0, 1.0, 1.0, pytest.approx(1.0))
+    assert (same.overall.mean_iou, same.overall.action_kappa, same.overall.command_exact, same.overall.bleu1) == (
+        1.0,
+        1.0,
+        1.0,
+        pytest.approx(1.0),
+    )
 
 
 def test_kappa_by_hand():

@@ -1,4 +1,5 @@
 """Consequences of edits: re-tagging, stale cut files and features, bulk commands in the log."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,10 +25,15 @@ def _rows(ds):
 
 
 def _tagged(tmp_path: Path) -> Dataset:
-    f = write_iit(tmp_path / "train.txt", [(f"{V}_1", 0, 30, "righthand carry spatula"),
-                                           (f"{V}_2", 30, 60, "lefthand pour milk"),
-                                           (f"{V}_3", 60, 90, "righthand carry cup"),
-                                           (f"{V}_4", 90, 120, "garbage")])
+    f = write_iit(
+        tmp_path / "train.txt",
+        [
+            (f"{V}_1", 0, 30, "righthand carry spatula"),
+            (f"{V}_2", 30, 60, "lefthand pour milk"),
+            (f"{V}_3", 60, 90, "righthand carry cup"),
+            (f"{V}_4", 90, 120, "garbage"),
+        ],
+    )
     import_annotations(tmp_path / "ds", [f], "iit-v2c")
     tag_actions(tmp_path / "ds", tagger="spacy")
     return Dataset.open(tmp_path / "ds")
@@ -69,9 +75,14 @@ def test_range_edit_marks_cut_file_and_features_stale_and_segment_redoes_it(tmp_
     vids = tmp_path / "videos"
     _video(vids / "avi_video" / f"{V}.avi", 50)
     _video(vids / "avi_video" / "P04_cam01_P04_tea.avi", 30)
-    f = write_iit(tmp_path / "train.txt", [(f"{V}_1", 0, 20, "righthand take cup"),
-                                           (f"{V}_2", 20, 55, "righthand carry cup"),  # past the 50 frames
-                                           ("P04_cam01_P04_tea_1", 0, 30, "wait")])
+    f = write_iit(
+        tmp_path / "train.txt",
+        [
+            (f"{V}_1", 0, 20, "righthand take cup"),
+            (f"{V}_2", 20, 55, "righthand carry cup"),  # past the 50 frames
+            ("P04_cam01_P04_tea_1", 0, 30, "wait"),
+        ],
+    )
     import_annotations(tmp_path / "ds", [f], "iit-v2c")
     segment(tmp_path / "ds", vids, write_clips=True)
     ds = Dataset.open(tmp_path / "ds")

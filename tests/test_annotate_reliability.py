@@ -1,4 +1,5 @@
 """Annotation log under stress: concurrent writers, SIGKILL during edits, relabel, compaction."""
+
 from __future__ import annotations
 
 import os
@@ -39,26 +40,45 @@ for i in range(n):
 
 def _dataset(root: Path, n: int = 3000) -> Dataset:
     ds = Dataset.create(root)
-    rows = [{"clip_id": f"P03_cam01_P03_coffee_{k}", "video_id": "P03_cam01_P03_coffee", "start_frame": 0,
-             "end_frame": 60, "command": f"righthand take thing{k % 3}", "split": "train", "source_format": "csv",
-             "source_file": "a.csv", "source_line": k + 1} for k in range(1, n + 1)]
+    rows = [
+        {
+            "clip_id": f"P03_cam01_P03_coffee_{k}",
+            "video_id": "P03_cam01_P03_coffee",
+            "start_frame": 0,
+            "end_frame": 60,
+            "command": f"righthand take thing{k % 3}",
+            "split": "train",
+            "source_format": "csv",
+            "source_file": "a.csv",
+            "source_line": k + 1,
+        }
+        for k in range(1, n + 1)
+    ]
     commit_clips(ds, get_schema("clips").table_from_rows(rows), command="import")
     return ds
 
 
-def _worker(root: Path, clips: list[str], n: int, mode: str = "edit", env: dict | None = None,
-            offset: int = 0) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", WORKER, str(root), ",".join(clips), str(n), mode, str(offset)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, **(env or {})})
+def _worker(
+    root: Path, clips: list[str], n: int, mode: str = "edit", env: dict | None = None, offset: int = 0
+) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-c", WORKER, str(root), ",".join(clips), str(n), mode, str(offset)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, **(env or {})},
+    )
 
 
 def _acks(out: str) -> list[tuple[int, str, int]]:
     """The acknowledgements a worker printed whole (a SIGKILL can cut its last line short:
     that edit was committed but never acknowledged, so it is not counted)."""
     lines = out.split("\n")[:-1]  # the text after the last newline is not a whole line
-    return [(int(f[1]), f[2], int(f[3])) for f in (ln.split() for ln in lines)
-            if len(f) == 4 and f[0] == "ACK" and f[1].isdigit() and f[3].isdigit()]
+    return [
+        (int(f[1]), f[2], int(f[3]))
+        for f in (ln.split() for ln in lines)
+        if len(f) == 4 and f[0] == "ACK" and f[1].isdigit() and f[3].isdigit()
+    ]
 
 
 def test_two_processes_editing_different_clips_both_succeed(tmp_path):
@@ -100,8 +120,7 @@ def test_sigkill_during_edits_relabel_and_compaction_loses_no_acknowledged_edit(
     clips = [f"P03_cam01_P03_coffee_{k}" for k in (1, 2, 3, 500, 2999)]
     for round_ in range(6):
         # a small compaction limit: compaction runs (and is killed) often
-        p = _worker(ds.root, clips, 400, mode="mixed", env={"V2C_COMPACT_BYTES": "4000"},
-                    offset=round_)
+        p = _worker(ds.root, clips, 400, mode="mixed", env={"V2C_COMPACT_BYTES": "4000"}, offset=round_)
         assert p.stdout.readline().strip() == "READY"
         time.sleep(0.1 + rng.random() * 1.0)  # then kill it at a random moment
         p.send_signal(signal.SIGKILL)

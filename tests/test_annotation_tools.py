@@ -1,6 +1,7 @@
 """Label Studio, ELAN and VIA 3, both ways (issue #16, point 4): round trips give the same
 clips, foreign files are read, rounding of times to frames is as documented, bad input is
 reported with its location, and each importer is fuzzed."""
+
 from __future__ import annotations
 
 import json
@@ -51,6 +52,7 @@ def test_round_trip_gives_the_same_clips(src, tmp_path, fmt):
     # and once more: with the actions derived again, the second generation's export is the first's
     tag_actions_simply(Dataset.open(tmp_path / "back"))
     files2 = export_dataset(tmp_path / "back", fmt, tmp_path / "out2")
+
     def undated(f: Path) -> bytes:  # ELAN's DATE is the dataset's creation time
         return re.sub(rb' DATE="[^"]*"', b"", f.read_bytes())
 
@@ -77,8 +79,10 @@ def test_exports_are_what_the_tools_read(src, tmp_path):
     assert set(task) == {"data", "predictions"} and task["data"]["fps"] == 15.0
     res = task["predictions"][0]["result"]
     tl = [r for r in res if r["type"] == "timelinelabels"][0]
-    first = min((r for r in src.read("clips").to_pylist() if r["video_id"] == task["data"]["video_id"]),
-                key=lambda r: r["start_frame"])
+    first = min(
+        (r for r in src.read("clips").to_pylist() if r["video_id"] == task["data"]["video_id"]),
+        key=lambda r: r["start_frame"],
+    )
     # 1-based, end included: [s, e) is {start: s + 1, end: e}
     assert tl["value"]["ranges"] == [{"start": first["start_frame"] + 1, "end": first["end_frame"]}]
     assert tl["value"]["timelinelabels"] == [first["action"]] and tl["id"] == first["clip_id"]
@@ -105,32 +109,51 @@ def test_times_round_to_the_nearest_frame_boundary_halves_up():
 
 
 def eaf(slots: dict[str, int | None], anns: list[tuple[str, str, str, str]], props: str = "", tier="righthand") -> str:
-    ts = "".join(f'<TIME_SLOT TIME_SLOT_ID="{k}"' + (f' TIME_VALUE="{v}"' if v is not None else "") + "/>"
-                 for k, v in slots.items())
-    an = "".join(f'<ANNOTATION><ALIGNABLE_ANNOTATION ANNOTATION_ID="{a}" TIME_SLOT_REF1="{t1}" TIME_SLOT_REF2="{t2}">'
-                 f"<ANNOTATION_VALUE>{v}</ANNOTATION_VALUE></ALIGNABLE_ANNOTATION></ANNOTATION>" for a, t1, t2, v in anns)
-    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<ANNOTATION_DOCUMENT FORMAT="3.0" VERSION="3.0">\n'
-            f'<HEADER MEDIA_FILE="" TIME_UNITS="milliseconds"><MEDIA_DESCRIPTOR '
-            f'MEDIA_URL="file:///data/P03_cam01_P03_coffee.avi" MIME_TYPE="video/x-msvideo"/>{props}</HEADER>\n'
-            f"<TIME_ORDER>{ts}</TIME_ORDER>\n"
-            f'<TIER LINGUISTIC_TYPE_REF="default-lt" TIER_ID="{tier}">\n{an}\n</TIER>\n'
-            '<LINGUISTIC_TYPE LINGUISTIC_TYPE_ID="default-lt" TIME_ALIGNABLE="true"/>\n</ANNOTATION_DOCUMENT>\n')
+    ts = "".join(
+        f'<TIME_SLOT TIME_SLOT_ID="{k}"' + (f' TIME_VALUE="{v}"' if v is not None else "") + "/>"
+        for k, v in slots.items()
+    )
+    an = "".join(
+        f'<ANNOTATION><ALIGNABLE_ANNOTATION ANNOTATION_ID="{a}" TIME_SLOT_REF1="{t1}" TIME_SLOT_REF2="{t2}">'
+        f"<ANNOTATION_VALUE>{v}</ANNOTATION_VALUE></ALIGNABLE_ANNOTATION></ANNOTATION>"
+        for a, t1, t2, v in anns
+    )
+    return (
+        f'<?xml version="1.0" encoding="UTF-8"?>\n<ANNOTATION_DOCUMENT FORMAT="3.0" VERSION="3.0">\n'
+        f'<HEADER MEDIA_FILE="" TIME_UNITS="milliseconds"><MEDIA_DESCRIPTOR '
+        f'MEDIA_URL="file:///data/P03_cam01_P03_coffee.avi" MIME_TYPE="video/x-msvideo"/>{props}</HEADER>\n'
+        f"<TIME_ORDER>{ts}</TIME_ORDER>\n"
+        f'<TIER LINGUISTIC_TYPE_REF="default-lt" TIER_ID="{tier}">\n{an}\n</TIER>\n'
+        '<LINGUISTIC_TYPE LINGUISTIC_TYPE_ID="default-lt" TIME_ALIGNABLE="true"/>\n</ANNOTATION_DOCUMENT>\n'
+    )
 
 
 def test_foreign_elan_file_hand_drawn_times_and_other_frame_rates(tmp_path):
     p = tmp_path / "session.eaf"
-    p.write_text(eaf({"ts1": 0, "ts2": 1033, "ts3": 1034, "ts4": 2500, "ts5": 2500},
-                     [("a1", "ts1", "ts2", "righthand take cup"), ("a2", "ts3", "ts4", "righthand carry cup"),
-                      ("a9", "ts4", "ts5", "")]))  # an empty annotation is a placeholder, not a clip
+    p.write_text(
+        eaf(
+            {"ts1": 0, "ts2": 1033, "ts3": 1034, "ts4": 2500, "ts5": 2500},
+            [
+                ("a1", "ts1", "ts2", "righthand take cup"),
+                ("a2", "ts3", "ts4", "righthand carry cup"),
+                ("a9", "ts4", "ts5", ""),
+            ],
+        )
+    )  # an empty annotation is a placeholder, not a clip
     res = parse_file(p, "elan")
     assert not res.problems
     got = [(r.clip_id, r.start_frame, r.end_frame, r.command) for r in res.records]
     # 15 fps: 1033 ms = frame 15.495 → 15; 1034 ms = 15.51 → 16; 2500 ms = 37.5 → 38 (halves up)
-    assert got == [("P03_cam01_P03_coffee_1", 0, 15, "righthand take cup"),
-                   ("P03_cam01_P03_coffee_2", 16, 38, "righthand carry cup")]
+    assert got == [
+        ("P03_cam01_P03_coffee_1", 0, 15, "righthand take cup"),
+        ("P03_cam01_P03_coffee_2", 16, 38, "righthand carry cup"),
+    ]
     assert [r.start_frame for r in parse_file(p, "elan", fps=30).records] == [0, 31]
-    p.write_text(eaf({"ts1": 0, "ts2": 1000}, [("a1", "ts1", "ts2", "wait")],
-                     props='<PROPERTY NAME="v2c_data.fps">25</PROPERTY>'))
+    p.write_text(
+        eaf(
+            {"ts1": 0, "ts2": 1000}, [("a1", "ts1", "ts2", "wait")], props='<PROPERTY NAME="v2c_data.fps">25</PROPERTY>'
+        )
+    )
     assert parse_file(p, "elan").records[0].end_frame == 25  # the file's own rate
     assert parse_file(p, "elan", fps=50).records[0].end_frame == 50  # the asked rate wins
     with pytest.raises(ConfigError, match="fps"):
@@ -146,33 +169,57 @@ def test_foreign_via_csv_as_via_writes_it(tmp_path):
         '"options":{"0":"righthand take cup","1":"wait"},"default_option_id":""}}\n'
         "# CSV_HEADER = metadata_id,file_list,flags,temporal_coordinates,spatial_coordinates,metadata\n"
         '"1_j5sJvB9h","[""P03_cam01_P03_coffee.mp4""]",0,"[0.1,2.5]","[]","{""1"":""0""}"\n'
-        '"1_zYQJk2sM","[""P03_cam01_P03_coffee.mp4""]",0,"[2.5,4.0333]","[]","{""1"":""1""}"\n')
+        '"1_zYQJk2sM","[""P03_cam01_P03_coffee.mp4""]",0,"[2.5,4.0333]","[]","{""1"":""1""}"\n'
+    )
     res = parse_file(p, "via")
     assert not res.problems
     assert [(r.clip_id, r.start_frame, r.end_frame, r.command) for r in res.records] == [
-        ("P03_cam01_P03_coffee_1", 2, 38, "righthand take cup"), ("P03_cam01_P03_coffee_2", 38, 60, "wait")]
+        ("P03_cam01_P03_coffee_1", 2, 38, "righthand take cup"),
+        ("P03_cam01_P03_coffee_2", 38, 60, "wait"),
+    ]
     assert res.records[0].source_line == 6
     assert [r.end_frame for r in parse_file(p, "via", fps=30).records] == [75, 121]
 
 
 def ls_task(result, **data) -> dict:
-    return {"id": 17, "data": {"video": "/data/local-files/?d=videos/P03_cam01_P03_coffee.mp4", **data},
-            "annotations": [{"id": 3, "was_cancelled": False, "completed_by": 1, "result": result}],
-            "predictions": []}
+    return {
+        "id": 17,
+        "data": {"video": "/data/local-files/?d=videos/P03_cam01_P03_coffee.mp4", **data},
+        "annotations": [{"id": 3, "was_cancelled": False, "completed_by": 1, "result": result}],
+        "predictions": [],
+    }
 
 
 def region(rid, start, end, label, text=None):
-    out = [{"id": rid, "from_name": "tl", "to_name": "video", "type": "timelinelabels", "origin": "manual",
-            "value": {"ranges": [{"start": start, "end": end}], "timelinelabels": [label]}}]
+    out = [
+        {
+            "id": rid,
+            "from_name": "tl",
+            "to_name": "video",
+            "type": "timelinelabels",
+            "origin": "manual",
+            "value": {"ranges": [{"start": start, "end": end}], "timelinelabels": [label]},
+        }
+    ]
     if text is not None:
         out.append({"id": rid, "from_name": "cmd", "to_name": "video", "type": "textarea", "value": {"text": [text]}})
     return out
 
 
 def test_foreign_label_studio_export(tmp_path):
-    task = ls_task(region("wE3r_x", 1, 30, "take", "righthand take cup") + region("Yu8", 31, 31, "wait")
-                   + [{"id": "box1", "type": "videorectangle", "from_name": "box", "to_name": "video",
-                       "value": {"sequence": [{"frame": 1, "x": 1, "y": 2, "width": 3, "height": 4}]}}])
+    task = ls_task(
+        region("wE3r_x", 1, 30, "take", "righthand take cup")
+        + region("Yu8", 31, 31, "wait")
+        + [
+            {
+                "id": "box1",
+                "type": "videorectangle",
+                "from_name": "box",
+                "to_name": "video",
+                "value": {"sequence": [{"frame": 1, "x": 1, "y": 2, "width": 3, "height": 4}]},
+            }
+        ]
+    )
     task["annotations"].insert(0, {"id": 9, "was_cancelled": True, "result": region("c", 1, 99, "junk")})
     task["annotations"].insert(0, {"id": 1, "result": region("old", 1, 5, "older")})
     p = tmp_path / "project-1.json"
@@ -181,7 +228,9 @@ def test_foreign_label_studio_export(tmp_path):
     assert not res.problems
     # the newest annotation that was not cancelled; 1-based inclusive ranges; a 1-frame region
     assert [(r.clip_id, r.start_frame, r.end_frame, r.command) for r in res.records] == [
-        ("P03_cam01_P03_coffee_1", 0, 30, "righthand take cup"), ("P03_cam01_P03_coffee_2", 30, 31, "wait")]
+        ("P03_cam01_P03_coffee_1", 0, 30, "righthand take cup"),
+        ("P03_cam01_P03_coffee_2", 30, 31, "wait"),
+    ]
     task2 = ls_task(region("a", 1, 30, "x", "wait"), fps=30)
     p.write_text(json.dumps(task2))
     assert [(r.start_frame, r.end_frame) for r in parse_file(p, "label-studio", fps=15).records] == [(0, 15)]
@@ -219,11 +268,16 @@ def test_elan_bad_input(tmp_path):
     assert "only milliseconds" in P(eaf({}, []).replace("milliseconds", "PAL-frames"))[0]
     assert "not an ELAN file" in P("<html/>")[0]
     assert P("<ANNOTATION_DOCUMENT><HEADER>")[0].startswith("x.eaf:1: not well-formed XML")
-    bomb = ('<?xml version="1.0"?><!DOCTYPE d [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;">]>'
-            "<ANNOTATION_DOCUMENT>&b;</ANNOTATION_DOCUMENT>")
+    bomb = (
+        '<?xml version="1.0"?><!DOCTYPE d [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;">]>'
+        "<ANNOTATION_DOCUMENT>&b;</ANNOTATION_DOCUMENT>"
+    )
     assert "DOCTYPE" in P(bomb)[0]
-    hostile = eaf({"ts1": 0, "ts2": 1000}, [("a1", "ts1", "ts2", "wait")],
-                  props='<PROPERTY NAME="v2c_data.video_id">a/../../b</PROPERTY>')
+    hostile = eaf(
+        {"ts1": 0, "ts2": 1000},
+        [("a1", "ts1", "ts2", "wait")],
+        props='<PROPERTY NAME="v2c_data.video_id">a/../../b</PROPERTY>',
+    )
     assert "contains characters other than" in P(hostile)[0]
 
 
@@ -234,8 +288,10 @@ def test_via_bad_input(tmp_path):
     assert "spatial coordinates" in P('"1_a","[""v.mp4""]",0,"[2.4]","[2,1,1,5,5]","{""1"":""x""}"\n')[0]
     assert P('"1_a","[""v.mp4""]",0,"[2.4,3]","[]","{}"\n')[0].startswith("v.csv:2: no 'command' attribute")
     assert "names no video" in P('"1_a","[]",0,"[1,2]","[]","{""1"":""x""}"\n')[0]
-    bad_id = '# ATTRIBUTE = {"1":{"aname":"command"},"2":{"aname":"clip_id"}}\n' \
-             '"1_a","[""v.mp4""]",0,"[1,2]","[]","{""1"":""wait"",""2"":""../x""}"\n'
+    bad_id = (
+        '# ATTRIBUTE = {"1":{"aname":"command"},"2":{"aname":"clip_id"}}\n'
+        '"1_a","[""v.mp4""]",0,"[1,2]","[]","{""1"":""wait"",""2"":""../x""}"\n'
+    )
     assert "contains" in P(bad_id)[0]
     assert "starts before" in P('"1_a","[""v.mp4""]",0,"[-1,2]","[]","{""1"":""x""}"\n')[0]
 
@@ -272,26 +328,63 @@ def _check(fmt: str, name: str, data: bytes) -> None:
         check_parsed(p, fmt)
 
 
-scalars = st.one_of(st.none(), st.booleans(), st.integers(-3, 2**65), st.floats(allow_nan=True),
-                    st.sampled_from(["", "wait", "righthand take cup", "../x", "v_1", "a b", "é", "1", "0.5"]))
-json_values = st.recursive(scalars, lambda c: st.one_of(st.lists(c, max_size=3),
-                                                        st.dictionaries(st.sampled_from(
-                                                            ["start", "end", "ranges", "timelinelabels", "text",
-                                                             "choices", "labels", "value", "id", "type"]), c,
-                                                            max_size=4)), max_leaves=12)
-ls_results = st.lists(st.fixed_dictionaries(
-    {"id": st.sampled_from(["r1", "r2", "P03_cam01_P03_coffee_4", 5, None]),
-     "type": st.sampled_from(["timelinelabels", "textarea", "choices", "labels", "videorectangle"]),
-     "value": st.one_of(json_values, st.fixed_dictionaries({
-         "ranges": st.lists(st.fixed_dictionaries({"start": st.integers(-2, 60), "end": st.integers(-2, 60)}),
-                            max_size=2),
-         "timelinelabels": st.lists(st.sampled_from(["wait", "", " x", "take"]), max_size=2),
-         "text": st.lists(scalars, max_size=2)}))}), max_size=6)
-ls_tasks = st.lists(st.fixed_dictionaries({
-    "data": st.one_of(json_values, st.fixed_dictionaries({"video": scalars, "video_id": scalars, "fps": scalars})),
-    "annotations": st.lists(st.fixed_dictionaries({"id": scalars, "was_cancelled": scalars, "result": ls_results}),
-                            max_size=2),
-    "predictions": st.one_of(st.just([]), json_values)}), max_size=3)
+scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-3, 2**65),
+    st.floats(allow_nan=True),
+    st.sampled_from(["", "wait", "righthand take cup", "../x", "v_1", "a b", "é", "1", "0.5"]),
+)
+json_values = st.recursive(
+    scalars,
+    lambda c: st.one_of(
+        st.lists(c, max_size=3),
+        st.dictionaries(
+            st.sampled_from(
+                ["start", "end", "ranges", "timelinelabels", "text", "choices", "labels", "value", "id", "type"]
+            ),
+            c,
+            max_size=4,
+        ),
+    ),
+    max_leaves=12,
+)
+ls_results = st.lists(
+    st.fixed_dictionaries(
+        {
+            "id": st.sampled_from(["r1", "r2", "P03_cam01_P03_coffee_4", 5, None]),
+            "type": st.sampled_from(["timelinelabels", "textarea", "choices", "labels", "videorectangle"]),
+            "value": st.one_of(
+                json_values,
+                st.fixed_dictionaries(
+                    {
+                        "ranges": st.lists(
+                            st.fixed_dictionaries({"start": st.integers(-2, 60), "end": st.integers(-2, 60)}),
+                            max_size=2,
+                        ),
+                        "timelinelabels": st.lists(st.sampled_from(["wait", "", " x", "take"]), max_size=2),
+                        "text": st.lists(scalars, max_size=2),
+                    }
+                ),
+            ),
+        }
+    ),
+    max_size=6,
+)
+ls_tasks = st.lists(
+    st.fixed_dictionaries(
+        {
+            "data": st.one_of(
+                json_values, st.fixed_dictionaries({"video": scalars, "video_id": scalars, "fps": scalars})
+            ),
+            "annotations": st.lists(
+                st.fixed_dictionaries({"id": scalars, "was_cancelled": scalars, "result": ls_results}), max_size=2
+            ),
+            "predictions": st.one_of(st.just([]), json_values),
+        }
+    ),
+    max_size=3,
+)
 
 
 # near-valid inputs, so the fuzzer also reaches the segment checks and the naming of clips
@@ -300,58 +393,145 @@ commands = st.sampled_from(["wait", "righthand take cup", "", " wait", "a  b", "
 frames = st.integers(-2, 80)
 ls_near = st.builds(
     lambda vid, fps, regs: {"data": {"video_id": vid, "fps": fps}, "annotations": [{"id": 1, "result": sum(regs, [])}]},
-    videos, st.sampled_from([15, 30, None, 0, "x", 12.5]),
-    st.lists(st.builds(region, st.sampled_from(["r1", "r2", "v1_3", "P03_cam01_P03_coffee_1"]), frames, frames,
-                       commands, st.one_of(st.none(), commands)), max_size=5))
+    videos,
+    st.sampled_from([15, 30, None, 0, "x", 12.5]),
+    st.lists(
+        st.builds(
+            region,
+            st.sampled_from(["r1", "r2", "v1_3", "P03_cam01_P03_coffee_1"]),
+            frames,
+            frames,
+            commands,
+            st.one_of(st.none(), commands),
+        ),
+        max_size=5,
+    ),
+)
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(doc=st.one_of(ls_near, ls_near.map(lambda t: [t, t]), ls_tasks, json_values), raw=st.binary(max_size=200),
-       as_raw=st.booleans())
+@given(
+    doc=st.one_of(ls_near, ls_near.map(lambda t: [t, t]), ls_tasks, json_values),
+    raw=st.binary(max_size=200),
+    as_raw=st.booleans(),
+)
 def test_fuzz_label_studio(doc, raw, as_raw):
     _check("label-studio", "tasks.json", raw if as_raw else json.dumps(doc).encode())
 
 
-xml_pieces = st.sampled_from([
-    '<?xml version="1.0"?>', "<ANNOTATION_DOCUMENT>", "</ANNOTATION_DOCUMENT>", '<HEADER TIME_UNITS="milliseconds">',
-    "</HEADER>", '<PROPERTY NAME="v2c_data.fps">', '<PROPERTY NAME="v2c_data.video_id">', "</PROPERTY>", "0", "-3",
-    "nan", "../x", "<TIME_ORDER>", "</TIME_ORDER>", '<TIME_SLOT TIME_SLOT_ID="ts1" TIME_VALUE="0"/>',
-    '<TIME_SLOT TIME_SLOT_ID="ts2" TIME_VALUE="99999999999999999999999"/>', '<TIME_SLOT TIME_SLOT_ID="ts3"/>',
-    '<TIER TIER_ID="t">', '<TIER TIER_ID="clip_id@t">', "</TIER>", "<ANNOTATION>", "</ANNOTATION>",
-    '<ALIGNABLE_ANNOTATION ANNOTATION_ID="a1" TIME_SLOT_REF1="ts1" TIME_SLOT_REF2="ts2">',
-    '<ALIGNABLE_ANNOTATION ANNOTATION_ID="a2" TIME_SLOT_REF1="ts2" TIME_SLOT_REF2="ts1">',
-    "</ALIGNABLE_ANNOTATION>", '<REF_ANNOTATION ANNOTATION_ID="r" ANNOTATION_REF="a1">', "</REF_ANNOTATION>",
-    "<ANNOTATION_VALUE>", "</ANNOTATION_VALUE>", "wait", "righthand take cup", "&amp;", "&bogus;", "<!-- c -->"])
+xml_pieces = st.sampled_from(
+    [
+        '<?xml version="1.0"?>',
+        "<ANNOTATION_DOCUMENT>",
+        "</ANNOTATION_DOCUMENT>",
+        '<HEADER TIME_UNITS="milliseconds">',
+        "</HEADER>",
+        '<PROPERTY NAME="v2c_data.fps">',
+        '<PROPERTY NAME="v2c_data.video_id">',
+        "</PROPERTY>",
+        "0",
+        "-3",
+        "nan",
+        "../x",
+        "<TIME_ORDER>",
+        "</TIME_ORDER>",
+        '<TIME_SLOT TIME_SLOT_ID="ts1" TIME_VALUE="0"/>',
+        '<TIME_SLOT TIME_SLOT_ID="ts2" TIME_VALUE="99999999999999999999999"/>',
+        '<TIME_SLOT TIME_SLOT_ID="ts3"/>',
+        '<TIER TIER_ID="t">',
+        '<TIER TIER_ID="clip_id@t">',
+        "</TIER>",
+        "<ANNOTATION>",
+        "</ANNOTATION>",
+        '<ALIGNABLE_ANNOTATION ANNOTATION_ID="a1" TIME_SLOT_REF1="ts1" TIME_SLOT_REF2="ts2">',
+        '<ALIGNABLE_ANNOTATION ANNOTATION_ID="a2" TIME_SLOT_REF1="ts2" TIME_SLOT_REF2="ts1">',
+        "</ALIGNABLE_ANNOTATION>",
+        '<REF_ANNOTATION ANNOTATION_ID="r" ANNOTATION_REF="a1">',
+        "</REF_ANNOTATION>",
+        "<ANNOTATION_VALUE>",
+        "</ANNOTATION_VALUE>",
+        "wait",
+        "righthand take cup",
+        "&amp;",
+        "&bogus;",
+        "<!-- c -->",
+    ]
+)
 
 
 slot_names = st.sampled_from(["ts1", "ts2", "ts3", "ts1", "ts2", "ts3", "ts9"])
 elan_near = st.builds(
-    eaf, st.fixed_dictionaries({k: st.one_of(st.integers(0, 5000), st.integers(0, 5000), st.none(),
-                                             st.integers(-5, 10**22)) for k in ("ts1", "ts2", "ts3")}),
+    eaf,
+    st.fixed_dictionaries(
+        {
+            k: st.one_of(st.integers(0, 5000), st.integers(0, 5000), st.none(), st.integers(-5, 10**22))
+            for k in ("ts1", "ts2", "ts3")
+        }
+    ),
     st.lists(st.tuples(st.sampled_from(["a1", "a2", "a3"]), slot_names, slot_names, commands), max_size=4),
-    st.sampled_from(["", '<PROPERTY NAME="v2c_data.fps">30</PROPERTY>', '<PROPERTY NAME="v2c_data.fps">0</PROPERTY>',
-                     '<PROPERTY NAME="v2c_data.video_id">../x</PROPERTY>']))
+    st.sampled_from(
+        [
+            "",
+            '<PROPERTY NAME="v2c_data.fps">30</PROPERTY>',
+            '<PROPERTY NAME="v2c_data.fps">0</PROPERTY>',
+            '<PROPERTY NAME="v2c_data.video_id">../x</PROPERTY>',
+        ]
+    ),
+)
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(text=st.one_of(elan_near, st.lists(xml_pieces, max_size=30).map("".join)), raw=st.binary(max_size=200),
-       as_raw=st.booleans())
+@given(
+    text=st.one_of(elan_near, st.lists(xml_pieces, max_size=30).map("".join)),
+    raw=st.binary(max_size=200),
+    as_raw=st.booleans(),
+)
 def test_fuzz_elan(text, raw, as_raw):
     _check("elan", "x.eaf", raw if as_raw else text.encode())
 
 
-via_cells = st.sampled_from(['"1_a"', '"[""v.mp4""]"', '"[]"', "0", '"[1.5,2.5]"', '"[2.5]"', '"[-1,1e400]"',
-                             '"{""1"":""wait""}"', '"{""2"":""../x""}"', '"[2,1,1,5,5]"', '"nan"', "", '"', ","])
-via_lines = st.one_of(st.lists(via_cells, min_size=1, max_size=7).map(",".join),
-                      st.sampled_from(['# ATTRIBUTE = {"1":{"aname":"command"},"2":{"aname":"clip_id"}}',
-                                       '# V2C_FPS = {"v": 0}', '# V2C_FPS = {"v": 30}', "# ATTRIBUTE = [",
-                                       '# ATTRIBUTES = {"1":"command"}']))
+via_cells = st.sampled_from(
+    [
+        '"1_a"',
+        '"[""v.mp4""]"',
+        '"[]"',
+        "0",
+        '"[1.5,2.5]"',
+        '"[2.5]"',
+        '"[-1,1e400]"',
+        '"{""1"":""wait""}"',
+        '"{""2"":""../x""}"',
+        '"[2,1,1,5,5]"',
+        '"nan"',
+        "",
+        '"',
+        ",",
+    ]
+)
+via_lines = st.one_of(
+    st.lists(via_cells, min_size=1, max_size=7).map(",".join),
+    st.sampled_from(
+        [
+            '# ATTRIBUTE = {"1":{"aname":"command"},"2":{"aname":"clip_id"}}',
+            '# V2C_FPS = {"v": 0}',
+            '# V2C_FPS = {"v": 30}',
+            "# ATTRIBUTE = [",
+            '# ATTRIBUTES = {"1":"command"}',
+        ]
+    ),
+)
 
 
 times = st.one_of(st.floats(-1, 10, allow_nan=False).map(lambda t: f"{t:.4f}"), st.sampled_from(["1e400", "nan", "x"]))
-via_rows = st.builds(lambda k, vid, a, b, cmd, cid: f'"1_{k}","[""{vid}.mp4""]",0,"[{a},{b}]","[]",'
-                     f'"{{""1"":""{cmd}""{cid}}}"', st.integers(0, 3), videos, times, times, commands,
-                     st.sampled_from(["", ',""2"":""v1_7""', ',""2"":""../x""', ',""3"":""train""']))
+via_rows = st.builds(
+    lambda k, vid, a, b, cmd, cid: f'"1_{k}","[""{vid}.mp4""]",0,"[{a},{b}]","[]","{{""1"":""{cmd}""{cid}}}"',
+    st.integers(0, 3),
+    videos,
+    times,
+    times,
+    commands,
+    st.sampled_from(["", ',""2"":""v1_7""', ',""2"":""../x""', ',""3"":""train""']),
+)
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -365,15 +545,34 @@ def ls_1_23_export_of_predictions_only() -> list[dict]:
     """What ``GET /api/projects/ID/export?exportType=JSON`` of Label Studio 1.23.2 returns for a
     project whose tasks hold only the pre-annotations we exported: every field of a task, and
     ``predictions`` as ids (no results)."""
+
     def task(tid: int, vid: str, path: str) -> dict:
-        return {"id": tid, "annotations": [], "file_upload": "tasks.json", "drafts": [], "predictions": [tid],
-                "data": {"video": path, "video_id": vid, "fps": 15.0}, "meta": {},
-                "created_at": "2026-12-16T10:04:31.512331Z", "updated_at": "2026-12-16T10:04:31.512360Z",
-                "inner_id": tid, "total_annotations": 0, "cancelled_annotations": 0, "total_predictions": 1,
-                "comment_count": 0, "unresolved_comment_count": 0, "last_comment_updated_at": None, "project": 3,
-                "updated_by": None, "comment_authors": []}
-    return [task(1, "P03_cam01_P03_coffee", "BreakfastII_15fps_qvga_sync/P03/cam01/P03_coffee.avi"),
-            task(2, "P04_webcam02_P04_tea", "BreakfastII_15fps_qvga_sync/P04/webcam02/P04_tea.avi")]
+        return {
+            "id": tid,
+            "annotations": [],
+            "file_upload": "tasks.json",
+            "drafts": [],
+            "predictions": [tid],
+            "data": {"video": path, "video_id": vid, "fps": 15.0},
+            "meta": {},
+            "created_at": "2026-12-16T10:04:31.512331Z",
+            "updated_at": "2026-12-16T10:04:31.512360Z",
+            "inner_id": tid,
+            "total_annotations": 0,
+            "cancelled_annotations": 0,
+            "total_predictions": 1,
+            "comment_count": 0,
+            "unresolved_comment_count": 0,
+            "last_comment_updated_at": None,
+            "project": 3,
+            "updated_by": None,
+            "comment_authors": [],
+        }
+
+    return [
+        task(1, "P03_cam01_P03_coffee", "BreakfastII_15fps_qvga_sync/P03/cam01/P03_coffee.avi"),
+        task(2, "P04_webcam02_P04_tea", "BreakfastII_15fps_qvga_sync/P04/webcam02/P04_tea.avi"),
+    ]
 
 
 def test_a_predictions_only_label_studio_export_is_refused_with_what_to_do(tmp_path):
@@ -411,8 +610,16 @@ def test_export_points_the_tools_at_playable_videos(tmp_path):
     root = Path(ds.meta["video_root"])
     vid, path = next((v["video_id"], v["path"]) for v in ds.read("videos").to_pylist())
     # the original videos, served from the video root at PREFIX
-    p = run_cli("export", ds.root, "--format", "label-studio", "--out", tmp_path / "a", "--media-url",
-                "http://media.example:8081/videos")
+    p = run_cli(
+        "export",
+        ds.root,
+        "--format",
+        "label-studio",
+        "--out",
+        tmp_path / "a",
+        "--media-url",
+        "http://media.example:8081/videos",
+    )
     assert p.returncode == 0, p.stderr
     task = json.loads((tmp_path / "a" / "label-studio" / "tasks.json").read_text())[0]
     assert task["data"]["video"] == f"http://media.example:8081/videos/{path}" and (root / path).is_file()
@@ -443,25 +650,37 @@ def test_export_points_the_tools_at_playable_videos(tmp_path):
 
 # -- VIA: the ids and frame rates of the export come back (issue 30 item 7) ------------------------------
 
+
 def test_via_round_trip_keeps_breakfast_video_ids_and_each_videos_frame_rate(tmp_path):
     """Two cameras of one recording (``P03/cam01/P03_coffee.avi`` at 15 fps, ``cam02`` at 30 fps) share
     a file name: they stay two videos, with their own ids and frames (were merged, 30 fps halved)."""
     from v2c_data import Dataset
     from v2c_data.schemas import get_schema
 
-    recs = [("P03_cam01_P03_coffee_1", 0, 40, "righthand take cup"), ("P03_cam01_P03_coffee_2", 40, 90, "wait"),
-            ("P03_cam02_P03_coffee_1", 10, 50, "righthand take cup"), ("P03_cam02_P03_coffee_2", 50, 97, "wait")]
+    recs = [
+        ("P03_cam01_P03_coffee_1", 0, 40, "righthand take cup"),
+        ("P03_cam01_P03_coffee_2", 40, 90, "wait"),
+        ("P03_cam02_P03_coffee_1", 10, 50, "righthand take cup"),
+        ("P03_cam02_P03_coffee_2", 50, 97, "wait"),
+    ]
     import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", recs)], "iit-v2c")
     ds = Dataset.open(tmp_path / "ds")
-    ds.write("videos", get_schema("videos").table_from_rows([
-        {"video_id": "P03_cam01_P03_coffee", "path": "P03/cam01/P03_coffee.avi", "fps": 15.0, "status": "ok"},
-        {"video_id": "P03_cam02_P03_coffee", "path": "P03/cam02/P03_coffee.avi", "fps": 30.0, "status": "ok"}]))
+    ds.write(
+        "videos",
+        get_schema("videos").table_from_rows(
+            [
+                {"video_id": "P03_cam01_P03_coffee", "path": "P03/cam01/P03_coffee.avi", "fps": 15.0, "status": "ok"},
+                {"video_id": "P03_cam02_P03_coffee", "path": "P03/cam02/P03_coffee.avi", "fps": 30.0, "status": "ok"},
+            ]
+        ),
+    )
     csv_path = tmp_path / "out" / "via" / "clips.csv"
     assert csv_path in export_dataset(ds, "via", tmp_path / "out")
     back = parse_file(csv_path, "via")
     assert not back.problems
     assert sorted((r.clip_id, r.video_id, r.start_frame, r.end_frame) for r in back.records) == sorted(
-        (c, c.rsplit("_", 1)[0], s, e) for c, s, e, _ in recs)
+        (c, c.rsplit("_", 1)[0], s, e) for c, s, e, _ in recs
+    )
     # a segment drawn in VIA (no clip id) in the cam02 file belongs to cam02, at 30 fps
     text = csv_path.read_text()
     text += '"1_new","[""P03/cam02/P03_coffee.avi""]",0,"[4,5]","[]","{""1"":""righthand put cup""}"\n'
@@ -472,18 +691,24 @@ def test_via_round_trip_keeps_breakfast_video_ids_and_each_videos_frame_rate(tmp
 
 def test_via_files_that_would_merge_into_one_video_are_refused(tmp_path):
     p = tmp_path / "foreign.csv"
-    p.write_text('# CSV_HEADER = metadata_id,file_list,flags,temporal_coordinates,spatial_coordinates,metadata\n'
-                 '"1_a","[""a/coffee.mp4""]",0,"[0,1]","[]","{""1"":""wait""}"\n'
-                 '"2_b","[""b/coffee.mp4""]",0,"[0,2]","[]","{""1"":""wait""}"\n'
-                 '"3_c","[""P04/cam01/P04_tea.avi""]",0,"[0,2]","[]","{""1"":""wait""}"\n')
+    p.write_text(
+        "# CSV_HEADER = metadata_id,file_list,flags,temporal_coordinates,spatial_coordinates,metadata\n"
+        '"1_a","[""a/coffee.mp4""]",0,"[0,1]","[]","{""1"":""wait""}"\n'
+        '"2_b","[""b/coffee.mp4""]",0,"[0,2]","[]","{""1"":""wait""}"\n'
+        '"3_c","[""P04/cam01/P04_tea.avi""]",0,"[0,2]","[]","{""1"":""wait""}"\n'
+    )
     res = parse_file(p, "via")
     assert [r.video_id for r in res.records] == ["P04_cam01_P04_tea"]  # the Breakfast layout gives the id
     msgs = [m for _, m in res.problems]
-    assert len(msgs) == 2 and all("'a/coffee.mp4' and 'b/coffee.mp4'" in m or "'b/coffee.mp4' and 'a/coffee.mp4'" in m
-                                  for m in msgs) and all("both read as video coffee" in m for m in msgs)
+    assert (
+        len(msgs) == 2
+        and all("'a/coffee.mp4' and 'b/coffee.mp4'" in m or "'b/coffee.mp4' and 'a/coffee.mp4'" in m for m in msgs)
+        and all("both read as video coffee" in m for m in msgs)
+    )
 
 
 # -- VIA 3 project JSON: what "Open a VIA Project" loads (issue 30 item 6) ---------------------------
+
 
 def _via3_loads(doc: dict) -> list[str]:
     """What VIA 3.0.10's project load reads (``_via_data.project_load_json``, the view manager's
@@ -493,8 +718,11 @@ def _via3_loads(doc: dict) -> list[str]:
     p = doc.get("project")
     if not isinstance(p, dict) or "data_format_version" not in p or not isinstance(p.get("vid_list"), list):
         return ["project, project.data_format_version, project.vid_list"]
-    if (p.get("pid"), p.get("rev"), p.get("rev_timestamp")) != ("__VIA_PROJECT_ID__", "__VIA_PROJECT_REV_ID__",
-                                                                "__VIA_PROJECT_REV_TIMESTAMP__"):
+    if (p.get("pid"), p.get("rev"), p.get("rev_timestamp")) != (
+        "__VIA_PROJECT_ID__",
+        "__VIA_PROJECT_REV_ID__",
+        "__VIA_PROJECT_REV_TIMESTAMP__",
+    ):
         bad.append("not a local project: VIA would look for it on its server")
     if not isinstance(doc.get("config", {}).get("ui"), dict) or "loc_prefix" not in doc["config"].get("file", {}):
         bad.append("config.ui / config.file.loc_prefix")
@@ -507,18 +735,30 @@ def _via3_loads(doc: dict) -> list[str]:
             bad.append(f"view {vid}")
             continue
         f = doc.get("file", {}).get(str(fids[0]), {})
-        if not (f.get("fid") == str(fids[0]) and isinstance(f.get("fname"), str) and f.get("type") == 4
-                and isinstance(f.get("loc"), int) and isinstance(f.get("src"), str)):
+        if not (
+            f.get("fid") == str(fids[0])
+            and isinstance(f.get("fname"), str)
+            and f.get("type") == 4
+            and isinstance(f.get("loc"), int)
+            and isinstance(f.get("src"), str)
+        ):
             bad.append(f"file {fids[0]}: fid, fname, type 4 (video), numeric loc, src")
         try:
             from urllib.parse import unquote
+
             unquote(f.get("fname", ""), errors="strict")
         except UnicodeDecodeError:
             bad.append(f"file {fids[0]}: fname does not decodeURI")
     first = anchored[0] if anchored else None
     for mid, m in doc.get("metadata", {}).items():
-        if not (m.get("vid") in p["vid_list"] and m.get("flg") == 0 and m.get("xy") == [] and len(m.get("z", [])) == 2
-                and all(isinstance(t, float) for t in m["z"]) and first in m.get("av", {})):
+        if not (
+            m.get("vid") in p["vid_list"]
+            and m.get("flg") == 0
+            and m.get("xy") == []
+            and len(m.get("z", [])) == 2
+            and all(isinstance(t, float) for t in m["z"])
+            and first in m.get("av", {})
+        ):
             bad.append(f"metadata {mid}: vid, flg 0, xy [], z two numbers, the first attribute set")
     return bad
 
@@ -527,28 +767,45 @@ def test_via_project_json_is_what_via_3_opens_and_comes_back(tmp_path):
     from v2c_data import Dataset
     from v2c_data.schemas import get_schema
 
-    recs = [("P03_cam01_P03_coffee_1", 0, 40, "righthand take cup"), ("P03_cam01_P03_coffee_2", 40, 90, "wait"),
-            ("P03_cam02_P03_coffee_1", 10, 50, "righthand take cup")]
+    recs = [
+        ("P03_cam01_P03_coffee_1", 0, 40, "righthand take cup"),
+        ("P03_cam01_P03_coffee_2", 40, 90, "wait"),
+        ("P03_cam02_P03_coffee_1", 10, 50, "righthand take cup"),
+    ]
     import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", recs)], "iit-v2c")
     ds = Dataset.open(tmp_path / "ds")
-    ds.write("videos", get_schema("videos").table_from_rows([
-        {"video_id": "P03_cam01_P03_coffee", "path": "P03/cam01/P03_coffee.avi", "fps": 15.0, "status": "ok"},
-        {"video_id": "P03_cam02_P03_coffee", "path": "P03/cam02/P03_coffee.avi", "fps": 30.0, "status": "ok"}]))
+    ds.write(
+        "videos",
+        get_schema("videos").table_from_rows(
+            [
+                {"video_id": "P03_cam01_P03_coffee", "path": "P03/cam01/P03_coffee.avi", "fps": 15.0, "status": "ok"},
+                {"video_id": "P03_cam02_P03_coffee", "path": "P03/cam02/P03_coffee.avi", "fps": 30.0, "status": "ok"},
+            ]
+        ),
+    )
     files = export_dataset(ds, "via", tmp_path / "out", media_url="http://127.0.0.1:8081")
     project = tmp_path / "out" / "via" / "project.json"
     assert project in files
     doc = json.loads(project.read_text())
     assert _via3_loads(doc) == []
-    assert {f["src"] for f in doc["file"].values()} == {"http://127.0.0.1:8081/P03/cam01/P03_coffee.avi",
-                                                        "http://127.0.0.1:8081/P03/cam02/P03_coffee.avi"}
+    assert {f["src"] for f in doc["file"].values()} == {
+        "http://127.0.0.1:8081/P03/cam01/P03_coffee.avi",
+        "http://127.0.0.1:8081/P03/cam02/P03_coffee.avi",
+    }
     back = parse_file(project, "via")
     assert not back.problems
     assert sorted((r.clip_id, r.video_id, r.start_frame, r.end_frame, r.command) for r in back.records) == sorted(
-        (c, c.rsplit("_", 1)[0], s, e, cmd) for c, s, e, cmd in recs)
+        (c, c.rsplit("_", 1)[0], s, e, cmd) for c, s, e, cmd in recs
+    )
     # a segment drawn in VIA and saved (Project → Save): VIA's own id, no clip id, VIA's rounding
     fid = next(k for k, f in doc["file"].items() if "cam02" in f["fname"])
-    doc["metadata"]["2_Ab-d3F9x"] = {"vid": fid, "flg": 0, "z": [3.33333, 4.0], "xy": [],
-                                     "av": {"1": "clips", "2": "righthand put cup"}}
+    doc["metadata"]["2_Ab-d3F9x"] = {
+        "vid": fid,
+        "flg": 0,
+        "z": [3.33333, 4.0],
+        "xy": [],
+        "av": {"1": "clips", "2": "righthand put cup"},
+    }
     project.write_text(json.dumps(doc))
     new = [r for r in parse_file(project, "via").records if r.command == "righthand put cup"]
     assert [(r.video_id, r.start_frame, r.end_frame) for r in new] == [("P03_cam02_P03_coffee", 100, 120)]

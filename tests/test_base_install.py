@@ -16,6 +16,7 @@ and runs the command line:
 Which packages an extra adds is computed from ``pyproject.toml`` and the installed packages'
 own metadata (their dependency closure), not from a list kept here.
 """
+
 from __future__ import annotations
 
 import json
@@ -39,6 +40,7 @@ PYPROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
 
 # -- which packages each extra adds --------------------------------------------------------
 
+
 def _closure(reqs: list[str]) -> set[str]:
     """Canonical names of the installed distributions ``reqs`` bring in, transitively."""
     seen: set[tuple[str, frozenset[str]]] = set()
@@ -57,8 +59,11 @@ def _closure(reqs: list[str]) -> set[str]:
         names.add(key[0])
         for r in dist.requires or []:
             sub = Requirement(r)
-            wanted = sub.marker is None or sub.marker.evaluate({"extra": ""}) or any(
-                sub.marker.evaluate({"extra": e}) for e in req.extras)
+            wanted = (
+                sub.marker is None
+                or sub.marker.evaluate({"extra": ""})
+                or any(sub.marker.evaluate({"extra": e}) for e in req.extras)
+            )
             if wanted:
                 stack.append(sub)
     return names
@@ -98,13 +103,19 @@ def test_the_extra_table_matches_pyproject():
 
 # -- running the command line with packages blocked ----------------------------------------
 
+
 def run_blocked(blocked: set[str], runs: list, cwd: Path, tmp_path: Path) -> list[dict]:
     spec = tmp_path / f"spec-{len(list(tmp_path.glob('spec-*')))}.json"
     out = spec.with_suffix(".out.json")
     spec.write_text(json.dumps({"blocked": sorted(blocked), "cwd": str(cwd), "runs": runs}))
     env = {k: v for k, v in os.environ.items() if not k.startswith("V2C_DEBUG")}
-    p = subprocess.run([sys.executable, str(REPO / "tests" / "blocked_cli.py"), str(spec), str(out)],
-                       capture_output=True, text=True, env=env, timeout=900)
+    p = subprocess.run(
+        [sys.executable, str(REPO / "tests" / "blocked_cli.py"), str(spec), str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+    )
     assert p.returncode == 0 and out.exists(), f"the blocked run itself failed:\n{p.stdout[-3000:]}\n{p.stderr[-6000:]}"
     return json.loads(out.read_text())
 
@@ -117,8 +128,9 @@ def _fixture_dataset(path: Path) -> Path:
     """The fixtures' IIT-V2C records imported into a dataset at ``path``."""
     from v2c_data.annotations.importer import import_annotations
 
-    import_annotations(path, [FIXTURES / "iit-v2c-sample" / "train.txt", FIXTURES / "iit-v2c-sample" / "test.txt"],
-                       "iit-v2c")
+    import_annotations(
+        path, [FIXTURES / "iit-v2c-sample" / "train.txt", FIXTURES / "iit-v2c-sample" / "test.txt"], "iit-v2c"
+    )
     return path
 
 
@@ -155,24 +167,46 @@ def test_every_base_command_runs_with_every_extra_missing(tmp_path):
     for name in ("train.txt", "test.txt"):
         (work / name).write_bytes((FIXTURES / "iit-v2c-sample" / name).read_bytes())
     team = _team_dataset(work / "team-ds")
-    tiny = ["--videos", "2", "--clips-per-video", "3", "--frames", "2", "--input-size", "32", "--epochs", "2",
-            "--precision", "fp32"]
+    tiny = [
+        "--videos",
+        "2",
+        "--clips-per-video",
+        "3",
+        "--frames",
+        "2",
+        "--input-size",
+        "32",
+        "--epochs",
+        "2",
+        "--precision",
+        "fp32",
+    ]
     runs = [
         "@help",
         ["import", "ds", "--format", "iit-v2c", "train.txt", "test.txt"],
-        ["validate", "ds"], ["info", "ds"], ["info", "ds", "--json"],
-        ["tag-actions", "ds"], ["split", "ds", "--keep-released"], ["report", "ds"],
+        ["validate", "ds"],
+        ["info", "ds"],
+        ["info", "ds", "--json"],
+        ["tag-actions", "ds"],
+        ["split", "ds", "--keep-released"],
+        ["report", "ds"],
         ["edit", "ds", "P03_cam01_P03_coffee_1", "--command", "righthand take cup", "--why", "t", "--actor", "a"],
-        ["history", "ds"], ["diff", "ds", "1", "2"], ["card", "ds"],
+        ["history", "ds"],
+        ["diff", "ds", "1", "2"],
+        ["card", "ds"],
         ["export", "ds", "--format", "csv", "--out", "out-csv"],
         ["export", "ds", "--format", "iit-v2c", "--out", "out-iit"],
         ["demo", "demo", *tiny],
-        ["validate", "demo/dataset"], ["info", "demo/dataset"],
+        ["validate", "demo/dataset"],
+        ["info", "demo/dataset"],
         ["evaluate", "demo/dataset", "--run", "demo"],
-        ["info", str(team)], ["validate", str(team)], ["users", "list", str(team)],
+        ["info", str(team)],
+        ["validate", str(team)],
+        ["users", "list", str(team)],
         ["assign", str(team), "--to", "ann", "--video", "P03_cam01_P03_coffee", "--by", "ada"],
         ["assign", str(team), "--to", "ann", "--queue", "unreviewed", "--by", "ada"],
-        ["review-queue", str(team)], ["doctor"],
+        ["review-queue", str(team)],
+        ["doctor"],
     ]
     results = run_blocked(blocked, runs, work, tmp_path)
     helps = [r for r in results if r["args"][-1] == "--help"]
@@ -188,8 +222,10 @@ def test_every_base_command_runs_with_every_extra_missing(tmp_path):
 #: extra -> command lines that need it (run on the example dataset ``ds``)
 NEEDS = {
     "review": [["review", "ds", "--port", "0"], ["serve-media", "ds", "--port", "0"]],
-    "team": [["serve", "ds", "--port", "0"], ["users", "add", "ds", "zed", "--role", "annotator",
-                                              "--password-file", "pw.txt"]],
+    "team": [
+        ["serve", "ds", "--port", "0"],
+        ["users", "add", "ds", "zed", "--role", "annotator", "--password-file", "pw.txt"],
+    ],
     "duckdb": [["query", "ds", "select count(*) from clips"]],
     "hf": [["export", "ds", "--format", "hf", "--out", "out-hf"]],
     "ray": [["extract-features", "ds", "--runner", "ray", "--weights", "none"]],
@@ -216,6 +252,7 @@ def test_a_command_that_needs_a_missing_extra_says_so_in_one_line(tmp_path, extr
 
 # -- a run name means the dataset's run first (issue 29 item 6) -----------------------------
 
+
 def test_a_run_name_resolves_under_the_dataset_before_the_current_folder(tmp_path, monkeypatch):
     """``v2c-data demo demo`` leaves ``./demo`` (no run in it) and ``demo/dataset/runs/demo``:
     ``--run demo`` beside it is the dataset's run, for evaluate, propose and review's queue."""
@@ -241,6 +278,7 @@ def test_a_run_name_resolves_under_the_dataset_before_the_current_folder(tmp_pat
 
 # -- the README says it, and CI runs what the README says ------------------------------------
 
+
 def test_ci_runs_the_readme_commands_and_the_readme_names_every_dependency():
     sys.path.insert(0, str(REPO / ".ci"))
     try:
@@ -254,8 +292,12 @@ def test_ci_runs_the_readme_commands_and_the_readme_names_every_dependency():
     ci = (REPO / ".ci" / "run").read_text()
     assert "readme_command.py 1" in ci and "readme_command.py 2" in ci
     table = readme.split("## Why each dependency", 1)[1].split("\n## ", 1)[0]
-    named = {canonicalize_name(w) for row in table.splitlines() if row.startswith("| ")
-             for w in row.split("|")[1].replace("`", " ").replace(",", " ").replace("+", " ").replace("[", " ").split()}
+    named = {
+        canonicalize_name(w)
+        for row in table.splitlines()
+        if row.startswith("| ")
+        for w in row.split("|")[1].replace("`", " ").replace(",", " ").replace("+", " ").replace("[", " ").split()
+    }
     wanted = {canonicalize_name(Requirement(r).name) for r in PYPROJECT["dependencies"]}
     wanted |= {canonicalize_name(Requirement(r).name) for reqs in OPTIONAL.values() for r in reqs}
     assert wanted - named == set(), f"say in the README's dependency table why these are here: {wanted - named}"

@@ -5,6 +5,7 @@ dataset already holds it; commands are words. The rules live in ``annotate.rules
 and every operation (edit, add, split, merge, create on a gap; the page and the team API call
 them) applies them; ``validate`` reports what breaks them in data that came in otherwise.
 """
+
 from __future__ import annotations
 
 import pytest
@@ -22,7 +23,8 @@ from v2c_data.schemas import get_schema
 V = "P04_cam01_P04_tea"
 # 14 clips sharing boundaries, and one imported overlap: _15 [100, 130) over _6 and _7
 RECORDS = [(f"{V}_{k}", 40 * (k - 1), 40 * k, "righthand take cup") for k in range(1, 15)] + [
-    (f"{V}_15", 220, 250, "lefthand hold cup")]
+    (f"{V}_15", 220, 250, "lefthand hold cup")
+]
 
 
 def make_ds(tmp_path) -> Dataset:
@@ -77,30 +79,45 @@ def test_add_split_merge_and_create_follow_the_same_rules(tmp_path):
 
 def test_a_clip_of_a_video_the_dataset_does_not_know_is_refused_and_validate_says_so(tmp_path):
     ds = make_ds(tmp_path)
-    for make in (lambda: an.add_clip(ds, video_id="NOPE", start=0, end=10, command="wait", reason="x"),
-                 lambda: create_in_gap(ds, video_id="NOPE", start=0, end=10, command="wait",
-                                       base_version=an.current_version(ds))):
+    for make in (
+        lambda: an.add_clip(ds, video_id="NOPE", start=0, end=10, command="wait", reason="x"),
+        lambda: create_in_gap(
+            ds, video_id="NOPE", start=0, end=10, command="wait", base_version=an.current_version(ds)
+        ),
+    ):
         with pytest.raises(EditRefused, match="'NOPE' is not known"):
             make()
     p = run_cli("add", ds.root, "--video", "NOPE", "--start", "0", "--end", "10", "--command", "wait", "--why", "x")
     assert p.returncode != 0 and "not known" in p.stderr and "Traceback" not in p.stderr
     # a video in videos.parquet is known before it has a clip
-    ds.write("videos", get_schema("videos").table_from_rows(
-        [{"video_id": V, "status": "ok", "frames_decodable": 600}, {"video_id": "NEW", "status": "ok",
-                                                                     "frames_decodable": 100}]))
+    ds.write(
+        "videos",
+        get_schema("videos").table_from_rows(
+            [
+                {"video_id": V, "status": "ok", "frames_decodable": 600},
+                {"video_id": "NEW", "status": "ok", "frames_decodable": 100},
+            ]
+        ),
+    )
     an.add_clip(ds, video_id="NEW", start=0, end=10, command="wait", reason="registered")
     assert validate_dataset(ds.root).ok()
     # a clip whose video videos.parquet does not hold (written some other way) is an error
-    ds.write("videos", get_schema("videos").table_from_rows([{"video_id": V, "status": "ok",
-                                                              "frames_decodable": 600}]))
+    ds.write("videos", get_schema("videos").table_from_rows([{"video_id": V, "status": "ok", "frames_decodable": 600}]))
     rep = validate_dataset(ds.root)
     assert [p.code for p in rep.problems if p.level == "error"] == ["unknown-video"]
     p = run_cli("validate", ds.root)
     assert p.returncode != 0 and "NEW" in p.stdout + p.stderr
 
 
-@pytest.mark.parametrize("command", ["<img src=x onerror=alert(1)>", "righthand <script>x</script>",
-                                     "righthand take\x07cup", "righthand take &amp; cup"])
+@pytest.mark.parametrize(
+    "command",
+    [
+        "<img src=x onerror=alert(1)>",
+        "righthand <script>x</script>",
+        "righthand take\x07cup",
+        "righthand take &amp; cup",
+    ],
+)
 def test_commands_are_words(tmp_path, command):
     ds = make_ds(tmp_path)
     with pytest.raises(EditRefused, match="markup or control characters|not ASCII|one line|control"):
@@ -139,6 +156,7 @@ def test_an_annotator_on_the_team_server_cannot_edit_over_clips_of_others(tmp_pa
 
 
 # -- review states follow their workflow (item 3) ----------------------------------------------------
+
 
 def test_a_person_review_accepts_rejects_or_comments_never_proposes(tmp_path):
     """The issue's probe: a reviewer's ``{"status": "proposed"}`` answered 200 and export then left

@@ -1,5 +1,6 @@
 """House rules the code keeps (issue #11): no function over ~80 lines, no library function with
 more than 8 positional parameters (options after the first few are keyword-only)."""
+
 from __future__ import annotations
 
 import ast
@@ -47,16 +48,36 @@ LAYERS = {
     4: "annotations video actions split features runners",
     5: "annotate",
     6: "review query card report info doctor model torch synthetic examples cli hf annotations.export "
-       "annotations.tools team gaps propose",
+    "annotations.tools team gaps propose",
 }
 #: Third-party modules that may be imported inside a function: optional extras, and heavy
 #: libraries kept out of CLI start-up (a module importing one of them may be imported lazily too).
-LAZY_OK = {"pandas", "ray", "datasets", "duckdb", "starlette", "uvicorn", "httpx", "playwright", "torch", "torchvision",
-           "spacy", "stanza", "nltk", "matplotlib", "pycocoevalcap"}
+LAZY_OK = {
+    "pandas",
+    "ray",
+    "datasets",
+    "duckdb",
+    "starlette",
+    "uvicorn",
+    "httpx",
+    "playwright",
+    "torch",
+    "torchvision",
+    "spacy",
+    "stanza",
+    "nltk",
+    "matplotlib",
+    "pycocoevalcap",
+}
 #: Modules that exist for an optional dependency (the Ray runners, Hugging Face export) or that
 #: bring torch in when used: they may be imported inside the function that needs them.
-LAZY_MODULES = {"v2c_data.runners", "v2c_data.hf", "v2c_data.features.backbones", "v2c_data.features.encode",
-                "v2c_data.features.extract"}
+LAZY_MODULES = {
+    "v2c_data.runners",
+    "v2c_data.hf",
+    "v2c_data.features.backbones",
+    "v2c_data.features.encode",
+    "v2c_data.features.extract",
+}
 #: Function-level imports of plain library modules still waiting to move to the top (a fixed
 #: entry fails below). Empty since the last six moved.
 LAZY_PENDING: set[str] = set()
@@ -77,7 +98,7 @@ def _targets(mod: str, node: ast.ImportFrom | ast.Import) -> list[str]:
     else:
         pkg = mod if MODULES[mod].name == "__init__.py" else mod.rsplit(".", 1)[0]
         if node.level:
-            base = ".".join(pkg.split(".")[:len(pkg.split(".")) - (node.level - 1)])
+            base = ".".join(pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)])
             target = base + ("." + node.module if node.module else "")
         elif (node.module or "").startswith("v2c_data"):
             target = node.module
@@ -96,8 +117,9 @@ def _targets(mod: str, node: ast.ImportFrom | ast.Import) -> list[str]:
     return out
 
 
-def import_graph() -> tuple[dict[str, set[str]], dict[str, set[str]], list[tuple[str, int, list[str]]],
-                            dict[str, set[str]]]:
+def import_graph() -> tuple[
+    dict[str, set[str]], dict[str, set[str]], list[tuple[str, int, list[str]]], dict[str, set[str]]
+]:
     """(every internal import edge, the module-level ones, function-level internal imports,
     module-level third-party top-level names)."""
     edges: dict[str, set[str]] = {m: set() for m in MODULES}
@@ -106,8 +128,9 @@ def import_graph() -> tuple[dict[str, set[str]], dict[str, set[str]], list[tuple
     external: dict[str, set[str]] = {m: set() for m in MODULES}
     for mod, path in MODULES.items():
         tree = ast.parse(path.read_text())
-        inner = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
-                 for n in ast.walk(f)}
+        inner = {
+            id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)) for n in ast.walk(f)
+        }
         for node in ast.walk(tree):
             if not isinstance(node, (ast.Import, ast.ImportFrom)):
                 continue
@@ -133,8 +156,12 @@ def _layer(mod: str) -> int | None:
 def test_every_module_has_a_layer_and_none_imports_upwards():
     edges, _, _, _ = import_graph()
     assert not [m for m in MODULES if m != "v2c_data" and _layer(m) is None], "add new modules to LAYERS"
-    up = sorted(f"{m} -> {t}" for m, ts in edges.items() for t in ts
-                if t != "v2c_data" and m != "v2c_data" and _layer(t) > _layer(m))
+    up = sorted(
+        f"{m} -> {t}"
+        for m, ts in edges.items()
+        for t in ts
+        if t != "v2c_data" and m != "v2c_data" and _layer(t) > _layer(m)
+    )
     assert not up, f"upward imports (see docs/architecture.md): {up}"
     doc = (ROOT / "docs" / "architecture.md").read_text()
     for k, v in LAYERS.items():
@@ -178,7 +205,11 @@ def test_function_level_imports_only_for_optional_or_heavy_dependencies():
 
     def heavy(m: str, seen: set[str]) -> bool:  # m imports (at module level, maybe indirectly) a LAZY_OK library
         seen.add(m)
-        return m in LAZY_MODULES or bool(external[m] & LAZY_OK) or any(heavy(t, seen) for t in top[m] - seen if t != "v2c_data")
+        return (
+            m in LAZY_MODULES
+            or bool(external[m] & LAZY_OK)
+            or any(heavy(t, seen) for t in top[m] - seen if t != "v2c_data")
+        )
 
     bad = {m for m, _, targets in lazy if not any(heavy(t, set()) for t in targets)}
     assert not bad - LAZY_PENDING, f"import these at the top of the module: {sorted(bad - LAZY_PENDING)}"

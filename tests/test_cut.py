@@ -5,6 +5,7 @@ v2c_data.synthetic.indexed), so a clip's frames are checked by what they show, n
 how many there are. Clip files are read back with OpenCV (what torch.py and the review page
 use) and with PyAV (an FFmpeg player): both must see exactly the source's [start, end).
 """
+
 from __future__ import annotations
 
 from fractions import Fraction
@@ -45,8 +46,12 @@ def _write_h264(path: Path, n: int = N, rate: Fraction = Fraction(981, 50)) -> N
     with av.open(str(path), "w") as ct:
         st = ct.add_stream("libx264", rate=rate)
         st.width, st.height, st.pix_fmt = 320, 240, "yuv420p"
-        st.codec_context.options = {"bf": "3", "preset": "veryfast", "crf": "20",
-                                    "x264-params": "keyint=12:min-keyint=12:scenecut=0"}
+        st.codec_context.options = {
+            "bf": "3",
+            "preset": "veryfast",
+            "crf": "20",
+            "x264-params": "keyint=12:min-keyint=12:scenecut=0",
+        }
         for i in range(n):
             for p in st.encode(av.VideoFrame.from_ndarray(index_frame(i), format="bgr24")):
                 ct.mux(p)
@@ -60,8 +65,12 @@ def _write_h264_open_gop(path: Path, n: int = N) -> None:
     with av.open(str(path), "w") as ct:
         st = ct.add_stream("libx264", rate=15)
         st.width, st.height, st.pix_fmt = 320, 240, "yuv420p"
-        st.codec_context.options = {"bf": "3", "preset": "veryfast", "crf": "20",
-                                    "x264-params": "keyint=12:min-keyint=12:scenecut=0:open-gop=1"}
+        st.codec_context.options = {
+            "bf": "3",
+            "preset": "veryfast",
+            "crf": "20",
+            "x264-params": "keyint=12:min-keyint=12:scenecut=0:open-gop=1",
+        }
         for i in range(n):
             for p in st.encode(av.VideoFrame.from_ndarray(index_frame(i), format="bgr24")):
                 ct.mux(p)
@@ -133,8 +142,11 @@ def test_cut_gives_the_source_frames(tmp_path, name):
         assert cap.get(cv2.CAP_PROP_FRAME_COUNT) == e - r.start, (name, r)
         assert abs(cap.get(cv2.CAP_PROP_FPS) - (19.62 if name.startswith("h264") else 15.0)) < 0.01, (name, r)
         cap.release()
-        exact = set(range(r.start, e)) if (res[r.clip_id].mode == "copy" or name in LOSSLESS) else \
-            _whole_gop_frames(keys, r.start, e, N)
+        exact = (
+            set(range(r.start, e))
+            if (res[r.clip_id].mode == "copy" or name in LOSSLESS)
+            else _whole_gop_frames(keys, r.start, e, N)
+        )
         if res[r.clip_id].mode == "smart":
             assert res[r.clip_id].copied == len(_whole_gop_frames(keys, r.start, e, N))
         for i, f in zip(range(r.start, e), got):
@@ -162,7 +174,7 @@ def test_segment_records_mode_and_frames_and_validate_checks_them(tmp_path):
     assert r.failed_videos == [] and r.notices == []
     assert r.clip_files == c["clip_write_mode"].value_counts().to_dict()
     assert set(c["clip_write_mode"]) == {"copy", "smart"}
-    assert c.loc["P03_cam01_P03_tea_1", "clip_write_mode"] == "copy"   # 0-12: one whole GOP
+    assert c.loc["P03_cam01_P03_tea_1", "clip_write_mode"] == "copy"  # 0-12: one whole GOP
     assert c.loc["P03_cam01_P03_tea_2", "clip_write_mode"] == "smart"  # 5-30: both ends re-encoded
     clamped = c.loc["P03_cam01_P03_tea_7"]  # 50-70 in a 62-frame video
     assert (clamped["clip_status"], clamped["end_frame"], clamped["clip_frames"]) == ("clamped", N, N - 50)
@@ -201,8 +213,9 @@ def test_open_gop_source_is_encoded_exactly_and_leaves_no_copied_file(tmp_path):
         pytest.skip("this FFmpeg build has no H.264 encoder to make the source with")
     root = tmp_path / "videos"
     _write_h264_open_gop(root / "vid.mp4")
-    ann = write_iit(tmp_path / "train.txt", [("vid_1", 0, 12, "wait"), ("vid_2", 12, 24, "wait"),
-                                             ("vid_3", 24, 50, "wait")])
+    ann = write_iit(
+        tmp_path / "train.txt", [("vid_1", 0, 12, "wait"), ("vid_2", 12, 24, "wait"), ("vid_3", 24, 50, "wait")]
+    )
     r = segment(tmp_path / "ds", root, layout="flat", write_clips=True, annotations=[ann], fmt="iit-v2c")
     assert len(r.notices) == 1 and "open GOP" in r.notices[0]
     c = Dataset.open(tmp_path / "ds").read_df("clips").set_index("clip_id")
@@ -234,7 +247,8 @@ def test_older_clips_manifest_reads_with_the_new_column_empty(tmp_path):
     path = ds.path("clips")
     t = pq.read_table(path)
     v1 = t.drop_columns(["clip_write_mode"]).replace_schema_metadata(
-        {b"v2c_data.schema": b"clips", b"v2c_data.schema_version": b"1"})
+        {b"v2c_data.schema": b"clips", b"v2c_data.schema_version": b"1"}
+    )
     pq.write_table(v1, path)
     for f in (ds.root / "log").rglob("*"):  # the log would replay the modes: read the v1 snapshot alone
         if f.is_file():

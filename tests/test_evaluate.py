@@ -1,4 +1,5 @@
 """evaluate / predict: coco-caption metrics on known cases, action success, outputs, predict on clips and videos."""
+
 from __future__ import annotations
 
 import json
@@ -12,8 +13,16 @@ import torch
 
 from v2c_data import Dataset
 from v2c_data.errors import ConfigError
-from v2c_data.model.evaluate import (METRICS, caption_scores, evaluate_run, fallback_verbs, paper_row, ptb_tokenize,
-                                     simple_tokenize, verbs_to_actions)
+from v2c_data.model.evaluate import (
+    METRICS,
+    caption_scores,
+    evaluate_run,
+    fallback_verbs,
+    paper_row,
+    ptb_tokenize,
+    simple_tokenize,
+    verbs_to_actions,
+)
 from v2c_data.model.predict import predict
 from v2c_data.model.train import TrainConfig, train_baseline
 from v2c_data.synthetic.features import make_command_dataset, write_synthetic_features
@@ -26,8 +35,12 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 # -- caption metrics on hand-made predictions ---------------------------------------------------
-REFS = {"a": ["righthand carry cup"], "b": ["lefthand pour milk to bowl"], "c": ["wait"],
-        "d": ["bothhand take egg from pan"]}
+REFS = {
+    "a": ["righthand carry cup"],
+    "b": ["lefthand pour milk to bowl"],
+    "c": ["wait"],
+    "d": ["bothhand take egg from pan"],
+}
 
 
 def test_identical_predictions_score_one():
@@ -39,8 +52,9 @@ def test_identical_predictions_score_one():
 
 def test_hand_computed_case():
     # one clip: 2 of 3 unigrams and 1 of 2 bigrams match, no trigram; same length (no brevity penalty)
-    s = caption_scores({"a": ["righthand carry cup"]}, {"a": "righthand carry spatula"}, meteor=False,
-                       tokenizer="simple")
+    s = caption_scores(
+        {"a": ["righthand carry cup"]}, {"a": "righthand carry spatula"}, meteor=False, tokenizer="simple"
+    )
     assert s["BLEU-1"] == pytest.approx(2 / 3, abs=1e-6)
     assert s["BLEU-2"] == pytest.approx(math.sqrt(2 / 3 * 1 / 2), abs=1e-6)
     assert s["BLEU-3"] < 1e-4 and s["BLEU-4"] < 1e-4  # coco's tiny smoothing only
@@ -61,8 +75,9 @@ def test_meteor_and_ptb_with_java():
     notes: list[str] = []
     s = caption_scores(REFS, {k: v[0] for k, v in REFS.items()}, notes=notes)
     assert 0.9 < s["METEOR"] <= 1.0 and notes == []
-    worse = caption_scores(REFS, {"a": "righthand carry spatula", "b": "lefthand pour milk", "c": "wait",
-                                  "d": "garbage"})
+    worse = caption_scores(
+        REFS, {"a": "righthand carry spatula", "b": "lefthand pour milk", "c": "wait", "d": "garbage"}
+    )
     assert worse["METEOR"] < s["METEOR"]
     # the Python tokenizer gives what PTBTokenizer gives for commands, including an empty one
     cmds = ["righthand carry cup", "", "Lefthand, take the EGG.", "wait"]
@@ -86,10 +101,17 @@ def test_bad_inputs():
 
 
 def test_verbs_and_actions():
-    assert fallback_verbs(["bothhand pour milk to cup", "body turn on stove", "wait", "garbage"]) == \
-        ["pour", "turn on", "wait", None]
-    rows = [{"name": "pour", "verb": "pour", "kind": "verb"}, {"name": "turn", "verb": "turn", "kind": "verb"},
-            {"name": "garbage", "verb": None, "kind": "garbage"}]
+    assert fallback_verbs(["bothhand pour milk to cup", "body turn on stove", "wait", "garbage"]) == [
+        "pour",
+        "turn on",
+        "wait",
+        None,
+    ]
+    rows = [
+        {"name": "pour", "verb": "pour", "kind": "verb"},
+        {"name": "turn", "verb": "turn", "kind": "verb"},
+        {"name": "garbage", "verb": None, "kind": "garbage"},
+    ]
     assert verbs_to_actions(["pour", "turn on", None, "sing"], rows) == ["pour", "turn", "garbage", None]
 
 
@@ -119,8 +141,18 @@ def test_evaluate_outputs(trained):
     assert {"epochs", "hidden", "lr", "val"} <= set(m["recipe_differs"])
     t = pq.read_table(res.out_dir / "predictions.parquet")
     assert t.num_rows == 40
-    for col in ("clip_id", "reference", "prediction", "predicted_action", "predicted_action_prob", "action_probs",
-                "command_action", "classifier_correct", "command_correct", "log_prob"):
+    for col in (
+        "clip_id",
+        "reference",
+        "prediction",
+        "predicted_action",
+        "predicted_action_prob",
+        "action_probs",
+        "command_action",
+        "classifier_correct",
+        "command_correct",
+        "log_prob",
+    ):
         assert col in t.column_names
     d = t.to_pydict()
     probs = np.array(d["action_probs"])
@@ -132,8 +164,9 @@ def test_evaluate_outputs(trained):
     clips = ds.read_df("clips").set_index("clip_id")
     assert [clips.loc[c, "command"] for c in d["clip_id"]] == d["reference"]
     # BLEU recomputed from the file agrees
-    again = caption_scores({c: [r] for c, r in zip(d["clip_id"], d["reference"])},
-                           dict(zip(d["clip_id"], d["prediction"])), meteor=False)
+    again = caption_scores(
+        {c: [r] for c, r in zip(d["clip_id"], d["reference"])}, dict(zip(d["clip_id"], d["prediction"])), meteor=False
+    )
     assert again["BLEU-4"] == pytest.approx(m["BLEU-4"])
     per_class = (res.out_dir / "per_class.csv").read_text().splitlines()
     assert per_class[0].replace('"', "") == "action,clips,classifier_accuracy,command_accuracy"
@@ -227,20 +260,36 @@ def test_cli_predict_video_rebuilds_the_cnn_from_the_store(tmp_path, monkeypatch
     import_annotations(tmp_path / "ds", s.annotation_files, "iit-v2c")
     ds = Dataset.open(tmp_path / "ds")
     tag_actions_simply(ds)
-    r = extract.extract_features(ds, cnn="resnet50", weights="none", frames=3, videos=s.flat_root, name="rn",
-                                 warn=lambda m: None)
+    r = extract.extract_features(
+        ds, cnn="resnet50", weights="none", frames=3, videos=s.flat_root, name="rn", warn=lambda m: None
+    )
     assert not r.failed
     run = train_baseline(ds, TrainConfig("rn", epochs=1, val="none", hidden=16, tcn_channels=(16, 8), fc=8))
     clip = s.clips[1]
-    res = CliRunner().invoke(cli, ["predict", "--run", str(run.run_dir), "--video", str(s.videos[clip.video_id]),
-                                   "--start", str(clip.start), "--end", str(clip.end), "--json"])
+    res = CliRunner().invoke(
+        cli,
+        [
+            "predict",
+            "--run",
+            str(run.run_dir),
+            "--video",
+            str(s.videos[clip.video_id]),
+            "--start",
+            str(clip.start),
+            "--end",
+            str(clip.end),
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     got = json.loads(res.output)
     want = predict(run.run_dir, clip=clip.clip_id)
     assert got["command"] == want.command and got["real_frames"] == want.real_frames == 3
     assert np.allclose([a["probability"] for a in got["actions"]], [p for _, p in want.actions], atol=1e-3)
-    res = CliRunner().invoke(cli, ["predict", "--run", str(run.run_dir), "--video", str(s.videos[clip.video_id]),
-                                   "--start", "5", "--end", "5"])
+    res = CliRunner().invoke(
+        cli,
+        ["predict", "--run", str(run.run_dir), "--video", str(s.videos[clip.video_id]), "--start", "5", "--end", "5"],
+    )
     assert res.exit_code == 1 and "empty" in res.output
 
 

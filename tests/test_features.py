@@ -1,6 +1,7 @@
 """extract-features / import-features: frames fed to the CNN, shapes per CNN, padding and
 masks, failures, resume after SIGKILL, no recomputation, settings kept apart, weights,
 import of released .npy features. Random weights only (no network here)."""
+
 from __future__ import annotations
 
 import doctest
@@ -19,9 +20,16 @@ from torch import nn
 from conftest import read_video_frames, run_cli, sigkill_when, write_iit
 from v2c_data import Dataset, open_features
 from v2c_data.errors import ConfigError, FeatureError
-from v2c_data.features.backbones import (CNNS, SPECS, Backbone, build_backbone, load_backbone, resolve_weights)
-from v2c_data.features.extract import (DEVICES, DTYPES, PRECISIONS, clip_input, default_feature_name,
-                                       extract_features, preprocess)
+from v2c_data.features.backbones import CNNS, SPECS, Backbone, build_backbone, load_backbone, resolve_weights
+from v2c_data.features.extract import (
+    DEVICES,
+    DTYPES,
+    PRECISIONS,
+    clip_input,
+    default_feature_name,
+    extract_features,
+    preprocess,
+)
 from v2c_data.features.import_npy import import_npy_features
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.sampling import IMAGENET_MEAN_BGR, sample_frame_indices
@@ -38,10 +46,9 @@ def pool_backbone(size: tuple[int, int] = (32, 32)) -> Backbone:
     return Backbone("pool", nn.Sequential(nn.AdaptiveAvgPool2d(4), nn.Flatten()), 48, size, layer="4x4 mean")
 
 
-
-
-def reference(frames_bgr: list[np.ndarray], start: int, end: int, n: int, b: Backbone,
-              mean_bgr=IMAGENET_MEAN_BGR) -> np.ndarray:
+def reference(
+    frames_bgr: list[np.ndarray], start: int, end: int, n: int, b: Backbone, mean_bgr=IMAGENET_MEAN_BGR
+) -> np.ndarray:
     """What the features of clip [start, end) must be, from frames read directly."""
     idx = sample_frame_indices(start, end, n).indices
     h, w = frames_bgr[0].shape[:2]
@@ -55,8 +62,9 @@ def reference(frames_bgr: list[np.ndarray], start: int, end: int, n: int, b: Bac
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory):
     """3 synthetic videos (flat layout), 4 clips each, some shorter than 8 frames."""
-    return make_synthetic(tmp_path_factory.mktemp("raw"), n_videos=3, clips_per_video=4, seed=3, min_len=3,
-                          max_len=30, layouts=("flat",))
+    return make_synthetic(
+        tmp_path_factory.mktemp("raw"), n_videos=3, clips_per_video=4, seed=3, min_len=3, max_len=30, layouts=("flat",)
+    )
 
 
 def make_ds(path: Path, synth) -> Path:
@@ -90,9 +98,11 @@ def test_sampled_frames_padding_and_shared_frames(tmp_path, synth):
     vid_a, vid_b = sorted(synth.videos)[:2]
     la = video_len(synth, vid_a)
     recs = [(c.clip_id, c.start, c.end, c.command) for c in synth.clips if c.video_id in (vid_a, vid_b)]
-    recs += [(f"{vid_a}_90", 0, la - 1, "righthand take cup"),        # long: spans the whole video
-             (f"{vid_a}_91", 5, 8, "wait"),                          # 3 frames: padded
-             (f"{vid_a}_92", 5, 13, "wait")]                         # shares frames 5..7 with _91
+    recs += [
+        (f"{vid_a}_90", 0, la - 1, "righthand take cup"),  # long: spans the whole video
+        (f"{vid_a}_91", 5, 8, "wait"),  # 3 frames: padded
+        (f"{vid_a}_92", 5, 13, "wait"),
+    ]  # shares frames 5..7 with _91
     ann = write_iit(tmp_path / "ann" / "train.txt", recs)
     ds = tmp_path / "ds"
     import_annotations(ds, [ann], "iit-v2c")
@@ -103,7 +113,8 @@ def test_sampled_frames_padding_and_shared_frames(tmp_path, synth):
     per_video: dict[str, set[int]] = {}
     for cid, s, e, _ in recs:
         per_video.setdefault(cid.rsplit("_", 1)[0], set()).update(
-            int(i) for i in sample_frame_indices(s, e, n).indices if i >= 0)
+            int(i) for i in sample_frame_indices(s, e, n).indices if i >= 0
+        )
     assert r.frames_computed == sum(len(v) for v in per_video.values()) + 1
 
     fs = open_features(ds, r.name)
@@ -139,9 +150,10 @@ def test_sampled_frames_padding_and_shared_frames(tmp_path, synth):
         np.testing.assert_array_equal(arr[k], arr2[idx2.index(i)])
 
 
-@pytest.mark.parametrize("cnn,dim,size,dtype", [("resnet50", 2048, 224, "float16"),
-                                                ("vgg16", 4096, 224, "float32"),
-                                                ("inception_v3", 2048, 299, "float32")])
+@pytest.mark.parametrize(
+    "cnn,dim,size,dtype",
+    [("resnet50", 2048, 224, "float16"), ("vgg16", 4096, 224, "float32"), ("inception_v3", 2048, 299, "float32")],
+)
 def test_cnn_output_shapes_and_dtypes(tmp_path, synth, cnn, dim, size, dtype):
     ds = make_ds(tmp_path / "ds", synth)
     clip = next(c for c in synth.clips if c.end - c.start >= 2)
@@ -154,8 +166,9 @@ def test_cnn_output_shapes_and_dtypes(tmp_path, synth, cnn, dim, size, dtype):
     h = torch.nn.modules.module.register_module_forward_pre_hook(first_input)
     try:
         with pytest.warns(UserWarning, match="RANDOMLY INITIALISED"):
-            r = extract_features(ds, cnn, weights="none", frames=2, clips=[clip.clip_id], dtype=dtype,
-                                 videos=synth.flat_root)
+            r = extract_features(
+                ds, cnn, weights="none", frames=2, clips=[clip.clip_id], dtype=dtype, videos=synth.flat_root
+            )
     finally:
         h.remove()
     assert seen == [(2, 3, size, size)]
@@ -188,17 +201,19 @@ def test_failures_recorded_rest_goes_on_exit_code(tmp_path, synth):
     (videos / "P51_cam01_P51_tea.avi").write_bytes(b"not a video at all" * 100)
     vid = sorted(synth.videos)[0]
     n_frames = video_len(synth, vid)
-    ann = write_iit(tmp_path / "ann" / "train.txt", [
-        (f"{vid}_1", 0, 12, "righthand take cup"),
-        (f"{vid}_2", 12, 14, "wait"),
-        (f"{vid}_3", n_frames - 2, n_frames + 40, "righthand carry cup"),   # runs past the end
-        ("P50_cam01_P50_tea_1", 0, 20, "wait"),                             # no such video
-        ("P51_cam01_P51_tea_1", 0, 20, "wait"),                             # unreadable
-    ])
+    ann = write_iit(
+        tmp_path / "ann" / "train.txt",
+        [
+            (f"{vid}_1", 0, 12, "righthand take cup"),
+            (f"{vid}_2", 12, 14, "wait"),
+            (f"{vid}_3", n_frames - 2, n_frames + 40, "righthand carry cup"),  # runs past the end
+            ("P50_cam01_P50_tea_1", 0, 20, "wait"),  # no such video
+            ("P51_cam01_P51_tea_1", 0, 20, "wait"),  # unreadable
+        ],
+    )
     ds = tmp_path / "ds"
     import_annotations(ds, [ann], "iit-v2c")
-    p = run_cli("extract-features", ds, "--weights", "none", "--frames", "2", "--precision", "bf16",
-                "--videos", videos)
+    p = run_cli("extract-features", ds, "--weights", "none", "--frames", "2", "--precision", "bf16", "--videos", videos)
     assert p.returncode == 1, p.stderr
     assert "3 failed" in p.stdout and "RANDOMLY INITIALISED" in p.stderr
     fs = open_features(ds, "resnet50-f2-bf16-random")
@@ -212,14 +227,16 @@ def test_failures_recorded_rest_goes_on_exit_code(tmp_path, synth):
     # rerun: nothing to do (failures are not retried unless asked), still not ok
     again = extract_features(ds, "resnet50", weights="none", frames=2, precision="bf16", videos=videos, warn=quiet)
     assert again.nothing_to_do and again.failed_earlier == 3 and again.already_done == 2 and not again.ok
-    retry = extract_features(ds, "resnet50", weights="none", frames=2, precision="bf16", videos=videos, warn=quiet,
-                             retry_failed=True)
+    retry = extract_features(
+        ds, "resnet50", weights="none", frames=2, precision="bf16", videos=videos, warn=quiet, retry_failed=True
+    )
     assert set(retry.failed) == set(failures) and retry.computed == 0
 
 
 def test_uses_videos_parquet_after_segment(tmp_path):
-    s = make_synthetic(tmp_path / "raw", n_videos=2, clips_per_video=2, seed=5, min_len=6, max_len=12,
-                       layouts=("breakfast",))
+    s = make_synthetic(
+        tmp_path / "raw", n_videos=2, clips_per_video=2, seed=5, min_len=6, max_len=12, layouts=("breakfast",)
+    )
     vid = sorted(s.videos)[0]
     n_frames = video_len(s, vid)
     recs = [(c.clip_id, c.start, c.end, c.command) for c in s.clips]
@@ -231,8 +248,9 @@ def test_uses_videos_parquet_after_segment(tmp_path):
     assert r.ok and r.computed == len(recs)
     arr, mask = open_features(ds, r.name).get(f"{vid}_9")
     assert mask.sum() == 4
-    np.testing.assert_allclose(arr, reference(read_video_frames(s.videos[vid]), n_frames - 4, n_frames, 6, pool_backbone()),
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        arr, reference(read_video_frames(s.videos[vid]), n_frames - 4, n_frames, 6, pool_backbone()), atol=1e-5
+    )
 
 
 def test_no_video_root_is_a_clear_error(tmp_path, synth):
@@ -245,27 +263,55 @@ def test_no_video_root_is_a_clear_error(tmp_path, synth):
 def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path, synth):
     clips = [c for c in synth.clips if c.video_id in sorted(synth.videos)[:2]][:6]
     ds = tmp_path / "ds"
-    import_annotations(ds, [write_iit(tmp_path / "ann" / "train.txt",
-                                      [(c.clip_id, c.start, c.end, c.command) for c in clips])], "iit-v2c")
+    import_annotations(
+        ds,
+        [write_iit(tmp_path / "ann" / "train.txt", [(c.clip_id, c.start, c.end, c.command) for c in clips])],
+        "iit-v2c",
+    )
     total = len(clips)
     # one clip per batch and per shard: the kill lands between two committed shards
-    args = [sys.executable, "-m", "v2c_data.cli.main", "extract-features", str(ds), "--weights", "none",
-            "--frames", "4", "--batch-size", "4", "--shard-size", "1", "--videos", str(synth.flat_root),
-            "--name", "run", "--precision", "fp32"]  # the library's default, resumed below
+    args = [
+        sys.executable,
+        "-m",
+        "v2c_data.cli.main",
+        "extract-features",
+        str(ds),
+        "--weights",
+        "none",
+        "--frames",
+        "4",
+        "--batch-size",
+        "4",
+        "--shard-size",
+        "1",
+        "--videos",
+        str(synth.flat_root),
+        "--name",
+        "run",
+        "--precision",
+        "fp32",
+    ]  # the library's default, resumed below
     store = ds / "features" / "run"
-    p = sigkill_when(args, lambda: bool(list(store.glob("shard-*.json"))), stderr_path=tmp_path / "stderr.txt",
-                     timeout=180, poll=0.005)
+    p = sigkill_when(
+        args,
+        lambda: bool(list(store.glob("shard-*.json"))),
+        stderr_path=tmp_path / "stderr.txt",
+        timeout=180,
+        poll=0.005,
+    )
     assert p.returncode == -signal.SIGKILL
     partial = open_features(ds, "run")
     done_before = len(partial.clip_ids)
     assert 0 < done_before < total
     assert not (store / "index.parquet").exists() and not partial.meta["complete"]
 
-    r = extract_features(ds, "resnet50", weights="none", frames=4, batch_size=16, videos=synth.flat_root,
-                         name="run", warn=quiet)
+    r = extract_features(
+        ds, "resnet50", weights="none", frames=4, batch_size=16, videos=synth.flat_root, name="run", warn=quiet
+    )
     assert r.already_done == done_before and r.computed == total - done_before and r.ok
-    ref = extract_features(ds, "resnet50", weights="none", frames=4, batch_size=16, videos=synth.flat_root,
-                           name="straight", warn=quiet)
+    ref = extract_features(
+        ds, "resnet50", weights="none", frames=4, batch_size=16, videos=synth.flat_root, name="straight", warn=quiet
+    )
     assert ref.computed == total
     a, b = open_features(ds, "run"), open_features(ds, "straight")
     assert a.clip_ids == b.clip_ids == sorted(c.clip_id for c in clips)
@@ -301,10 +347,12 @@ def test_settings_kept_apart(tmp_path, synth):
     with pytest.raises(FeatureError, match="other settings.*frames"):
         extract_features(ds, b, frames=6, name="pool-f4", videos=synth.flat_root, warn=quiet)
     assert open_features(ds, "pool-f4").frames == 4  # untouched
+
     # a custom CNN with other weights under the same name is refused too
     def lin(seed: int) -> Backbone:
         torch.manual_seed(seed)
         return Backbone("lin", nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Linear(3, 2)), 2, (8, 8))
+
     extract_features(ds, lin(0), frames=2, videos=synth.flat_root, warn=quiet)
     with pytest.raises(FeatureError, match="other settings.*weights"):
         extract_features(ds, lin(1), frames=2, videos=synth.flat_root, warn=quiet)
@@ -355,6 +403,7 @@ def resnet_state(tmp_path_factory) -> Path:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(7)
         import torchvision
+
         m = torchvision.models.resnet50(weights=None)
     p = tmp_path_factory.mktemp("w") / "my-resnet50.pth"
     torch.save({k: v for k, v in m.state_dict().items() if not k.startswith("fc.")}, p)
@@ -410,11 +459,14 @@ def test_imagenet_weights_offline_message_and_cache(tmp_path, monkeypatch, resne
 # -- import of released features --------------------------------------------------------------
 @pytest.fixture
 def npy_ds(tmp_path):
-    ann = write_iit(tmp_path / "ann" / "train.txt", [
-        ("P03_cam01_P03_coffee_1", 0, 45, "righthand take cup"),
-        ("P03_cam01_P03_coffee_2", 45, 57, "righthand carry cup"),  # 12 frames < 30
-        ("P03_cam01_P03_coffee_3", 57, 120, "wait"),
-    ])
+    ann = write_iit(
+        tmp_path / "ann" / "train.txt",
+        [
+            ("P03_cam01_P03_coffee_1", 0, 45, "righthand take cup"),
+            ("P03_cam01_P03_coffee_2", 45, 57, "righthand carry cup"),  # 12 frames < 30
+            ("P03_cam01_P03_coffee_3", 57, 120, "wait"),
+        ],
+    )
     ds = tmp_path / "ds"
     import_annotations(ds, [ann], "iit-v2c")
     src = tmp_path / "released"
@@ -458,14 +510,17 @@ def test_import_npy_unknown_clips(npy_ds):
     assert p.returncode == 1 and "P99_cam01_P99_tea_1.npy" in p.stderr
 
 
-@pytest.mark.parametrize("bad,match", [
-    (np.zeros((29, 16), np.float32), r"coffee_2\.npy: shape \(29, 16\) differs from \(30, 16\)"),
-    (np.zeros((30, 16, 1), np.float32), r"coffee_2\.npy: array of shape \(30, 16, 1\); expected 2-D"),
-    (np.array([["a"] * 16] * 30), r"coffee_2\.npy: dtype <U1 is not numeric"),
-    (np.zeros((30, 16), bool), r"coffee_2\.npy: dtype bool is not numeric"),
-    (np.array([[None] * 16] * 30, dtype=object), r"coffee_2\.npy: holds Python objects"),
-    (np.full((30, 16), np.nan, np.float32), r"coffee_2\.npy: contains NaN"),
-])
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        (np.zeros((29, 16), np.float32), r"coffee_2\.npy: shape \(29, 16\) differs from \(30, 16\)"),
+        (np.zeros((30, 16, 1), np.float32), r"coffee_2\.npy: array of shape \(30, 16, 1\); expected 2-D"),
+        (np.array([["a"] * 16] * 30), r"coffee_2\.npy: dtype <U1 is not numeric"),
+        (np.zeros((30, 16), bool), r"coffee_2\.npy: dtype bool is not numeric"),
+        (np.array([[None] * 16] * 30, dtype=object), r"coffee_2\.npy: holds Python objects"),
+        (np.full((30, 16), np.nan, np.float32), r"coffee_2\.npy: contains NaN"),
+    ],
+)
 def test_import_npy_mismatches_name_the_file(npy_ds, bad, match):
     ds, src, _ = npy_ds
     np.save(src / "P03_cam01_P03_coffee_2.npy", bad, allow_pickle=True)

@@ -1,5 +1,6 @@
 """Paper fidelity (issue 14): the recipe, the first hidden state, Table 2's success rates,
 verb-less commands, and the flags that pick the other readings of the paper."""
+
 from __future__ import annotations
 
 import json
@@ -26,9 +27,22 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 # The numbers of the paper (V2CNet, "Implementation"), written out here on purpose, not read
 # from the code under test.
-PAPER = {"train_split": "train", "val": "none", "epochs": 300, "optimizer": "adam", "lr": 1e-4, "batch_size": 16,
-         "evaluate_checkpoint": "last", "rnn": "lstm", "hidden": 512, "init_state": "uniform", "init_range": 0.1,
-         "max_words": 30, "tcn_channels": [2048, 1024, 512], "fc": 256}
+PAPER = {
+    "train_split": "train",
+    "val": "none",
+    "epochs": 300,
+    "optimizer": "adam",
+    "lr": 1e-4,
+    "batch_size": 16,
+    "evaluate_checkpoint": "last",
+    "rnn": "lstm",
+    "hidden": 512,
+    "init_state": "uniform",
+    "init_range": 0.1,
+    "max_words": 30,
+    "tcn_channels": [2048, 1024, 512],
+    "fc": 256,
+}
 
 
 @pytest.fixture(scope="module")
@@ -39,16 +53,20 @@ def ds(tmp_path_factory):
 
 
 def model_cfg(**kw) -> ModelConfig:
-    base = dict(feature_dim=12, frames=30, vocab_size=9, num_classes=3, hidden=16, embed=16, tcn_channels=(8, 8, 4),
-                fc=8)
+    base = dict(
+        feature_dim=12, frames=30, vocab_size=9, num_classes=3, hidden=16, embed=16, tcn_channels=(8, 8, 4), fc=8
+    )
     return ModelConfig(**{**base, **kw})
 
 
 def batch(b: int = 3):
     g = torch.Generator().manual_seed(1)
-    return (torch.randn(b, 30, 12, generator=g), torch.ones(b, 30, dtype=torch.bool),
-            torch.tensor([[1, 4, 5, 0], [1, 6, 0, 0], [1, 7, 8, 4]][:b]), torch.tensor([[4, 5, 2, 0], [6, 2, 0, 0],
-                                                                                         [7, 8, 4, 2]][:b]))
+    return (
+        torch.randn(b, 30, 12, generator=g),
+        torch.ones(b, 30, dtype=torch.bool),
+        torch.tensor([[1, 4, 5, 0], [1, 6, 0, 0], [1, 7, 8, 4]][:b]),
+        torch.tensor([[4, 5, 2, 0], [6, 2, 0, 0], [7, 8, 4, 2]][:b]),
+    )
 
 
 # -- the recipe -------------------------------------------------------------------------------
@@ -58,8 +76,14 @@ def test_defaults_are_the_paper_recipe():
     assert r["name"] == "paper" and r["differs"] == {} and r["values"] == PAPER
     assert PAPER_RECIPE == PAPER
     m = ModelConfig(2048, 30, 100, num_classes=46)
-    assert (m.init_state, m.init_range, m.hidden, m.rnn, m.word_input, m.pool_last) == \
-        ("uniform", 0.1, 512, "lstm", "embedding", True)
+    assert (m.init_state, m.init_range, m.hidden, m.rnn, m.word_input, m.pool_last) == (
+        "uniform",
+        0.1,
+        512,
+        "lstm",
+        "embedding",
+        True,
+    )
 
 
 def test_recipe_recorded_in_the_run_and_named_by_evaluate(ds):
@@ -79,8 +103,7 @@ def test_recipe_recorded_in_the_run_and_named_by_evaluate(ds):
     m = evaluate_run(ds, "recipe", meteor=False, tokenizer="simple").metrics
     assert m["checkpoint"] == "last.pt" and m["epoch"] == 2
     assert m["recipe"] == "custom" and set(m["recipe_differs"]) == set(rec["differs"])
-    res = CliRunner().invoke(cli, ["evaluate", str(ds.root), "--run", "recipe", "--no-meteor"],
-                             env={"COLUMNS": "200"})
+    res = CliRunner().invoke(cli, ["evaluate", str(ds.root), "--run", "recipe", "--no-meteor"], env={"COLUMNS": "200"})
     assert res.exit_code == 0, res.output
     text = " ".join(res.output.split())  # rich wraps the table title
     assert "last.pt = epoch 2, recipe custom" in text and "recipe differs from the paper's" in text
@@ -88,8 +111,21 @@ def test_recipe_recorded_in_the_run_and_named_by_evaluate(ds):
 
 
 def test_cli_recipe_paper_refuses_other_values(ds):
-    res = CliRunner().invoke(cli, ["train-baseline", str(ds.root), "--features", "synth", "--recipe", "paper",
-                                   "--epochs", "2", "--val", "holdout"])
+    res = CliRunner().invoke(
+        cli,
+        [
+            "train-baseline",
+            str(ds.root),
+            "--features",
+            "synth",
+            "--recipe",
+            "paper",
+            "--epochs",
+            "2",
+            "--val",
+            "holdout",
+        ],
+    )
     assert res.exit_code == 2 and "--epochs 2 (paper: 300)" in res.output and "--val holdout" in res.output
 
 
@@ -138,8 +174,10 @@ def test_initial_state_is_used_and_saved(ds):
     # the drawn state is the first hx of both LSTMs (captured where they are called), for every clip:
     # over 30 frames its effect on the word logits decays to rounding noise, so it is checked at the source
     seen: dict[str, list] = {"rnn1": [], "rnn2": []}
-    hooks = [getattr(m, name).register_forward_pre_hook(lambda mod, args, name=name: seen[name].append(args[1]))
-             for name in seen]
+    hooks = [
+        getattr(m, name).register_forward_pre_hook(lambda mod, args, name=name: seen[name].append(args[1]))
+        for name in seen
+    ]
     m(x, mask, w)
     for name, layer in (("rnn1", 1), ("rnn2", 2)):
         h0, c0 = seen[name][0]  # the first call of the layer: its first hidden and cell state
@@ -191,13 +229,32 @@ def test_success_rates_on_hand_made_predictions():
 
 
 # -- verb-less commands ------------------------------------------------------------------------------
-VERBLESS = ["righthand fridge", "bothhand cup and chocolate", "lefthand milk", "righthand water", "bothhand pan",
-            "righthand plate and knife", "bothhand bowl and spoon", "righthand and lefthand sugar", "left hand salt",
-            "righthand egg and pan and cup", "righthand juice"]
-REAL = {"righthand juice orange": "juice", "righthand pour milk": "pour", "righthand spread butter": "spread",
-        "lefthand pour juice to cup": "pour", "righthand pour": "pour", "body turn": "turn", "wait": "wait",
-        "lefthand spread": "spread", "righthand open fridge": "open", "bothhand stir egg": "stir",
-        "righthand butter bread": "butter"}
+VERBLESS = [
+    "righthand fridge",
+    "bothhand cup and chocolate",
+    "lefthand milk",
+    "righthand water",
+    "bothhand pan",
+    "righthand plate and knife",
+    "bothhand bowl and spoon",
+    "righthand and lefthand sugar",
+    "left hand salt",
+    "righthand egg and pan and cup",
+    "righthand juice",
+]
+REAL = {
+    "righthand juice orange": "juice",
+    "righthand pour milk": "pour",
+    "righthand spread butter": "spread",
+    "lefthand pour juice to cup": "pour",
+    "righthand pour": "pour",
+    "body turn": "turn",
+    "wait": "wait",
+    "lefthand spread": "spread",
+    "righthand open fridge": "open",
+    "bothhand stir egg": "stir",
+    "righthand butter bread": "butter",
+}
 
 
 def test_verbless_commands_get_no_verb_and_real_verbs_stay():
@@ -207,10 +264,16 @@ def test_verbless_commands_get_no_verb_and_real_verbs_stay():
         assert got[c].verb is None and got[c].status == "no_verb" and got[c].flags == ("no_verb",), c
     assert {c: got[c].verb for c in REAL} == REAL
     # each alone too: the lexicon (pour: a verb only) and the body agent need no other command
-    alone = {c: extract_verbs([c], t)[0].verb for c in ("righthand pour", "body turn", "righthand cup",
-                                                         "bothhand cup and chocolate")}
-    assert alone == {"righthand pour": "pour", "body turn": "turn", "righthand cup": None,
-                     "bothhand cup and chocolate": None}
+    alone = {
+        c: extract_verbs([c], t)[0].verb
+        for c in ("righthand pour", "body turn", "righthand cup", "bothhand cup and chocolate")
+    }
+    assert alone == {
+        "righthand pour": "pour",
+        "body turn": "turn",
+        "righthand cup": None,
+        "bothhand cup and chocolate": None,
+    }
     # a lone word the tagger reads as a verb where a noun could stand, never a noun in the data
     # (the release's 'bothhand search'); a noun by use stays verb-less though the tagger agrees
     with_search = {r.command: r.verb for r in extract_verbs(VERBLESS + list(REAL) + ["bothhand search"], t)}
@@ -225,8 +288,9 @@ def test_verbless_commands_get_no_verb_and_real_verbs_stay():
 
 def test_class_inventory_holds_verbs_only(tmp_path):
     cmds = VERBLESS + list(REAL) + ["garbage"]
-    (tmp_path / "train.txt").write_text("".join(f"P03_cam01_P03_coffee_{i + 1}\n{10 * i} {10 * i + 10}\n{c}\n\n"
-                                                for i, c in enumerate(cmds)))
+    (tmp_path / "train.txt").write_text(
+        "".join(f"P03_cam01_P03_coffee_{i + 1}\n{10 * i} {10 * i + 10}\n{c}\n\n" for i, c in enumerate(cmds))
+    )
     import_annotations(tmp_path / "ds", [tmp_path / "train.txt"], "iit-v2c")
     r = tag_actions(tmp_path / "ds", tagger="spacy")
     names = [a["name"] for a in r.actions]
@@ -236,8 +300,11 @@ def test_class_inventory_holds_verbs_only(tmp_path):
     # generated commands are classed with the same guard (the dataset's verbs are the evidence)
     from v2c_data.actions.tag import actions_for_commands
 
-    assert actions_for_commands(tmp_path / "ds", ["righthand cup", "bothhand spread", "righthand pour"]) == \
-        ["garbage", "spread", "pour"]
+    assert actions_for_commands(tmp_path / "ds", ["righthand cup", "bothhand spread", "righthand pour"]) == [
+        "garbage",
+        "spread",
+        "pour",
+    ]
 
 
 # -- the flags of the other readings ----------------------------------------------------------------
@@ -279,15 +346,41 @@ def test_word_input_onehot_is_fixed_one_hot():
 
 
 def test_flags_reach_the_run_through_the_cli(ds):
-    res = CliRunner().invoke(cli, ["train-baseline", str(ds.root), "--features", "synth", "--epochs", "1",
-                                   "--hidden", "16", "--tcn-channels", "16,16,8", "--fc", "8", "--run", "flags",
-                                   "--pool-last", "off", "--init-state", "zeros", "--word-input", "onehot",
-                                   "--threads", "1"])
+    res = CliRunner().invoke(
+        cli,
+        [
+            "train-baseline",
+            str(ds.root),
+            "--features",
+            "synth",
+            "--epochs",
+            "1",
+            "--hidden",
+            "16",
+            "--tcn-channels",
+            "16,16,8",
+            "--fc",
+            "8",
+            "--run",
+            "flags",
+            "--pool-last",
+            "off",
+            "--init-state",
+            "zeros",
+            "--word-input",
+            "onehot",
+            "--threads",
+            "1",
+        ],
+    )
     assert res.exit_code == 0, res.output
     run = ds.root / "runs" / "flags"
     conf = json.loads((run / "config.json").read_text())
-    assert (conf["model"]["pool_last"], conf["model"]["init_state"], conf["model"]["word_input"]) == \
-        (False, "zeros", "onehot")
+    assert (conf["model"]["pool_last"], conf["model"]["init_state"], conf["model"]["word_input"]) == (
+        False,
+        "zeros",
+        "onehot",
+    )
     assert conf["model"]["embed"] == conf["model"]["vocab_size"]
     assert {"init_state", "init_range"} <= set(conf["recipe"]["differs"])
     model, *_ = load_run_model(run, "last")
@@ -311,8 +404,8 @@ def test_readme_reproducing_section_matches_docs():
 
     root = Path(__file__).resolve().parents[1]
     readme, docs = (root / "README.md").read_text(), (root / "docs" / "reproduce.md").read_text()
-    section = readme[readme.index("## Reproducing the paper"):]
-    section = section[:section.index("\n## ", 5)]
+    section = readme[readme.index("## Reproducing the paper") :]
+    section = section[: section.index("\n## ", 5)]
 
     def rows(text: str, header: str) -> list[str]:
         start = text.index(header)

@@ -1,4 +1,5 @@
 """The annotation-format registry: a new format is one module (found by the package) plus its test."""
+
 from __future__ import annotations
 
 import textwrap
@@ -64,8 +65,17 @@ def tsv_registered(tmp_path, monkeypatch):
 
 
 def test_builtin_formats_come_from_their_modules():
-    assert annotations.FORMATS == ("iit-v2c", "breakfast-segments", "breakfast-framewise", "csv", "jsonl",
-                                   "elan", "label-studio", "hf", "via")  # the tools' formats (issue #16) after
+    assert annotations.FORMATS == (
+        "iit-v2c",
+        "breakfast-segments",
+        "breakfast-framewise",
+        "csv",
+        "jsonl",
+        "elan",
+        "label-studio",
+        "hf",
+        "via",
+    )  # the tools' formats (issue #16) after
     assert all(f.description for f in annotations.REGISTRY.values())
     choices = cli.commands["import"].params
     fmt = next(p for p in choices if p.name == "fmt")

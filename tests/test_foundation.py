@@ -1,4 +1,5 @@
 """Dataset directory, schemas, import / export / validate / info, CLI behaviour."""
+
 from __future__ import annotations
 
 import json
@@ -65,7 +66,9 @@ def test_reimport_changes_nothing_and_more_files_add(tmp_path, iit_files):
 def test_conflicting_clip_names_both_sources(tmp_path, iit_files):
     ds = tmp_path / "ds"
     import_annotations(ds, iit_files, "iit-v2c")
-    other = write_iit(tmp_path / "more" / "train_extra.txt", [("P03_cam01_P03_coffee_1", 0, 41, "lefthand take spatula")])
+    other = write_iit(
+        tmp_path / "more" / "train_extra.txt", [("P03_cam01_P03_coffee_1", 0, 41, "lefthand take spatula")]
+    )
     before = (ds / "clips.parquet").read_bytes()
     with pytest.raises(AnnotationError) as e:
         import_annotations(ds, [other], "iit-v2c")
@@ -219,12 +222,14 @@ def test_csv_bad_rows(tmp_path):
 def test_csv_quoted_newlines_keep_line_numbers(tmp_path):
     """A quoted field may hold a newline (RFC 4180); errors still name the line a record starts on."""
     f = tmp_path / "mine.csv"
-    f.write_text('clip_id,start_frame,end_frame,command,action\n'
-                 'v_1,0,10,"righthand carry cup","carry, checked\nby hand"\n'   # lines 2-3: good
-                 'v_2,10,20,righthand take cup,\n'                               # line 4: good
-                 'v_3,30,20,wait,\n'                                             # line 5: start >= end
-                 'v_4,0,5,"righthand\ncarry",\n'                                 # lines 6-7: command spans lines
-                 'v_5,0,5,wait,\n')                                              # line 8: good
+    f.write_text(
+        "clip_id,start_frame,end_frame,command,action\n"
+        'v_1,0,10,"righthand carry cup","carry, checked\nby hand"\n'  # lines 2-3: good
+        "v_2,10,20,righthand take cup,\n"  # line 4: good
+        "v_3,30,20,wait,\n"  # line 5: start >= end
+        'v_4,0,5,"righthand\ncarry",\n'  # lines 6-7: command spans lines
+        "v_5,0,5,wait,\n"
+    )  # line 8: good
     with pytest.raises(AnnotationError) as e:
         import_annotations(tmp_path / "ds", [f], "csv")
     problems = sorted((loc.line, msg) for loc, msg in e.value.problems)
@@ -238,8 +243,10 @@ def test_csv_quoted_newlines_keep_line_numbers(tmp_path):
 
 def test_jsonl_bad_rows(tmp_path):
     f = tmp_path / "mine.jsonl"
-    f.write_text('{"clip_id": "v_1", "start_frame": 0, "end_frame": 5, "command": "wait"}\n{"clip_id": "v_2"\n'
-                 '{"clip_id": "v_3", "start_frame": 1.5, "end_frame": 5, "command": "wait"}\n')
+    f.write_text(
+        '{"clip_id": "v_1", "start_frame": 0, "end_frame": 5, "command": "wait"}\n{"clip_id": "v_2"\n'
+        '{"clip_id": "v_3", "start_frame": 1.5, "end_frame": 5, "command": "wait"}\n'
+    )
     with pytest.raises(AnnotationError) as e:
         import_annotations(tmp_path / "ds", [f], "jsonl")
     assert sorted(loc.line for loc, _ in e.value.problems) == [2, 3]
@@ -250,7 +257,9 @@ def test_coco_captions_export(tmp_path, iit_files):
     export_dataset(tmp_path / "ds", "coco-captions", tmp_path / "out")
     ref = json.loads((tmp_path / "out" / "captions_test.json").read_text())
     assert {a["image_id"]: a["caption"] for a in ref["annotations"]} == {
-        "P03_cam01_P03_coffee_3": "bothhand pour milk to cup", "P04_webcam02_P04_tea_2": "garbage"}
+        "P03_cam01_P03_coffee_3": "bothhand pour milk to cup",
+        "P04_webcam02_P04_tea_2": "garbage",
+    }
     assert {i["id"] for i in ref["images"]} == {"P03_cam01_P03_coffee_3", "P04_webcam02_P04_tea_2"}
 
 
@@ -326,8 +335,8 @@ def test_validate_clean_and_problem_dataset(tmp_path, iit_files):
     assert run_cli("validate", tmp_path / "ds").returncode == 0
     ds = Dataset.open(tmp_path / "ds")
     df = ds.read("clips").to_pandas()
-    df.loc[0, "start_frame"] = 95     # overlaps its neighbour and start >= end
-    df.loc[1, "command"] = "café"     # non-ASCII
+    df.loc[0, "start_frame"] = 95  # overlaps its neighbour and start >= end
+    df.loc[1, "command"] = "café"  # non-ASCII
     df.loc[2, "video_id"] = "P09_cam01_P09_tea"  # id does not match video
     df.loc[3, "start_frame"] = -3
     ds.write("clips", df)
@@ -390,7 +399,9 @@ def test_failed_import_creates_no_dataset(tmp_path):
 @pytest.mark.parametrize("split", ["../../x", "/abs/path", "a/b"])
 def test_split_values_cannot_become_paths(tmp_path, split):
     f = tmp_path / "mine.jsonl"
-    f.write_text(json.dumps({"clip_id": "v_1", "start_frame": 0, "end_frame": 5, "command": "wait", "split": split}) + "\n")
+    f.write_text(
+        json.dumps({"clip_id": "v_1", "start_frame": 0, "end_frame": 5, "command": "wait", "split": split}) + "\n"
+    )
     with pytest.raises(AnnotationError, match="split"):
         import_annotations(tmp_path / "ds", [f], "jsonl")
     g = write_iit(tmp_path / "x.txt", [("v_1", 0, 5, "wait")])
@@ -404,7 +415,7 @@ def test_non_string_split_and_bad_csv_line_are_located(tmp_path):
     with pytest.raises(AnnotationError, match="not a string"):
         import_annotations(tmp_path / "ds", [f], "jsonl")
     g = tmp_path / "mine.csv"
-    g.write_bytes(b'clip_id,start_frame,end_frame,command\nv_1,0,5,wait\nv_2,0,5,wa\rit\n')
+    g.write_bytes(b"clip_id,start_frame,end_frame,command\nv_1,0,5,wait\nv_2,0,5,wa\rit\n")
     with pytest.raises(AnnotationError) as e:
         import_annotations(tmp_path / "ds", [g], "csv")
     assert [loc.line for loc, _ in e.value.problems] == [3]
@@ -421,7 +432,10 @@ def test_skip_bad_resyncs_after_a_missing_blank_line(tmp_path):
 def test_validate_finds_overlap_with_a_non_neighbour(tmp_path):
     f = write_iit(tmp_path / "train.txt", [("v_1", 0, 100, "wait"), ("v_2", 10, 20, "wait"), ("v_3", 30, 40, "wait")])
     import_annotations(tmp_path / "ds", [f], "iit-v2c")
-    assert sorted(p.clip_id for p in validate_dataset(tmp_path / "ds").problems if p.code == "overlap") == ["v_2", "v_3"]
+    assert sorted(p.clip_id for p in validate_dataset(tmp_path / "ds").problems if p.code == "overlap") == [
+        "v_2",
+        "v_3",
+    ]
 
 
 def test_manifests_follow_the_umask(tmp_path, iit_files):

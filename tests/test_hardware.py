@@ -1,4 +1,5 @@
 """Precision from the hardware (probe injected), its records, doctor, segment --jobs auto, typed warnings."""
+
 from __future__ import annotations
 
 import json
@@ -50,8 +51,10 @@ def test_explicit_precision_is_honoured_and_warns_when_slower():
 
 def test_cpu_info_reads_flags_and_the_real_probe_agrees_with_them(tmp_path):
     f = tmp_path / "cpuinfo"
-    f.write_text("processor\t: 0\nmodel name\t: Test CPU 9000\nflags\t\t: fpu avx2 avx512f amx_tile amx_bf16\n\n"
-                 "processor\t: 1\nmodel name\t: Test CPU 9000\nflags\t\t: fpu avx2 avx512f amx_tile amx_bf16\n")
+    f.write_text(
+        "processor\t: 0\nmodel name\t: Test CPU 9000\nflags\t\t: fpu avx2 avx512f amx_tile amx_bf16\n\n"
+        "processor\t: 1\nmodel name\t: Test CPU 9000\nflags\t\t: fpu avx2 avx512f amx_tile amx_bf16\n"
+    )
     c = cpu_info(f)
     assert c.model == "Test CPU 9000" and {"AVX2", "AVX-512", "AMX", "AMX-BF16"} <= set(c.notable)
     assert "AVX512-BF16" not in c.notable
@@ -91,18 +94,22 @@ def conv_backbone() -> Backbone:
 def test_extract_auto_metadata_and_explicit_precision(tiny_ds):
     ds, videos = tiny_ds
     warned: list[str] = []
-    a = extract_features(ds, conv_backbone(), frames=3, videos=videos, precision="auto", hardware=NO_UNITS,
-                         warn=warned.append)
+    a = extract_features(
+        ds, conv_backbone(), frames=3, videos=videos, precision="auto", hardware=NO_UNITS, warn=warned.append
+    )
     assert a.name == "conv-f3" and a.precision.precision == "fp32" and not warned
     meta = json.loads((a.directory / "meta.json").read_text())
     assert meta["precision"] == "fp32"
     assert meta["precision_choice"]["requested"] == "auto" and "no native bf16" in meta["precision_choice"]["reason"]
-    b = extract_features(ds, conv_backbone(), frames=3, videos=videos, precision="auto", hardware=AMX, warn=warned.append)
+    b = extract_features(
+        ds, conv_backbone(), frames=3, videos=videos, precision="auto", hardware=AMX, warn=warned.append
+    )
     assert b.name == "conv-f3-bf16" and not warned
     assert json.loads((b.directory / "meta.json").read_text())["precision_choice"]["precision"] == "bf16"
     # asked for bf16 where it is slow: honoured (same store as auto on an AMX CPU: it already holds it), warned
-    c = extract_features(ds, conv_backbone(), frames=3, videos=videos, precision="bf16", hardware=NO_UNITS,
-                         warn=warned.append)
+    c = extract_features(
+        ds, conv_backbone(), frames=3, videos=videos, precision="bf16", hardware=NO_UNITS, warn=warned.append
+    )
     assert c.name == "conv-f3-bf16" and c.nothing_to_do and c.precision.precision == "bf16"
     assert [getattr(w, "code", None) for w in warned] == ["precision-slower"]
     # nothing was computed, so the record still tells how the stored features were made
@@ -112,7 +119,9 @@ def test_extract_auto_metadata_and_explicit_precision(tiny_ds):
     x, y = fa.get(fa.clip_ids[0])[0], fb.get(fa.clip_ids[0])[0]
     assert not np.array_equal(x, y) and np.allclose(x, y, atol=0.05)
     # an explicit fp32 is the same feature set as auto's fp32 (the choice is provenance, not a setting)
-    assert extract_features(ds, conv_backbone(), frames=3, videos=videos, precision="fp32", warn=warned.append).nothing_to_do
+    assert extract_features(
+        ds, conv_backbone(), frames=3, videos=videos, precision="fp32", warn=warned.append
+    ).nothing_to_do
 
 
 def test_cli_extract_prints_the_choice_and_random_weights_panel_by_type(tiny_ds):
@@ -155,8 +164,10 @@ def test_doctor_json_has_the_fields_and_really_tries_codecs():
         assert key in r
     assert r["cpu"]["cores"] >= 1 and isinstance(r["cpu"]["flags"], list) and r["torch"]["version"] == torch.__version__
     assert r["cpu"]["bf16_units"] == list(probe_capabilities(cuda=False).cpu_bf16_units)  # [] with V2C_NO_BF16=1
-    assert r["precision_auto"][0] == {"device": "cpu", **{k: v for k, v in choose_precision("auto", "cpu").to_json().items()
-                                                          if k in ("precision", "reason")}}
+    assert r["precision_auto"][0] == {
+        "device": "cpu",
+        **{k: v for k, v in choose_precision("auto", "cpu").to_json().items() if k in ("precision", "reason")},
+    }
     codecs = {c["name"]: c for c in r["codecs"]}
     assert set(codecs) == {"MJPG", "XVID", "FFV1", "VP9", "H.264"}
     assert codecs["MJPG"]["encode"] and codecs["MJPG"]["decode"]  # written and read back in a temp folder
@@ -206,8 +217,9 @@ def test_segment_jobs_auto_uses_the_cores(tmp_path):
     from v2c_data.video.segment import resolve_jobs, segment
 
     s = make_synthetic(tmp_path / "raw", n_videos=3, clips_per_video=2, layouts=("flat",), max_len=12)
-    r = segment(tmp_path / "ds", s.flat_root, annotations=s.annotation_files, fmt="iit-v2c", write_clips=True,
-                jobs="auto")
+    r = segment(
+        tmp_path / "ds", s.flat_root, annotations=s.annotation_files, fmt="iit-v2c", write_clips=True, jobs="auto"
+    )
     assert r.jobs == min(usable_cores(), 3) and not r.failed_videos
     assert len(list((tmp_path / "ds" / "clips").rglob("*.avi"))) == 6
     assert resolve_jobs("auto", 0) == 1 and resolve_jobs(4, 1) == 4

@@ -1,5 +1,6 @@
 """Hugging Face export/import with the real ``datasets`` library, and the dataset card
 (issue #16, points 2 and 5)."""
+
 from __future__ import annotations
 
 import json
@@ -52,9 +53,11 @@ def header(readme) -> dict:
 def test_load_from_disk_and_load_dataset_parquet_agree_with_the_manifests(ds, exported, tmp_path):
     d, files = exported
     clips = {r["clip_id"]: r for r in ds.read("clips").to_pylist()}
-    for loaded in (datasets.load_from_disk(str(d)),
-                   datasets.load_dataset("parquet", data_dir=str(d / "data"), cache_dir=str(tmp_path / "c1")),
-                   datasets.load_dataset(str(d), cache_dir=str(tmp_path / "c2"))):
+    for loaded in (
+        datasets.load_from_disk(str(d)),
+        datasets.load_dataset("parquet", data_dir=str(d / "data"), cache_dir=str(tmp_path / "c1")),
+        datasets.load_dataset(str(d), cache_dir=str(tmp_path / "c2")),
+    ):
         assert sorted(loaded) == ["test", "train"]
         assert {s: len(loaded[s]) for s in loaded} == {"train": 24, "test": 9}
         f = loaded["train"].features
@@ -81,8 +84,10 @@ def test_dataset_card_header_is_what_the_hub_reads(ds, exported):
     feats = {f["name"]: f["dtype"] for f in h["dataset_info"]["features"]}
     classes = [a["name"] for a in sorted(ds.read("actions").to_pylist(), key=lambda a: a["action_id"])]
     assert list(feats["action"]["class_label"]["names"].values()) == classes
-    assert h["configs"][0]["data_files"] == [{"split": "test", "path": "data/test-*"},
-                                            {"split": "train", "path": "data/train-*"}]
+    assert h["configs"][0]["data_files"] == [
+        {"split": "test", "path": "data/test-*"},
+        {"split": "train", "path": "data/train-*"},
+    ]
     body = (d / "README.md").read_text()
     assert "## Class distribution" in body and "(card/class_distribution.png)" in body
     assert (d / "card" / "class_distribution.png").read_bytes()[:4] == b"\x89PNG"
@@ -100,9 +105,15 @@ def test_import_hf_gives_the_same_clips(ds, exported, tmp_path):
 
 
 def test_import_hf_reports_bad_rows_and_foreign_folders(tmp_path):
-    bad = datasets.Dataset.from_dict({"clip_id": ["v_1", "../x", "v_3"], "video_id": ["v", "v", "v"],
-                                      "start_frame": [0, 0, 9], "end_frame": [5, 5, 3],
-                                      "command": ["wait", "wait", "wait"]})
+    bad = datasets.Dataset.from_dict(
+        {
+            "clip_id": ["v_1", "../x", "v_3"],
+            "video_id": ["v", "v", "v"],
+            "start_frame": [0, 0, 9],
+            "end_frame": [5, 5, 3],
+            "command": ["wait", "wait", "wait"],
+        }
+    )
     bad.save_to_disk(str(tmp_path / "bad"))
     from v2c_data.annotations import parse_file
 
@@ -122,8 +133,9 @@ def test_clip_files_are_video_paths(tmp_path):
     segment(tmp_path / "ds", s.flat_root, write_clips=True, annotations=s.annotation_files, fmt="iit-v2c")
     export_dataset(tmp_path / "ds", "hf", tmp_path / "out")
     rows = {r["clip_id"]: r for r in Dataset.open(tmp_path / "ds").read("clips").to_pylist()}
-    parquet = datasets.load_dataset("parquet", data_dir=str(tmp_path / "out" / "hf" / "data"),
-                                    cache_dir=str(tmp_path / "cache"))
+    parquet = datasets.load_dataset(
+        "parquet", data_dir=str(tmp_path / "out" / "hf" / "data"), cache_dir=str(tmp_path / "cache")
+    )
     arrow = datasets.load_from_disk(str(tmp_path / "out" / "hf"))
     for loaded in (parquet, arrow):
         part = next(iter(loaded.values()))
@@ -149,11 +161,20 @@ def test_hf_export_refuses_split_names_hf_cannot_hold(tmp_path):
 
 
 def test_missing_datasets_says_how_to_install(ds, tmp_path):
-    code = ("import sys; sys.modules['datasets'] = None; from v2c_data.cli.main import main; "
-            f"sys.argv = ['v2c-data', 'export', {str(ds.root)!r}, '--format', 'hf', '--out', {str(tmp_path)!r}]; "
-            "main()")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "COLUMNS": "200"})
-    assert p.returncode == 1 and "needs the hf extra" in p.stderr and "pip install -c constraints.txt -e '.[hf]'" in p.stderr and "Traceback" not in p.stderr
+    code = (
+        "import sys; sys.modules['datasets'] = None; from v2c_data.cli.main import main; "
+        f"sys.argv = ['v2c-data', 'export', {str(ds.root)!r}, '--format', 'hf', '--out', {str(tmp_path)!r}]; "
+        "main()"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "COLUMNS": "200"}
+    )
+    assert (
+        p.returncode == 1
+        and "needs the hf extra" in p.stderr
+        and "pip install -c constraints.txt -e '.[hf]'" in p.stderr
+        and "Traceback" not in p.stderr
+    )
 
 
 # -- v2c-data card ---------------------------------------------------------------------------------
@@ -183,8 +204,9 @@ def test_card_lists_the_commands_of_the_annotation_log(tmp_path):
 
     ds = make_command_dataset(tmp_path / "ds", n_train=4, n_test=1)
     clip = ds.read("clips").column("clip_id")[0].as_py()
-    annotate.edit_clip(ds, clip, command="righthand take cup", base_version=annotate.current_version(ds),
-                       actor="bob|x", reason="typo")
+    annotate.edit_clip(
+        ds, clip, command="righthand take cup", base_version=annotate.current_version(ds), actor="bob|x", reason="typo"
+    )
     text = write_card(ds).read_text()
     assert re.search(r"\d+ change\(s\) in the annotation log: .*1 × edit", text)
     assert "× import" in text

@@ -6,6 +6,7 @@ split after a merge, in an import of another tool's new region, in any commit (t
 refuses it), across processes (the deleted ids travel in ``clips.parquet``'s metadata, and a
 snapshot written before that is read from the log).
 """
+
 from __future__ import annotations
 
 import json
@@ -30,9 +31,21 @@ from v2c_data.journal.live import forget, live
 from v2c_data.journal.snapshot import META_RETIRED, snapshot_path
 
 V = "P03_cam01_P03_cereals"
-RECORDS = [(f"{V}_{k}", 20 * (k - 1), 20 * k, cmd) for k, cmd in
-           enumerate(["righthand take bowl", "righthand pour cereals", "righthand take milk", "righthand pour milk",
-                      "righthand take spoon", "righthand stir cereals", "bothhand carry bowl"], start=1)]
+RECORDS = [
+    (f"{V}_{k}", 20 * (k - 1), 20 * k, cmd)
+    for k, cmd in enumerate(
+        [
+            "righthand take bowl",
+            "righthand pour cereals",
+            "righthand take milk",
+            "righthand pour milk",
+            "righthand take spoon",
+            "righthand stir cereals",
+            "bothhand carry bowl",
+        ],
+        start=1,
+    )
+]
 
 
 def make_ds(root: Path) -> Dataset:
@@ -55,8 +68,23 @@ def test_the_issue_probe_on_the_command_line(tmp_path):
     old = f"{V}_6"
     run_cli("reject", ds.root, old, "--comment", "wrong boundaries", "--actor", "reviewer1", check=True)
     run_cli("delete", ds.root, old, "--why", "bad", "--actor", "annotator1", check=True)
-    p = run_cli("add", ds.root, "--video", V, "--start", "100", "--end", "120", "--command", "righthand take cup",
-                "--why", "new", "--actor", "annotator1", check=True)
+    p = run_cli(
+        "add",
+        ds.root,
+        "--video",
+        V,
+        "--start",
+        "100",
+        "--end",
+        "120",
+        "--command",
+        "righthand take cup",
+        "--why",
+        "new",
+        "--actor",
+        "annotator1",
+        check=True,
+    )
     forget()
     new = sorted(ids(ds) - {r[0] for r in RECORDS})
     assert new == [f"{V}_8"] and new[0] in p.stdout
@@ -68,8 +96,22 @@ def test_the_issue_probe_on_the_command_line(tmp_path):
     old_history = json.loads(run_cli("history", ds.root, old, "--json", check=True).stdout)
     assert any(e.get("new") == "rejected" for e in old_history) and old_history[-1]["operation"] == "delete"
     # naming the deleted id explicitly is refused, with the way out
-    p = run_cli("add", ds.root, "--video", V, "--start", "150", "--end", "160", "--command", "wait",
-                "--clip-id", old, "--why", "again")
+    p = run_cli(
+        "add",
+        ds.root,
+        "--video",
+        V,
+        "--start",
+        "150",
+        "--end",
+        "160",
+        "--command",
+        "wait",
+        "--clip-id",
+        old,
+        "--why",
+        "again",
+    )
     assert p.returncode != 0 and "never reused" in p.stderr + p.stdout and "Traceback" not in p.stderr
 
 
@@ -84,7 +126,8 @@ def test_create_on_a_gap_split_and_merge_take_fresh_ids(tmp_path):
     r = an.split_clip(ds, f"{V}_4", at=70, base_version=an.current_version(ds), reason="two")
     assert set(r.clip_ids) == {f"{V}_4", f"{V}_9"}
     assert {e.clip_id for e in an.history(ds, f"{V}_9")} == {f"{V}_9"} and len(
-        {e.batch_id for e in an.history(ds, f"{V}_9")}) == 1
+        {e.batch_id for e in an.history(ds, f"{V}_9")}
+    ) == 1
     # undoing the delete brings the same clip back, under its own id, with its history
     batch = [e for e in an.history(ds, f"{V}_7") if e.kind == "delete"][0].batch_id
     an.undo_batch(ds, batch, reason="was fine")
@@ -94,8 +137,11 @@ def test_create_on_a_gap_split_and_merge_take_fresh_ids(tmp_path):
 def test_the_journal_refuses_a_used_id_on_any_path(tmp_path):
     ds = make_ds(tmp_path)
     an.delete_clip(ds, f"{V}_3", base_version=an.current_version(ds), reason="x")
-    row = {**[r for r in an.versions.at_version(ds, 1).read("clips").to_pylist() if r["clip_id"] == f"{V}_3"][0],
-           "start_frame": 150, "end_frame": 160}
+    row = {
+        **[r for r in an.versions.at_version(ds, 1).read("clips").to_pylist() if r["clip_id"] == f"{V}_3"][0],
+        "start_frame": 150,
+        "end_frame": 160,
+    }
     with pytest.raises(DatasetError, match="never reused"):
         ds.commit([Change(f"{V}_3", "create", None, None, row)], command="add", actor="x", reason="x")
     # a whole-table write (an import, a bulk edit) cannot bring it back either
@@ -115,8 +161,9 @@ def test_deleted_ids_survive_a_restart_and_old_snapshots_read_them_from_the_log(
     assert live(ds.root).fresh_clip_ids(V) == [f"{V}_8"]
     # a snapshot written before deleted ids were recorded: they come from the log
     t = pq.read_table(snapshot_path(ds.root, "clips"))
-    pq.write_table(t.replace_schema_metadata({k: v for k, v in meta.items() if k != META_RETIRED}),
-                   snapshot_path(ds.root, "clips"))
+    pq.write_table(
+        t.replace_schema_metadata({k: v for k, v in meta.items() if k != META_RETIRED}), snapshot_path(ds.root, "clips")
+    )
     forget()
     assert live(ds.root).retired == {f"{V}_7"} and live(ds.root).fresh_clip_ids(V) == [f"{V}_8"]
 
@@ -156,8 +203,15 @@ def test_an_import_gives_another_tools_new_region_a_fresh_id_and_does_not_revive
 
 
 # -- random sequences --------------------------------------------------------------------------------
-_ops = st.lists(st.tuples(st.sampled_from(["add", "delete", "split", "merge", "undo", "create", "reject"]),
-                          st.integers(0, 20), st.integers(0, 200)), min_size=1, max_size=16)
+_ops = st.lists(
+    st.tuples(
+        st.sampled_from(["add", "delete", "split", "merge", "undo", "create", "reject"]),
+        st.integers(0, 20),
+        st.integers(0, 200),
+    ),
+    min_size=1,
+    max_size=16,
+)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

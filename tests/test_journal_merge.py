@@ -1,4 +1,5 @@
 """The three-way, field-level merge of work done against a base version (issue #20)."""
+
 from __future__ import annotations
 
 import pyarrow as pa
@@ -15,8 +16,14 @@ from v2c_data.journal.snapshot import snapshot_version
 
 @pytest.fixture
 def ds(tmp_path):
-    write_iit(tmp_path / "train.txt", [("v_1", 0, 10, "righthand take cup"), ("v_2", 10, 20, "righthand pour milk"),
-                                       ("v_3", 20, 30, "righthand stir tea")])
+    write_iit(
+        tmp_path / "train.txt",
+        [
+            ("v_1", 0, 10, "righthand take cup"),
+            ("v_2", 10, 20, "righthand pour milk"),
+            ("v_3", 20, 30, "righthand stir tea"),
+        ],
+    )
     import_annotations(tmp_path / "ds", [tmp_path / "train.txt"], "iit-v2c")
     return Dataset.open(tmp_path / "ds")
 
@@ -37,8 +44,15 @@ def test_stage_result_merges_with_an_edit_made_meanwhile(ds):
     an.edit_clip(ds, "v_2", end=18, base_version=v, reason="late")
     # the stage derived clip_frames for every clip from the base
     ours = with_column(base, "clip_frames", [10, 10, 10])
-    done = ds.commit_table("clips", ours, command="segment", base=base, base_version=v,
-                           derived=("clip_frames",), inputs=("start_frame", "end_frame"))
+    done = ds.commit_table(
+        "clips",
+        ours,
+        command="segment",
+        base=base,
+        base_version=v,
+        derived=("clip_frames",),
+        inputs=("start_frame", "end_frame"),
+    )
     now = rows(ds)
     assert now["v_1"]["command"] == "righthand open lid" and now["v_1"]["clip_frames"] == 10  # both kept
     assert now["v_2"]["end_frame"] == 18 and now["v_2"]["clip_frames"] is None  # input moved: not written
@@ -54,7 +68,11 @@ def test_derived_field_set_by_someone_else_is_kept_and_other_fields_conflict(ds)
     with pytest.raises(StaleEditError) as e:  # command is not derived here: both changed it
         ds.commit_table("clips", ours, command="import", base=base, base_version=v)
     assert (e.value.clip_id, e.value.field, e.value.theirs, e.value.yours) == (
-        "v_3", "command", "righthand crack egg", "righthand fry egg")
+        "v_3",
+        "command",
+        "righthand crack egg",
+        "righthand fry egg",
+    )
     assert rows(ds)["v_3"]["command"] == "righthand crack egg"  # nothing of the refused commit written
     done = ds.commit_table("clips", ours, command="relabel", base=base, base_version=v, derived=("command",))
     assert rows(ds)["v_3"]["command"] == "righthand crack egg" and done.merged.kept == [("v_3", "command")]
@@ -74,8 +92,14 @@ def test_edit_conflicts_only_on_the_same_field(ds):
 def test_clips_added_since_the_base_are_not_deleted_by_a_stage(ds):
     base, v = ds.read_versioned("clips")
     an.add_clip(ds, video_id="v", start=40, end=50, command="wait", reason="missing")
-    ds.commit_table("clips", with_column(base, "split", ["test"] * 3), command="split", base=base,
-                    base_version=v, derived=("split",))
+    ds.commit_table(
+        "clips",
+        with_column(base, "split", ["test"] * 3),
+        command="split",
+        base=base,
+        base_version=v,
+        derived=("split",),
+    )
     now = rows(ds)
     assert len(now) == 4 and {now[c]["split"] for c in ("v_1", "v_2", "v_3")} == {"test"}
     added = next(r for c, r in now.items() if c not in ("v_1", "v_2", "v_3"))

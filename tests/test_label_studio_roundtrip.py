@@ -2,6 +2,7 @@
 Label Studio comes back on import (refused with what differs, applied as audited edits with
 --update), a JSON_MIN export is named with what it lacks, and refusals name the task and the
 region rather than ``tasks.json:1``."""
+
 from __future__ import annotations
 
 import json
@@ -62,8 +63,18 @@ def test_a_label_only_change_is_refused_naming_task_region_and_field_then_applie
     assert "--update" in msg and "tasks.json:1" not in msg, msg
     assert an.current_version(ds) == before and _row(ds, cid)["action"] == old  # nothing written
 
-    p = run_cli("import", ds.root, "--format", "label-studio", path, "--update", "--actor", "alice",
-                "--why", "relabelled in Label Studio")
+    p = run_cli(
+        "import",
+        ds.root,
+        "--format",
+        "label-studio",
+        path,
+        "--update",
+        "--actor",
+        "alice",
+        "--why",
+        "relabelled in Label Studio",
+    )
     assert p.returncode == 0, p.stderr
     assert "1 updated" in p.stdout, p.stdout
     row = _row(ds, cid)
@@ -122,10 +133,21 @@ def test_an_unknown_label_is_refused_with_update_and_a_new_region_keeps_a_known_
     last = max(x["value"]["ranges"][0]["end"] for x in res if x["type"] == "timelinelabels")
     known = sorted(action_ids(ds))[0]
     res[:] = [x for x in res if x["id"] != r["id"]] + [
-        {"id": "LSnew1", "from_name": "action", "to_name": "video", "type": "timelinelabels",
-         "value": {"ranges": [{"start": last + 1, "end": last + 9}], "timelinelabels": [known]}},
-        {"id": "LSnew1", "from_name": "command", "to_name": "video", "type": "textarea",
-         "value": {"text": ["righthand take knife"]}}]
+        {
+            "id": "LSnew1",
+            "from_name": "action",
+            "to_name": "video",
+            "type": "timelinelabels",
+            "value": {"ranges": [{"start": last + 1, "end": last + 9}], "timelinelabels": [known]},
+        },
+        {
+            "id": "LSnew1",
+            "from_name": "command",
+            "to_name": "video",
+            "type": "textarea",
+            "value": {"text": ["righthand take knife"]},
+        },
+    ]
     path.write_text(json.dumps(tasks))
     out = import_annotations(ds, [path], "label-studio")
     assert out.added == 1
@@ -134,10 +156,18 @@ def test_an_unknown_label_is_refused_with_update_and_a_new_region_keeps_a_known_
 
 
 def test_a_json_min_export_is_named_with_what_it_lacks(tmp_path):
-    rows = [{"video": "/data/upload/1/P03_cam01_P03_coffee.mp4", "id": 7, "annotator": 1, "annotation_id": 3,
-             "created_at": "2026-01-01T00:00:00Z", "lead_time": 4.2,
-             "action": [{"ranges": [{"start": 1, "end": 30}], "timelinelabels": ["take"]}],
-             "command": "righthand take cup"}]
+    rows = [
+        {
+            "video": "/data/upload/1/P03_cam01_P03_coffee.mp4",
+            "id": 7,
+            "annotator": 1,
+            "annotation_id": 3,
+            "created_at": "2026-01-01T00:00:00Z",
+            "lead_time": 4.2,
+            "action": [{"ranges": [{"start": 1, "end": 30}], "timelinelabels": ["take"]}],
+            "command": "righthand take cup",
+        }
+    ]
     p = tmp_path / "min.json"
     p.write_text(json.dumps(rows))
     probs = parse_file(p, "label-studio").problems

@@ -1,4 +1,5 @@
 """V2CNet / EDNet: shapes, masking, the ablation switch, decoding, vocabulary, reference equivalence."""
+
 from __future__ import annotations
 
 import itertools
@@ -19,8 +20,7 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def cfg(**kw) -> ModelConfig:
-    base = dict(feature_dim=12, frames=7, vocab_size=11, num_classes=4, hidden=8, embed=6, tcn_channels=(8, 6, 5),
-                fc=7)
+    base = dict(feature_dim=12, frames=7, vocab_size=11, num_classes=4, hidden=8, embed=6, tcn_channels=(8, 6, 5), fc=7)
     return ModelConfig(**{**base, **kw})
 
 
@@ -231,7 +231,7 @@ def test_beam_search(rnn):
         best, best_seq = -float("inf"), None
         for a_, b_ in itertools.product(range(V), range(V)):
             w = torch.tensor([[BOS_ID, a_]])
-            lp = torch.log_softmax(m(x[i:i + 1], mask[i:i + 1], w).word_logits[0], -1)
+            lp = torch.log_softmax(m(x[i : i + 1], mask[i : i + 1], w).word_logits[0], -1)
             s = float(lp[0, a_]) if a_ == EOS_ID else float(lp[0, a_] + lp[1, b_])
             seq = [a_, PAD_ID] if a_ == EOS_ID else [a_, b_]
             if s > best + 1e-9:

@@ -5,6 +5,7 @@ frame-wise ground truth as released (label names), feature-set names, the ``hist
 table in 80 columns, the command functions at the top level, downloads switched off,
 ``doctor --bench`` within its time, and ``import-features`` blaming the odd file.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,6 +28,7 @@ from v2c_data.features.store import FeatureWriter, list_feature_sets, resolve_fe
 
 # -- Breakfast frame-wise ground truth as released -----------------------------------------
 
+
 def _released_mapping(tmp_path: Path) -> Path:
     """``mapping.txt`` as the MS-TCN release ships it: ``id label``, 0-based, names of the files' labels."""
     labels: set[str] = set()
@@ -44,8 +46,9 @@ def test_released_framewise_files_with_names_import_with_their_mapping(tmp_path,
     without = [parse_breakfast_framewise(f) for f in gt]
     for a, b in zip(with_map, without):
         assert not a.problems and a.records
-        assert [(r.start_frame, r.end_frame, r.command) for r in a.records] == \
-            [(r.start_frame, r.end_frame, r.command) for r in b.records]
+        assert [(r.start_frame, r.end_frame, r.command) for r in a.records] == [
+            (r.start_frame, r.end_frame, r.command) for r in b.records
+        ]
     assert "take cup" in {r.command for r in with_map[0].records}
     p = run_cli("import", tmp_path / "ds", "--format", "breakfast-framewise", *gt, "--mapping", mapping)
     assert p.returncode == 0, p.stderr
@@ -80,6 +83,7 @@ def test_segments_without_a_video_id_say_what_the_name_must_be(tmp_path):
 
 # -- feature-set names --------------------------------------------------------------------
 
+
 def _store(ds: Dataset, name: str, frames: int = 4, dim: int = 3) -> None:
     with FeatureWriter(ds, name, {"frames": frames, "dim": dim}) as w:
         w.add("P03_cam01_P03_coffee_1", np.ones((frames, dim), np.float32), real_frames=frames)
@@ -111,9 +115,12 @@ def test_every_missing_set_error_lists_the_sets(small_ds, tmp_path):
         open_features(small_ds, "resnet50")
     _store(small_ds, "resnet50-f8-random")
     _store(small_ds, "synth")
-    for call in (lambda: open_features(small_ds, "inception_v3"), lambda: open_features(small_ds, "resnet50-f30"),
-                 lambda: ClipDataset(small_ds, features="vgg16"),
-                 lambda: FeatureStore(small_ds.root / "features" / "nope")):
+    for call in (
+        lambda: open_features(small_ds, "inception_v3"),
+        lambda: open_features(small_ds, "resnet50-f30"),
+        lambda: ClipDataset(small_ds, features="vgg16"),
+        lambda: FeatureStore(small_ds.root / "features" / "nope"),
+    ):
         with pytest.raises(FeatureError, match=r"feature sets here: resnet50-f8-random, synth"):
             call()
     assert list_feature_sets(small_ds) == ["resnet50-f8-random", "synth"]
@@ -127,25 +134,37 @@ def test_train_baseline_records_the_set_a_bare_name_picked(tmp_path):
 
     ds = make_command_dataset(tmp_path / "ds", n_train=12, n_test=4, seed=1)
     write_synthetic_features(ds, "resnet50-f6-random", frames=6, dim=8)
-    r = train_baseline(ds, TrainConfig(features="resnet50", epochs=1, hidden=8, tcn_channels=(8, 8, 8), fc=8,
-                                       device="cpu", amp="off", threads=1))
+    r = train_baseline(
+        ds,
+        TrainConfig(
+            features="resnet50", epochs=1, hidden=8, tcn_channels=(8, 8, 8), fc=8, device="cpu", amp="off", threads=1
+        ),
+    )
     assert r.run_dir.name == "v2cnet-resnet50-f6-random-lstm-s0"
     import json
+
     assert json.loads((r.run_dir / "config.json").read_text())["train"]["features"] == "resnet50-f6-random"
 
 
 # -- history in an 80-column terminal -------------------------------------------------------
+
 
 def test_history_shows_whole_batch_ids_in_80_columns(tmp_path, fixtures_dir):
     from v2c_data import annotate
 
     ds = tmp_path / "ds"
     import_annotations(ds, [fixtures_dir / "iit-v2c-sample" / "train.txt"], "iit-v2c")
-    annotate.edit_clip(ds, "P03_cam01_P03_coffee_2", end=140, base_version=annotate.current_version(ds), reason="a long reason " * 4)
+    annotate.edit_clip(
+        ds, "P03_cam01_P03_coffee_2", end=140, base_version=annotate.current_version(ds), reason="a long reason " * 4
+    )
     ids = {e.batch_id for e in annotate.history(ds)}
     for args in (["P03_cam01_P03_coffee_2"], []):
-        p = subprocess.run([sys.executable, "-m", "v2c_data.cli.main", "history", str(ds), *args],
-                           capture_output=True, text=True, env={**os.environ, "COLUMNS": "80"})
+        p = subprocess.run(
+            [sys.executable, "-m", "v2c_data.cli.main", "history", str(ds), *args],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "COLUMNS": "80"},
+        )
         assert p.returncode == 0, p.stderr
         assert max(map(len, p.stdout.splitlines())) <= 80
         shown = set(re.findall(r"\b[0-9a-f]{12}\b", p.stdout))
@@ -154,10 +173,13 @@ def test_history_shows_whole_batch_ids_in_80_columns(tmp_path, fixtures_dir):
 
 # -- the library's top level, downloads, doctor --bench, import-features ----------------------
 
+
 def test_every_command_function_is_importable_from_the_top_level():
-    code = ("import sys, v2c_data; assert 'torch' not in sys.modules; "
-            "from v2c_data import import_annotations, extract_features, train_baseline, segment, tag_actions; "
-            "print(extract_features.__module__, import_annotations.__module__)")
+    code = (
+        "import sys, v2c_data; assert 'torch' not in sys.modules; "
+        "from v2c_data import import_annotations, extract_features, train_baseline, segment, tag_actions; "
+        "print(extract_features.__module__, import_annotations.__module__)"
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["v2c_data.features.extract", "v2c_data.annotations.importer"]
@@ -184,7 +206,9 @@ def test_doctor_bench_keeps_its_time_when_a_precision_is_slow():
 
     rows = bench_cnn(["fp32", "bf16"], seconds=0.002, size=64, emulated=("bf16",))
     assert [(r["precision"], r["batch"], r["rough"], r["emulated"]) for r in rows] == [
-        ("fp32", 1, True, False), ("bf16", 1, True, True)]
+        ("fp32", 1, True, False),
+        ("bf16", 1, True, True),
+    ]
     t0 = time.perf_counter()
     rows = bench_cnn(["fp32"], seconds=3.0, size=32)
     took = time.perf_counter() - t0
@@ -195,8 +219,10 @@ def test_doctor_bench_keeps_its_time_when_a_precision_is_slow():
 def test_import_features_blames_the_transposed_file_not_a_correct_one(tmp_path):
     from v2c_data.features.import_npy import import_npy_features
 
-    ann = write_iit(tmp_path / "train.txt", [(f"P03_cam01_P03_coffee_{k}", 40 * k, 40 * k + 40, "righthand take cup")
-                                             for k in (1, 2, 3, 4)])
+    ann = write_iit(
+        tmp_path / "train.txt",
+        [(f"P03_cam01_P03_coffee_{k}", 40 * k, 40 * k + 40, "righthand take cup") for k in (1, 2, 3, 4)],
+    )
     import_annotations(tmp_path / "ds", [ann], "iit-v2c")
     ds = Dataset.open(tmp_path / "ds")
     src = tmp_path / "released"

@@ -1,5 +1,6 @@
 """One progress event type: every long command reports start → advance… → finish with
 consistent counts, and ``--json`` prints the events as JSON lines on stderr (issue #11)."""
+
 from __future__ import annotations
 
 import json
@@ -46,8 +47,9 @@ def check_stage(events: list[ProgressEvent], stage: str, total: int | None = Non
 
 @pytest.fixture(scope="module")
 def raw(tmp_path_factory):
-    return make_synthetic(tmp_path_factory.mktemp("raw"), n_videos=2, clips_per_video=3, seed=4, min_len=3,
-                          max_len=12, layouts=("flat",))
+    return make_synthetic(
+        tmp_path_factory.mktemp("raw"), n_videos=2, clips_per_video=3, seed=4, min_len=3, max_len=12, layouts=("flat",)
+    )
 
 
 def test_segment_events(tmp_path, raw):
@@ -66,8 +68,9 @@ def test_extract_and_import_features_events(tmp_path, raw):
     import_annotations(tmp_path / "ds", raw.annotation_files, "iit-v2c")
     events: list[ProgressEvent] = []
     pool = Backbone("pool", nn.Sequential(nn.AdaptiveAvgPool2d(2), nn.Flatten()), 12, (16, 16), layer="2x2 mean")
-    r = extract_features(tmp_path / "ds", pool, frames=4, batch_size=3, videos=raw.root, progress=events.append,
-                         warn=lambda m: None)
+    r = extract_features(
+        tmp_path / "ds", pool, frames=4, batch_size=3, videos=raw.root, progress=events.append, warn=lambda m: None
+    )
     evs = check_stage(events, "extract-features", total=6)
     assert r.computed == 6 and evs[-1].metrics["frames"] == r.frames_computed
     src = tmp_path / "npy"
@@ -96,12 +99,13 @@ def test_tag_train_and_evaluate_events(tmp_path):
     assert [e.item for e in ep[1:-1]] == ["epoch 1", "epoch 2"] and "train_loss" in ep[1].metrics
     assert "parameters" in ep[0].metrics and "run:" in ep[0].message
     batches = [e for e in events if e.stage == "train-epoch"]
-    per_epoch = [batches[i:i + 5] for i in range(0, len(batches), 5)]  # 24 - 10% held out = 22 clips: 3 batches
+    per_epoch = [batches[i : i + 5] for i in range(0, len(batches), 5)]  # 24 - 10% held out = 22 clips: 3 batches
     assert len(per_epoch) == 2 and all(check_stage(b, "train-epoch", total=3) for b in per_epoch)
     # the epoch bar of a resumed run starts at the epochs already done
     events = []
-    train_baseline(ds, TrainConfig("synth", run="p", epochs=3, batch_size=8, **SMALL), resume=True,
-                   progress=events.append)
+    train_baseline(
+        ds, TrainConfig("synth", run="p", epochs=3, batch_size=8, **SMALL), resume=True, progress=events.append
+    )
     ep = check_stage(events, "train-baseline", total=3)
     assert ep[0].done == 2 and [e.item for e in ep[1:-1]] == ["epoch 3"]
 

@@ -1,5 +1,6 @@
 """propose: boundaries and commands from a run trained on real (random-weight) CNN features of
 synthetic videos; proposals are reviewable clips; reruns add nothing; mismatched runs are refused."""
+
 from __future__ import annotations
 
 import json

@@ -1,5 +1,6 @@
 """A run's proposals that nobody accepted are no data: split, the training loader that
 train-baseline and evaluate share, and export leave them out, and say how many."""
+
 from __future__ import annotations
 
 import json
@@ -32,9 +33,17 @@ def add_proposals(ds: Dataset, n: int) -> list[str]:
             last[c["video_id"]] = c
     out = []
     for i, c in enumerate(sorted(last.values(), key=lambda c: c["video_id"])[:n]):
-        r = an.add_clip(ds, video_id=c["video_id"], start=c["end_frame"], end=c["end_frame"] + 40,
-                        command=c["command"], split=("train", "test")[i % 2], actor="model:r", reason="proposed by run r",
-                        base_version=an.current_version(ds))
+        r = an.add_clip(
+            ds,
+            video_id=c["video_id"],
+            start=c["end_frame"],
+            end=c["end_frame"] + 40,
+            command=c["command"],
+            split=("train", "test")[i % 2],
+            actor="model:r",
+            reason="proposed by run r",
+            base_version=an.current_version(ds),
+        )
         an.set_review(ds, r.clip_ids[0], "proposed", actor="model:r", base_version=an.current_version(ds))
         out.append(r.clip_ids[0])
     return out

@@ -1,4 +1,5 @@
 """v2c-data query: SQL over the manifests with the real DuckDB, read-only (issue #16, point 3)."""
+
 from __future__ import annotations
 
 import csv
@@ -74,21 +75,34 @@ def test_statements_that_write_are_refused(ds, sql):
     assert snapshot(ds.root) == before
 
 
-@pytest.mark.parametrize("sql,name", [("INSTALL httpfs", "INSTALL"), ("USE system", "USE"), ("CHECKPOINT", "CHECKPOINT"),
-                                      ("  -- note\n force checkpoint", "FORCE CHECKPOINT"), ("reset threads", "RESET"),
-                                      ("LOAD httpfs", "LOAD"), ("SET threads = 1", "SET"), ("ANALYZE", "ANALYZE")])
+@pytest.mark.parametrize(
+    "sql,name",
+    [
+        ("INSTALL httpfs", "INSTALL"),
+        ("USE system", "USE"),
+        ("CHECKPOINT", "CHECKPOINT"),
+        ("  -- note\n force checkpoint", "FORCE CHECKPOINT"),
+        ("reset threads", "RESET"),
+        ("LOAD httpfs", "LOAD"),
+        ("SET threads = 1", "SET"),
+        ("ANALYZE", "ANALYZE"),
+    ],
+)
 def test_a_refusal_names_the_statement_as_written(ds, sql, name):
     with pytest.raises(QueryError) as e:
         query(ds, sql)
     assert f"{name} statements are refused" in str(e.value)
 
 
-@pytest.mark.parametrize("sql", [
-    "SELECT * FROM read_csv('/etc/passwd')",
-    "SELECT * FROM read_parquet('{root}/clips.parquet')",
-    "SELECT * FROM read_text('{root}/dataset.json')",
-    "SELECT * FROM glob('{root}/*')",
-])
+@pytest.mark.parametrize(
+    "sql",
+    [
+        "SELECT * FROM read_csv('/etc/passwd')",
+        "SELECT * FROM read_parquet('{root}/clips.parquet')",
+        "SELECT * FROM read_text('{root}/dataset.json')",
+        "SELECT * FROM glob('{root}/*')",
+    ],
+)
 def test_selects_cannot_reach_files(ds, sql):
     """Even a SELECT cannot touch the file system: DuckDB's external access is off and locked."""
     with pytest.raises(QueryError, match="disabled|Permission"):
@@ -127,9 +141,16 @@ def test_cli_table_csv_json(ds):
 
 def test_missing_duckdb_says_how_to_install(ds):
     """Simulated in a subprocess where importing duckdb fails, as on an install without the extra."""
-    code = ("import sys; sys.modules['duckdb'] = None; from v2c_data.cli.main import main; "
-            f"sys.argv = ['v2c-data', 'query', {str(ds.root)!r}, 'SELECT 1']; main()")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       env={**os.environ, "COLUMNS": "200"})
+    code = (
+        "import sys; sys.modules['duckdb'] = None; from v2c_data.cli.main import main; "
+        f"sys.argv = ['v2c-data', 'query', {str(ds.root)!r}, 'SELECT 1']; main()"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "COLUMNS": "200"}
+    )
     assert p.returncode == 1
-    assert "needs the duckdb extra" in p.stderr and "pip install -c constraints.txt -e '.[duckdb]'" in p.stderr and "Traceback" not in p.stderr
+    assert (
+        "needs the duckdb extra" in p.stderr
+        and "pip install -c constraints.txt -e '.[duckdb]'" in p.stderr
+        and "Traceback" not in p.stderr
+    )

@@ -4,6 +4,7 @@ One local Ray instance (2 CPUs) is started for the whole module and shut down af
 tests marked ``ray`` need it (``pytest -m 'not ray'`` leaves them out of a quick local
 run; .ci/run runs them). The tests without the mark check what must work without Ray.
 """
+
 from __future__ import annotations
 
 import json
@@ -69,8 +70,9 @@ def ray_address():
 @pytest.fixture(scope="module")
 def raw(tmp_path_factory):
     """3 synthetic videos (flat layout), 4 clips each, some shorter than N frames, plus a broken file."""
-    s = make_synthetic(tmp_path_factory.mktemp("raw"), n_videos=3, clips_per_video=4, seed=3, min_len=2,
-                       max_len=30, layouts=("flat",))
+    s = make_synthetic(
+        tmp_path_factory.mktemp("raw"), n_videos=3, clips_per_video=4, seed=3, min_len=2, max_len=30, layouts=("flat",)
+    )
     (s.flat_root / "P51_cam01_P51_tea.avi").write_bytes(b"not a video at all" * 100)
     return s
 
@@ -79,8 +81,11 @@ def make_ds(path: Path, s) -> Path:
     """The synthetic clips plus three that must fail: past the end, no video, unreadable video."""
     recs = [(c.clip_id, c.start, c.end, c.command) for c in s.clips]
     vid = sorted(s.videos)[0]
-    recs += [(f"{vid}_90", 0, 10_000, "righthand carry cup"), ("P50_cam01_P50_tea_1", 0, 20, "wait"),
-             ("P51_cam01_P51_tea_1", 0, 20, "wait")]
+    recs += [
+        (f"{vid}_90", 0, 10_000, "righthand carry cup"),
+        ("P50_cam01_P50_tea_1", 0, 20, "wait"),
+        ("P51_cam01_P51_tea_1", 0, 20, "wait"),
+    ]
     import_annotations(path, [write_iit(path.parent / f"{path.name}-ann" / "train.txt", recs)], "iit-v2c")
     return path
 
@@ -127,8 +132,17 @@ def assert_same_store(a_dir: Path, b_dir: Path, exact: bool = True) -> None:
 @pytest.mark.ray
 def test_ray_features_equal_local_with_the_same_failures(ray_address, raw, feat_ds):
     ds, events = feat_ds, []
-    r = extract_features(ds, "resnet50", weights="none", frames=N, videos=raw.flat_root, runner="ray", name="ray",
-                         progress=events.append, warn=quiet)
+    r = extract_features(
+        ds,
+        "resnet50",
+        weights="none",
+        frames=N,
+        videos=raw.flat_root,
+        runner="ray",
+        name="ray",
+        progress=events.append,
+        warn=quiet,
+    )
     loc = open_features(ds, "local")
     assert r.computed == len(loc.clip_ids) == len(raw.clips) and r.frames_decoded > 0
     assert set(r.failed) == loc.failed and len(r.failed) == 3 and not r.ok
@@ -139,8 +153,9 @@ def test_ray_features_equal_local_with_the_same_failures(ray_address, raw, feat_
     assert events[0].kind == "start" and events[0].total == len(raw.clips) + 3
     assert events[-1].kind == "finish" and events[-1].done == len(raw.clips) + 3
     # a finished store: nothing to do
-    again = extract_features(ds, "resnet50", weights="none", frames=N, videos=raw.flat_root, runner="ray", name="ray",
-                             warn=quiet)
+    again = extract_features(
+        ds, "resnet50", weights="none", frames=N, videos=raw.flat_root, runner="ray", name="ray", warn=quiet
+    )
     assert again.nothing_to_do and again.already_done == len(raw.clips) and again.failed_earlier == 3
 
 
@@ -149,11 +164,13 @@ def test_killed_cnn_actor_is_retried_without_lost_or_duplicate_clips(ray_address
     ds = feat_ds
     marker = tmp_path / "killed.pid"
     dying = Backbone("pool", _DieOnce(str(marker)), 48, (32, 32), layer="4x4 mean")
-    r = extract_features(ds, dying, frames=N, videos=raw.flat_root, runner="ray", name="pool-ray", batch_size=4,
-                         warn=quiet)
+    r = extract_features(
+        ds, dying, frames=N, videos=raw.flat_root, runner="ray", name="pool-ray", batch_size=4, warn=quiet
+    )
     assert marker.exists()  # an actor process really died mid-run
-    loc = extract_features(ds, pool_backbone(), frames=N, videos=raw.flat_root, name="pool-local", batch_size=4,
-                           warn=quiet)
+    loc = extract_features(
+        ds, pool_backbone(), frames=N, videos=raw.flat_root, name="pool-local", batch_size=4, warn=quiet
+    )
     assert r.computed == loc.computed == len(raw.clips) and r.frames_computed == loc.frames_computed
     ids = [c for c, _, _ in shard_rows(ds / "features" / "pool-ray")]
     assert len(ids) == len(set(ids)) == len(raw.clips)  # nothing lost, nothing written twice
@@ -171,7 +188,7 @@ def _long_video(path: Path, frames: int) -> None:
     base = np.tile(np.linspace(0, 255, 320, dtype=np.uint8)[None, :, None], (240, 1, 3))
     for i in range(frames):
         f = base.copy()
-        f[:, i % 300:(i % 300) + 20] = (i * 7) % 256
+        f[:, i % 300 : (i % 300) + 20] = (i * 7) % 256
         w.write(f)
     w.release()
 
@@ -202,8 +219,9 @@ def test_killed_decode_task_is_retried_without_lost_or_duplicate_clips(ray_addre
     th = threading.Thread(target=hunt, daemon=True)
     th.start()
     try:
-        r = extract_features(tmp_path / "ds", pool_backbone(), frames=N, videos=tmp_path / "v", runner="ray",
-                             name="ray", warn=quiet)
+        r = extract_features(
+            tmp_path / "ds", pool_backbone(), frames=N, videos=tmp_path / "v", runner="ray", name="ray", warn=quiet
+        )
     finally:
         stop.set()
         th.join()
@@ -221,16 +239,39 @@ def test_killed_decode_task_is_retried_without_lost_or_duplicate_clips(ray_addre
 def test_driver_killed_then_rerun_computes_only_what_is_missing(ray_address, raw, feat_ds, tmp_path):
     ds = feat_ds
     store = ds / "features" / "run"
-    args = [sys.executable, "-m", "v2c_data.cli.main", "extract-features", str(ds), "--weights", "none",
-            "--frames", str(N), "--batch-size", "4", "--shard-size", "1", "--videos", str(raw.flat_root),
-            "--precision", "fp32",  # the CLI's default is auto (bf16 on AMX); the rerun below is the library's fp32
-            "--name", "run", "--runner", "ray", "--ray-address", ray_address]
-    sigkill_when(args, lambda: len(list(store.glob("shard-*.json"))) >= 2, stderr_path=tmp_path / "stderr.txt",
-                 timeout=240)
+    args = [
+        sys.executable,
+        "-m",
+        "v2c_data.cli.main",
+        "extract-features",
+        str(ds),
+        "--weights",
+        "none",
+        "--frames",
+        str(N),
+        "--batch-size",
+        "4",
+        "--shard-size",
+        "1",
+        "--videos",
+        str(raw.flat_root),
+        "--precision",
+        "fp32",  # the CLI's default is auto (bf16 on AMX); the rerun below is the library's fp32
+        "--name",
+        "run",
+        "--runner",
+        "ray",
+        "--ray-address",
+        ray_address,
+    ]
+    sigkill_when(
+        args, lambda: len(list(store.glob("shard-*.json"))) >= 2, stderr_path=tmp_path / "stderr.txt", timeout=240
+    )
     done_before = len(open_features(ds, "run").clip_ids)
     assert 0 < done_before < len(raw.clips) and not (store / "index.parquet").exists()
-    r = extract_features(ds, "resnet50", weights="none", frames=N, videos=raw.flat_root, name="run", runner="ray",
-                         warn=quiet)
+    r = extract_features(
+        ds, "resnet50", weights="none", frames=N, videos=raw.flat_root, name="run", runner="ray", warn=quiet
+    )
     assert r.already_done == done_before and r.computed == len(raw.clips) - done_before
     assert_same_store(store, ds / "features" / "local", exact=False)  # batches differ: see above
     ids = [c for c, _, _ in shard_rows(store)]
@@ -246,6 +287,7 @@ def _files(root: Path) -> dict[str, bytes]:
     """Every output file (not the per-video state files: they hold timings). The change log's
     events are compared as the set of changes made (clip, operation, field, old, new): segment
     commits each video as it finishes, so ids, times, versions and order differ between runs."""
+
     def content(p: Path) -> bytes:
         if p.parts[-2] == "log" and p.suffix == ".jsonl":
             events = [e for line in p.read_text().splitlines() if line.strip() for e in json.loads(line)["events"]]
@@ -253,8 +295,11 @@ def _files(root: Path) -> dict[str, bytes]:
             return json.dumps(sorted(json.dumps([e[k] for k in keys], sort_keys=True) for e in events)).encode()
         return p.read_bytes()
 
-    return {str(p.relative_to(root)): content(p) for p in sorted(root.rglob("*"))
-            if p.is_file() and p.name not in (".v2c.lock", "dataset.json") and ".v2c" not in p.parts}
+    return {
+        str(p.relative_to(root)): content(p)
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name not in (".v2c.lock", "dataset.json") and ".v2c" not in p.parts
+    }
 
 
 @pytest.mark.ray
@@ -267,7 +312,9 @@ def test_segment_ray_outputs_are_byte_identical_to_local(ray_address, raw, tmp_p
     assert (a.videos_done, a.failed_videos, a.flagged_clips) == (b.videos_done, b.failed_videos, b.flagged_clips)
     assert dict(b.failed_videos).keys() == {"P50_cam01_P50_tea", "P51_cam01_P51_tea"}
     fa, fb = _files(tmp_path / "local"), _files(tmp_path / "ray")
-    assert fa.keys() == fb.keys() and any(k.startswith("clips/") for k in fa) and any(k.startswith("samples/") for k in fa)
+    assert (
+        fa.keys() == fb.keys() and any(k.startswith("clips/") for k in fa) and any(k.startswith("samples/") for k in fa)
+    )
     assert [k for k in fa if fa[k] != fb[k]] == []
     assert Dataset.open(tmp_path / "ray").meta["segment"] == Dataset.open(tmp_path / "local").meta["segment"]
     again = segment(tmp_path / "ray", raw.flat_root, runner="ray", **kw)
@@ -286,18 +333,20 @@ _NO_RAY = "import sys; sys.modules['ray'] = None\n"  # `import ray` now raises I
 def test_local_runner_works_and_ray_runner_says_how_to_install_without_ray(raw, tmp_path):
     ds = tmp_path / "ds"
     import_annotations(ds, raw.annotation_files, "iit-v2c")
-    code = _NO_RAY + ("from v2c_data.features.extract import extract_features\n"
-                      "from v2c_data.errors import ConfigError\n"
-                      "from torch import nn\n"
-                      "from v2c_data.features.backbones import Backbone\n"
-                      "b = Backbone('pool', nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten()), 3, (8, 8))\n"
-                      f"r = extract_features({str(ds)!r}, b, frames=2, videos={str(raw.flat_root)!r})\n"
-                      "print('local', r.computed)\n"
-                      "try:\n"
-                      f"    extract_features({str(ds)!r}, b, frames=2, videos={str(raw.flat_root)!r}, runner='ray', name='r')\n"
-                      "except ConfigError as e:\n"
-                      "    print('ray', e)\n"
-                      "assert sys.modules['ray'] is None\n")
+    code = _NO_RAY + (
+        "from v2c_data.features.extract import extract_features\n"
+        "from v2c_data.errors import ConfigError\n"
+        "from torch import nn\n"
+        "from v2c_data.features.backbones import Backbone\n"
+        "b = Backbone('pool', nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten()), 3, (8, 8))\n"
+        f"r = extract_features({str(ds)!r}, b, frames=2, videos={str(raw.flat_root)!r})\n"
+        "print('local', r.computed)\n"
+        "try:\n"
+        f"    extract_features({str(ds)!r}, b, frames=2, videos={str(raw.flat_root)!r}, runner='ray', name='r')\n"
+        "except ConfigError as e:\n"
+        "    print('ray', e)\n"
+        "assert sys.modules['ray'] is None\n"
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert f"local {len(raw.clips)}" in p.stdout
@@ -317,8 +366,9 @@ def test_cli_ray_options_need_the_ray_runner(tmp_path):
     (tmp_path / "v").mkdir()
     p = CliRunner().invoke(cli, ["extract-features", str(tmp_path / "ds"), "--cnn-workers", "2"])
     assert p.exit_code == 2 and "--cnn-workers only apply with --runner ray" in p.output
-    p = CliRunner().invoke(cli, ["segment", str(tmp_path / "ds"), "--videos", str(tmp_path / "v"),
-                                 "--ray-address", "auto"])
+    p = CliRunner().invoke(
+        cli, ["segment", str(tmp_path / "ds"), "--videos", str(tmp_path / "v"), "--ray-address", "auto"]
+    )
     assert p.exit_code == 2 and "--ray-address only apply with --runner ray" in p.output
     for cmd in ("extract-features", "segment"):
         h = CliRunner().invoke(cli, [cmd, "--help"])
@@ -348,7 +398,7 @@ def test_store_step_takes_frames_in_any_order_and_ignores_retried_copies(tmp_pat
             elif p == "end":
                 asm.end(VideoEnd(0, decoded=20, delivered=len(video.unique), error=None))
             else:
-                asm.add(0, p[0], feats[p[0]:p[1]])
+                asm.add(0, p[0], feats[p[0] : p[1]])
         w.finalize()
         assert asm.unfinished() == [] and asm.counts.frames_computed == len(video.unique) + 1
         fs = open_features(w.ds, "s")

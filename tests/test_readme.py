@@ -48,6 +48,7 @@ How a block is read (the README says the same near its top):
 ``v2c-data`` is the entry point next to this Python (``pip install -e .``), run with
 ``V2C_OFFLINE=1``, so a snippet that would download fails here instead.
 """
+
 from __future__ import annotations
 
 import os
@@ -105,7 +106,7 @@ def readme_blocks(text: str) -> list[Block]:
         i += 1
         body = []
         while i < len(lines) and not _FENCE.match(lines[i]):
-            body.append(lines[i][len(indent):] if lines[i].startswith(indent) else lines[i])
+            body.append(lines[i][len(indent) :] if lines[i].startswith(indent) else lines[i])
             i += 1
         mk = _MARKER.match(lines[start - 1]) if start else None
         out.append(Block(start + 1, lang, mk[1] if mk else None, section, "\n".join(body) + "\n"))
@@ -124,16 +125,19 @@ def test_readme_markers_are_well_formed():
         assert b.lang in SHELL + PYTHON, f"README line {b.line}: fence language {b.lang!r}; use bash or python"
         assert b.kind in KINDS + ("run",), f"README line {b.line}: unknown marker {b.marker!r}"
         if b.kind == "skip":
-            assert b.marker and b.marker.split(":", 1)[1:] and b.marker.split(":", 1)[1].strip(), \
+            assert b.marker and b.marker.split(":", 1)[1:] and b.marker.split(":", 1)[1].strip(), (
                 f"README line {b.line}: a skip needs a reason (readme-test: skip: REASON)"
+            )
     for n, line in enumerate(lines):
         if _MARKER.match(line):
-            assert n + 1 < len(lines) and _FENCE.match(lines[n + 1]), \
+            assert n + 1 < len(lines) and _FENCE.match(lines[n + 1]), (
                 f"README line {n + 1}: a readme-test marker must sit right above a fence"
+            )
     assert sum(b.kind in ("run", "new-ds") for b in BLOCKS) >= 6  # the README's examples really run here
 
 
 # -- the working directory ------------------------------------------------------------------
+
 
 def _segments_from_framewise(path: Path) -> str:
     """Breakfast ``.avi.labels`` lines (1-based, inclusive) from a frame-wise ground-truth file."""
@@ -162,10 +166,15 @@ def _write_inputs(wd: Path) -> None:
     seg = wd / "P03" / "cam01"
     seg.mkdir(parents=True)
     (seg / "P03_coffee.avi.labels").write_text(_segments_from_framewise(gt / "P03_cam01_P03_coffee.txt"))
-    (wd / "my_clips.csv").write_text("clip_id,start_frame,end_frame,command\n" + "".join(
-        f"P10_cam01_P10_tea_{k},{40 * (k - 1)},{40 * k},{cmd}\n"
-        for k, cmd in enumerate(["righthand take cup", "righthand pour water to cup", "lefthand stir tea", "wait"],
-                                start=1)))
+    (wd / "my_clips.csv").write_text(
+        "clip_id,start_frame,end_frame,command\n"
+        + "".join(
+            f"P10_cam01_P10_tea_{k},{40 * (k - 1)},{40 * k},{cmd}\n"
+            for k, cmd in enumerate(
+                ["righthand take cup", "righthand pour water to cup", "lefthand stir tea", "wait"], start=1
+            )
+        )
+    )
     import_annotations(wd / "second_annotator", [wd / "train.txt", wd / "test.txt"], "iit-v2c")
     for name in ("alice", "bob", "rita"):  # the team server's --password-file examples
         (wd / f"{name}.txt").write_text(f"{name}-correct-horse-battery\n")
@@ -210,6 +219,7 @@ def _fresh_dir(workdir: Path, dest: Path, with_ds: bool) -> Path:
 
 # -- running a block ------------------------------------------------------------------------
 
+
 def shell_lines(text: str) -> list[str]:
     """The commands of a shell block: continuations joined, blank and comment lines left out."""
     out, cur = [], ""
@@ -236,8 +246,12 @@ def _entry_point_env() -> dict[str, str]:
     bin_dir = Path(sys.executable).parent
     if not (bin_dir / "v2c-data").exists():
         pytest.fail(f"no v2c-data next to {sys.executable}: install the package (pip install -e .)")
-    return {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}", "V2C_OFFLINE": "1",
-            "COLUMNS": "120"}
+    return {
+        **os.environ,
+        "PATH": f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}",
+        "V2C_OFFLINE": "1",
+        "COLUMNS": "120",
+    }
 
 
 _SHELL_SYNTAX = re.compile(r"[*?$|&;<>(){}`~]")
@@ -252,8 +266,9 @@ def run_line(line: str, wd: Path, env: dict[str, str]) -> tuple[int, str]:
 
         from v2c_data.cli.main import cli
 
-        r = CliRunner().invoke(cli, shlex.split(line, comments=True)[1:], prog_name="v2c-data",
-                               env={"V2C_OFFLINE": "1", "COLUMNS": "120"})
+        r = CliRunner().invoke(
+            cli, shlex.split(line, comments=True)[1:], prog_name="v2c-data", env={"V2C_OFFLINE": "1", "COLUMNS": "120"}
+        )
         crash = r.exception if r.exception and not isinstance(r.exception, SystemExit) else None
         tb = "".join(traceback.format_exception(crash)) if crash else ""
         return r.exit_code, r.output + tb
@@ -301,6 +316,7 @@ def check_usage(block: Block) -> None:
 
 # -- what some blocks must have done, beyond exiting 0 ----------------------------------------
 
+
 def _clips(ds: Path) -> dict[str, dict]:
     from v2c_data import Dataset
 
@@ -313,7 +329,8 @@ def _after_import(wd: Path) -> None:
     assert "take cup" in {r["command"] for r in fw.values()} and "sil" not in {r["command"] for r in fw.values()}
     seg = _clips(wd / "segments-ds")
     assert sorted((r["start_frame"], r["end_frame"], r["command"]) for r in seg.values()) == sorted(
-        (r["start_frame"], r["end_frame"], r["command"]) for r in fw.values() if r["video_id"].startswith("P03"))
+        (r["start_frame"], r["end_frame"], r["command"]) for r in fw.values() if r["video_id"].startswith("P03")
+    )
     assert len(_clips(wd / "csv-ds")) == 4 and (wd / "DIR").is_dir()
 
 
@@ -328,8 +345,9 @@ def _after_walk(wd: Path) -> None:
     assert "P03_cam01_P03_coffee_22" not in c
     added = [r for r in c.values() if r["command"] == "lefthand place cup"]
     assert [(r["start_frame"], r["end_frame"]) for r in added] == [(140, 150)]
-    assert (wd / "release" / "train.txt").read_text().count("\n\n") + (wd / "release" / "test.txt").read_text(
-    ).count("\n\n") == len(c)
+    assert (wd / "release" / "train.txt").read_text().count("\n\n") + (wd / "release" / "test.txt").read_text().count(
+        "\n\n"
+    ) == len(c)
 
 
 #: a line of the block → what must hold after it ran

@@ -1,4 +1,5 @@
 """ClipRecord: the typed clips.parquet row matches schemas/clips.json and round-trips through Parquet."""
+
 from __future__ import annotations
 
 import dataclasses

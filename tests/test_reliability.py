@@ -1,4 +1,5 @@
 """Reliability: hostile ids, killed lock holders, failing writes (issue #8)."""
+
 from __future__ import annotations
 
 import json
@@ -31,7 +32,9 @@ def test_hostile_clip_ids_are_rejected_in_every_tabular_format(tmp_path, bad):
 @pytest.mark.parametrize("bad", ["../../outside", "/tmp/abs", "sub/dir"])
 def test_hostile_video_ids_never_touch_paths_outside(tmp_path, bad):
     f = tmp_path / "mine.jsonl"
-    f.write_text(json.dumps({"clip_id": "c_1", "video_id": bad, "start_frame": 0, "end_frame": 5, "command": "wait"}) + "\n")
+    f.write_text(
+        json.dumps({"clip_id": "c_1", "video_id": bad, "start_frame": 0, "end_frame": 5, "command": "wait"}) + "\n"
+    )
     with pytest.raises(AnnotationError, match="video id"):
         import_annotations(tmp_path / "ds", [f], "jsonl")
 
@@ -54,8 +57,10 @@ def test_killed_lock_holder_does_not_block_forever(tmp_path, monkeypatch):
     monkeypatch.setenv("V2C_LOCK_WAIT", "0.5")  # commits hold the lock for ms; a writer waits this long
     write_iit(tmp_path / "train.txt", [("v_1", 0, 5, "wait")])
     import_annotations(tmp_path / "ds", [tmp_path / "train.txt"], "iit-v2c")
-    code = ("import time, sys\nfrom v2c_data.fsutil import dataset_lock\n"
-            f"with dataset_lock({str(tmp_path / 'ds')!r}):\n    print('locked', flush=True)\n    time.sleep(60)\n")
+    code = (
+        "import time, sys\nfrom v2c_data.fsutil import dataset_lock\n"
+        f"with dataset_lock({str(tmp_path / 'ds')!r}):\n    print('locked', flush=True)\n    time.sleep(60)\n"
+    )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "locked"
     r = run_cli("import", tmp_path / "ds", "--format", "iit-v2c", tmp_path / "train.txt")
@@ -71,13 +76,20 @@ def test_failing_write_full_disk_keeps_manifest(tmp_path):
     small = write_iit(tmp_path / "train.txt", [("v_1", 0, 5, "wait")])
     import_annotations(tmp_path / "ds", [small], "iit-v2c")
     before = (tmp_path / "ds" / "clips.parquet").read_bytes()
-    big = write_iit(tmp_path / "more" / "train.txt", [(f"w{i}_1", 0, 5, f"righthand carry thing{i}") for i in range(5000)])
-    code = ("import resource, signal, sys\n"
-            "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
-            "resource.setrlimit(resource.RLIMIT_FSIZE, (8000, 8000))\n"
-            "from v2c_data.cli.main import main\nsys.argv = ['v2c-data'] + sys.argv[1:]\nmain()\n")
-    p = subprocess.run([sys.executable, "-c", code, "import", str(tmp_path / "ds"), "--format", "iit-v2c", str(big)],
-                       capture_output=True, text=True)
+    big = write_iit(
+        tmp_path / "more" / "train.txt", [(f"w{i}_1", 0, 5, f"righthand carry thing{i}") for i in range(5000)]
+    )
+    code = (
+        "import resource, signal, sys\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (8000, 8000))\n"
+        "from v2c_data.cli.main import main\nsys.argv = ['v2c-data'] + sys.argv[1:]\nmain()\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, "import", str(tmp_path / "ds"), "--format", "iit-v2c", str(big)],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 1, p.stderr
     assert "write failed" in p.stderr and "Traceback" not in p.stderr
     assert (tmp_path / "ds" / "clips.parquet").read_bytes() == before
@@ -89,8 +101,11 @@ def test_corrupt_manifest_gets_message_not_traceback(tmp_path):
     import_annotations(tmp_path / "ds", [tmp_path / "train.txt"], "iit-v2c")
     data = (tmp_path / "ds" / "clips.parquet").read_bytes()
     (tmp_path / "ds" / "clips.parquet").write_bytes(data[: len(data) // 2])
-    for args in (["info", tmp_path / "ds"], ["export", tmp_path / "ds", "--format", "csv", "--out", tmp_path / "o"],
-                 ["import", tmp_path / "ds", "--format", "iit-v2c", tmp_path / "train.txt"]):
+    for args in (
+        ["info", tmp_path / "ds"],
+        ["export", tmp_path / "ds", "--format", "csv", "--out", tmp_path / "o"],
+        ["import", tmp_path / "ds", "--format", "iit-v2c", tmp_path / "train.txt"],
+    ):
         p = run_cli(*args)
         assert p.returncode == 1 and "clips.parquet" in p.stderr and "Traceback" not in p.stderr, args
     (tmp_path / "ds" / "dataset.json").write_text("{not json")
@@ -133,8 +148,15 @@ def test_crashing_and_hanging_workers_are_recorded_and_the_run_goes_on(tmp_path)
         w.release()
     write_iit(tmp_path / "train.txt", [(f"{n}_1", 0, 10, "wait") for n in names])
     t = time.monotonic()
-    r = segment(tmp_path / "ds", root, jobs=2, video_timeout=3, worker=_crash_or_hang_on_some,
-                annotations=[tmp_path / "train.txt"], fmt="iit-v2c")
+    r = segment(
+        tmp_path / "ds",
+        root,
+        jobs=2,
+        video_timeout=3,
+        worker=_crash_or_hang_on_some,
+        annotations=[tmp_path / "train.txt"],
+        fmt="iit-v2c",
+    )
     assert time.monotonic() - t < 60
     failed = dict(r.failed_videos)
     assert set(failed) == {"b_crash", "c_hang"}
@@ -190,8 +212,26 @@ def test_train_baseline_sigkill_then_resume_equals_uninterrupted(tmp_path):
 
     ds = make_command_dataset(tmp_path / "ds", n_train=60, n_test=10, seed=5)
     write_synthetic_features(ds, "synth", frames=6, dim=12, seed=5)
-    args = ["--features", "synth", "--epochs", "6", "--hidden", "16", "--tcn-channels", "16,16,8", "--fc", "8",
-            "--dropout", "0.1", "--lr", "3e-3", "--threads", "1", "--checkpoint-every", "1"]
+    args = [
+        "--features",
+        "synth",
+        "--epochs",
+        "6",
+        "--hidden",
+        "16",
+        "--tcn-channels",
+        "16,16,8",
+        "--fc",
+        "8",
+        "--dropout",
+        "0.1",
+        "--lr",
+        "3e-3",
+        "--threads",
+        "1",
+        "--checkpoint-every",
+        "1",
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     base = [sys.executable, "-m", "v2c_data.cli.main", "train-baseline", str(ds.root), *args]
     subprocess.run([*base, "--run", "full"], check=True, capture_output=True, env=env)
@@ -208,7 +248,9 @@ def test_train_baseline_sigkill_then_resume_equals_uninterrupted(tmp_path):
         b = torch.load(ds.root / "runs" / run / "checkpoints" / "last.pt", weights_only=True)
         assert a["epoch"] == b["epoch"] == 6
         assert all(torch.equal(a["model"][n], b["model"][n]) for n in a["model"])
-        la = [json.loads(x)["train_loss"] for x in (ds.root / "runs" / "full" / "metrics.jsonl").read_text().splitlines()]
+        la = [
+            json.loads(x)["train_loss"] for x in (ds.root / "runs" / "full" / "metrics.jsonl").read_text().splitlines()
+        ]
         lb = [json.loads(x)["train_loss"] for x in (ds.root / "runs" / run / "metrics.jsonl").read_text().splitlines()]
         assert la == lb
         assert not list((ds.root / "runs" / run).rglob("*.incomplete*"))

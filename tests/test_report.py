@@ -1,4 +1,5 @@
 """v2c-data report: numbers from a known manifest, figure files, Markdown/HTML/JSON output."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -75,7 +76,14 @@ def test_stats_of_known_manifest(ds):
     a = s["actions"]
     assert a["classes"] == 7 and a["tagged_clips"] == 10 and a["untagged_clips"] == 0
     assert [(d["action"], d["clips"]) for d in a["distribution"]] == [
-        ("take", 3), ("pour", 2), ("carry", 1), ("squeeze", 1), ("stir", 1), ("wait", 1), ("walk", 1)]
+        ("take", 3),
+        ("pour", 2),
+        ("carry", 1),
+        ("squeeze", 1),
+        ("stir", 1),
+        ("wait", 1),
+        ("walk", 1),
+    ]
     assert a["distribution"][0]["splits"] == {"train": 2, "test": 1}
     assert a["only_in_test"] == ["carry"] and a["only_in_train"] == ["squeeze", "stir", "wait", "walk"]
 
@@ -89,8 +97,10 @@ def test_stats_of_known_manifest(ds):
     assert d["frames"]["mean"] == pytest.approx(77.9) and d["frames"]["median"] == pytest.approx(29.5)
     assert d["seconds"]["max"] == pytest.approx(26.0) and d["seconds"]["min"] == pytest.approx(10 / 15)
     assert d["short_clips"] == 5 and d["short_share"] == pytest.approx(0.5)
-    assert d["short_by_split"] == {"train": {"clips": 3, "share": pytest.approx(3 / 7, abs=1e-6)},
-                                   "test": {"clips": 2, "share": pytest.approx(2 / 3, abs=1e-6)}}
+    assert d["short_by_split"] == {
+        "train": {"clips": 3, "share": pytest.approx(3 / 7, abs=1e-6)},
+        "test": {"clips": 2, "share": pytest.approx(2 / 3, abs=1e-6)},
+    }
     assert d["total_hours"] == pytest.approx(779 / 15 / 3600, abs=1e-6)
     h = d["histogram"]
     assert sum(h["counts"]) == 10 and 30 in h["edges_frames"]
@@ -107,7 +117,10 @@ def test_stats_of_known_manifest(ds):
 
     b = s["breakdowns"]
     assert [(x["value"], x["clips"], x["videos"]) for x in b["person"]["items"]] == [
-        ("P03", 4, 1), ("P04", 3, 1), ("P05", 3, 1)]
+        ("P03", 4, 1),
+        ("P04", 3, 1),
+        ("P05", 3, 1),
+    ]
     assert b["person"]["items"][0]["splits"] == {"train": 3, "test": 1}
     assert [x["value"] for x in b["camera"]["items"]] == ["cam01", "stereo01", "webcam02"]
     assert [(x["value"], x["clips"]) for x in b["activity"]["items"]] == [("coffee", 4), ("juice", 3), ("tea", 3)]
@@ -129,12 +142,23 @@ def test_markdown_report_contains_known_counts(ds, tmp_path):
     r = write_report(ds)
     assert r.out_dir == ds.root / "reports"
     md = (ds.root / "reports" / "report.md").read_text()
-    for needle in ["| clips | 10 |", "| videos | 3 |", "| vocabulary size | 22 |", "| words seen only in test | 6 |",
-                   "| train | 7 | 70.0% | 3 | 3 |", "| test | 3 | 30.0% | 3 | 3 |",
-                   "| take | 3 | 30.0% | 2 | 1 |", "| pour | 2 | 20.0% | 1 | 1 |",
-                   "| 3 | 8 | 5 | 3 |", "5 (50.0%)", "`bothhand`, `carry`, `glass`, `lefthand`, `spoon`, `water`",
-                   "| P03 | 4 | 1 | 3 | 1 |", "| frames | 10 | ", "| 29.5 | 77.9 |",
-                   "Classes only in test: carry."]:
+    for needle in [
+        "| clips | 10 |",
+        "| videos | 3 |",
+        "| vocabulary size | 22 |",
+        "| words seen only in test | 6 |",
+        "| train | 7 | 70.0% | 3 | 3 |",
+        "| test | 3 | 30.0% | 3 | 3 |",
+        "| take | 3 | 30.0% | 2 | 1 |",
+        "| pour | 2 | 20.0% | 1 | 1 |",
+        "| 3 | 8 | 5 | 3 |",
+        "5 (50.0%)",
+        "`bothhand`, `carry`, `glass`, `lefthand`, `spoon`, `water`",
+        "| P03 | 4 | 1 | 3 | 1 |",
+        "| frames | 10 | ",
+        "| 29.5 | 77.9 |",
+        "Classes only in test: carry.",
+    ]:
         assert needle in md, needle
     for name in ("class_distribution", "command_length", "clip_duration", "by_person", "by_camera", "by_activity"):
         assert f"]({name}.png)" in md
@@ -146,8 +170,14 @@ def test_png_files_are_png_of_the_right_size(ds, tmp_path):
     import matplotlib.image as mpimg
 
     r = write_report(ds, out=tmp_path / "rep", formats=["md"])
-    assert set(r.figures) == {"class_distribution", "command_length", "clip_duration",
-                              "by_person", "by_camera", "by_activity"}
+    assert set(r.figures) == {
+        "class_distribution",
+        "command_length",
+        "clip_duration",
+        "by_person",
+        "by_camera",
+        "by_activity",
+    }
     for name, f in r.figures.items():
         path = tmp_path / "rep" / f["file"]
         w, h = png_size(path)
@@ -162,12 +192,23 @@ def _fifty_class_table(n_people: int = 5) -> pa.Table:
     actions = [f"verb{i:02d}" for i in rng.zipf(1.3, n) % 50]
     people = [f"P{i % n_people:03d}" for i in range(n)]
     vids = [f"{p}_cam01_{p}_tea" for p in people]
-    return get_schema("clips").conform(pa.table({
-        "clip_id": [f"{v}_{i}" for i, v in enumerate(vids)], "video_id": vids, "person": people,
-        "start_frame": pa.array(np.zeros(n, np.int64)), "end_frame": pa.array(rng.integers(2, 4000, n)),
-        "command": [f"righthand {a} cup" for a in actions], "split": rng.choice(["train", "test"], n).tolist(),
-        "source_format": ["csv"] * n, "source_file": ["x.csv"] * n,
-        "source_line": pa.array(np.arange(1, n + 1, dtype=np.int64)), "action": actions}))
+    return get_schema("clips").conform(
+        pa.table(
+            {
+                "clip_id": [f"{v}_{i}" for i, v in enumerate(vids)],
+                "video_id": vids,
+                "person": people,
+                "start_frame": pa.array(np.zeros(n, np.int64)),
+                "end_frame": pa.array(rng.integers(2, 4000, n)),
+                "command": [f"righthand {a} cup" for a in actions],
+                "split": rng.choice(["train", "test"], n).tolist(),
+                "source_format": ["csv"] * n,
+                "source_file": ["x.csv"] * n,
+                "source_line": pa.array(np.arange(1, n + 1, dtype=np.int64)),
+                "action": actions,
+            }
+        )
+    )
 
 
 def test_class_figure_readable_for_fifty_classes(tmp_path):
@@ -202,8 +243,12 @@ def test_json_report_is_the_stats_dict(ds, tmp_path):
     doc = json.loads((tmp_path / "j" / "report.json").read_text())
     assert doc["format"] == "v2c-data-report"
     assert doc["stats"] == json.loads(json.dumps(report_stats(ds).to_dict()))
-    assert doc["stats"]["actions"]["distribution"][0] == {"action": "take", "clips": 3, "share": 0.3,
-                                                          "splits": {"train": 2, "test": 1}}
+    assert doc["stats"]["actions"]["distribution"][0] == {
+        "action": "take",
+        "clips": 3,
+        "share": 0.3,
+        "splits": {"train": 2, "test": 1},
+    }
 
 
 def test_html_report(ds, tmp_path):
@@ -211,13 +256,22 @@ def test_html_report(ds, tmp_path):
     page = r.files["html"].read_text()
     assert page.startswith("<!DOCTYPE html>") and "</html>" in page
     assert '<img src="class_distribution.png"' in page
-    assert "<td>take</td><td class=\"n\">3</td>" in page
+    assert '<td>take</td><td class="n">3</td>' in page
     assert "<code>bothhand</code>" in page
 
 
 def test_markdown_escapes_and_html_escapes_values():
-    t = pa.table({"clip_id": ["a_1", "a_2"], "video_id": ["a", "a"], "start_frame": [0, 0], "end_frame": [5, 50],
-                  "command": ["take <b>x</b>", "pour a|b"], "split": ["train", "test"], "action": ["a|b", "<i>"]})
+    t = pa.table(
+        {
+            "clip_id": ["a_1", "a_2"],
+            "video_id": ["a", "a"],
+            "start_frame": [0, 0],
+            "end_frame": [5, 50],
+            "command": ["take <b>x</b>", "pour a|b"],
+            "split": ["train", "test"],
+            "action": ["a|b", "<i>"],
+        }
+    )
     s = report_stats(t)
     assert "| a\\|b |" in render_markdown(s)
     page = render_html(s)
@@ -225,8 +279,15 @@ def test_markdown_escapes_and_html_escapes_values():
 
 
 def test_report_without_actions_or_people(tmp_path):
-    t = pa.table({"clip_id": ["x_1", "x_2", "y_1"], "video_id": ["x", "x", "y"], "start_frame": [0, 10, 0],
-                  "end_frame": [10, 100, 31], "command": ["wait", "take cup", "take cup"]})
+    t = pa.table(
+        {
+            "clip_id": ["x_1", "x_2", "y_1"],
+            "video_id": ["x", "x", "y"],
+            "start_frame": [0, 10, 0],
+            "end_frame": [10, 100, 31],
+            "command": ["wait", "take cup", "take cup"],
+        }
+    )
     s = report_stats(t).to_dict()
     assert s["actions"]["classes"] == 0 and s["breakdowns"]["person"]["distinct"] == 0
     assert list(s["splits"]) == ["unsplit"] and s["vocabulary"]["test_only_words"] == []
@@ -261,9 +322,17 @@ def test_cli_report(ds, tmp_path):
 
 
 def test_garbage_is_not_counted_as_an_action_class(tmp_path):
-    t = pa.table({"clip_id": ["a_1", "a_2", "a_3"], "video_id": ["a", "a", "a"], "start_frame": [0, 0, 0],
-                  "end_frame": [20, 20, 20], "command": ["take cup", "garbage", "garbage"],
-                  "split": ["train", "test", "train"], "action": ["take", "garbage", "garbage"]})
+    t = pa.table(
+        {
+            "clip_id": ["a_1", "a_2", "a_3"],
+            "video_id": ["a", "a", "a"],
+            "start_frame": [0, 0, 0],
+            "end_frame": [20, 20, 20],
+            "command": ["take cup", "garbage", "garbage"],
+            "split": ["train", "test", "train"],
+            "action": ["take", "garbage", "garbage"],
+        }
+    )
     a = report_stats(t).to_dict()["actions"]
     assert a["classes"] == 1 and a["garbage_clips"] == 2
     # with actions.parquet, its 'kind' column decides which class is garbage
@@ -272,12 +341,21 @@ def test_garbage_is_not_counted_as_an_action_class(tmp_path):
     acts = ["noverb" if x == "wait" else x for x in clips.column("action").to_pylist()]
     ds.write("clips", clips.set_column(clips.schema.get_field_index("action"), "action", pa.array(acts, pa.string())))
     names = sorted(set(acts) - {"noverb"}) + ["noverb"]
-    ds.write("actions", pa.table({
-        "action_id": pa.array(range(len(names)), pa.int32()), "name": names,
-        "verb": [None if n == "noverb" else n for n in names],
-        "kind": ["garbage" if n == "noverb" else "verb" for n in names],
-        "count_train": [0] * len(names), "count_test": [0] * len(names), "count_other": [0] * len(names),
-        "count_total": [0] * len(names)}))
+    ds.write(
+        "actions",
+        pa.table(
+            {
+                "action_id": pa.array(range(len(names)), pa.int32()),
+                "name": names,
+                "verb": [None if n == "noverb" else n for n in names],
+                "kind": ["garbage" if n == "noverb" else "verb" for n in names],
+                "count_train": [0] * len(names),
+                "count_test": [0] * len(names),
+                "count_other": [0] * len(names),
+                "count_total": [0] * len(names),
+            }
+        ),
+    )
     r = write_report(ds, out=tmp_path / "r", formats=["md", "json"])
     assert r.stats.actions.classes == 6 and r.stats.actions.garbage_clips == 1
     md = r.files["md"].read_text()

@@ -1,4 +1,5 @@
 """The review server without a browser: previews, the guard, queues, writes through the annotate API."""
+
 from __future__ import annotations
 
 import json
@@ -102,10 +103,18 @@ def test_guard_token_host_origin_and_cross_site(ds):
     assert c.get("/api/session", headers={"origin": "http://evil.example"}).status_code == 403
     body = {"command": "righthand carry cup"}
     assert c.post("/api/implied-action", json=body).status_code == 403  # no Origin
-    assert c.post("/api/implied-action", json=body, headers={"origin": f"http://{HOST}",
-                                                             "sec-fetch-site": "cross-site"}).status_code == 403
-    assert c.post("/api/implied-action", content="x", headers={"origin": f"http://{HOST}",
-                                                              "content-type": "text/plain"}).status_code == 415
+    assert (
+        c.post(
+            "/api/implied-action", json=body, headers={"origin": f"http://{HOST}", "sec-fetch-site": "cross-site"}
+        ).status_code
+        == 403
+    )
+    assert (
+        c.post(
+            "/api/implied-action", content="x", headers={"origin": f"http://{HOST}", "content-type": "text/plain"}
+        ).status_code
+        == 415
+    )
     assert c.get("/media/../../dataset.json").status_code == 404
 
 
@@ -154,13 +163,22 @@ def test_edits_go_through_the_log_and_stale_edits_are_refused(tmp_path):
     d = r.json()
     rows = {c["field"]: c for c in d["conflicts"]}
     assert d["stale"] and set(rows) == {"start_frame"}  # both values, and who made the other one
-    assert rows["start_frame"] == {"field": "start_frame", "base": 20, "current": 22, "yours": 18,
-                                   "changed_by": "alice", "version": base + 1}
+    assert rows["start_frame"] == {
+        "field": "start_frame",
+        "base": 20,
+        "current": 22,
+        "yours": 18,
+        "changed_by": "alice",
+        "version": base + 1,
+    }
     assert an.read_clips(ds).to_pylist()[1]["start_frame"] == 22  # nothing of bob's got in
     ev = [e for e in an.history(ds, cid) if e.field == "start_frame"]
     assert [(e.actor, e.old, e.new, e.reason) for e in ev] == [("alice", 20, 22, "late")]
-    bad = page_a.post(f"/api/clip/{cid}/edit", json={"base_version": r.json()["current_version"], "start": 60,
-                                                     "reason": "x"}, headers=hdr)
+    bad = page_a.post(
+        f"/api/clip/{cid}/edit",
+        json={"base_version": r.json()["current_version"], "start": 60, "reason": "x"},
+        headers=hdr,
+    )
     assert bad.status_code == 422 and "start" in bad.json()["error"]
 
 
@@ -194,8 +212,14 @@ def test_changed_since_and_uncertain_queues(tmp_path):
     from v2c_data.actions.tag import tag_actions
     from v2c_data.annotations.importer import import_annotations
 
-    f = write_iit(tmp_path / "train.txt", [("v_1", 0, 10, "righthand carry cup"), ("v_2", 10, 20, "righthand juice orange"),
-                                           ("v_3", 20, 30, "lefthand take spatula")])
+    f = write_iit(
+        tmp_path / "train.txt",
+        [
+            ("v_1", 0, 10, "righthand carry cup"),
+            ("v_2", 10, 20, "righthand juice orange"),
+            ("v_3", 20, 30, "lefthand take spatula"),
+        ],
+    )
     import_annotations(tmp_path / "ds", [f], "iit-v2c")
     tag_actions(tmp_path / "ds", tagger="spacy")  # flags 'juice' (a noun taken as the verb) for review
     svc = ReviewService(tmp_path / "ds", actor="rev")
@@ -235,10 +259,12 @@ def test_followed_state_equals_a_fresh_read(tmp_path):
         fresh = StateCache(Dataset.open(ds)).get()
         got = followed.state()
         assert got.version == fresh.version
-        assert {k: {f: r[f] for f in ("start_frame", "end_frame", "command", "status")} for k, r in got.by_id.items()} == \
-               {k: {f: r[f] for f in ("start_frame", "end_frame", "command", "status")} for k, r in fresh.by_id.items()}
-        assert [[r["clip_id"] for r in lst] for lst in got.by_video.values()] == \
-               [[r["clip_id"] for r in fresh.by_video[v]] for v in got.by_video]
+        assert {
+            k: {f: r[f] for f in ("start_frame", "end_frame", "command", "status")} for k, r in got.by_id.items()
+        } == {k: {f: r[f] for f in ("start_frame", "end_frame", "command", "status")} for k, r in fresh.by_id.items()}
+        assert [[r["clip_id"] for r in lst] for lst in got.by_video.values()] == [
+            [r["clip_id"] for r in fresh.by_video[v]] for v in got.by_video
+        ]
     assert followed._states.rebuilds == 1
 
 
@@ -249,8 +275,9 @@ def test_validate_flags_are_checked_one_at_a_time(tmp_path):
     from v2c_data.annotations.importer import import_annotations
     from v2c_data.review.state import FlagCache
 
-    records = [(f"v{i // 25}_{i % 25 + 1}", (i % 25) * 20, (i % 25) * 20 + 20, "righthand carry spatula")
-               for i in range(3000)]
+    records = [
+        (f"v{i // 25}_{i % 25 + 1}", (i % 25) * 20, (i % 25) * 20 + 20, "righthand carry spatula") for i in range(3000)
+    ]
     import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", records)], "iit-v2c")
     ds = tmp_path / "ds"
     cache = FlagCache(Dataset.open(ds))
@@ -258,8 +285,13 @@ def test_validate_flags_are_checked_one_at_a_time(tmp_path):
     cache.get(an.current_version(ds), wait=True)
     peak = 0
     for i in range(12):
-        an.edit_clip(ds, records[i][0], command=f"lefthand take cup {i}", base_version=an.current_version(ds),
-                     reason="run of commits")
+        an.edit_clip(
+            ds,
+            records[i][0],
+            command=f"lefthand take cup {i}",
+            base_version=an.current_version(ds),
+            reason="run of commits",
+        )
         cache.get(an.current_version(ds))
         peak = max(peak, sum(t.name == "v2c-validate" for t in threading.enumerate()))
     assert peak == 1

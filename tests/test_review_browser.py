@@ -4,6 +4,7 @@ The dataset's videos show their own frame index as a bar code, so every check of
 frame number the page shows" is made against the picture really on screen: the video
 element is drawn into a canvas, read back as PNG and decoded.
 """
+
 from __future__ import annotations
 
 import base64
@@ -41,8 +42,10 @@ def server(review_ds):
 @pytest.fixture(scope="module")
 def browser():
     if not os.access(CHROMIUM, os.X_OK):
-        pytest.fail(f"{CHROMIUM} not found: install Debian's chromium (apt-get install chromium; .ci/run does) "
-                    "or point V2C_CHROMIUM at a Chromium binary")
+        pytest.fail(
+            f"{CHROMIUM} not found: install Debian's chromium (apt-get install chromium; .ci/run does) "
+            "or point V2C_CHROMIUM at a Chromium binary"
+        )
     from playwright.sync_api import sync_playwright
 
     pw = sync_playwright().start()
@@ -74,8 +77,11 @@ def settle(pg, timeout: float = 30000) -> None:
 
 
 def wait_frame(pg, n: int) -> None:
-    pg.wait_for_function("(n) => document.getElementById('frame-no').dataset.frame === n && "
-                         "!document.getElementById('video').seeking", arg=str(n), timeout=10000)
+    pg.wait_for_function(
+        "(n) => document.getElementById('frame-no').dataset.frame === n && !document.getElementById('video').seeking",
+        arg=str(n),
+        timeout=10000,
+    )
 
 
 def shown(pg) -> int:
@@ -129,8 +135,17 @@ def test_keyboard_review_session(browser, server, review_ds, tmp_path):
     pg.wait_for_function("() => document.getElementById('s-clip').textContent === 'P03_cam01_P03_coffee_2'")
     cid = "P03_cam01_P03_coffee_2"
     check_frame(pg, 20)
-    for key, want in [("ArrowRight", 21), ("ArrowRight", 22), ("ArrowRight", 23), ("Shift+ArrowRight", 33),
-                      ("ArrowLeft", 32), ("Shift+ArrowLeft", 22), ("Shift+ArrowLeft", 12), ("End", 49), ("Home", 20)]:
+    for key, want in [
+        ("ArrowRight", 21),
+        ("ArrowRight", 22),
+        ("ArrowRight", 23),
+        ("Shift+ArrowRight", 33),
+        ("ArrowLeft", 32),
+        ("Shift+ArrowLeft", 22),
+        ("Shift+ArrowLeft", 12),
+        ("End", 49),
+        ("Home", 20),
+    ]:
         kb.press(key)
         check_frame(pg, want)
     # playback: whatever frame it stops on, the number shown is the frame on screen
@@ -254,7 +269,9 @@ def test_user_text_is_shown_as_text_and_never_runs(browser, server, review_ds):
     ready(pg)
     assert PAYLOAD in text(pg, "#s-command") and PAYLOAD in text(pg, "#history")
     assert PAYLOAD in text(pg, "#review-info") and pg.input_value("#comment") == PAYLOAD
-    assert pg.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img, main script').length === 0")
+    assert pg.evaluate(
+        "() => window.__pwned === undefined && document.querySelectorAll('img, main script').length === 0"
+    )
     assert pg.errors == []
     # no token, no page
     anon = browser.new_context().new_page()
@@ -310,7 +327,11 @@ def test_sigkill_between_two_edits_loses_no_acknowledged_edit(browser, review_ds
         srv.kill(signal.SIGKILL)
     row = clip_row(review_ds, cid)
     assert row["command"] == "righthand stir egg" and row["start_frame"] == 51
-    mine = [(e.field, e.new) for e in an.history(review_ds, cid) if e.actor == "killer" and e.field in ("command", "start_frame")]
+    mine = [
+        (e.field, e.new)
+        for e in an.history(review_ds, cid)
+        if e.actor == "killer" and e.field in ("command", "start_frame")
+    ]
     assert mine == [("command", "righthand stir egg"), ("start_frame", 51)]
 
 
@@ -361,8 +382,12 @@ def probe_server(probe_ds):
 
 
 def history_loaded(pg, clip_id: str) -> None:
-    pg.wait_for_function("(id) => window.__v2c.undo !== null && window.__v2c.view.clip.clip_id === id && "
-                         "document.querySelector('#history li') !== null", arg=clip_id, timeout=15000)
+    pg.wait_for_function(
+        "(id) => window.__v2c.undo !== null && window.__v2c.view.clip.clip_id === id && "
+        "document.querySelector('#history li') !== null",
+        arg=clip_id,
+        timeout=15000,
+    )
 
 
 def test_undo_key_never_reverts_the_pipelines_batch(browser, probe_server, probe_ds):
@@ -402,12 +427,19 @@ def truth(clips: list[dict], a: int, b: int) -> list[int]:
 def test_detail_timeline_shows_the_same_gaps_and_overlaps_as_the_clips(browser, probe_server, probe_ds):
     # a gap at frames 46-49 between clip 2 and clip 3; clip 1 ends before the detail window of clip 3
     c2 = clip_row(probe_ds, "P03_cam01_P03_coffee_2")
-    an.edit_clip(probe_ds, c2["clip_id"], end=c2["end_frame"] - 4, base_version=an.current_version(probe_ds),
-                 reason="gap", actor="test")
+    an.edit_clip(
+        probe_ds,
+        c2["clip_id"],
+        end=c2["end_frame"] - 4,
+        base_version=an.current_version(probe_ds),
+        reason="gap",
+        actor="test",
+    )
     cid = "P03_cam01_P03_coffee_3"
     pg = open_page(browser, probe_server.url + f"#q=all&clip={cid}")
-    pg.wait_for_function("() => window.__v2c.preview !== null && window.__v2c.view.clip.clip_id === "
-                         f"'{cid}'", timeout=20000)
+    pg.wait_for_function(
+        f"() => window.__v2c.preview !== null && window.__v2c.view.clip.clip_id === '{cid}'", timeout=20000
+    )
     got = pg.evaluate("""() => { const S = window.__v2c, a = S.preview.frames[0], b = S.preview.frames.at(-1) + 1;
         const runs = (x, y) => coverage(S.view.neighbours, x, y);
         return { a, b, detail: runs(a, b), whole: runs(0, S.view.video.frames), clips: S.view.neighbours }; }""")
@@ -435,13 +467,17 @@ def test_position_counts_and_reviewer_agree_after_accept_reload_and_comment(brow
     first = text(pg, "#s-clip")
     import httpx
 
-    n = len(httpx.get(f"{probe_server.base}/api/queue", params={"spec": "unreviewed"},
-                      cookies=probe_server.cookies).json()["ids"])
+    n = len(
+        httpx.get(f"{probe_server.base}/api/queue", params={"spec": "unreviewed"}, cookies=probe_server.cookies).json()[
+            "ids"
+        ]
+    )
     assert text(pg, "#queue-pos") == f"1 / {n}"
     pg.keyboard.press("a")
     settle(pg)
-    pg.wait_for_function("(n) => document.getElementById('counts').textContent.startsWith(`${n} in queue`)",
-                         arg=n - 1, timeout=10000)
+    pg.wait_for_function(
+        "(n) => document.getElementById('counts').textContent.startsWith(`${n} in queue`)", arg=n - 1, timeout=10000
+    )
 
     def agree(pg, m: int) -> None:
         menu = pg.evaluate("() => document.querySelector('#queue-status option:checked').textContent")
@@ -463,6 +499,7 @@ def test_position_counts_and_reviewer_agree_after_accept_reload_and_comment(brow
     pg.keyboard.type("looks fine")
     pg.keyboard.press("Enter")
     settle(pg)
-    pg.wait_for_function("() => document.querySelector('#review-info div').textContent === 'status: unreviewed'",
-                         timeout=10000)
+    pg.wait_for_function(
+        "() => document.querySelector('#review-info div').textContent === 'status: unreviewed'", timeout=10000
+    )
     assert not pg.errors

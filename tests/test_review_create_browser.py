@@ -1,6 +1,7 @@
 """Annotating new videos on the page, in headless Chromium: the hash URL opens a gap of a video
 without clips, [ ] N create a clip, S / M / Delete / U restructure, completion from the dataset's
 words, A accepts a proposal, and two pages creating on one gap get a stale-edit refusal."""
+
 from __future__ import annotations
 
 import pytest
@@ -14,7 +15,7 @@ from review_helpers import make_review_dataset, start_server
 from test_review_browser import browser, check_frame, ready, settle, wait_frame  # noqa: F401  (one browser)
 
 pytestmark = pytest.mark.slow
-NEW = "P05_cam01_P05_coffee"   # registered by add-videos, no clips
+NEW = "P05_cam01_P05_coffee"  # registered by add-videos, no clips
 GAPPY = "P04_cam01_P04_coffee"  # clips 0-165, then a 12-frame gap
 
 
@@ -25,8 +26,16 @@ def create_ds(tmp_path_factory):
     extra = make_indexed(root / "raw2", n_videos=3, clips=(40, 40))
     add_videos(ds, [extra.videos[NEW]])
     d = Dataset.open(ds)
-    r = an.add_clip(d, video_id="P03_cam01_P03_coffee", start=165, end=177, command="righthand take cup",
-                    actor="model:r", reason="proposed by run r", base_version=an.current_version(d))
+    r = an.add_clip(
+        d,
+        video_id="P03_cam01_P03_coffee",
+        start=165,
+        end=177,
+        command="righthand take cup",
+        actor="model:r",
+        reason="proposed by run r",
+        base_version=an.current_version(d),
+    )
     an.set_review(d, r.clip_ids[0], "proposed", actor="model:r", base_version=an.current_version(d))
     return ds
 
@@ -75,8 +84,11 @@ def create_here(pg, last: int, command: str) -> None:
 
 
 def clips_of(ds, vid):
-    return sorted((c["start_frame"], c["end_frame"], c["clip_id"]) for c in Dataset.open(ds).read("clips").to_pylist()
-                  if c["video_id"] == vid)
+    return sorted(
+        (c["start_frame"], c["end_frame"], c["clip_id"])
+        for c in Dataset.open(ds).read("clips").to_pylist()
+        if c["video_id"] == vid
+    )
 
 
 def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noqa: F811
@@ -169,8 +181,17 @@ def write_comparison(ds, run: str, rows: list[dict]) -> None:
     from v2c_data.propose.disagree import _SCHEMA, FILE
 
     clips = {c["clip_id"]: c for c in Dataset.open(ds).read("clips").to_pylist()}
-    full = [{**{k: clips[r["clip_id"]][k] for k in ("video_id", "start_frame", "end_frame", "command", "action")},
-             "model_command": "wait", "model_action": "wait", "confidence": 0.5, "version": 0, **r} for r in rows]
+    full = [
+        {
+            **{k: clips[r["clip_id"]][k] for k in ("video_id", "start_frame", "end_frame", "command", "action")},
+            "model_command": "wait",
+            "model_action": "wait",
+            "confidence": 0.5,
+            "version": 0,
+            **r,
+        }
+        for r in rows
+    ]
     (ds / "runs" / run).mkdir(parents=True, exist_ok=True)
     pq.write_table(pa.Table.from_pylist(full, schema=_SCHEMA), ds / "runs" / run / FILE)
 
@@ -183,9 +204,15 @@ def test_unannotated_and_disagreement_queues_in_the_menu(browser, server, create
     from v2c_data.gaps import unannotated_queue
 
     a, b, c = "P04_cam01_P04_coffee_2", "P03_cam01_P03_coffee_3", "P04_cam01_P04_coffee_1"
-    write_comparison(create_ds, "r7", [{"clip_id": b, "action_differs": False, "bleu4": 0.1},
-                                       {"clip_id": c, "action_differs": False, "bleu4": 0.9},
-                                       {"clip_id": a, "action_differs": True, "bleu4": 0.6}])
+    write_comparison(
+        create_ds,
+        "r7",
+        [
+            {"clip_id": b, "action_differs": False, "bleu4": 0.1},
+            {"clip_id": c, "action_differs": False, "bleu4": 0.9},
+            {"clip_id": a, "action_differs": True, "bleu4": 0.6},
+        ],
+    )
     gaps = unannotated_queue(create_ds)
     assert len(gaps) >= 2 and gaps[0]["frames"] >= gaps[1]["frames"]
     pg = page_at(browser, server, "q=all")
@@ -195,8 +222,11 @@ def test_unannotated_and_disagreement_queues_in_the_menu(browser, server, create
     # the unannotated queue: the longest gap first, opened on screen at its first frame; J goes to the next
     pg.select_option("#queue-status", "unannotated")
     g0, g1 = gaps[0], gaps[1]
-    pg.wait_for_function("(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
-                         "&& v.clip.start_frame === g.start; }", arg=g0)
+    pg.wait_for_function(
+        "(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
+        "&& v.clip.start_frame === g.start; }",
+        arg=g0,
+    )
     check_frame(pg, g0["start"])
     assert pg.text_content("#queue-pos") == f"1 / {len(gaps)}"
     assert pg.text_content("#s-clip").startswith(f"gap {g0['start']}–{g0['end'] - 1}")
@@ -204,15 +234,21 @@ def test_unannotated_and_disagreement_queues_in_the_menu(browser, server, create
     pg.wait_for_function("() => location.hash.includes('q=unannotated')")
     pg.screenshot(path=str(tmp_path / "unannotated.png"))
     pg.keyboard.press("J")
-    pg.wait_for_function("(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
-                         "&& v.clip.start_frame === g.start; }", arg=g1)
+    pg.wait_for_function(
+        "(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
+        "&& v.clip.start_frame === g.start; }",
+        arg=g1,
+    )
     check_frame(pg, g1["start"])
     assert pg.text_content("#queue-pos") == f"2 / {len(gaps)}"
     pg.wait_for_function("(s) => location.hash.includes('frame=' + s)", arg=str(g1["start"]))
     pg.reload()  # the address keeps the queue and the gap
     ready(pg)
-    pg.wait_for_function("(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
-                         "&& v.clip.start_frame === g.start; }", arg=g1)
+    pg.wait_for_function(
+        "(g) => { const v = window.__v2c.view; return v && v.gap && v.clip.video_id === g.video_id "
+        "&& v.clip.start_frame === g.start; }",
+        arg=g1,
+    )
     assert pg.input_value("#queue-status") == "unannotated" and pg.text_content("#queue-pos") == f"2 / {len(gaps)}"
     # the disagreement queue: a different action first, then the lowest BLEU-4; J / K walk it
     pg.select_option("#queue-status", "disagreement:r7")
@@ -264,9 +300,12 @@ def test_a_gap_has_no_clip_buttons_and_the_implied_line_follows_the_typing(brows
 
 def drag_frames(pg, a: int, b: int) -> None:
     """Press the mouse on frame ``a`` of the whole-video timeline, move, release on frame ``b``."""
-    xs = pg.evaluate("""([a, b]) => { const c = document.getElementById('tl-video'), r = c.getBoundingClientRect();
+    xs = pg.evaluate(
+        """([a, b]) => { const c = document.getElementById('tl-video'), r = c.getBoundingClientRect();
         const to = window.__v2c.view.video.frames, w = c.clientWidth;
-        return [a, (a + b) / 2, b].map((f) => r.left + c.clientLeft + (f + 0.5) / to * w); }""", [a, b])
+        return [a, (a + b) / 2, b].map((f) => r.left + c.clientLeft + (f + 0.5) / to * w); }""",
+        [a, b],
+    )
     box = pg.locator("#tl-video").bounding_box()
     y = box["y"] + box["height"] / 2
     pg.mouse.move(xs[0], y)
@@ -294,8 +333,9 @@ def test_drag_on_the_timeline_creates_a_clip_on_the_gap(browser, server, create_
     assert [e.command for e in an.history(create_ds, f"{NEW}_1")][:1] == ["add"]  # one batch of the annotate API
     # on the gap after it, a drag from frame 60 back over the new clip is clamped to the gap, and says so
     pg.keyboard.press("G")
-    pg.wait_for_function("() => window.__v2c.view.gap === true && window.__v2c.view.clip.start_frame === 30 "
-                         "&& window.__v2c.preview")
+    pg.wait_for_function(
+        "() => window.__v2c.view.gap === true && window.__v2c.view.clip.start_frame === 30 && window.__v2c.preview"
+    )
     drag_frames(pg, 60, 20)
     pg.wait_for_function("() => document.activeElement.id === 'command'")
     assert pg.get_attribute("body", "data-mark") == "30-61"

@@ -1,6 +1,7 @@
 """The review server against what probes found (issue 21): the address it binds, request
 bodies too big or too deep, the login redirect, edits to a non-class, preview builds that
 starved the page, undo of a pipeline batch, an edit without a reason."""
+
 from __future__ import annotations
 
 import contextlib
@@ -133,9 +134,12 @@ def test_big_bodies_are_refused_by_length_and_a_chunked_one_is_not_read_past_the
     # 300 MB announced by Content-Length: refused before a byte of it is sent
     port = int(base.rsplit(":", 1)[1])
     with socket.create_connection(("127.0.0.1", port), timeout=30) as raw:
-        raw.sendall((f"POST /api/implied-action HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nCookie: v2c_review=tok\r\n"
-                     f"Origin: {base}\r\nContent-Type: application/json\r\nContent-Length: {300 << 20}\r\n\r\n")
-                    .encode())
+        raw.sendall(
+            (
+                f"POST /api/implied-action HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nCookie: v2c_review=tok\r\n"
+                f"Origin: {base}\r\nContent-Type: application/json\r\nContent-Length: {300 << 20}\r\n\r\n"
+            ).encode()
+        )
         answer = raw.recv(65536).decode("latin-1")
     assert answer.startswith("HTTP/1.1 413"), answer[:200]
     assert _peak_rss_mb() - before < 100, (before, _peak_rss_mb())  # not 200 MB more: never held whole
@@ -170,8 +174,11 @@ def test_a_command_that_implies_no_class_is_refused_and_the_page_says_so(tagged)
     assert "pick" not in svc.session()["actions"]
     hint = c.post("/api/implied-action", json={"command": "pick up the red cup"}, headers=ORIGIN).json()
     assert hint["action"] == "pick" and "not an action class" in hint["error"]
-    r = c.post(f"/api/clip/{cid}/edit", json={"base_version": before["version"], "command": "pick up the red cup"},
-               headers=ORIGIN)
+    r = c.post(
+        f"/api/clip/{cid}/edit",
+        json={"base_version": before["version"], "command": "pick up the red cup"},
+        headers=ORIGIN,
+    )
     assert r.status_code == 422 and "'pick'" in r.json()["error"] and "not an action class" in r.json()["error"]
     assert svc.clip_view(cid)["clip"] == before["clip"]  # nothing changed
     with pytest.raises(an.EditRefused, match="not an action class"):  # the edit command too
@@ -180,8 +187,11 @@ def test_a_command_that_implies_no_class_is_refused_and_the_page_says_so(tagged)
     assert p.returncode == 0, p.stdout + p.stderr
     # with a class given, the command is taken
     cls = before["clip"]["action"]
-    r = c.post(f"/api/clip/{cid}/edit", json={"base_version": before["version"], "command": "pick up the red cup",
-                                              "action": cls}, headers=ORIGIN)
+    r = c.post(
+        f"/api/clip/{cid}/edit",
+        json={"base_version": before["version"], "command": "pick up the red cup", "action": cls},
+        headers=ORIGIN,
+    )
     assert r.status_code == 200 and r.json()["clip"]["action"] == cls
     an.undo_batch(tagged, r.json()["batch_id"], actor="probe")
 
@@ -193,16 +203,23 @@ def test_an_edit_without_reason_is_an_edit(tagged):
     cid = svc.queue("all")["ids"][1]
     v = svc.clip_view(cid)
     for body in ({"end": v["clip"]["end_frame"] - 1}, {"end": v["clip"]["end_frame"] - 2, "reason": None}):
-        r = c.post(f"/api/clip/{cid}/edit", json={"base_version": svc.clip_view(cid)["version"], **body},
-                   headers=ORIGIN)
+        r = c.post(
+            f"/api/clip/{cid}/edit", json={"base_version": svc.clip_view(cid)["version"], **body}, headers=ORIGIN
+        )
         assert r.status_code == 200, r.json()
     last = [e for e in an.history(tagged, cid) if e.field == "end_frame"][-1]
     assert last.new == v["clip"]["end_frame"] - 2 and last.reason == "review page: edit"
     # a comment alone sets no reviewer on the page
-    r = c.post(f"/api/clip/{cid}/comment", json={"base_version": svc.clip_view(cid)["version"], "comment": "hm"},
-               headers=ORIGIN)
-    assert r.status_code == 200 and r.json()["view"]["review"] == {"status": "unreviewed", "comment": "hm",
-                                                                    "reviewer": None}
+    r = c.post(
+        f"/api/clip/{cid}/comment",
+        json={"base_version": svc.clip_view(cid)["version"], "comment": "hm"},
+        headers=ORIGIN,
+    )
+    assert r.status_code == 200 and r.json()["view"]["review"] == {
+        "status": "unreviewed",
+        "comment": "hm",
+        "reviewer": None,
+    }
 
 
 # -- 1: undo only what a person did here, for this clip --------------------------------------------
@@ -233,8 +250,9 @@ def test_undo_never_reverts_a_pipeline_batch(tmp_path):
     assert changed == [cid]
     # a batch that changed other clips too (a split makes a second clip) is not undone with one key
     v1 = svc.clip_view(ids[1])
-    cut = an.split_clip(ds, ids[1], at=v1["clip"]["start_frame"] + 5, base_version=v1["version"], reason="two",
-                        actor="probe")
+    cut = an.split_clip(
+        ds, ids[1], at=v1["clip"]["start_frame"] + 5, base_version=v1["version"], reason="two", actor="probe"
+    )
     assert len({e.clip_id for e in an.history(ds, batch=cut.batch_id)}) == 2
     h = svc.history(ids[1])
     assert h["undo"]["command"] == "split-clip" and not h["undo"]["undoable"] and "1 other clip" in h["undo"]["why"]
@@ -267,8 +285,10 @@ def test_preview_builds_are_bounded_and_the_api_answers_meanwhile(tmp_path):
     ids = svc.queue("all")["ids"]
     with serving(svc) as base:
         with ThreadPoolExecutor(48) as pool:
-            futs = [pool.submit(httpx.get, f"{base}/api/preview/{ids[i % len(ids)]}", headers=hdr, timeout=300)
-                    for i in range(48)]
+            futs = [
+                pool.submit(httpx.get, f"{base}/api/preview/{ids[i % len(ids)]}", headers=hdr, timeout=300)
+                for i in range(48)
+            ]
             while svc.most == 0:
                 time.sleep(0.01)
             t0 = time.perf_counter()

@@ -1,4 +1,5 @@
 """segment: layouts, stereo naming, bad videos, clamping, clip pixels, sampling, resume."""
+
 from __future__ import annotations
 
 import os
@@ -87,7 +88,9 @@ def test_both_layouts_and_stereo_naming(tmp_path):
         else:
             assert v.loc[stereo, "path"] == f"{stereo}.avi"
     # ch1 picks the other file
-    r = segment(tmp_path / "ds_ch1", s.breakfast_root, stereo_channel="ch1", annotations=s.annotation_files, fmt="iit-v2c")
+    r = segment(
+        tmp_path / "ds_ch1", s.breakfast_root, stereo_channel="ch1", annotations=s.annotation_files, fmt="iit-v2c"
+    )
     v = Dataset.open(tmp_path / "ds_ch1").read_df("videos").set_index("video_id")
     assert v.loc[stereo, "path"].endswith("_ch1.avi")
     # auto finds the Breakfast layout below the top folder
@@ -103,11 +106,19 @@ def test_missing_zero_byte_truncated_nonvideo(tmp_path):
     (root / "trunc_v.avi").write_bytes(data[: len(data) // 2])
     (root / "empty_v.avi").write_bytes(b"")
     (root / "text_v.avi").write_text("this is not a video\n")
-    write_iit(tmp_path / "train.txt", [
-        ("good_v_1", 0, 20, "wait"), ("good_v_2", 20, 45, "wait"),
-        ("trunc_v_1", 0, 10, "wait"), ("trunc_v_2", 10, 100, "wait"), ("trunc_v_3", 99, 100, "wait"),
-        ("empty_v_1", 0, 10, "wait"), ("text_v_1", 0, 10, "wait"), ("gone_v_1", 0, 10, "wait"),
-    ])
+    write_iit(
+        tmp_path / "train.txt",
+        [
+            ("good_v_1", 0, 20, "wait"),
+            ("good_v_2", 20, 45, "wait"),
+            ("trunc_v_1", 0, 10, "wait"),
+            ("trunc_v_2", 10, 100, "wait"),
+            ("trunc_v_3", 99, 100, "wait"),
+            ("empty_v_1", 0, 10, "wait"),
+            ("text_v_1", 0, 10, "wait"),
+            ("gone_v_1", 0, 10, "wait"),
+        ],
+    )
     r = segment(tmp_path / "ds", root, layout="flat", annotations=[tmp_path / "train.txt"], fmt="iit-v2c")
     assert sorted(v for v, _ in r.failed_videos) == ["empty_v", "gone_v", "text_v"]
     v = Dataset.open(tmp_path / "ds").read_df("videos").set_index("video_id")
@@ -136,8 +147,10 @@ def test_missing_zero_byte_truncated_nonvideo(tmp_path):
 def test_clip_files_equal_source_frames_lossless(tmp_path):
     root = tmp_path / "videos"
     frames = _write_video(root / "vid.avi", 60)
-    write_iit(tmp_path / "train.txt", [("vid_1", 0, 25, "wait"), ("vid_2", 25, 40, "wait"),
-                                       ("vid_3", 39, 60, "wait"), ("vid_4", 45, 50, "wait")])
+    write_iit(
+        tmp_path / "train.txt",
+        [("vid_1", 0, 25, "wait"), ("vid_2", 25, 40, "wait"), ("vid_3", 39, 60, "wait"), ("vid_4", 45, 50, "wait")],
+    )
     segment(tmp_path / "ds", root, write_clips=True, codec="ffv1", annotations=[tmp_path / "train.txt"], fmt="iit-v2c")
     c = _clips(tmp_path / "ds")
     for cid, (s, e) in {"vid_1": (0, 25), "vid_2": (25, 40), "vid_3": (39, 60), "vid_4": (45, 50)}.items():
@@ -155,7 +168,7 @@ def test_clip_files_mjpg_within_tolerance(tmp_path):
     c = _clips(tmp_path / "ds")
     for sc in s.clips:
         got = _read_all(tmp_path / "ds" / c.loc[sc.clip_id, "clip_path"]).astype(int)
-        ref = src[sc.start:sc.end].astype(int)
+        ref = src[sc.start : sc.end].astype(int)
         assert got.shape == ref.shape
         assert np.abs(got - ref).mean() < 4.0  # MJPG re-encode is lossy but close
 
@@ -200,8 +213,20 @@ def test_resume_after_sigkill_equals_uninterrupted(tmp_path):
     for seed, delay in enumerate((0.8, 1.6)):
         ds = tmp_path / f"killed{seed}"
         import_annotations(ds, s.annotation_files, "iit-v2c")
-        p = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "segment", str(ds), "--videos", str(s.flat_root),
-                              "--write-clips"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        p = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "v2c_data.cli.main",
+                "segment",
+                str(ds),
+                "--videos",
+                str(s.flat_root),
+                "--write-clips",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(delay)
         p.send_signal(signal.SIGKILL)
         p.wait()
@@ -226,6 +251,7 @@ def test_reimport_and_export_after_clamping(tmp_path):
     r = import_annotations(tmp_path / "ds", [ann], "iit-v2c")
     assert (r.added, r.unchanged) == (0, 2)
     from v2c_data.annotations.export import export_dataset
+
     export_dataset(tmp_path / "ds", "iit-v2c", tmp_path / "out")
     assert (tmp_path / "out" / "train.txt").read_bytes() == ann.read_bytes()
 

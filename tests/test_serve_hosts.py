@@ -4,6 +4,7 @@
 loopback names) for ``::0``, ``0``, ``0x0``, ``0.0.0.00``, ``00``, ``0.0``, ``0:0::0``; only
 ``0.0.0.0`` and ``::`` were refused, and ``[::]`` failed with a resolver error.
 """
+
 from __future__ import annotations
 
 import pytest
@@ -24,8 +25,9 @@ def test_every_wildcard_spelling_is_refused_by_serve_without_public_urls_and_by_
     with pytest.raises(ConfigError, match="wildcard"):
         listen_address(host)
     # behind a proxy that names the public URL, a wildcard may be what the admin wants
-    assert _checked(ServeOptions(host=host, port=0, public_urls=["https://team.example.org"],
-                                 forwarded_allow_ips="127.0.0.1")).wildcard
+    assert _checked(
+        ServeOptions(host=host, port=0, public_urls=["https://team.example.org"], forwarded_allow_ips="127.0.0.1")
+    ).wildcard
 
 
 def test_bracketed_and_plain_loopback_addresses_listen(tmp_path):

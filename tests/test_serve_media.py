@@ -6,6 +6,7 @@ another, seeks to a frame, and reads the frame back through a canvas (which the 
 only with CORS): the frame's own bar code says which frame it is. The same page against
 ``python -m http.server`` (what users try first) cannot load the video.
 """
+
 from __future__ import annotations
 
 import base64
@@ -54,8 +55,9 @@ def _serve_media(folder: Path, *origins: str) -> tuple[subprocess.Popen, str]:
     args = [sys.executable, "-m", "v2c_data.cli.main", "serve-media", str(folder), "--port", "0"]
     for o in origins:
         args += ["--allow-origin", o]
-    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env={**os.environ, "COLUMNS": "200"})
+    p = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "COLUMNS": "200"}
+    )
     for line in p.stdout:
         if line.startswith("http://"):
             return p, line.strip()

@@ -1,4 +1,5 @@
 """v2c-data split: ratios, stratification, groups, determinism, the released split."""
+
 from __future__ import annotations
 
 import math
@@ -19,14 +20,27 @@ from v2c_data.errors import ConfigError
 from v2c_data.annotations.export import export_dataset
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.schemas import get_schema
-from v2c_data.split import (MissingReleasedSplit, SplitCounts, SplitOptionsConflict, SplitWarning, assign_split,
-                            split_dataset, split_summary)
+from v2c_data.split import (
+    MissingReleasedSplit,
+    SplitCounts,
+    SplitOptionsConflict,
+    SplitWarning,
+    assign_split,
+    split_dataset,
+    split_summary,
+)
 
 ACTIVITIES = ["coffee", "tea", "juice", "salat", "cereals"]
 
 
-def clips_table(class_sizes: dict[str, int] | None = None, n: int | None = None, videos: int = 20,
-                people: int = 5, seed: int = 0, video_sizes: list[int] | None = None) -> pa.Table:
+def clips_table(
+    class_sizes: dict[str, int] | None = None,
+    n: int | None = None,
+    videos: int = 20,
+    people: int = 5,
+    seed: int = 0,
+    video_sizes: list[int] | None = None,
+) -> pa.Table:
     """A schema-conforming clips table; actions from ``class_sizes`` (shuffled over videos)."""
     rng = np.random.default_rng(seed)
     if class_sizes is not None:
@@ -47,10 +61,17 @@ def clips_table(class_sizes: dict[str, int] | None = None, n: int | None = None,
         counter[v] = counter.get(v, 0) + 1
         clip_id.append(f"{v}_{counter[v]}")
     cols = {
-        "clip_id": clip_id, "video_id": video_id, "person": person, "camera": ["cam01"] * n,
-        "start_frame": pa.array(np.zeros(n, dtype=np.int64)), "end_frame": pa.array(np.full(n, 40, dtype=np.int64)),
-        "command": ["righthand take cup"] * n, "split": ["train"] * n, "released_split": ["train"] * n,
-        "source_format": ["csv"] * n, "source_file": ["x.csv"] * n,
+        "clip_id": clip_id,
+        "video_id": video_id,
+        "person": person,
+        "camera": ["cam01"] * n,
+        "start_frame": pa.array(np.zeros(n, dtype=np.int64)),
+        "end_frame": pa.array(np.full(n, 40, dtype=np.int64)),
+        "command": ["righthand take cup"] * n,
+        "split": ["train"] * n,
+        "released_split": ["train"] * n,
+        "source_format": ["csv"] * n,
+        "source_file": ["x.csv"] * n,
         "source_line": pa.array(np.arange(1, n + 1, dtype=np.int64)),
     }
     if class_sizes is not None:
@@ -87,8 +108,18 @@ def test_unstratified_ratio_is_exact(tmp_path, ratio):
     assert abs(r.achieved_ratio - ratio) < 1 / 1001
 
 
-SIZES = {"take": 251, "carry": 100, "place": 33, "pour": 10, "open": 7, "close": 5, "stir": 3, "cut": 2,
-         "crack": 1, "flip": 1}
+SIZES = {
+    "take": 251,
+    "carry": 100,
+    "place": 33,
+    "pour": 10,
+    "open": 7,
+    "close": 5,
+    "stir": 3,
+    "cut": 2,
+    "crack": 1,
+    "flip": 1,
+}
 
 
 @pytest.mark.parametrize("ratio,seed", [(0.7, 0), (0.7, 1), (0.5, 2), (0.8, 3), (0.25, 4)])
@@ -121,8 +152,9 @@ def test_stratified_result_does_not_depend_on_row_order(tmp_path):
     a = assign_split(t, 0.7, seed=9)
     perm = np.random.default_rng(1).permutation(t.num_rows)
     b = assign_split(t.take(perm), 0.7, seed=9)
-    assert dict(zip(t.column("clip_id").to_pylist(), a.is_train)) == \
-        dict(zip(t.take(perm).column("clip_id").to_pylist(), b.is_train))
+    assert dict(zip(t.column("clip_id").to_pylist(), a.is_train)) == dict(
+        zip(t.take(perm).column("clip_id").to_pylist(), b.is_train)
+    )
 
 
 def test_seed_changes_assignment_but_not_counts():
@@ -157,8 +189,11 @@ def test_group_video_no_leakage_and_ratio_close(tmp_path):
     rng = np.random.default_rng(5)
     sizes = rng.integers(5, 40, 60).tolist()
     t = clips_table(n=sum(sizes), video_sizes=sizes)
-    t = t.set_column(t.schema.get_field_index("action"), "action",
-                     pa.array(rng.choice(["take", "pour", "stir", "cut"], t.num_rows).tolist()))
+    t = t.set_column(
+        t.schema.get_field_index("action"),
+        "action",
+        pa.array(rng.choice(["take", "pour", "stir", "cut"], t.num_rows).tolist()),
+    )
     ds = make_ds(tmp_path / "ds", t)
     r = split_dataset(ds, ratio=0.7, seed=0, group="video")
     out = ds.read("clips")
@@ -236,8 +271,9 @@ def test_two_runs_byte_identical(tmp_path):
 
 def _cli(args: list[str], env_extra: dict[str, str]) -> subprocess.CompletedProcess:
     env = {**os.environ, **env_extra}
-    return subprocess.run([sys.executable, "-m", "v2c_data.cli.main", *args], capture_output=True, text=True,
-                          env=env, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "v2c_data.cli.main", *args], capture_output=True, text=True, env=env, timeout=120
+    )
 
 
 @pytest.mark.parametrize("group", ["none", "video"])
@@ -374,11 +410,15 @@ def test_cli_prints_table_and_deviation(tmp_path):
 
 
 def test_split_summary_counts():
-    t = pa.table({"clip_id": [f"c{i}" for i in range(8)],
-                  "video_id": ["v1", "v1", "v1", "v2", "v2", "v3", "v3", "v3"],
-                  "person": ["P1", "P1", "P1", "P1", "P1", "P2", "P2", "P2"],
-                  "split": ["train", "test", "train", "train", "train", "test", "test", None],
-                  "action": ["a", "a", "b", "a", "b", "b", "a", "a"]})
+    t = pa.table(
+        {
+            "clip_id": [f"c{i}" for i in range(8)],
+            "video_id": ["v1", "v1", "v1", "v2", "v2", "v3", "v3", "v3"],
+            "person": ["P1", "P1", "P1", "P1", "P1", "P2", "P2", "P2"],
+            "split": ["train", "test", "train", "train", "train", "test", "test", None],
+            "action": ["a", "a", "b", "a", "b", "b", "a", "a"],
+        }
+    )
     s = split_summary(t, 0.5)
     assert list(s.splits) == ["train", "test", "unsplit"]
     assert s.splits["train"] == SplitCounts(clips=4, share=0.5, videos=2, people=1)

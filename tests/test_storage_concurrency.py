@@ -8,6 +8,7 @@ while the stage works. A SIGKILL loop of segment with concurrent edits keeps eve
 acknowledged edit. Outside readers (pandas, DuckDB, polars, ``datasets``) see an edit as
 soon as ``edit`` returns.
 """
+
 from __future__ import annotations
 
 import json
@@ -64,8 +65,9 @@ main()
 
 class Editor:
     def __init__(self, root: Path):
-        self.p = subprocess.Popen([sys.executable, "-c", EDITOR, str(root)], stdin=subprocess.PIPE,
-                                  stdout=subprocess.PIPE, text=True)
+        self.p = subprocess.Popen(
+            [sys.executable, "-c", EDITOR, str(root)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        )
         assert self.p.stdout.readline().strip() == "ready"
 
     def edit(self, clip: str, command: str) -> dict:
@@ -83,8 +85,12 @@ class Editor:
 def run_stage_with_edit(root: Path, args: list[str], clip: str, command: str, pause: float = 1.2) -> dict:
     """Start the stage, edit ``clip`` while it works, wait for the stage; returns the edit's report."""
     ed = Editor(root)
-    stage = subprocess.Popen([sys.executable, "-c", STAGE, str(pause), *map(str, args)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+    stage = subprocess.Popen(
+        [sys.executable, "-c", STAGE, str(pause), *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert stage.stdout.readline().strip() == "working", stage.stderr.read()
         got = ed.edit(clip, command)
@@ -115,8 +121,9 @@ def first_clip(root: Path) -> str:
 def test_edit_while_segment_cuts_clips(tmp_path, synth):
     root = tmp_path / "ds"
     clip = first_clip(root)
-    got = run_stage_with_edit(root, ["segment", root, "--videos", synth.root, "--write-clips"], clip,
-                              "righthand stir tea")
+    got = run_stage_with_edit(
+        root, ["segment", root, "--videos", synth.root, "--write-clips"], clip, "righthand stir tea"
+    )
     assert got["seconds"] < 1.0
     r = row(root, clip)  # the edit and segment's results for that clip, both
     assert r["command"] == "righthand stir tea" and r["clip_status"] == "ok"
@@ -147,8 +154,10 @@ def test_edit_while_split_assigns(tmp_path, synth):
 def test_edit_while_import_adds_clips(tmp_path, synth):
     root = tmp_path / "ds"
     clip = first_clip(root)
-    extra = write_iit(tmp_path / "train.txt", [("P99_cam01_P99_tea_1", 0, 10, "righthand take cup"),
-                                              ("P99_cam01_P99_tea_2", 10, 20, "righthand pour tea")])
+    extra = write_iit(
+        tmp_path / "train.txt",
+        [("P99_cam01_P99_tea_1", 0, 10, "righthand take cup"), ("P99_cam01_P99_tea_2", 10, 20, "righthand pour tea")],
+    )
     got = run_stage_with_edit(root, ["import", root, "--format", "iit-v2c", extra], clip, "righthand take cup")
     assert got["seconds"] < 1.0
     assert row(root, clip)["command"] == "righthand take cup"
@@ -160,9 +169,26 @@ def test_edit_while_extract_features(tmp_path, synth):
     run_cli("segment", root, "--videos", synth.root, check=True)
     clip = first_clip(root)
     ed = Editor(root)
-    p = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "extract-features", str(root), "--cnn",
-                          "resnet50", "--weights", "none", "--frames", "2", "--videos", str(synth.root)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "v2c_data.cli.main",
+            "extract-features",
+            str(root),
+            "--cnn",
+            "resnet50",
+            "--weights",
+            "none",
+            "--frames",
+            "2",
+            "--videos",
+            str(synth.root),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         time.sleep(1.0)  # loading torch and the backbone: the stage has started
         got = ed.edit(clip, "righthand carry bowl")
@@ -186,9 +212,22 @@ def test_sigkill_loop_of_segment_keeps_every_acknowledged_edit(tmp_path):
     rng = random.Random(7)
     try:
         for k in range(10):
-            p = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "segment", str(root), "--videos",
-                                  str(s.root), "--write-clips", "--codec", "ffv1"],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            p = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "v2c_data.cli.main",
+                    "segment",
+                    str(root),
+                    "--videos",
+                    str(s.root),
+                    "--write-clips",
+                    "--codec",
+                    "ffv1",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
             deadline = time.monotonic() + rng.uniform(0.8, 2.5)
             while time.monotonic() < deadline:
                 clip = clips[rng.randrange(len(clips))]
@@ -216,8 +255,7 @@ def test_outside_readers_see_an_edit_once_it_returns(tmp_path, synth):
 
     root = tmp_path / "ds"
     clip = first_clip(root)
-    run_cli("edit", root, clip, "--command", "righthand crack egg", "--base-version", "1", "--why", "typo",
-            check=True)
+    run_cli("edit", root, clip, "--command", "righthand crack egg", "--base-version", "1", "--why", "typo", check=True)
     path = str(root / "clips.parquet")
     df = pd.read_parquet(path)
     assert df.loc[df.clip_id == clip, "command"].tolist() == ["righthand crack egg"]
@@ -226,8 +264,7 @@ def test_outside_readers_see_an_edit_once_it_returns(tmp_path, synth):
     hf = datasets.load_dataset("parquet", data_files=path, split="train", cache_dir=str(tmp_path / "hf"))
     assert [r["command"] for r in hf if r["clip_id"] == clip] == ["righthand crack egg"]
     # a second edit, read again at once: no stale cache anywhere
-    run_cli("edit", root, clip, "--command", "righthand fry egg", "--base-version", "2", "--why", "typo",
-            check=True)
+    run_cli("edit", root, clip, "--command", "righthand fry egg", "--base-version", "2", "--why", "typo", check=True)
     assert pd.read_parquet(path).set_index("clip_id").loc[clip, "command"] == "righthand fry egg"
     hf = datasets.load_dataset("parquet", data_files=path, split="train", cache_dir=str(tmp_path / "hf"))
     assert [r["command"] for r in hf if r["clip_id"] == clip] == ["righthand fry egg"]

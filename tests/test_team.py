@@ -3,6 +3,7 @@
 Covers login / logout / idle expiry, CSRF, throttling, no user enumeration, role and
 assignment refusals (403 with a reason), and the audit log's actor being the logged-in user.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,8 +28,12 @@ from conftest import write_iit
 from team_helpers import PASSWORD, client, login, post, start_team, weak_hashing
 
 weak_hashing()
-RECORDS = [("v_1", 0, 10, "righthand carry spatula"), ("v_2", 10, 20, "lefthand open lid"),
-           ("v_3", 20, 30, "wait"), ("w_1", 0, 12, "bothhand pour milk")]
+RECORDS = [
+    ("v_1", 0, 10, "righthand carry spatula"),
+    ("v_2", 10, 20, "lefthand open lid"),
+    ("v_3", 20, 30, "wait"),
+    ("w_1", 0, 12, "bothhand pour milk"),
+]
 
 
 @pytest.fixture(scope="module")
@@ -133,8 +138,11 @@ def test_csrf_and_origin_are_checked_on_every_write(server, team_ds):
     assert r.status_code == 403 and r.json()["error"] == "foreign Origin"
     bare = httpx.Client(base_url=server.base, cookies=c.cookies)
     assert bare.post("/api/clip/v_1/edit", json=body, headers={"x-csrf-token": s["csrf"]}).status_code == 403
-    r = c.post("/api/clip/v_1/edit", content=json.dumps(body), headers={"x-csrf-token": s["csrf"],
-                                                                        "content-type": "text/plain"})
+    r = c.post(
+        "/api/clip/v_1/edit",
+        content=json.dumps(body),
+        headers={"x-csrf-token": s["csrf"], "content-type": "text/plain"},
+    )
     assert r.status_code == 415
     assert c.get("/api/session", headers={"host": "evil.example"}).status_code == 403  # DNS rebinding
     assert [e for e in an.history(team_ds, "v_1") if e.reason == "csrf probe"] == []
@@ -191,8 +199,13 @@ def test_roles_and_assignment_are_enforced_by_the_server(server, team_ds):
 
 def test_the_log_names_the_logged_in_user_never_the_request(server, team_ds):
     ann, sa = login(server.base, "ann")
-    body = {"base_version": _version(team_ds), "command": "righthand stir spatula", "reason": "verb",
-            "actor": "mallory", "reviewer": "mallory"}
+    body = {
+        "base_version": _version(team_ds),
+        "command": "righthand stir spatula",
+        "reason": "verb",
+        "actor": "mallory",
+        "reviewer": "mallory",
+    }
     assert post(ann, sa, "/api/clip/v_1/edit", body).status_code == 200
     ev = [e for e in an.history(team_ds, "v_1") if e.reason == "verb"]
     assert ev and {e.actor for e in ev} == {"ann"}
@@ -256,7 +269,10 @@ def test_users_and_assign_commands(tmp_path):
     assert _cli("users", "set-role", str(ds), "rita", "admin").exit_code == 0
     r = _cli("users", "list", str(ds), "--json")
     assert [(u["name"], u["role"]) for u in json.loads(r.stdout)] == [
-        ("<b>ann</b>", "annotator"), ("carl", "admin"), ("rita", "admin")]
+        ("<b>ann</b>", "annotator"),
+        ("carl", "admin"),
+        ("rita", "admin"),
+    ]
     assert "<b>ann</b>" in _cli("users", "list", str(ds)).stdout  # shown as text, not rich markup
     assert _cli("users", "reset-password", str(ds), "rita", "--password-file", str(pw)).exit_code == 0
     r = _cli("assign", str(ds), "--to", "<b>ann</b>", "--queue", "all,video:v")
@@ -269,23 +285,58 @@ def test_users_and_assign_commands(tmp_path):
 
 def test_serve_over_tls(tmp_path, team_ds):
     cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
-    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out", str(cert),
-                    "-days", "1", "-subj", "/CN=localhost", "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [
+            "openssl",
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            str(key),
+            "-out",
+            str(cert),
+            "-days",
+            "1",
+            "-subj",
+            "/CN=localhost",
+            "-addext",
+            "subjectAltName=DNS:localhost,IP:127.0.0.1",
+        ],
+        check=True,
+        capture_output=True,
+    )
     import os
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "serve", str(team_ds), "--json",
-                             "--tls-cert", str(cert), "--tls-key", str(key)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, TEST_ENV: "1"})
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "v2c_data.cli.main",
+            "serve",
+            str(team_ds),
+            "--json",
+            "--tls-cert",
+            str(cert),
+            "--tls-key",
+            str(key),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, TEST_ENV: "1"},
+    )
     try:
         url = json.loads(proc.stdout.readline())["url"]
         base = url.rsplit("/login", 1)[0]
         assert base.startswith("https://127.0.0.1:")
         import ssl
 
-        c = httpx.Client(base_url=base, verify=ssl.create_default_context(cafile=str(cert)), headers={"origin": base},
-                         timeout=30)
+        c = httpx.Client(
+            base_url=base, verify=ssl.create_default_context(cafile=str(cert)), headers={"origin": base}, timeout=30
+        )
         r = c.post("/login", data={"username": "rita", "password": PASSWORD})
         assert r.status_code == 303
         ck = r.headers["set-cookie"]
@@ -303,8 +354,13 @@ def _serve(ds: Path, *args: str) -> tuple[subprocess.Popen, str]:
     import os
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-m", "v2c_data.cli.main", "serve", str(ds), "--json", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, TEST_ENV: "1"})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "v2c_data.cli.main", "serve", str(ds), "--json", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, TEST_ENV: "1"},
+    )
     line = proc.stdout.readline()
     assert line, proc.stderr.read()
     return proc, json.loads(line)["url"].rsplit("/login", 1)[0]
@@ -314,8 +370,12 @@ def test_serve_trusts_forwarded_headers_only_from_the_proxies_it_is_told(team_ds
     """A local client's own X-Forwarded-For does not move it to another address in the login throttle."""
     proc, base = _serve(team_ds)
     try:
-        r = httpx.post(base + "/login", data={"username": "rita", "password": "wrong one"},
-                       headers={"origin": base, "x-forwarded-for": "10.9.9.9"}, timeout=30)
+        r = httpx.post(
+            base + "/login",
+            data={"username": "rita", "password": "wrong one"},
+            headers={"origin": base, "x-forwarded-for": "10.9.9.9"},
+            timeout=30,
+        )
         assert r.status_code == 401
         with sqlite3.connect(team_ds / "team.sqlite") as db:
             keys = {k for kind, k in db.execute("SELECT kind, key FROM login_failures") if kind == "address"}
@@ -326,8 +386,12 @@ def test_serve_trusts_forwarded_headers_only_from_the_proxies_it_is_told(team_ds
     _forget_failures(team_ds)
     proc, base = _serve(team_ds, "--forwarded-allow-ips", "127.0.0.1")
     try:  # named: the proxy's header is the client's address
-        httpx.post(base + "/login", data={"username": "rita", "password": "wrong one"},
-                   headers={"origin": base, "x-forwarded-for": "203.0.113.7"}, timeout=30)
+        httpx.post(
+            base + "/login",
+            data={"username": "rita", "password": "wrong one"},
+            headers={"origin": base, "x-forwarded-for": "203.0.113.7"},
+            timeout=30,
+        )
         with sqlite3.connect(team_ds / "team.sqlite") as db:
             assert ("address", "203.0.113.7") in db.execute("SELECT kind, key FROM login_failures").fetchall()
     finally:
@@ -344,8 +408,12 @@ def test_behind_a_tls_proxy(team_ds):
     srv = start_team(team_ds, public={"team.example.org"}, forwarded="127.0.0.1")
     try:
         pub = "https://team.example.org"
-        proxied = {"host": "team.example.org", "x-forwarded-proto": "https", "x-forwarded-for": "203.0.113.9",
-                   "origin": pub}
+        proxied = {
+            "host": "team.example.org",
+            "x-forwarded-proto": "https",
+            "x-forwarded-for": "203.0.113.9",
+            "origin": pub,
+        }
         c = httpx.Client(base_url=srv.base, headers=proxied, timeout=30)
         assert c.post("/login", data={"username": "rita", "password": "wrong one"}).status_code == 401
         with sqlite3.connect(team_ds / "team.sqlite") as db:  # throttled by the client's address, not the proxy's
@@ -357,8 +425,9 @@ def test_behind_a_tls_proxy(team_ds):
         assert "strict-transport-security" in r.headers
         c.cookies.set("__Host-v2c_team", ck.split(";")[0].split("=", 1)[1])
         assert c.get("/api/session").json()["user"] == "rita"
-        plain = c.post("/login", data={"username": "rita", "password": PASSWORD},
-                       headers={"origin": "http://team.example.org"})  # the http:// origin is another site
+        plain = c.post(
+            "/login", data={"username": "rita", "password": PASSWORD}, headers={"origin": "http://team.example.org"}
+        )  # the http:// origin is another site
         assert plain.status_code == 403
     finally:
         srv.stop()
@@ -408,11 +477,19 @@ def test_per_person_progress_in_info(server, team_ds):
 
     rita, sr = login(server.base, "rita")
     ann, sa = login(server.base, "ann")
-    r = post(ann, sa, "/api/clip/v_1/edit", {"base_version": _version(team_ds), "command": "righthand take spatula",
-                                             "reason": "progress"})
+    r = post(
+        ann,
+        sa,
+        "/api/clip/v_1/edit",
+        {"base_version": _version(team_ds), "command": "righthand take spatula", "reason": "progress"},
+    )
     assert r.status_code == 200, r.text
-    r = post(rita, sr, "/api/clip/v_1/review", {"status": "rejected", "base_version": _version(team_ds),
-                                                "comment": "late start"})
+    r = post(
+        rita,
+        sr,
+        "/api/clip/v_1/review",
+        {"status": "rejected", "base_version": _version(team_ds), "comment": "late start"},
+    )
     assert r.status_code == 200, r.text
     team = dataset_info(team_ds).to_dict()["team"]
     assert team["ann"]["role"] == "annotator" and team["ann"]["assigned"] == 3
@@ -470,13 +547,16 @@ def test_merging_needs_the_next_clip_assigned_too(server, team_ds):
     """A merge changes the next clip as well: an annotator may not merge into a clip not theirs."""
     ada, sd = login(server.base, "ada")
     ann, sa = login(server.base, "ann")
-    r = post(ada, sd, "/api/video/v/create", {"start": 30, "end": 40, "command": "wait",
-                                              "base_version": _version(team_ds)})
+    r = post(
+        ada, sd, "/api/video/v/create", {"start": 30, "end": 40, "command": "wait", "base_version": _version(team_ds)}
+    )
     assert r.status_code == 200, r.text
     extra = r.json()["clip"]["clip_id"]  # after v_3, assigned to nobody
     try:
         r = post(ann, sa, "/api/clip/v_3/merge-next", {"base_version": _version(team_ds)})
-        assert r.status_code == 403 and f"clip {extra}" in r.json()["error"] and "not assigned to ann" in r.json()["error"]
+        assert (
+            r.status_code == 403 and f"clip {extra}" in r.json()["error"] and "not assigned to ann" in r.json()["error"]
+        )
         assert extra in {c["clip_id"] for c in Dataset.open(team_ds).read("clips").to_pylist()}  # nothing merged
     finally:
         assert post(ada, sd, f"/api/clip/{extra}/delete", {"base_version": _version(team_ds)}).status_code == 200
@@ -495,13 +575,19 @@ def test_queues_mine_and_annotated(server, team_ds):
     ann, sa = login(server.base, "ann")
     rita, sr = login(server.base, "rita")
     assert set(ann.get("/api/queue", params={"spec": "mine"}).json()["ids"]) == {"v_1", "v_2", "v_3"}
-    r = post(ann, sa, "/api/clip/v_2/edit", {"base_version": _version(team_ds), "command": "lefthand close lid",
-                                             "reason": "stage one"})
+    r = post(
+        ann,
+        sa,
+        "/api/clip/v_2/edit",
+        {"base_version": _version(team_ds), "command": "lefthand close lid", "reason": "stage one"},
+    )
     assert r.status_code == 200, r.text
     q = rita.get("/api/queue", params={"spec": "annotated"}).json()
     assert "v_2" in q["ids"] and q["spec"] == "annotated"
-    assert post(rita, sr, "/api/clip/v_2/review", {"status": "accepted",
-                                                   "base_version": _version(team_ds)}).status_code == 200
+    assert (
+        post(rita, sr, "/api/clip/v_2/review", {"status": "accepted", "base_version": _version(team_ds)}).status_code
+        == 200
+    )
     assert "v_2" not in rita.get("/api/queue", params={"spec": "annotated"}).json()["ids"]  # stage two done
     assert rita.get("/api/queue", params={"spec": "mine,annotated"}).json()["ids"] == []  # rita has nothing assigned
 

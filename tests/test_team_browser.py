@@ -5,6 +5,7 @@ browser contexts. The annotator edits an assigned clip; the reviewer's page show
 and who made it within 2 s, without a reload (server-sent events); the annotator's accept is refused by the server (403) and the page hides
 the buttons the role cannot use; the name never runs as markup; logout ends the session.
 """
+
 from __future__ import annotations
 
 import tempfile
@@ -113,8 +114,9 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     assert {e.actor for e in an.history(team_ds, CLIP) if e.field == "command"} == {EVIL}
     # the reviewer's open page shows it within 2 s (live update), with who made it (as text)
     t0 = time.monotonic()
-    rev.wait_for_function("() => document.getElementById('s-command').textContent === 'righthand stir spatula'",
-                          timeout=2000)
+    rev.wait_for_function(
+        "() => document.getElementById('s-command').textContent === 'righthand stir spatula'", timeout=2000
+    )
     delay = time.monotonic() - t0
     assert text(rev, "#live").startswith(f"{EVIL} changed {CLIP}")
     rev.wait_for_function("(n) => document.getElementById('history').textContent.includes(n)", arg=EVIL)
@@ -124,9 +126,12 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     kb.press("a")
     assert ann.evaluate("() => document.body.dataset.refusedKey") == "a:review"
     assert "annotators may not do this: only reviewers and admins accept" in text(ann, "#t-save")
-    status = ann.evaluate("""async () => {
+    status = ann.evaluate(
+        """async () => {
         try { await api("POST", "/api/clip/%s/review", {status: "accepted", base_version: 1e6}); return 200; }
-        catch (e) { return e.status; } }""" % CLIP)
+        catch (e) { return e.status; } }"""
+        % CLIP
+    )
     assert status == 403
     assert [e for e in an.history(team_ds, CLIP) if e.operation == "review"] == []
     # the reviewer may not split: the S key says why, the help lists no S, M, Delete or N
@@ -178,8 +183,9 @@ def test_unassigned_clip_throttled_form_and_a_comment_with_markup(browser, serve
     assert una.evaluate("() => document.activeElement.id") == "command"
     assert "shown once you leave the field" in text(una, "#live") and PAYLOAD not in text(una, "#review-info")
     una.keyboard.press("Escape")
-    una.wait_for_function("(p) => document.getElementById('review-info').textContent.includes(p)", arg=PAYLOAD,
-                          timeout=5000)
+    una.wait_for_function(
+        "(p) => document.getElementById('review-info').textContent.includes(p)", arg=PAYLOAD, timeout=5000
+    )
     assert "shown once" not in text(una, "#live")
     una.keyboard.press("s")  # not her clip: the S key says so, nothing is sent
     assert f"clip {clip} is not assigned to una" in text(una, "#t-save")
@@ -211,8 +217,12 @@ def test_admin_sees_the_team_progress(browser, server, team_ds):
     assert una.evaluate("() => document.body.dataset.mark") in (None, "")  # nothing was marked
     ada.click("#team-btn")
     ada.wait_for_selector("#team-overlay:not([hidden])")
-    rows = {r[0]: r for r in ada.eval_on_selector_all(
-        "#team-table tbody tr", "trs => trs.map(tr => [...tr.cells].map(td => td.textContent))")}
+    rows = {
+        r[0]: r
+        for r in ada.eval_on_selector_all(
+            "#team-table tbody tr", "trs => trs.map(tr => [...tr.cells].map(td => td.textContent))"
+        )
+    }
     assert rows[EVIL][1] == "annotator" and int(rows[EVIL][2]) == 4  # the name as text; P03's four clips
     assert ada.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
     ada.click("#team-close")

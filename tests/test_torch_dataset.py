@@ -1,4 +1,5 @@
 """v2c_data.torch: ClipDataset + collate, the trainer's data path (issue #16, point 1)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -76,8 +77,9 @@ def test_dataloader_batches_and_a_test_set_with_the_train_vocab(feat_ds):
     test = ClipDataset(feat_ds, features="synth", split="test", vocab=train.vocab)
     assert test.vocab is train.vocab and len(test) == 12
     seen = []
-    for batch in DataLoader(train, batch_size=16, shuffle=True, collate_fn=collate,
-                            generator=torch.Generator().manual_seed(0)):
+    for batch in DataLoader(
+        train, batch_size=16, shuffle=True, collate_fn=collate, generator=torch.Generator().manual_seed(0)
+    ):
         assert batch["features"].shape[1:] == (6, 8) and batch["words_in"][:, 0].eq(1).all()
         seen += batch["clip_ids"]
     assert sorted(seen) == train.clip_ids
@@ -108,14 +110,15 @@ def test_the_readme_example_runs(feat_ds, monkeypatch):
     assert len(code.strip().splitlines()) <= 12
     monkeypatch.chdir(feat_ds.root.parent)
     env: dict = {}
-    exec(compile(code.replace('"DS"', f'"{feat_ds.root.name}"').replace('"resnet50"', '"synth"'), "README", "exec"), env)
+    exec(
+        compile(code.replace('"DS"', f'"{feat_ds.root.name}"').replace('"resnet50"', '"synth"'), "README", "exec"), env
+    )
     assert env["loss"].item() > 0 and len(env["test"]) == 12
 
 
 def test_frames_from_clip_files(tmp_path):
     s = make_synthetic(tmp_path / "raw", n_videos=1, clips_per_video=3, layouts=("flat",), min_len=4, max_len=20)
-    segment(tmp_path / "ds", s.flat_root, write_clips=True, codec="ffv1", annotations=s.annotation_files,
-            fmt="iit-v2c")
+    segment(tmp_path / "ds", s.flat_root, write_clips=True, codec="ffv1", annotations=s.annotation_files, fmt="iit-v2c")
     ds = Dataset.open(tmp_path / "ds")
     write_synthetic_features(ds, "synth", frames=10, dim=4)
     data = ClipDataset(ds, features="synth", split=None, frames=True, n_frames=16)

@@ -1,4 +1,5 @@
 """train-baseline: runs, checkpoints, resume, refusals, learnability, the CLI."""
+
 from __future__ import annotations
 
 import json
@@ -78,7 +79,9 @@ def test_holdout_is_deterministic_and_disjoint(small_ds):
 
 # -- runs, checkpoints, resume -------------------------------------------------------------
 def test_run_folder_and_checkpoints(small_ds):
-    r = train_baseline(small_ds, TrainConfig("synth", run="layout", epochs=3, checkpoint_every=2, val="holdout", **SMALL))
+    r = train_baseline(
+        small_ds, TrainConfig("synth", run="layout", epochs=3, checkpoint_every=2, val="holdout", **SMALL)
+    )
     d = r.run_dir
     assert d == small_ds.root / "runs" / "layout"
     assert sorted(p.name for p in (d / "checkpoints").iterdir()) == ["best.pt", "epoch-0002.pt", "last.pt"]
@@ -93,7 +96,9 @@ def test_run_folder_and_checkpoints(small_ds):
     ck = torch.load(d / "checkpoints" / "last.pt", weights_only=True)  # plain tensors and numbers only
     assert ck["epoch"] == 3 and set(ck) >= {"model", "optimizer", "rng", "model_config", "vocab_sha256"}
     # rerunning a finished run does nothing
-    again = train_baseline(small_ds, TrainConfig("synth", run="layout", epochs=3, checkpoint_every=2, val="holdout", **SMALL))
+    again = train_baseline(
+        small_ds, TrainConfig("synth", run="layout", epochs=3, checkpoint_every=2, val="holdout", **SMALL)
+    )
     assert "nothing to do" in again.note
     assert len((d / "metrics.jsonl").read_text().splitlines()) == 3
 
@@ -217,17 +222,30 @@ def test_v2cnet_and_ednet_learn_synthetic_commands(tmp_path, capsys):
     base = most_frequent_baseline(train_cmds, refs)
     rows = {"most frequent command": base}
     for clf in (True, False):
-        cfg = TrainConfig("synth", classifier=clf, epochs=20, hidden=64, tcn_channels=(64, 64, 32), fc=32, lr=3e-3,
-                          run="v2cnet" if clf else "ednet")
+        cfg = TrainConfig(
+            "synth",
+            classifier=clf,
+            epochs=20,
+            hidden=64,
+            tcn_channels=(64, 64, 32),
+            fc=32,
+            lr=3e-3,
+            run="v2cnet" if clf else "ednet",
+        )
         train_baseline(ds, cfg)
         rows[cfg.run] = evaluate_run(ds, cfg.run, meteor=False, tokenizer="simple").metrics
     with capsys.disabled():
         print(f"\nlearnability on held-out synthetic clips ({time.perf_counter() - t0:.0f}s):")
         for name, m in rows.items():
             cls = m.get("action_success_classifier")
-            acts = "" if "action_success_command" not in m else (
-                f"  action(classifier) {'-' if cls is None else f'{cls:.3f}'}"
-                f"  action(command) {m['action_success_command']:.3f}")
+            acts = (
+                ""
+                if "action_success_command" not in m
+                else (
+                    f"  action(classifier) {'-' if cls is None else f'{cls:.3f}'}"
+                    f"  action(command) {m['action_success_command']:.3f}"
+                )
+            )
             print(f"  {name:22s} BLEU-4 {m['BLEU-4']:.3f}  CIDEr {m['CIDEr']:.3f}{acts}")
     v2c, ed = rows["v2cnet"], rows["ednet"]
     assert base["BLEU-4"] < 0.05
@@ -241,8 +259,25 @@ def test_v2cnet_and_ednet_learn_synthetic_commands(tmp_path, capsys):
 # -- the CLI ------------------------------------------------------------------------------------------
 def test_cli_train_evaluate_predict(small_ds, monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
-    p = run_cli("train-baseline", small_ds.root, "--features", "synth", "--epochs", "2", "--hidden", "16",
-                "--tcn-channels", "16,16,8", "--fc", "8", "--run", "cli", "--threads", "1", check=True)
+    p = run_cli(
+        "train-baseline",
+        small_ds.root,
+        "--features",
+        "synth",
+        "--epochs",
+        "2",
+        "--hidden",
+        "16",
+        "--tcn-channels",
+        "16,16,8",
+        "--fc",
+        "8",
+        "--run",
+        "cli",
+        "--threads",
+        "1",
+        check=True,
+    )
     assert "V2CNet on cpu" in p.stdout and "done" in p.stdout
     p = run_cli("evaluate", small_ds.root, "--run", "cli", "--no-meteor", check=True)
     for k in ("BLEU-1", "BLEU-4", "METEOR", "ROUGE_L", "CIDEr", "classification branch", "verb of the generated"):

@@ -18,6 +18,7 @@ light): ``import_annotations``, ``export_dataset``, ``validate_dataset``, ``data
 >>> extract_features.__module__
 'v2c_data.features.extract'
 """
+
 __version__ = "0.1.0"
 
 from .dataset import Dataset  # noqa: E402
@@ -34,18 +35,38 @@ from .errors import (  # noqa: E402
 
 #: the command functions, by the module that defines them (loaded on first access)
 _COMMANDS = {
-    "import_annotations": "annotations.importer", "export_dataset": "annotations.export",
-    "validate_dataset": "annotations.validate", "dataset_info": "info", "segment": "video.segment",
-    "tag_actions": "actions.tag", "split_dataset": "split", "write_report": "report",
-    "extract_features": "features.extract", "import_npy_features": "features.import_npy",
-    "resolve_feature_set": "features.store", "list_feature_sets": "features.store",
-    "train_baseline": "model.train", "TrainConfig": "model.train", "evaluate_run": "model.evaluate",
-    "predict": "model.predict", "write_card": "card", "run_demo": "synthetic.demo",
+    "import_annotations": "annotations.importer",
+    "export_dataset": "annotations.export",
+    "validate_dataset": "annotations.validate",
+    "dataset_info": "info",
+    "segment": "video.segment",
+    "tag_actions": "actions.tag",
+    "split_dataset": "split",
+    "write_report": "report",
+    "extract_features": "features.extract",
+    "import_npy_features": "features.import_npy",
+    "resolve_feature_set": "features.store",
+    "list_feature_sets": "features.store",
+    "train_baseline": "model.train",
+    "TrainConfig": "model.train",
+    "evaluate_run": "model.evaluate",
+    "predict": "model.predict",
+    "write_card": "card",
+    "run_demo": "synthetic.demo",
 }
 
 __all__ = [
-    "Dataset", "open_features", "V2CError", "AnnotationError", "DatasetError", "SchemaError", "VideoError",
-    "FeatureError", "ConfigError", "__version__", *_COMMANDS,
+    "Dataset",
+    "open_features",
+    "V2CError",
+    "AnnotationError",
+    "DatasetError",
+    "SchemaError",
+    "VideoError",
+    "FeatureError",
+    "ConfigError",
+    "__version__",
+    *_COMMANDS,
 ]
 
 

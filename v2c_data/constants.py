@@ -10,6 +10,7 @@ metric names of ``evaluate``. Importing it loads nothing heavy.
 >>> simple_verb("righthand turn on stove", particles=False)
 'turn'
 """
+
 from __future__ import annotations
 
 import re
@@ -83,10 +84,27 @@ def simple_verb(command: str, particles: bool = True) -> str | None:
     return words[0]
 
 
-__all__ = ["AGENT_WORDS", "AGENT_SIDES", "HAND_WORDS", "PARTICLES", "NO_ACTION_LABELS", "GARBAGE",
-           "PARTICLE_POLICIES", "RNN_CHOICES", "VAL_CHOICES", "AMP_CHOICES", "IN_MEMORY_CHOICES",
-           "INIT_STATE_CHOICES", "WORD_INPUT_CHOICES", "POOL_LAST_CHOICES", "CHECKPOINT_DEFAULT", "METRICS",
-           "SUCCESS_TABLE2", "SUCCESS_VERBS", "simple_verb"]
+__all__ = [
+    "AGENT_WORDS",
+    "AGENT_SIDES",
+    "HAND_WORDS",
+    "PARTICLES",
+    "NO_ACTION_LABELS",
+    "GARBAGE",
+    "PARTICLE_POLICIES",
+    "RNN_CHOICES",
+    "VAL_CHOICES",
+    "AMP_CHOICES",
+    "IN_MEMORY_CHOICES",
+    "INIT_STATE_CHOICES",
+    "WORD_INPUT_CHOICES",
+    "POOL_LAST_CHOICES",
+    "CHECKPOINT_DEFAULT",
+    "METRICS",
+    "SUCCESS_TABLE2",
+    "SUCCESS_VERBS",
+    "simple_verb",
+]
 
 
 _CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])")
@@ -102,6 +120,7 @@ def command_words(text: str) -> list[str]:
     """
     text = _CAMEL.sub(" ", text.replace("_", " "))
     return _LETTER_2_LETTER.sub(" to ", text).lower().split()
+
 
 #: clip_status of a clip whose frames were edited after segment cut its file (segment redoes it)
 STALE_CLIP = "stale"

@@ -10,6 +10,7 @@ plain Parquet files (:mod:`v2c_data.parquet`).
 >>> ds.has("clips"), ds.current_version()
 (False, 0)
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -30,8 +31,18 @@ from .journal.snapshot import write_snapshot
 
 if TYPE_CHECKING:  # pandas loads only when a DataFrame is asked for (read_df): CLI start-up
     import pandas as pd
-from .journal import (LOGGED, Change, EditResult, Merged, commit_changes, head_version, live, merge_changes,
-                      state_at, table_changes)
+from .journal import (
+    LOGGED,
+    Change,
+    EditResult,
+    Merged,
+    commit_changes,
+    head_version,
+    live,
+    merge_changes,
+    state_at,
+    table_changes,
+)
 from .parquet import check_unique_keys, read_parquet_checked, table_to_df, write_parquet_checked
 from .schemas import get_schema, schema_versions
 
@@ -125,9 +136,11 @@ class Dataset:
         given = Path(run)
         if (given / "config.json").is_file():
             return given
-        raise ConfigError(f"{self.root}: no training run {str(run)!r} (no {own / 'config.json'}"
-                          + (f", no {given / 'config.json'}" if given != own else "")
-                          + "); train one with 'v2c-data train-baseline'")
+        raise ConfigError(
+            f"{self.root}: no training run {str(run)!r} (no {own / 'config.json'}"
+            + (f", no {given / 'config.json'}" if given != own else "")
+            + "); train one with 'v2c-data train-baseline'"
+        )
 
     # -- metadata -----------------------------------------------------------------
     def save_meta(self) -> None:
@@ -139,8 +152,14 @@ class Dataset:
     def add_source(self, path: str | os.PathLike, kind: str, **extra: Any) -> dict[str, Any]:
         """Record an imported file (name, kind, size, sha256); the same file is recorded once."""
         path = Path(path)
-        entry = {"file": path.name, "path": str(path.resolve()), "kind": kind,
-                 "size": path.stat().st_size, "sha256": sha256_file(path), **extra}
+        entry = {
+            "file": path.name,
+            "path": str(path.resolve()),
+            "kind": kind,
+            "size": path.stat().st_size,
+            "sha256": sha256_file(path),
+            **extra,
+        }
         for old in self.meta["sources"]:
             if old["sha256"] == entry["sha256"] and old["kind"] == kind and old["file"] == entry["file"]:
                 return old
@@ -211,8 +230,15 @@ class Dataset:
         return True
 
     # -- commits ------------------------------------------------------------------
-    def commit(self, changes: list[Change], *, command: str, actor: str, reason: str | None = None,
-               base_version: int | None = None) -> EditResult:
+    def commit(
+        self,
+        changes: list[Change],
+        *,
+        command: str,
+        actor: str,
+        reason: str | None = None,
+        base_version: int | None = None,
+    ) -> EditResult:
         """Commit ``changes`` as one batch (one new version), holding the lock only for that.
 
         The caller has checked them against the present (under :meth:`lock`, when it must
@@ -220,13 +246,23 @@ class Dataset:
         """
         self._writable()
         with self.lock():
-            return commit_changes(self.root, changes, command=command, actor=actor, reason=reason,
-                                  base_version=base_version)
+            return commit_changes(
+                self.root, changes, command=command, actor=actor, reason=reason, base_version=base_version
+            )
 
-    def commit_table(self, manifest: str, table: pa.Table | pd.DataFrame, *, command: str,
-                     actor: str | None = None, reason: str | None = None, base: pa.Table | None = None,
-                     base_version: int | None = None, derived: tuple[str, ...] = (),
-                     inputs: tuple[str, ...] = ()) -> "TableCommit":
+    def commit_table(
+        self,
+        manifest: str,
+        table: pa.Table | pd.DataFrame,
+        *,
+        command: str,
+        actor: str | None = None,
+        reason: str | None = None,
+        base: pa.Table | None = None,
+        base_version: int | None = None,
+        derived: tuple[str, ...] = (),
+        inputs: tuple[str, ...] = (),
+    ) -> "TableCommit":
         """Make ``table`` the new ``clips`` / ``reviews``: its difference to ``base`` is committed.
 
         Without ``base`` the difference to the current table is committed as is. With
@@ -247,8 +283,9 @@ class Dataset:
             else:
                 ours = table_changes(sch.conform(base), new, manifest, command)
                 merged = merge_changes(lv, ours, base_version, derived=derived, inputs=inputs)
-            res = commit_changes(self.root, merged.changes, command=command, actor=who, reason=reason,
-                                 base_version=base_version)
+            res = commit_changes(
+                self.root, merged.changes, command=command, actor=who, reason=reason, base_version=base_version
+            )
             if not self.has(manifest) and manifest == "clips":
                 write_snapshot(self.root, manifest, lv.table(), res.version, lv.retired)
             return TableCommit(res, merged, lv.table())

@@ -3,6 +3,7 @@
 Every error meant for a user derives from :class:`V2CError`; the CLI turns it into one
 clear message and a non-zero exit code instead of a traceback.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -75,8 +76,17 @@ class StaleEditError(V2CError):
     'clip v_1 changed since version 3 (now version 5): end_frame is 14 there, your edit has 12; reload and retry'
     """
 
-    def __init__(self, clip_id: str, field: str | None, *, base_version: int, current_version: int,
-                 yours: Any, theirs: Any, changed_by: str | None = None):
+    def __init__(
+        self,
+        clip_id: str,
+        field: str | None,
+        *,
+        base_version: int,
+        current_version: int,
+        yours: Any,
+        theirs: Any,
+        changed_by: str | None = None,
+    ):
         self.clip_id = clip_id
         self.field = field
         self.base_version = base_version
@@ -86,5 +96,7 @@ class StaleEditError(V2CError):
         self.changed_by = changed_by
         what = f"{field} is {theirs!r} there, your edit has {yours!r}" if field else "it was changed"
         by = f" by {changed_by}" if changed_by else ""
-        super().__init__(f"clip {clip_id} changed since version {base_version} (now version {current_version}"
-                         f"{by}): {what}; reload and retry")
+        super().__init__(
+            f"clip {clip_id} changed since version {base_version} (now version {current_version}"
+            f"{by}): {what}; reload and retry"
+        )

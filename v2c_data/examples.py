@@ -4,6 +4,7 @@
 >>> sorted(p.name for p in root.glob("*.parquet"))
 ['clips.parquet']
 """
+
 from __future__ import annotations
 
 import tempfile

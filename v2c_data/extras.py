@@ -12,6 +12,7 @@ through :func:`require` (or lets the import fail: the command line turns a
 >>> EXTRA_MODULES["team"]
 ('starlette', 'uvicorn', 'argon2')
 """
+
 from __future__ import annotations
 
 import importlib
@@ -60,8 +61,11 @@ class MissingExtra(ConfigError):
 def _missing(module: str, extra: str | None = None) -> MissingExtra:
     ex, what = EXTRAS.get(module.split(".")[0], (extra or module, module))
     ex = extra or ex
-    return MissingExtra(f"{what} needs the {ex} extra (the Python package '{module}' is not installed): "
-                        f"{install_hint(ex)}", module=module, extra=ex)
+    return MissingExtra(
+        f"{what} needs the {ex} extra (the Python package '{module}' is not installed): {install_hint(ex)}",
+        module=module,
+        extra=ex,
+    )
 
 
 def require(module: str, extra: str | None = None) -> ModuleType:

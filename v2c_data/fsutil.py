@@ -1,4 +1,5 @@
 """File-system helpers: atomic writes, hashing, a dataset lock."""
+
 from __future__ import annotations
 
 import contextlib
@@ -130,8 +131,9 @@ def _acquire(fd: int, directory: str | os.PathLike, wait: bool) -> None:
                 raise
         if time.monotonic() >= deadline:
             held = f" (waited {lock_wait_seconds():g} s)" if wait else ""
-            raise DatasetError(f"{directory}: another v2c-data command is writing this dataset{held}; "
-                               "wait for it to finish") from None
+            raise DatasetError(
+                f"{directory}: another v2c-data command is writing this dataset{held}; wait for it to finish"
+            ) from None
         time.sleep(pause)
         pause = min(pause * 2, 0.02)
 

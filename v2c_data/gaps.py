@@ -10,6 +10,7 @@ there can be annotated.
 >>> [(g.start, g.end) for g in clip_gaps([(0, 10), (12, 20)], length=25)]
 [(10, 12), (20, 25)]
 """
+
 from __future__ import annotations
 
 import os
@@ -38,8 +39,9 @@ class Gap:
         return {**asdict(self), "frames": self.frames, "kind": "video" if self.whole_video else "gap"}
 
 
-def clip_gaps(ranges: Iterable[tuple[int, int]], length: int | None, video_id: str = "",
-              min_frames: int = 1) -> list[Gap]:
+def clip_gaps(
+    ranges: Iterable[tuple[int, int]], length: int | None, video_id: str = "", min_frames: int = 1
+) -> list[Gap]:
     """The gaps of one video with clips ``ranges`` (``(start, end)``) and ``length`` frames (None: unknown).
 
     >>> [(g.start, g.end, g.whole_video) for g in clip_gaps([], length=8)]
@@ -64,16 +66,21 @@ def video_lengths(ds: Dataset, rows: Iterable[dict[str, Any]] | None = None) -> 
     ``rows``: the ``videos`` rows when the caller has them (else read).
     """
     out: dict[str, int | None] = {}
-    for r in (ds.read("videos").to_pylist() if rows is None else rows):
+    for r in ds.read("videos").to_pylist() if rows is None else rows:
         if r["status"] in ANNOTATABLE:
             n = r["frames_decodable"] if r["frames_decodable"] is not None else r["frames_reported"]
             out[r["video_id"]] = int(n) if n else None
     return out
 
 
-def find_gaps(dataset: Dataset | str | os.PathLike, *, videos: Iterable[str] | None = None,
-              min_frames: int = 1, clips: list[dict[str, Any]] | None = None,
-              lengths: dict[str, int | None] | None = None) -> list[Gap]:
+def find_gaps(
+    dataset: Dataset | str | os.PathLike,
+    *,
+    videos: Iterable[str] | None = None,
+    min_frames: int = 1,
+    clips: list[dict[str, Any]] | None = None,
+    lengths: dict[str, int | None] | None = None,
+) -> list[Gap]:
     """Every gap of the dataset's indexed videos (or of ``videos``), in video and frame order.
 
     ``clips``: the current clip rows, ``lengths``: :func:`video_lengths`, when the caller has them (else read).
@@ -92,9 +99,14 @@ def find_gaps(dataset: Dataset | str | os.PathLike, *, videos: Iterable[str] | N
     return out
 
 
-def unannotated_queue(dataset: Dataset | str | os.PathLike, *, min_frames: int = 1, limit: int | None = None,
-                      clips: list[dict[str, Any]] | None = None,
-                      lengths: dict[str, int | None] | None = None) -> list[dict[str, Any]]:
+def unannotated_queue(
+    dataset: Dataset | str | os.PathLike,
+    *,
+    min_frames: int = 1,
+    limit: int | None = None,
+    clips: list[dict[str, Any]] | None = None,
+    lengths: dict[str, int | None] | None = None,
+) -> list[dict[str, Any]]:
     """The ``unannotated`` queue: videos without clips and gaps, longest first (then by video, frame).
 
     ``clips`` and ``lengths``: as for :func:`find_gaps`.
@@ -107,15 +119,35 @@ def unannotated_queue(dataset: Dataset | str | os.PathLike, *, min_frames: int =
 def unannotated_summary(dataset: Dataset | str | os.PathLike) -> dict[str, int]:
     """Counts for ``info``: videos without clips, gaps between clips, frames in them."""
     gaps = find_gaps(dataset)
-    return {"videos_without_clips": sum(g.whole_video for g in gaps), "gaps": sum(not g.whole_video for g in gaps),
-            "unannotated_frames": sum(g.frames for g in gaps)}
+    return {
+        "videos_without_clips": sum(g.whole_video for g in gaps),
+        "gaps": sum(not g.whole_video for g in gaps),
+        "unannotated_frames": sum(g.frames for g in gaps),
+    }
 
 
-__all__ = ["Gap", "clip_gaps", "find_gaps", "video_lengths", "unannotated_queue", "unannotated_summary", "create_in_gap"]
+__all__ = [
+    "Gap",
+    "clip_gaps",
+    "find_gaps",
+    "video_lengths",
+    "unannotated_queue",
+    "unannotated_summary",
+    "create_in_gap",
+]
 
 
-def create_in_gap(dataset: Dataset | str | os.PathLike, *, video_id: str, start: int, end: int, command: str,
-                  base_version: int, actor: str | None = None, reason: str = "created on a gap") -> Any:
+def create_in_gap(
+    dataset: Dataset | str | os.PathLike,
+    *,
+    video_id: str,
+    start: int,
+    end: int,
+    command: str,
+    base_version: int,
+    actor: str | None = None,
+    reason: str = "created on a gap",
+) -> Any:
     """Add a clip ``[start, end)`` of ``video_id`` only where no clip is: one batch (``add_clip``).
 
     The check and the append hold the dataset lock together. A clip overlapping the range
@@ -130,11 +162,28 @@ def create_in_gap(dataset: Dataset | str | os.PathLike, *, video_id: str, start:
         for r in hit:
             later = history(ds, r["clip_id"], since=int(base_version))
             if later:
-                raise StaleEditError(r["clip_id"], "start_frame", base_version=int(base_version),
-                                     current_version=later[-1].version, yours=start, theirs=r["start_frame"],
-                                     changed_by=later[-1].actor)
+                raise StaleEditError(
+                    r["clip_id"],
+                    "start_frame",
+                    base_version=int(base_version),
+                    current_version=later[-1].version,
+                    yours=start,
+                    theirs=r["start_frame"],
+                    changed_by=later[-1].actor,
+                )
         if hit:
-            raise EditRefused(f"frames {start}-{end} of video {video_id} overlap clip {hit[0]['clip_id']} "
-                              f"({hit[0]['start_frame']}-{hit[0]['end_frame']}); create on a gap", hit[0]["clip_id"])
-        return add_clip(ds, video_id=video_id, start=start, end=end, command=command, base_version=int(base_version),
-                        actor=actor, reason=reason)
+            raise EditRefused(
+                f"frames {start}-{end} of video {video_id} overlap clip {hit[0]['clip_id']} "
+                f"({hit[0]['start_frame']}-{hit[0]['end_frame']}); create on a gap",
+                hit[0]["clip_id"],
+            )
+        return add_clip(
+            ds,
+            video_id=video_id,
+            start=start,
+            end=end,
+            command=command,
+            base_version=int(base_version),
+            actor=actor,
+            reason=reason,
+        )

@@ -33,6 +33,7 @@ is tested, as a CPU without bf16 (``.ci/run`` runs the precision tests once that
 >>> choose_precision("auto", "cuda", caps=Capabilities(cuda_bf16=False)).precision
 'fp16'
 """
+
 from __future__ import annotations
 
 import os
@@ -49,9 +50,18 @@ PRECISION_CHOICES = ("auto", *PRECISIONS)
 
 #: cpuinfo flag -> name shown to users, for the flags that matter here (in this order).
 FLAGS_THAT_MATTER: dict[str, str] = {
-    "avx2": "AVX2", "fma": "FMA", "avx512f": "AVX-512", "avx512_vnni": "AVX512-VNNI",
-    "avx512_bf16": "AVX512-BF16", "avx512_fp16": "AVX512-FP16", "amx_tile": "AMX", "amx_bf16": "AMX-BF16",
-    "amx_fp16": "AMX-FP16", "asimd": "NEON", "sve": "SVE", "bf16": "ARM-BF16",
+    "avx2": "AVX2",
+    "fma": "FMA",
+    "avx512f": "AVX-512",
+    "avx512_vnni": "AVX512-VNNI",
+    "avx512_bf16": "AVX512-BF16",
+    "avx512_fp16": "AVX512-FP16",
+    "amx_tile": "AMX",
+    "amx_bf16": "AMX-BF16",
+    "amx_fp16": "AMX-FP16",
+    "asimd": "NEON",
+    "sve": "SVE",
+    "bf16": "ARM-BF16",
 }
 #: names of the CPU units that run bfloat16 matrix products natively, keyed by the
 #: torch capability / cpuinfo flag that reports them.
@@ -74,6 +84,7 @@ def bf16_forced_off() -> bool:
 
 
 # -- the CPU -----------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class CpuInfo:
@@ -123,11 +134,16 @@ def cpu_info(cpuinfo: str | os.PathLike = "/proc/cpuinfo") -> CpuInfo:
             flags = set(value.split())
         if model and flags:
             break
-    return CpuInfo(model or platform.processor() or platform.machine() or "unknown CPU", platform.machine(),
-                   usable_cores(), frozenset(flags))
+    return CpuInfo(
+        model or platform.processor() or platform.machine() or "unknown CPU",
+        platform.machine(),
+        usable_cores(),
+        frozenset(flags),
+    )
 
 
 # -- capabilities the precision choice rests on ----------------------------------------------
+
 
 @dataclass(frozen=True)
 class Capabilities:
@@ -195,6 +211,7 @@ def probe_capabilities(cuda: bool = True) -> Capabilities:
 
 # -- the choice ------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class PrecisionChoice:
     """A resolved precision: what was asked, what runs, why, and a warning when it is slow."""
@@ -214,11 +231,12 @@ class PrecisionChoice:
 def _cpu_reason(units: tuple[str, ...]) -> str:
     if units:
         return f"the CPU has native bf16 units ({', '.join(units)}): bf16 autocast is the fast path"
-    return ("the CPU has no native bf16 units (no AMX-BF16 or AVX512-BF16): bf16 would be emulated, "
-            "slower than fp32")
+    return "the CPU has no native bf16 units (no AMX-BF16 or AVX512-BF16): bf16 would be emulated, slower than fp32"
 
 
-def choose_precision(requested: str = "auto", device: str = "cpu", *, caps: Capabilities | None = None) -> PrecisionChoice:
+def choose_precision(
+    requested: str = "auto", device: str = "cpu", *, caps: Capabilities | None = None
+) -> PrecisionChoice:
     """Resolve ``requested`` (auto, fp32, bf16, fp16) for ``device`` (cpu or cuda).
 
     ``caps``: the machine's facts (default: :func:`probe_capabilities`). An explicit
@@ -254,8 +272,7 @@ def choose_precision(requested: str = "auto", device: str = "cpu", *, caps: Capa
         slower = _slower_note(requested, fast, dev, caps)
         if slower:
             warning = Notice(slower, code="precision-slower")
-    return PrecisionChoice(requested, requested, dev, f"asked for {requested} (auto would pick {fast}: {why})",
-                           warning)
+    return PrecisionChoice(requested, requested, dev, f"asked for {requested} (auto would pick {fast}: {why})", warning)
 
 
 def _slower_note(requested: str, fast: str, dev: str, caps: Capabilities) -> str | None:
@@ -264,8 +281,10 @@ def _slower_note(requested: str, fast: str, dev: str, caps: Capabilities) -> str
         if requested == "fp16":
             return "fp16 on CPU is slow on most processors; bf16 (with AMX/AVX512-BF16) or fp32 is faster"
         if requested == "bf16":
-            return ("bf16 on this CPU is likely slower than fp32: it has no native bf16 units (AMX-BF16, "
-                    "AVX512-BF16), so bf16 is emulated (measured 0.6x fp32 for ResNet50 on such a CPU)")
+            return (
+                "bf16 on this CPU is likely slower than fp32: it has no native bf16 units (AMX-BF16, "
+                "AVX512-BF16), so bf16 is emulated (measured 0.6x fp32 for ResNet50 on such a CPU)"
+            )
         return None  # fp32 where bf16 is faster: a deliberate choice of exact results (the reason says so)
     if requested == "bf16" and fast == "fp16":
         return "this GPU has no native bf16: bf16 autocast is likely slower than fp16"
@@ -273,6 +292,7 @@ def _slower_note(requested: str, fast: str, dev: str, caps: Capabilities) -> str
 
 
 # -- threads and torch build -----------------------------------------------------------------
+
 
 def torch_build() -> dict[str, Any]:
     """torch's version, build (CPU or CUDA x.y), threads and CPU capability, or ``{}`` without torch."""
@@ -285,8 +305,9 @@ def torch_build() -> dict[str, Any]:
         cap = torch.backends.cpu.get_cpu_capability()
     return {
         "version": torch.__version__,
-        "build": f"CUDA {torch.version.cuda}" if torch.version.cuda else ("ROCm " + str(torch.version.hip)
-                                                                           if getattr(torch.version, "hip", None) else "CPU"),
+        "build": f"CUDA {torch.version.cuda}"
+        if torch.version.cuda
+        else ("ROCm " + str(torch.version.hip) if getattr(torch.version, "hip", None) else "CPU"),
         "threads": torch.get_num_threads(),
         "interop_threads": torch.get_num_interop_threads(),
         "cpu_capability": cap,
@@ -311,8 +332,15 @@ def gpus() -> list[dict[str, Any]]:
         if torch.cuda.is_available():
             for i in range(torch.cuda.device_count()):
                 p = torch.cuda.get_device_properties(i)
-                out.append({"index": i, "name": p.name, "memory_gib": round(p.total_memory / 2**30, 1),
-                            "capability": f"{p.major}.{p.minor}", "bf16": bool(torch.cuda.is_bf16_supported())})
+                out.append(
+                    {
+                        "index": i,
+                        "name": p.name,
+                        "memory_gib": round(p.total_memory / 2**30, 1),
+                        "capability": f"{p.major}.{p.minor}",
+                        "bf16": bool(torch.cuda.is_bf16_supported()),
+                    }
+                )
     return out
 
 
@@ -324,10 +352,30 @@ def machine_summary(caps: Capabilities | None = None) -> dict[str, Any]:
     """
     caps = caps or probe_capabilities()
     c = cpu_info()
-    return {"cpu": c.model, "cpu_flags": c.notable, "cores": c.cores, "cpu_bf16_units": list(caps.cpu_bf16_units),
-            "torch": torch_build(), "gpus": gpus(),
-            "auto_precision_cpu": choose_precision("auto", "cpu", caps=caps).precision}
+    return {
+        "cpu": c.model,
+        "cpu_flags": c.notable,
+        "cores": c.cores,
+        "cpu_bf16_units": list(caps.cpu_bf16_units),
+        "torch": torch_build(),
+        "gpus": gpus(),
+        "auto_precision_cpu": choose_precision("auto", "cpu", caps=caps).precision,
+    }
 
 
-__all__ = ["Capabilities", "bf16_forced_off", "NO_BF16_ENV", "CpuInfo", "PrecisionChoice", "choose_precision", "cpu_info", "probe_capabilities",
-           "torch_build", "gpus", "machine_summary", "usable_cores", "PRECISIONS", "PRECISION_CHOICES"]
+__all__ = [
+    "Capabilities",
+    "bf16_forced_off",
+    "NO_BF16_ENV",
+    "CpuInfo",
+    "PrecisionChoice",
+    "choose_precision",
+    "cpu_info",
+    "probe_capabilities",
+    "torch_build",
+    "gpus",
+    "machine_summary",
+    "usable_cores",
+    "PRECISIONS",
+    "PRECISION_CHOICES",
+]

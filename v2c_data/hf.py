@@ -20,6 +20,7 @@ The import reads an export back (``load_from_disk``): clip id, video, frames (th
 annotated end), command and split, the fields an importer fills; the derived columns
 come back with ``tag-actions``.
 """
+
 from __future__ import annotations
 
 import os
@@ -50,39 +51,65 @@ def hf_features(classes: list[str], *, clips: bool, frames: int | None = None, d
     datasets = require("datasets")
     V = datasets.Value
     f: dict[str, Any] = {c: V("string") for c in TEXT_COLUMNS}
-    f.update(clip_index=V("int32"), start_frame=V("int64"), end_frame=V("int64"), end_frame_original=V("int64"),
-             action=datasets.ClassLabel(names=classes or ["none"]))
+    f.update(
+        clip_index=V("int32"),
+        start_frame=V("int64"),
+        end_frame=V("int64"),
+        end_frame_original=V("int64"),
+        action=datasets.ClassLabel(names=classes or ["none"]),
+    )
     if clips:
         f["clip"] = datasets.Video(decode=False)
     if frames is not None:
         f["features"] = datasets.Array2D(shape=(frames, dim), dtype="float32")
         f["real_frames"] = V("int32")
-    order = ["clip_id", "video_id", "clip_index", "person", "camera", "activity", "start_frame", "end_frame",
-             "end_frame_original", "command", "split", "released_split", "verb", "action", "clip", "features",
-             "real_frames"]
+    order = [
+        "clip_id",
+        "video_id",
+        "clip_index",
+        "person",
+        "camera",
+        "activity",
+        "start_frame",
+        "end_frame",
+        "end_frame_original",
+        "command",
+        "split",
+        "released_split",
+        "verb",
+        "action",
+        "clip",
+        "features",
+        "real_frames",
+    ]
     return datasets.Features({k: f[k] for k in order if k in f})
 
 
 def _split_name(split: str | None) -> str:
     name = split or "unsplit"
     if not _SPLIT_NAME.fullmatch(name):
-        raise ConfigError(f"split {name!r} is not a Hugging Face split name (letters, digits, '_', '.'); "
-                          "rename it before exporting")
+        raise ConfigError(
+            f"split {name!r} is not a Hugging Face split name (letters, digits, '_', '.'); rename it before exporting"
+        )
     return name
 
 
-def _columns(ds: Dataset, rows: list[dict[str, Any]], out: Path, features: str | None,
-             classes: list[str]) -> tuple[dict[str, list[Any]], dict[str, Any]]:
+def _columns(
+    ds: Dataset, rows: list[dict[str, Any]], out: Path, features: str | None, classes: list[str]
+) -> tuple[dict[str, list[Any]], dict[str, Any]]:
     cols: dict[str, list[Any]] = {k: [r.get(k) for r in rows] for k in TEXT_COLUMNS}
     for k in ("clip_index", "start_frame", "end_frame", "end_frame_original"):
         cols[k] = [r.get(k) for r in rows]
-    cols["action"] = [r["action_id"] if r.get("action_id") is not None and r["action_id"] < len(classes) else -1
-                      for r in rows]
+    cols["action"] = [
+        r["action_id"] if r.get("action_id") is not None and r["action_id"] < len(classes) else -1 for r in rows
+    ]
     info: dict[str, Any] = {"clips": any(r.get("clip_path") for r in rows)}
     if info["clips"]:
         # absolute: datasets resolves a relative Video path against the working directory
-        cols["clip"] = [{"path": str((ds.root / r["clip_path"]).resolve()), "bytes": None}
-                        if r.get("clip_path") else None for r in rows]
+        cols["clip"] = [
+            {"path": str((ds.root / r["clip_path"]).resolve()), "bytes": None} if r.get("clip_path") else None
+            for r in rows
+        ]
     if features:
         store = open_features(ds, features)
         info.update(frames=store.frames, dim=store.dim)
@@ -99,8 +126,14 @@ def _columns(ds: Dataset, rows: list[dict[str, Any]], out: Path, features: str |
     return cols, info
 
 
-def export_hf(dataset: Dataset | str | os.PathLike, out: str | os.PathLike, *, features: str | None = None,
-              license: str | None = None, citation: str | None = None) -> list[Path]:
+def export_hf(
+    dataset: Dataset | str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    features: str | None = None,
+    license: str | None = None,
+    citation: str | None = None,
+) -> list[Path]:
     """Write ``out/hf/`` (see the module docs); returns the card, the Parquet files and dataset_dict.json.
 
     ``license`` / ``citation`` default to the ones ``v2c-data card`` keeps in dataset.json.
@@ -145,6 +178,7 @@ def _quiet(datasets: Any) -> Any:
         finally:
             if was:
                 datasets.enable_progress_bars()
+
     return cm()
 
 
@@ -158,38 +192,51 @@ def _write(dd: Any, d: Path, ds: Dataset, license: str | None, citation: str | N
             part.to_parquet(str(d / "data" / f"{name}-00000-of-00001.parquet"))
     stats = card_stats(ds)
     figs = render_card_figures(stats, d / "card")
-    body = card_markdown(ds, stats, license=license, citation=citation,
-                         figures={k: f"card/{v}" for k, v in figs.items()})
+    body = card_markdown(
+        ds, stats, license=license, citation=citation, figures={k: f"card/{v}" for k, v in figs.items()}
+    )
     body += _loading_section(features)
     n = stats["clips"]
     size = "n<1K" if n < 1000 else "1K<n<10K" if n < 10_000 else "10K<n<100K" if n < 100_000 else "100K<n<1M"
     data = hub.DatasetCardData(
-        license=license or "unknown", pretty_name=str(ds.meta.get("name", ds.root.name)), language=["en"],
-        task_categories=["video-classification", "video-text-to-text"], tags=["robotics", "video-to-command"],
+        license=license or "unknown",
+        pretty_name=str(ds.meta.get("name", ds.root.name)),
+        language=["en"],
+        task_categories=["video-classification", "video-text-to-text"],
+        tags=["robotics", "video-to-command"],
         size_categories=[size],
-        configs=[{"config_name": "default",
-                  "data_files": [{"split": s, "path": f"data/{s}-*"} for s in dd]}])
+        configs=[{"config_name": "default", "data_files": [{"split": s, "path": f"data/{s}-*"} for s in dd]}],
+    )
     infos = {}
     for name, part in dd.items():
         info = part.info
-        info.splits = datasets.SplitDict({name: datasets.SplitInfo(name, num_bytes=part.data.nbytes,
-                                                                   num_examples=len(part))})
+        info.splits = datasets.SplitDict(
+            {name: datasets.SplitInfo(name, num_bytes=part.data.nbytes, num_examples=len(part))}
+        )
         infos[name] = info
-    merged = datasets.DatasetInfo(features=dd[next(iter(dd))].features, citation=(citation or PAPER_CITATION),
-                                  license=license or "", splits=datasets.SplitDict(
-                                      {k: v.splits[k] for k, v in infos.items()}))
+    merged = datasets.DatasetInfo(
+        features=dd[next(iter(dd))].features,
+        citation=(citation or PAPER_CITATION),
+        license=license or "",
+        splits=datasets.SplitDict({k: v.splits[k] for k, v in infos.items()}),
+    )
     datasets.info.DatasetInfosDict({"default": merged}).to_dataset_card_data(data)
     (d / "README.md").write_text(f"---\n{data.to_yaml()}\n---\n\n{body}", encoding="utf-8")
 
 
 def _loading_section(features: str | None) -> str:
-    return ("\n## Loading\n\n```python\nimport datasets\n"
-            "ds = datasets.load_from_disk(\"hf\")                        # the Arrow copy\n"
-            "ds = datasets.load_dataset(\"parquet\", data_dir=\"hf/data\")  # or the Parquet files\n"
-            "ds[\"train\"].features[\"action\"].names                      # the action classes\n```\n"
-            + ("\n`features` is the feature set "
-               f"`{features}`, `(frames, dim)` float32, padded at the end; `real_frames` counts the real ones.\n"
-               if features else ""))
+    return (
+        "\n## Loading\n\n```python\nimport datasets\n"
+        'ds = datasets.load_from_disk("hf")                        # the Arrow copy\n'
+        'ds = datasets.load_dataset("parquet", data_dir="hf/data")  # or the Parquet files\n'
+        'ds["train"].features["action"].names                      # the action classes\n```\n'
+        + (
+            "\n`features` is the feature set "
+            f"`{features}`, `(frames, dim)` float32, padded at the end; `real_frames` counts the real ones.\n"
+            if features
+            else ""
+        )
+    )
 
 
 # -- import -------------------------------------------------------------------------------------
@@ -210,8 +257,12 @@ def parse_hf(path: str | os.PathLike, split: str | None = None) -> ParseResult:
     for part_name, part in parts:
         missing = [c for c in REQUIRED if c not in part.column_names]
         if missing:
-            res.problems.append((Location(name), f"split {part_name}: column(s) {', '.join(missing)} missing; "
-                                                 f"expected {', '.join(REQUIRED)}"))
+            res.problems.append(
+                (
+                    Location(name),
+                    f"split {part_name}: column(s) {', '.join(missing)} missing; expected {', '.join(REQUIRED)}",
+                )
+            )
             continue
         cols = [c for c in (*REQUIRED, "split", "end_frame_original") if c in part.column_names]
         for i, r in enumerate(part.select_columns(cols).to_iterable_dataset(), start=1):
@@ -226,13 +277,22 @@ def _row_segment(r: dict[str, Any], part: str, i: int, res: ParseResult, name: s
     where = f"split {part} row {i}"
     ints = {k: r.get(k) for k in ("start_frame", "end_frame", "end_frame_original")}
     texts = {k: r.get(k) for k in ("clip_id", "video_id", "command")}
-    if any(v is not None and not isinstance(v, int) for v in ints.values()) or ints["start_frame"] is None \
-            or ints["end_frame"] is None or any(not isinstance(v, str) for v in texts.values()):
-        res.problems.append((Location(name), f"{where}: clip_id, video_id, command must be text and "
-                                             "start_frame, end_frame whole numbers"))
+    if (
+        any(v is not None and not isinstance(v, int) for v in ints.values())
+        or ints["start_frame"] is None
+        or ints["end_frame"] is None
+        or any(not isinstance(v, str) for v in texts.values())
+    ):
+        res.problems.append(
+            (
+                Location(name),
+                f"{where}: clip_id, video_id, command must be text and start_frame, end_frame whole numbers",
+            )
+        )
         return None
     end = annotated_end(ints)
     sp = r.get("split")
     sp = sp if isinstance(sp, str) and sp else (None if part == "unsplit" else part)
-    return Segment(texts["video_id"], ints["start_frame"], end, texts["command"], clip_id=texts["clip_id"],
-                   split=sp, where=where)
+    return Segment(
+        texts["video_id"], ints["start_frame"], end, texts["command"], clip_id=texts["clip_id"], split=sp, where=where
+    )

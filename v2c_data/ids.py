@@ -4,6 +4,7 @@ Ids come from annotation files, i.e. from strangers: they are data, not paths. E
 must match :data:`SAFE_ID` (letters, digits, ``_ . -``; no ``/``, ``\\``, ``..``, NUL,
 at most 200 characters) before the tool uses it in a file name.
 """
+
 from __future__ import annotations
 
 import re

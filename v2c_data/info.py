@@ -6,6 +6,7 @@
 >>> info.clips, info.to_dict()["splits"]
 (0, {})
 """
+
 from __future__ import annotations
 
 import os
@@ -29,20 +30,20 @@ class DatasetInfo:
     clips: int
     videos: int
     videos_indexed: int
-    splits: dict[str, int]       # clips per split ("unsplit" for none), by name
+    splits: dict[str, int]  # clips per split ("unsplit" for none), by name
     people: int
-    cameras: dict[str, int]      # clips per camera
-    activities: dict[str, int]   # clips per activity
+    cameras: dict[str, int]  # clips per camera
+    activities: dict[str, int]  # clips per activity
     vocabulary_size: int
     distinct_commands: int
     action_classes: int
-    features: list[str]          # feature sets under features/
-    runs: list[str]              # training runs under runs/
-    sources: int                 # annotation files imported
-    version: int = 0             # annotation log version (v2c_data.annotate)
-    tags: list[str] = field(default_factory=list)         # named versions
+    features: list[str]  # feature sets under features/
+    runs: list[str]  # training runs under runs/
+    sources: int  # annotation files imported
+    version: int = 0  # annotation log version (v2c_data.annotate)
+    tags: list[str] = field(default_factory=list)  # named versions
     review: dict[str, Any] = field(default_factory=dict)  # clips per review status, reviewed share
-    team: dict[str, Any] = field(default_factory=dict)    # per-person progress (v2c_data.team.progress)
+    team: dict[str, Any] = field(default_factory=dict)  # per-person progress (v2c_data.team.progress)
     unannotated: dict[str, int] = field(default_factory=dict)  # videos without clips, gaps, their frames
 
     def to_dict(self) -> dict[str, Any]:
@@ -53,7 +54,10 @@ def dataset_info(dataset: Dataset | str | os.PathLike) -> DatasetInfo:
     """Counts of videos, clips, splits, people, cameras, activities, vocabulary; features and runs."""
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     clips = ds.read("clips")
-    cols = {n: clips.column(n).to_pylist() for n in ("video_id", "split", "person", "camera", "activity", "command", "action")}
+    cols = {
+        n: clips.column(n).to_pylist()
+        for n in ("video_id", "split", "person", "camera", "activity", "command", "action")
+    }
     vocab = Counter(w for c in cols["command"] for w in c.split())
     feats_dir, runs_dir = ds.root / "features", ds.root / "runs"
     return DatasetInfo(
@@ -81,5 +85,9 @@ def dataset_info(dataset: Dataset | str | os.PathLike) -> DatasetInfo:
 def _annotation_info(ds: Dataset) -> dict[str, Any]:
     """Version, tags and review progress from the annotation log (:mod:`v2c_data.annotate`)."""
     p = review_progress(ds)
-    return {"version": current_version(ds), "tags": sorted(tags(ds)), "team": team_progress(ds),
-            "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "proposed", "reviewed_share")}}
+    return {
+        "version": current_version(ds),
+        "tags": sorted(tags(ds)),
+        "team": team_progress(ds),
+        "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "proposed", "reviewed_share")},
+    }

@@ -11,6 +11,7 @@ the type, not by matching words in the text.
 >>> severity_of("just text")
 'warning'
 """
+
 from __future__ import annotations
 
 SEVERITIES = ("info", "warning", "danger")

@@ -11,6 +11,7 @@ half-written one.
 >>> read_parquet_checked(p, "videos").num_rows
 1
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -66,7 +67,9 @@ def read_parquet_checked(path: Path, schema_name: str) -> pa.Table:
     try:
         file_schema = pq.read_schema(path)
     except (pa.ArrowInvalid, OSError) as e:
-        raise SchemaError(f"{path}: not a readable Parquet file ({e}); restore it or rerun the command that writes it") from None
+        raise SchemaError(
+            f"{path}: not a readable Parquet file ({e}); restore it or rerun the command that writes it"
+        ) from None
     sch.check_file_schema(file_schema, str(path))
     try:
         table = pq.read_table(path)
@@ -78,8 +81,14 @@ def read_parquet_checked(path: Path, schema_name: str) -> pa.Table:
         raise SchemaError(f"{e} (file does not match schemas/{sch.name}.json)") from None
 
 
-def write_parquet_checked(path: Path, table: pa.Table | pd.DataFrame | list, schema_name: str,
-                          metadata: dict[bytes, bytes] | None = None, *, check_keys: bool = True) -> pa.Table:
+def write_parquet_checked(
+    path: Path,
+    table: pa.Table | pd.DataFrame | list,
+    schema_name: str,
+    metadata: dict[bytes, bytes] | None = None,
+    *,
+    check_keys: bool = True,
+) -> pa.Table:
     """Conform ``table`` to the schema, check its key, and replace ``path`` atomically.
 
     ``check_keys=False`` is for tables whose keys are unique by construction (a snapshot

@@ -18,6 +18,7 @@ Example:
 >>> events[1].to_json()
 '{"stage": "segment", "kind": "advance", "done": 1, "total": 2, "unit": "videos", "item": "P03_cam01_P03_coffee"}'
 """
+
 from __future__ import annotations
 
 import json
@@ -47,8 +48,13 @@ class ProgressEvent:
 
     def to_dict(self) -> dict[str, Any]:
         """The event as a plain dict, leaving out fields that are unset."""
-        d: dict[str, Any] = {"stage": self.stage, "kind": self.kind, "done": self.done, "total": self.total,
-                             "unit": self.unit}
+        d: dict[str, Any] = {
+            "stage": self.stage,
+            "kind": self.kind,
+            "done": self.done,
+            "total": self.total,
+            "unit": self.unit,
+        }
         if self.item is not None:
             d["item"] = self.item
         if self.message is not None:
@@ -76,15 +82,27 @@ class reporter:  # noqa: N801 - used like a function: ``report = reporter("segme
         if self._fn is not None:
             self._fn(ProgressEvent(self.stage, kind, self.done, self.total, self.unit, **kw))
 
-    def start(self, total: int | None, *, done: int = 0, message: str | None = None,
-              metrics: Mapping[str, float] | None = None) -> None:
+    def start(
+        self,
+        total: int | None,
+        *,
+        done: int = 0,
+        message: str | None = None,
+        metrics: Mapping[str, float] | None = None,
+    ) -> None:
         """The job begins; ``total`` items are to do (``None`` when unknown), ``done`` of them
         already (a resumed job)."""
         self.total, self.done = total, done
         self._send("start", message=message, metrics=dict(metrics or {}))
 
-    def advance(self, n: int = 1, *, item: str | None = None, message: str | None = None,
-                metrics: Mapping[str, float] | None = None) -> None:
+    def advance(
+        self,
+        n: int = 1,
+        *,
+        item: str | None = None,
+        message: str | None = None,
+        metrics: Mapping[str, float] | None = None,
+    ) -> None:
         """``n`` more items are done."""
         self.done += n
         self._send("advance", item=item, message=message, metrics=dict(metrics or {}))

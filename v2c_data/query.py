@@ -18,6 +18,7 @@ clear message before they run.
 >>> query(root, "SELECT split, count(*) AS n FROM clips GROUP BY split").rows
 [('train', 2)]
 """
+
 from __future__ import annotations
 
 import json
@@ -39,6 +40,7 @@ from .schemas import get_schema
 ALLOWED = ("SELECT", "EXPLAIN")
 #: columns of the annotation log (schemas/log.json)
 from .journal.events import EVENT_FIELDS as LOG_COLUMNS  # noqa: E402
+
 _LOG_INTS = ("seq", "version", "base_version")
 
 
@@ -121,7 +123,7 @@ def statement_name(sql: str) -> str | None:
         if not m or m.end() == i:
             break
         i = m.end()
-    words = re.findall(r"[A-Za-z_]+", sql[i:i + 40])[:2]
+    words = re.findall(r"[A-Za-z_]+", sql[i : i + 40])[:2]
     if not words:
         return None
     return " ".join(words).upper() if words[0].upper() == "FORCE" and len(words) > 1 else words[0].upper()

@@ -8,6 +8,7 @@ them off the user's terminal is to point fd 2 at ``/dev/null`` for the call.
 >>> with quiet_stderr():
 ...     _ = os.write(2, b"not shown\\n")
 """
+
 from __future__ import annotations
 
 import contextlib

@@ -13,6 +13,7 @@ columns of ``schemas/clips.json`` in their order (a test keeps the two equal).
 >>> ClipRecord.from_row(r.to_row()) == r
 True
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
@@ -27,6 +28,7 @@ from .schemas import get_schema
 ADDED_FORMAT = "annotate"
 PROPOSED_FORMAT = "propose"  # source_format of a clip a run proposed (v2c_data.propose)
 
+
 @dataclass(frozen=True)
 class ClipRecord:
     """One clip: what the annotation says (ids, frames, command, split, source) and what later
@@ -39,10 +41,10 @@ class ClipRecord:
     camera: str | None
     activity: str | None
     start_frame: int
-    end_frame: int               # exclusive; segment may clamp it to the decodable frames
+    end_frame: int  # exclusive; segment may clamp it to the decodable frames
     command: str
     split: str | None
-    released_split: str | None   # the split the annotation files gave
+    released_split: str | None  # the split the annotation files gave
     source_format: str
     source_file: str
     source_line: int
@@ -72,16 +74,38 @@ class ClipRecord:
         return {name: getattr(self, name) for name in self.columns()}
 
     @classmethod
-    def from_annotation(cls, *, clip_id: str, video_id: str, start: int, end: int, command: str,
-                        split: str | None, fmt: str, file: str, line: int) -> "ClipRecord":
+    def from_annotation(
+        cls,
+        *,
+        clip_id: str,
+        video_id: str,
+        start: int,
+        end: int,
+        command: str,
+        split: str | None,
+        fmt: str,
+        file: str,
+        line: int,
+    ) -> "ClipRecord":
         """A record as an importer makes it: person/camera/activity and the index derived from the ids."""
         parts = parse_video_id(video_id)
         ck = split_clip_id(clip_id)
-        return cls(clip_id=clip_id, video_id=video_id,
-                   clip_index=ck[1] if ck and ck[0] == video_id and ck[1] < 2**31 else None,
-                   person=parts.person if parts else None, camera=parts.camera if parts else None,
-                   activity=parts.activity if parts else None, start_frame=start, end_frame=end, command=command,
-                   split=split, released_split=split, source_format=fmt, source_file=file, source_line=line)
+        return cls(
+            clip_id=clip_id,
+            video_id=video_id,
+            clip_index=ck[1] if ck and ck[0] == video_id and ck[1] < 2**31 else None,
+            person=parts.person if parts else None,
+            camera=parts.camera if parts else None,
+            activity=parts.activity if parts else None,
+            start_frame=start,
+            end_frame=end,
+            command=command,
+            split=split,
+            released_split=split,
+            source_format=fmt,
+            source_file=file,
+            source_line=line,
+        )
 
     @property
     def annotated_end(self) -> int:

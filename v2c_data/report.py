@@ -20,6 +20,7 @@ figures and tables show only the ``max_items`` largest entries and say so.
 >>> s.clips, s.duration.short_clips, s.vocabulary.test_only_words
 (3, 2, ['lefthand', 'milk', 'pour'])
 """
+
 from __future__ import annotations
 
 import html
@@ -63,8 +64,11 @@ def _garbage_names(ds: Dataset) -> set[str]:
     acts = ds.read("actions")
     if "kind" not in acts.column_names:
         return {GARBAGE}
-    return {n for n, k in zip(acts.column("name").to_pylist(), acts.column("kind").to_pylist())
-            if k is not None and k != "verb"}
+    return {
+        n
+        for n, k in zip(acts.column("name").to_pylist(), acts.column("kind").to_pylist())
+        if k is not None and k != "verb"
+    }
 
 
 def _load(source: Dataset | str | os.PathLike | pa.Table | Any) -> tuple[pa.Table, str | None, set[str]]:
@@ -77,8 +81,9 @@ def _load(source: Dataset | str | os.PathLike | pa.Table | Any) -> tuple[pa.Tabl
     try:
         return pa.Table.from_pandas(source, preserve_index=False), None, {GARBAGE}
     except (TypeError, ValueError, pa.ArrowException) as e:
-        raise ConfigError("report_stats needs a Dataset, a dataset path or a clips table, "
-                          f"got {type(source).__name__} ({e})") from None
+        raise ConfigError(
+            f"report_stats needs a Dataset, a dataset path or a clips table, got {type(source).__name__} ({e})"
+        ) from None
 
 
 def _codes_with(col: pa.ChunkedArray | pa.Array, null_label: str) -> tuple[np.ndarray, list[str]]:
@@ -95,9 +100,14 @@ def _num(x: float) -> float:
 
 def _describe(values: np.ndarray) -> dict[str, float]:
     q = np.percentile(values, [10, 50, 90]) if len(values) else [0, 0, 0]
-    return {"min": _num(values.min()) if len(values) else 0.0, "p10": _num(q[0]), "median": _num(q[1]),
-            "mean": _num(values.mean()) if len(values) else 0.0, "p90": _num(q[2]),
-            "max": _num(values.max()) if len(values) else 0.0}
+    return {
+        "min": _num(values.min()) if len(values) else 0.0,
+        "p10": _num(q[0]),
+        "median": _num(q[1]),
+        "mean": _num(values.mean()) if len(values) else 0.0,
+        "p90": _num(q[2]),
+        "max": _num(values.max()) if len(values) else 0.0,
+    }
 
 
 def duration_edges(max_frames: int) -> list[int]:
@@ -161,7 +171,7 @@ class VocabularyStats:
 class DurationStats:
     """Clip durations in frames and seconds, and the clips shorter than the sampled length."""
 
-    frames: dict[str, float]   # min, p10, median, mean, p90, max
+    frames: dict[str, float]  # min, p10, median, mean, p90, max
     seconds: dict[str, float]
     total_hours: float
     short_threshold_frames: int
@@ -221,8 +231,9 @@ class _BySplit:
         return row[:, self.labels.index(name)] > 0 if name in self.labels else np.zeros(size, bool)
 
 
-def report_stats(source: Dataset | str | os.PathLike | pa.Table | Any, fps: float = FPS,
-                 n_frames: int = N_FRAMES) -> ReportStats:
+def report_stats(
+    source: Dataset | str | os.PathLike | pa.Table | Any, fps: float = FPS, n_frames: int = N_FRAMES
+) -> ReportStats:
     """Every number of the report, as a :class:`ReportStats` (``.to_dict()``: JSON-ready).
 
     ``source`` is a :class:`Dataset`, a dataset path, or a clips table (pyarrow or pandas)
@@ -255,22 +266,31 @@ def report_stats(source: Dataset | str | os.PathLike | pa.Table | Any, fps: floa
         raise ConfigError("no clips to report on; import annotations first (v2c-data import)")
     if not fps > 0:
         raise ConfigError(f"fps must be positive, got {fps}")
-    cols = {c: (table.column(c) if c in table.column_names else pa.chunked_array([pa.nulls(n, pa.string())]))
-            for c in OPTIONAL}
-    summary = split_summary(table.select([c for c in ("clip_id", "video_id", "split", "person")
-                                          if c in table.column_names]))
+    cols = {
+        c: (table.column(c) if c in table.column_names else pa.chunked_array([pa.nulls(n, pa.string())]))
+        for c in OPTIONAL
+    }
+    summary = split_summary(
+        table.select([c for c in ("clip_id", "video_id", "split", "person") if c in table.column_names])
+    )
     by = _BySplit(cols["split"])
     words = pc.utf8_split_whitespace(table.column("command"))
     return ReportStats(
-        dataset=name, clips=n, videos=summary.videos, fps=float(fps), n_frames=int(n_frames),
-        splits=summary.splits, videos_in_several_splits=summary.videos_in_several_splits,
+        dataset=name,
+        clips=n,
+        videos=summary.videos,
+        fps=float(fps),
+        n_frames=int(n_frames),
+        splits=summary.splits,
+        videos_in_several_splits=summary.videos_in_several_splits,
         people_in_several_splits=summary.people_in_several_splits,
         actions=_action_stats(cols["action"], garbage, by, n),
         command_length=_length_stats(words, by),
         vocabulary=_vocabulary_stats(table.column("command"), words, by, n),
         duration=_duration_stats(table, by, fps, n_frames),
         breakdowns={key: _breakdown(cols[key], table.column("video_id"), by, n) for key in BREAKDOWNS},
-        clip_status=_clip_status(cols["clip_status"]))
+        clip_status=_clip_status(cols["clip_status"]),
+    )
 
 
 def _action_stats(action: pa.ChunkedArray, garbage: set[str], by: _BySplit, n: int) -> ActionStats:
@@ -278,15 +298,21 @@ def _action_stats(action: pa.ChunkedArray, garbage: set[str], by: _BySplit, n: i
     tagged = acodes >= 0
     m = crosstab(acodes[tagged], len(alabels), by.codes[tagged], by.ns)
     totals = m.sum(axis=1)
-    dist = [{"action": alabels[i], "clips": int(totals[i]), "share": _num(totals[i] / n),
-             "splits": by.per_split(m[i])} for i in np.lexsort((np.arange(len(alabels)), -totals)).tolist()]
+    dist = [
+        {"action": alabels[i], "clips": int(totals[i]), "share": _num(totals[i] / n), "splits": by.per_split(m[i])}
+        for i in np.lexsort((np.arange(len(alabels)), -totals)).tolist()
+    ]
     in_tr, in_te = by.has(m, TRAIN, len(alabels)), by.has(m, TEST, len(alabels))
     is_garbage = np.array([lab in garbage for lab in alabels], dtype=bool)
     return ActionStats(
-        classes=int((~is_garbage).sum()), garbage_clips=int(totals[is_garbage].sum()),
-        tagged_clips=int(tagged.sum()), untagged_clips=int(n - tagged.sum()), distribution=dist,
+        classes=int((~is_garbage).sum()),
+        garbage_clips=int(totals[is_garbage].sum()),
+        tagged_clips=int(tagged.sum()),
+        untagged_clips=int(n - tagged.sum()),
+        distribution=dist,
         only_in_train=[alabels[i] for i in np.flatnonzero(in_tr & ~in_te)],
-        only_in_test=[alabels[i] for i in np.flatnonzero(in_te & ~in_tr)])
+        only_in_test=[alabels[i] for i in np.flatnonzero(in_te & ~in_tr)],
+    )
 
 
 def _length_stats(words: pa.ChunkedArray, by: _BySplit) -> LengthStats:
@@ -294,9 +320,15 @@ def _length_stats(words: pa.ChunkedArray, by: _BySplit) -> LengthStats:
     max_len = int(lengths.max())
     lm = crosstab(lengths, max_len + 1, by.codes, by.ns)
     return LengthStats(
-        min=int(lengths.min()), max=max_len, mean=_num(lengths.mean()),
-        histogram=[{"words": int(w), "clips": int(lm[w].sum()), "splits": by.per_split(lm[w])}
-                   for w in range(max_len + 1) if lm[w].sum() or w >= 1])
+        min=int(lengths.min()),
+        max=max_len,
+        mean=_num(lengths.mean()),
+        histogram=[
+            {"words": int(w), "clips": int(lm[w].sum()), "splits": by.per_split(lm[w])}
+            for w in range(max_len + 1)
+            if lm[w].sum() or w >= 1
+        ],
+    )
 
 
 def _vocabulary_stats(command: pa.ChunkedArray, words: pa.ChunkedArray, by: _BySplit, n: int) -> VocabularyStats:
@@ -316,12 +348,17 @@ def _vocabulary_stats(command: pa.ChunkedArray, words: pa.ChunkedArray, by: _ByS
     cm = crosstab(ccodes, len(cvocab), by.codes, by.ns)
     top = np.lexsort((np.arange(nv), -word_tot))[:20]
     return VocabularyStats(
-        size=nv, words=int(word_tot.sum()), by_split=by.per_split((wm > 0).sum(axis=0)),
-        test_only_count=int(test_only.sum()), test_only_words=[vocab[i] for i in np.flatnonzero(test_only)],
+        size=nv,
+        words=int(word_tot.sum()),
+        by_split=by.per_split((wm > 0).sum(axis=0)),
+        test_only_count=int(test_only.sum()),
+        test_only_words=[vocab[i] for i in np.flatnonzero(test_only)],
         test_clips_with_test_only_words=test_clips_unseen,
         top_words=[{"word": vocab[i], "count": int(word_tot[i])} for i in top.tolist()],
-        distinct_commands=len(cvocab), distinct_commands_by_split=by.per_split((cm > 0).sum(axis=0)),
-        test_commands_unseen_in_train=int((by.has(cm, TEST, len(cvocab)) & ~by.has(cm, TRAIN, len(cvocab))).sum()))
+        distinct_commands=len(cvocab),
+        distinct_commands_by_split=by.per_split((cm > 0).sum(axis=0)),
+        test_commands_unseen_in_train=int((by.has(cm, TEST, len(cvocab)) & ~by.has(cm, TRAIN, len(cvocab))).sum()),
+    )
 
 
 def _duration_stats(table: pa.Table, by: _BySplit, fps: float, n_frames: int) -> DurationStats:
@@ -335,14 +372,25 @@ def _duration_stats(table: pa.Table, by: _BySplit, fps: float, n_frames: int) ->
     short_by_split = np.bincount(by.codes[short], minlength=by.ns)
     all_by_split = np.bincount(by.codes, minlength=by.ns)
     return DurationStats(
-        frames=_describe(frames.astype(np.float64)), seconds=_describe(frames / fps),
-        total_hours=_num(frames.sum() / fps / 3600.0), short_threshold_frames=int(n_frames),
-        short_clips=int(short.sum()), short_share=_num(short.mean()),
-        short_by_split={s: {"clips": int(short_by_split[i]),
-                            "share": _num(short_by_split[i] / all_by_split[i]) if all_by_split[i] else 0.0}
-                        for s, i in zip(by.order, by.idx)},
-        histogram={"edges_frames": edges, "counts": dm.sum(axis=1).astype(int).tolist(),
-                   "splits": {s: dm[:, i].astype(int).tolist() for s, i in zip(by.order, by.idx)}})
+        frames=_describe(frames.astype(np.float64)),
+        seconds=_describe(frames / fps),
+        total_hours=_num(frames.sum() / fps / 3600.0),
+        short_threshold_frames=int(n_frames),
+        short_clips=int(short.sum()),
+        short_share=_num(short.mean()),
+        short_by_split={
+            s: {
+                "clips": int(short_by_split[i]),
+                "share": _num(short_by_split[i] / all_by_split[i]) if all_by_split[i] else 0.0,
+            }
+            for s, i in zip(by.order, by.idx)
+        },
+        histogram={
+            "edges_frames": edges,
+            "counts": dm.sum(axis=1).astype(int).tolist(),
+            "splits": {s: dm[:, i].astype(int).tolist() for s, i in zip(by.order, by.idx)},
+        },
+    )
 
 
 def _breakdown(col: pa.ChunkedArray, video_id: pa.ChunkedArray, by: _BySplit, n: int) -> Breakdown:
@@ -353,9 +401,13 @@ def _breakdown(col: pa.ChunkedArray, video_id: pa.ChunkedArray, by: _BySplit, n:
     kv = distinct_pairs(vcodes[known], len(vlabels), kc[known], len(kl))
     kt = km.sum(axis=1)
     return Breakdown(
-        distinct=len(kl), unknown_clips=int(n - known.sum()),
-        items=[{"value": kl[i], "clips": int(kt[i]), "videos": int(kv[i]), "splits": by.per_split(km[i])}
-               for i in np.lexsort((np.arange(len(kl)), -kt)).tolist()])
+        distinct=len(kl),
+        unknown_clips=int(n - known.sum()),
+        items=[
+            {"value": kl[i], "clips": int(kt[i]), "videos": int(kv[i]), "splits": by.per_split(km[i])}
+            for i in np.lexsort((np.arange(len(kl)), -kt)).tolist()
+        ],
+    )
 
 
 def _clip_status(col: pa.ChunkedArray) -> dict[str, int]:
@@ -399,8 +451,14 @@ def _save(fig, path: Path) -> dict[str, Any]:
     return {"file": path.name, "width": int(w), "height": int(h)}
 
 
-def _stacked_bars(labels: Sequence[str], series: dict[str, Sequence[int]], title: str, xlabel: str,
-                  ylabel: str = "clips", rotate: bool = True):
+def _stacked_bars(
+    labels: Sequence[str],
+    series: dict[str, Sequence[int]],
+    title: str,
+    xlabel: str,
+    ylabel: str = "clips",
+    rotate: bool = True,
+):
     """Vertical bars, one per label, stacked by split; width grows with the label count."""
     k = len(labels)
     longest = max((len(s) for s in labels), default=1)
@@ -449,8 +507,17 @@ def _duration_figure(d: dict[str, Any], fps: float, splits: list[str]):
     for i, s in enumerate(splits):
         v = np.asarray(d["histogram"]["splits"][s], dtype=float)
         if v.any():
-            ax.bar(lefts, v, widths, bottom=bottom, align="edge", label=s, color=_colour(s, i),
-                   edgecolor="white", linewidth=0.5)
+            ax.bar(
+                lefts,
+                v,
+                widths,
+                bottom=bottom,
+                align="edge",
+                label=s,
+                color=_colour(s, i),
+                edgecolor="white",
+                linewidth=0.5,
+            )
             bottom += v
     ax.set_xscale("log")
     thr = d["short_threshold_frames"]
@@ -461,14 +528,20 @@ def _duration_figure(d: dict[str, Any], fps: float, splits: list[str]):
     if len(filled):
         lo, hi = min(lefts[filled[0]], thr) / 1.15, max(edges[filled[-1] + 1], thr) * 1.15
     ax.set_xlim(lo, hi)
-    ax.set_xticks([t for t in (1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 1200, 3000, 6000, 12000, 30000)
-                   if lo <= t <= hi])
+    ax.set_xticks(
+        [t for t in (1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 1200, 3000, 6000, 12000, 30000) if lo <= t <= hi]
+    )
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylim(0, max(float(bottom.max()), 1.0) * 1.15)
-    ax.axvline(thr, color="#C44E52", linestyle="--", linewidth=1.5,
-               label=f"{thr} frames: {100 * d['short_share']:.1f}% of clips shorter (padded)")
+    ax.axvline(
+        thr,
+        color="#C44E52",
+        linestyle="--",
+        linewidth=1.5,
+        label=f"{thr} frames: {100 * d['short_share']:.1f}% of clips shorter (padded)",
+    )
     top = ax.secondary_xaxis("top", functions=(lambda f: f / fps, lambda s: s * fps))
     top.set_xlabel("seconds")
     top.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
@@ -481,7 +554,9 @@ def _duration_figure(d: dict[str, Any], fps: float, splits: list[str]):
     return fig
 
 
-def render_figures(stats: ReportStats | dict[str, Any], out_dir: str | os.PathLike, max_items: int = 50) -> dict[str, dict[str, Any]]:
+def render_figures(
+    stats: ReportStats | dict[str, Any], out_dir: str | os.PathLike, max_items: int = 50
+) -> dict[str, dict[str, Any]]:
     """Draw the report's PNG figures from :func:`report_stats`'s dict into ``out_dir``.
 
     Returns ``{name: {"file", "width", "height"}}`` (pixels). Figures for which the
@@ -498,20 +573,27 @@ def render_figures(stats: ReportStats | dict[str, Any], out_dir: str | os.PathLi
     if dist:
         shown = dist[: max(max_items, 100)]
         more = f" (top {len(shown)} of {len(dist)})" if len(shown) < len(dist) else ""
-        fig = _stacked_bars([d["action"] for d in shown], _split_series(shown, splits),
-                            f"Action classes by frequency{more}: {stats['actions']['classes']} verb classes"
-                            + (" + garbage" if stats["actions"].get("garbage_clips") else "")
-                            + f", {stats['actions']['tagged_clips']} clips", "action class")
+        fig = _stacked_bars(
+            [d["action"] for d in shown],
+            _split_series(shown, splits),
+            f"Action classes by frequency{more}: {stats['actions']['classes']} verb classes"
+            + (" + garbage" if stats["actions"].get("garbage_clips") else "")
+            + f", {stats['actions']['tagged_clips']} clips",
+            "action class",
+        )
         figs["class_distribution"] = _save(fig, out / "class_distribution.png")
 
     hist = [h for h in stats["command_length"]["histogram"] if h["words"] >= 1 or h["clips"]]
-    fig = _stacked_bars([str(h["words"]) for h in hist], _split_series(hist, splits),
-                        f"Command length (mean {stats['command_length']['mean']:.2f} words)",
-                        "words per command", rotate=False)
+    fig = _stacked_bars(
+        [str(h["words"]) for h in hist],
+        _split_series(hist, splits),
+        f"Command length (mean {stats['command_length']['mean']:.2f} words)",
+        "words per command",
+        rotate=False,
+    )
     figs["command_length"] = _save(fig, out / "command_length.png")
 
-    figs["clip_duration"] = _save(_duration_figure(stats["duration"], stats["fps"], splits),
-                                  out / "clip_duration.png")
+    figs["clip_duration"] = _save(_duration_figure(stats["duration"], stats["fps"], splits), out / "clip_duration.png")
 
     for key in BREAKDOWNS:
         b = stats["breakdowns"][key]
@@ -519,8 +601,7 @@ def render_figures(stats: ReportStats | dict[str, Any], out_dir: str | os.PathLi
             continue
         shown = b["items"][:max_items]
         more = f" (top {len(shown)} of {b['distinct']} by clips)" if len(shown) < b["distinct"] else ""
-        fig = _stacked_bars([it["value"] for it in shown], _split_series(shown, splits),
-                            f"Clips by {key}{more}", key)
+        fig = _stacked_bars([it["value"] for it in shown], _split_series(shown, splits), f"Clips by {key}{more}", key)
         figs[f"by_{key}"] = _save(fig, out / f"by_{key}.png")
     return figs
 
@@ -584,28 +665,37 @@ def _build_doc(stats: dict[str, Any], figures: dict[str, dict[str, Any]], max_it
 def _doc_summary(doc: _Doc, stats: dict[str, Any]) -> None:
     a, v, d = stats["actions"], stats["vocabulary"], stats["duration"]
     doc.h("Summary")
-    doc.table(["quantity", "value"], [
-        ["clips", stats["clips"]],
-        ["videos", stats["videos"]],
-        ["people", stats["breakdowns"]["person"]["distinct"]],
-        ["cameras", stats["breakdowns"]["camera"]["distinct"]],
-        ["activities", stats["breakdowns"]["activity"]["distinct"]],
-        ["action classes (verbs)", a["classes"]],
-        ["garbage clips (no verb)", a.get("garbage_clips", 0)],
-        ["vocabulary size", v["size"]],
-        ["words seen only in test", v["test_only_count"]],
-        ["distinct commands", v["distinct_commands"]],
-        ["total duration (hours)", f"{d['total_hours']:.2f}"],
-        [f"clips shorter than {d['short_threshold_frames']} frames (padded)",
-         f"{d['short_clips']} ({_pct(d['short_share'])})"],
-    ])
+    doc.table(
+        ["quantity", "value"],
+        [
+            ["clips", stats["clips"]],
+            ["videos", stats["videos"]],
+            ["people", stats["breakdowns"]["person"]["distinct"]],
+            ["cameras", stats["breakdowns"]["camera"]["distinct"]],
+            ["activities", stats["breakdowns"]["activity"]["distinct"]],
+            ["action classes (verbs)", a["classes"]],
+            ["garbage clips (no verb)", a.get("garbage_clips", 0)],
+            ["vocabulary size", v["size"]],
+            ["words seen only in test", v["test_only_count"]],
+            ["distinct commands", v["distinct_commands"]],
+            ["total duration (hours)", f"{d['total_hours']:.2f}"],
+            [
+                f"clips shorter than {d['short_threshold_frames']} frames (padded)",
+                f"{d['short_clips']} ({_pct(d['short_share'])})",
+            ],
+        ],
+    )
     doc.h("Splits")
-    doc.table(["split", "clips", "share", "videos", "people"],
-              [[s, x["clips"], _pct(x["share"]), x["videos"], x["people"]] for s, x in stats["splits"].items()])
-    doc.p(f"Videos with clips in more than one split: {stats['videos_in_several_splits']}; "
-          f"people in more than one split: {stats['people_in_several_splits']}. "
-          "A per-clip split (such as the released IIT-V2C one) shares videos between train and test; "
-          "`v2c-data split --group video` keeps them apart.")
+    doc.table(
+        ["split", "clips", "share", "videos", "people"],
+        [[s, x["clips"], _pct(x["share"]), x["videos"], x["people"]] for s, x in stats["splits"].items()],
+    )
+    doc.p(
+        f"Videos with clips in more than one split: {stats['videos_in_several_splits']}; "
+        f"people in more than one split: {stats['people_in_several_splits']}. "
+        "A per-clip split (such as the released IIT-V2C one) shares videos between train and test; "
+        "`v2c-data split --group video` keeps them apart."
+    )
 
 
 def _doc_actions(doc: _Doc, a: dict[str, Any], figures: dict[str, dict[str, Any]], splits: list[str]) -> None:
@@ -615,62 +705,92 @@ def _doc_actions(doc: _Doc, a: dict[str, Any], figures: dict[str, dict[str, Any]
         return
     if "class_distribution" in figures:
         doc.img("Action classes by frequency, split into train and test", figures["class_distribution"]["file"])
-    doc.table(["action", "clips", "share"] + splits,
-              [[x["action"], x["clips"], _pct(x["share"])] + [x["splits"][s] for s in splits]
-               for x in a["distribution"]])
-    doc.p(f"{a['classes']} verb classes over {a['tagged_clips']} tagged clips"
-          + (f", of which {a['garbage_clips']} in the garbage class (no verb)" if a.get("garbage_clips") else "")
-          + (f"; {a['untagged_clips']} clips untagged" if a["untagged_clips"] else "") + ". "
-          + f"Classes only in train: {', '.join(a['only_in_train']) or 'none'}. "
-          + f"Classes only in test: {', '.join(a['only_in_test']) or 'none'}.")
+    doc.table(
+        ["action", "clips", "share"] + splits,
+        [[x["action"], x["clips"], _pct(x["share"])] + [x["splits"][s] for s in splits] for x in a["distribution"]],
+    )
+    doc.p(
+        f"{a['classes']} verb classes over {a['tagged_clips']} tagged clips"
+        + (f", of which {a['garbage_clips']} in the garbage class (no verb)" if a.get("garbage_clips") else "")
+        + (f"; {a['untagged_clips']} clips untagged" if a["untagged_clips"] else "")
+        + ". "
+        + f"Classes only in train: {', '.join(a['only_in_train']) or 'none'}. "
+        + f"Classes only in test: {', '.join(a['only_in_test']) or 'none'}."
+    )
 
 
 def _doc_lengths(doc: _Doc, cl: dict[str, Any], figures: dict[str, dict[str, Any]], splits: list[str]) -> None:
     doc.h("Command length")
     if "command_length" in figures:
         doc.img("Words per command, by split", figures["command_length"]["file"])
-    doc.table(["words", "clips"] + splits,
-              [[h["words"], h["clips"]] + [h["splits"][s] for s in splits] for h in cl["histogram"] if h["clips"]])
+    doc.table(
+        ["words", "clips"] + splits,
+        [[h["words"], h["clips"]] + [h["splits"][s] for s in splits] for h in cl["histogram"] if h["clips"]],
+    )
     doc.p(f"Commands have {cl['min']} to {cl['max']} words, {cl['mean']:.2f} on average.")
 
 
-def _doc_durations(doc: _Doc, d: dict[str, Any], fps: float, figures: dict[str, dict[str, Any]],
-                   splits: list[str]) -> None:
+def _doc_durations(
+    doc: _Doc, d: dict[str, Any], fps: float, figures: dict[str, dict[str, Any]], splits: list[str]
+) -> None:
     doc.h("Clip duration")
     if "clip_duration" in figures:
-        doc.img("Clip duration histogram in frames and seconds; the 30-frame line is marked",
-                figures["clip_duration"]["file"])
+        doc.img(
+            "Clip duration histogram in frames and seconds; the 30-frame line is marked",
+            figures["clip_duration"]["file"],
+        )
     keys = ("min", "p10", "median", "mean", "p90", "max")
-    doc.table(["", *keys], [["frames"] + [f"{d['frames'][k]:.1f}".removesuffix(".0") for k in keys],
-                            ["seconds"] + [f"{d['seconds'][k]:.2f}" for k in keys]])
-    doc.p(f"The model samples {d['short_threshold_frames']} frames per clip; {d['short_clips']} clips "
-          f"({_pct(d['short_share'])}) are shorter and get padded. By split: "
-          + ", ".join(f"{s} {x['clips']} ({_pct(x['share'])})" for s, x in d["short_by_split"].items()) + ".")
+    doc.table(
+        ["", *keys],
+        [
+            ["frames"] + [f"{d['frames'][k]:.1f}".removesuffix(".0") for k in keys],
+            ["seconds"] + [f"{d['seconds'][k]:.2f}" for k in keys],
+        ],
+    )
+    doc.p(
+        f"The model samples {d['short_threshold_frames']} frames per clip; {d['short_clips']} clips "
+        f"({_pct(d['short_share'])}) are shorter and get padded. By split: "
+        + ", ".join(f"{s} {x['clips']} ({_pct(x['share'])})" for s, x in d["short_by_split"].items())
+        + "."
+    )
     e = d["histogram"]["edges_frames"]
-    doc.table(["frames", "seconds", "clips"] + splits,
-              [[f"{e[i]}–{e[i + 1] - 1}", f"{e[i] / fps:.2f}–{e[i + 1] / fps:.2f}",
-                d["histogram"]["counts"][i]] + [d["histogram"]["splits"][s][i] for s in splits]
-               for i in range(len(e) - 1) if d["histogram"]["counts"][i]])
+    doc.table(
+        ["frames", "seconds", "clips"] + splits,
+        [
+            [f"{e[i]}–{e[i + 1] - 1}", f"{e[i] / fps:.2f}–{e[i + 1] / fps:.2f}", d["histogram"]["counts"][i]]
+            + [d["histogram"]["splits"][s][i] for s in splits]
+            for i in range(len(e) - 1)
+            if d["histogram"]["counts"][i]
+        ],
+    )
 
 
 def _doc_vocabulary(doc: _Doc, v: dict[str, Any]) -> None:
     doc.h("Vocabulary")
-    doc.table(["quantity", "value"],
-              [["vocabulary size", v["size"]], ["word tokens", v["words"]]]
-              + [[f"words in {s}", n] for s, n in v["by_split"].items()]
-              + [["words seen only in test", v["test_only_count"]],
-                 ["test clips with a test-only word", v["test_clips_with_test_only_words"]],
-                 ["distinct commands", v["distinct_commands"]],
-                 ["test commands not in train", v["test_commands_unseen_in_train"]]])
+    doc.table(
+        ["quantity", "value"],
+        [["vocabulary size", v["size"]], ["word tokens", v["words"]]]
+        + [[f"words in {s}", n] for s, n in v["by_split"].items()]
+        + [
+            ["words seen only in test", v["test_only_count"]],
+            ["test clips with a test-only word", v["test_clips_with_test_only_words"]],
+            ["distinct commands", v["distinct_commands"]],
+            ["test commands not in train", v["test_commands_unseen_in_train"]],
+        ],
+    )
     shown = v["test_only_words"][:200]
-    doc.p("Words seen only in test: " + (", ".join(f"`{w}`" for w in shown) or "none")
-          + (f" … and {len(v['test_only_words']) - len(shown)} more" if len(shown) < len(v["test_only_words"]) else "")
-          + ". The vocabulary must handle them as unknown words.")
+    doc.p(
+        "Words seen only in test: "
+        + (", ".join(f"`{w}`" for w in shown) or "none")
+        + (f" … and {len(v['test_only_words']) - len(shown)} more" if len(shown) < len(v["test_only_words"]) else "")
+        + ". The vocabulary must handle them as unknown words."
+    )
     doc.table(["word", "count"], [[x["word"], x["count"]] for x in v["top_words"]], note="Most frequent words.")
 
 
-def _doc_breakdown(doc: _Doc, key: str, b: dict[str, Any], figures: dict[str, dict[str, Any]], splits: list[str],
-                   max_items: int) -> None:
+def _doc_breakdown(
+    doc: _Doc, key: str, b: dict[str, Any], figures: dict[str, dict[str, Any]], splits: list[str], max_items: int
+) -> None:
     doc.h(f"By {key}")
     if not b["items"]:
         doc.p(f"No {key} information (video ids are not Breakfast-style).")
@@ -678,10 +798,12 @@ def _doc_breakdown(doc: _Doc, key: str, b: dict[str, Any], figures: dict[str, di
     if f"by_{key}" in figures:
         doc.img(f"Clips by {key}, by split", figures[f"by_{key}"]["file"])
     items = b["items"][:max_items]
-    note = (f"Largest {len(items)} of {b['distinct']}; all are in report.json."
-            if len(items) < b["distinct"] else None)
-    doc.table([key, "clips", "videos"] + splits,
-              [[x["value"], x["clips"], x["videos"]] + [x["splits"][s] for s in splits] for x in items], note)
+    note = f"Largest {len(items)} of {b['distinct']}; all are in report.json." if len(items) < b["distinct"] else None
+    doc.table(
+        [key, "clips", "videos"] + splits,
+        [[x["value"], x["clips"], x["videos"]] + [x["splits"][s] for s in splits] for x in items],
+        note,
+    )
     if b["unknown_clips"]:
         doc.p(f"{b['unknown_clips']} clips have no {key}.")
 
@@ -690,8 +812,9 @@ def _md_cell(v: Any) -> str:
     return _fmt(v).replace("&", "&amp;").replace("<", "&lt;").replace("|", "\\|").replace("\n", " ")
 
 
-def render_markdown(stats: ReportStats | dict[str, Any], figures: dict[str, dict[str, Any]] | None = None,
-                    max_items: int = 50) -> str:
+def render_markdown(
+    stats: ReportStats | dict[str, Any], figures: dict[str, dict[str, Any]] | None = None, max_items: int = 50
+) -> str:
     """The report as Markdown; ``figures`` (from :func:`render_figures`) are embedded by file name.
 
     >>> import pyarrow as pa
@@ -725,16 +848,20 @@ def _inline_html(text: str) -> str:
     return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
 
 
-def render_html(stats: ReportStats | dict[str, Any], figures: dict[str, dict[str, Any]] | None = None,
-                max_items: int = 50) -> str:
+def render_html(
+    stats: ReportStats | dict[str, Any], figures: dict[str, dict[str, Any]] | None = None, max_items: int = 50
+) -> str:
     """The report as a standalone HTML page (figures referenced by relative file name)."""
     doc = _build_doc(_stats_dict(stats), figures or {}, max_items)
-    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-           f"<title>{html.escape(doc.title)}</title>",
-           "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-           "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:2px 8px}"
-           "td.n{text-align:right}img{max-width:100%}</style></head><body>",
-           f"<h1>{html.escape(doc.title)}</h1>"]
+    out = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{html.escape(doc.title)}</title>",
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+        "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:2px 8px}"
+        "td.n{text-align:right}img{max-width:100%}</style></head><body>",
+        f"<h1>{html.escape(doc.title)}</h1>",
+    ]
     for kind, x in doc.blocks:
         if kind == "h":
             out.append(f"<h2>{html.escape(x)}</h2>")
@@ -743,12 +870,22 @@ def render_html(stats: ReportStats | dict[str, Any], figures: dict[str, dict[str
         elif kind == "img":
             out.append(f'<p><img src="{html.escape(x[1])}" alt="{html.escape(x[0])}"></p>')
         else:
-            out.append("<table><thead><tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in x.headers)
-                       + "</tr></thead><tbody>")
+            out.append(
+                "<table><thead><tr>"
+                + "".join(f"<th>{html.escape(str(h))}</th>" for h in x.headers)
+                + "</tr></thead><tbody>"
+            )
             for r in x.rows:
-                out.append("<tr>" + "".join(
-                    f'<td class="n">{html.escape(_fmt(c))}</td>' if isinstance(c, (int, float)) and i
-                    else f"<td>{html.escape(_fmt(c))}</td>" for i, c in enumerate(r)) + "</tr>")
+                out.append(
+                    "<tr>"
+                    + "".join(
+                        f'<td class="n">{html.escape(_fmt(c))}</td>'
+                        if isinstance(c, (int, float)) and i
+                        else f"<td>{html.escape(_fmt(c))}</td>"
+                        for i, c in enumerate(r)
+                    )
+                    + "</tr>"
+                )
             out.append("</tbody></table>")
             if x.note:
                 out.append(f"<p><em>{html.escape(x.note)}</em></p>")
@@ -771,9 +908,14 @@ class ReportResult:
     figures: dict[str, dict[str, Any]]
 
 
-def write_report(dataset: Dataset | str | os.PathLike, out: str | os.PathLike | None = None,
-                 formats: Sequence[str] = ("md",), max_items: int = 50, fps: float = FPS,
-                 n_frames: int = N_FRAMES) -> ReportResult:
+def write_report(
+    dataset: Dataset | str | os.PathLike,
+    out: str | os.PathLike | None = None,
+    formats: Sequence[str] = ("md",),
+    max_items: int = 50,
+    fps: float = FPS,
+    n_frames: int = N_FRAMES,
+) -> ReportResult:
     """Compute :func:`report_stats` for ``dataset`` and write the report into ``out``.
 
     ``out`` defaults to ``DATASET/reports``. ``formats`` is any of ``md``, ``html``
@@ -790,8 +932,9 @@ def write_report(dataset: Dataset | str | os.PathLike, out: str | os.PathLike | 
     fmts = list(dict.fromkeys(formats))
     bad = [f for f in fmts if f not in REPORT_FORMATS]
     if bad or not fmts:
-        raise ConfigError(f"unknown report format {', '.join(bad) or '(none)'}; "
-                          f"choose from {', '.join(REPORT_FORMATS)}")
+        raise ConfigError(
+            f"unknown report format {', '.join(bad) or '(none)'}; choose from {', '.join(REPORT_FORMATS)}"
+        )
     if max_items < 1:
         raise ConfigError(f"max_items must be at least 1, got {max_items}")
     out_dir = Path(out) if out is not None else ds.root / "reports"

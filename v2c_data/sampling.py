@@ -4,6 +4,7 @@ V2CNet takes n = 30 frames per clip, uniformly between the start frame (inclusiv
 the end frame (exclusive). A clip shorter than n frames keeps every frame and is padded
 at the end; padded positions are filled with the ImageNet-mean frame.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -4,6 +4,7 @@ A schema file names each column with its Arrow type, nullability and meaning, pl
 version. Parquet files carry the schema name and version in their metadata, so a file
 from another manifest or a newer version of the tool is recognised and refused clearly.
 """
+
 from __future__ import annotations
 
 import json
@@ -148,8 +149,10 @@ def get_schema(name: str) -> ManifestSchema:
     except FileNotFoundError:
         raise SchemaError(f"unknown manifest schema {name!r}") from None
     d = json.loads(text)
-    cols = tuple(Column(c["name"], c["type"], bool(c["nullable"]), c["description"], int(c.get("since", 1)))
-                 for c in d["columns"])
+    cols = tuple(
+        Column(c["name"], c["type"], bool(c["nullable"]), c["description"], int(c.get("since", 1)))
+        for c in d["columns"]
+    )
     for c in cols:
         if c.type not in _TYPES:
             raise SchemaError(f"schemas/{name}.json: unknown type {c.type} for {c.name}")

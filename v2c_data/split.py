@@ -46,6 +46,7 @@ Rules for the corner cases:
 >>> int(g.is_train.sum())
 10
 """
+
 from __future__ import annotations
 
 import math
@@ -170,8 +171,9 @@ class SplitAssignment:
         return pc.take(pa.array([TEST, TRAIN]), pa.array(self.is_train.astype(np.int8)))
 
 
-def assign_split(table: pa.Table | Any, ratio: float = 0.7, seed: int = 0, stratify: str = "auto",
-                 group: str = "none") -> SplitAssignment:
+def assign_split(
+    table: pa.Table | Any, ratio: float = 0.7, seed: int = 0, stratify: str = "auto", group: str = "none"
+) -> SplitAssignment:
     """Compute a train/test assignment for the clips in ``table`` (no I/O).
 
     ``table`` needs ``clip_id`` and, as the options require, ``action``, ``video_id`` and
@@ -207,8 +209,10 @@ def assign_split(table: pa.Table | Any, ratio: float = 0.7, seed: int = 0, strat
     if n_train == n:
         msgs.append("the test split is empty (too few clips or groups for this ratio)")
     elif group != "none" and abs(n_train / n - r) > 0.05:
-        msgs.append(f"group={group}: the groups allow a train share of {n_train / n:.3f} only "
-                    f"(requested {r:.3f}); there are {n_groups} {group} groups")
+        msgs.append(
+            f"group={group}: the groups allow a train share of {n_train / n:.3f} only "
+            f"(requested {r:.3f}); there are {n_groups} {group} groups"
+        )
     return SplitAssignment(is_train=is_train, stratify=stratify, group=group, groups=n_groups, warnings=msgs)
 
 
@@ -232,8 +236,10 @@ def _resolve_stratify(t: pa.Table, stratify: str) -> str:
     if stratify == "auto":
         return "action" if has_action else "none"
     if stratify == "action" and not has_action:
-        raise ConfigError("stratify='action' needs action classes, but no clip has one; "
-                          "run 'v2c-data tag-actions' first or use stratify='none'")
+        raise ConfigError(
+            "stratify='action' needs action classes, but no clip has one; "
+            "run 'v2c-data tag-actions' first or use stratify='none'"
+        )
     return stratify
 
 
@@ -246,8 +252,10 @@ def _class_codes(t: pa.Table, stratify: str, order: np.ndarray, msgs: list[str])
     if untagged:
         codes = np.where(codes < 0, len(labels), codes)
         labels = labels + [UNTAGGED]
-        msgs.append(f"{untagged} clip(s) have no action class; they are stratified together as "
-                    f"'{UNTAGGED}' (run 'v2c-data tag-actions' to tag them)")
+        msgs.append(
+            f"{untagged} clip(s) have no action class; they are stratified together as "
+            f"'{UNTAGGED}' (run 'v2c-data tag-actions' to tag them)"
+        )
     return codes[order], labels
 
 
@@ -257,16 +265,21 @@ def _shown(names: list[str]) -> str:
 
 def _singletons_warning(names: list[str]) -> str:
     several = len(names) != 1
-    return (f"{len(names)} action class{'es have' if several else ' has'} a single clip, "
-            f"which cannot be on both sides; {'they go' if several else 'it goes'} to train: {_shown(names)}")
+    return (
+        f"{len(names)} action class{'es have' if several else ' has'} a single clip, "
+        f"which cannot be on both sides; {'they go' if several else 'it goes'} to train: {_shown(names)}"
+    )
 
 
-def _assign_grouped(t: pa.Table, group: str, order: np.ndarray, cls: np.ndarray, labels: list[str], r: float,
-                    seed: int, msgs: list[str]) -> tuple[np.ndarray, int]:
+def _assign_grouped(
+    t: pa.Table, group: str, order: np.ndarray, cls: np.ndarray, labels: list[str], r: float, seed: int, msgs: list[str]
+) -> tuple[np.ndarray, int]:
     gcodes, glabels = encode(_group_keys(t, group, msgs))
     if len(glabels) < 2:
-        raise ConfigError(f"group={group}: all clips belong to one {group} ({glabels[0]}); "
-                          "there is nothing to keep apart, use group='none'")
+        raise ConfigError(
+            f"group={group}: all clips belong to one {group} ({glabels[0]}); "
+            "there is nothing to keep apart, use group='none'"
+        )
     return _assign_groups(gcodes[order], len(glabels), cls, len(labels), r, seed), len(glabels)
 
 
@@ -280,10 +293,12 @@ def _one_side_warnings(cls: np.ndarray, labels: list[str], train_c: np.ndarray, 
         names = [labels[i] for i in np.flatnonzero(missing).tolist()]
         if names:
             several = len(names) != 1
-            out.append(f"group={group}: {len(names)} action class{'es are' if several else ' is'} "
-                       f"missing from {side} (all {'their' if several else 'its'} clips are in "
-                       f"{'train' if side == 'test' else 'test'}, since whole {group}s go to one side): "
-                       f"{_shown(names)}")
+            out.append(
+                f"group={group}: {len(names)} action class{'es are' if several else ' is'} "
+                f"missing from {side} (all {'their' if several else 'its'} clips are in "
+                f"{'train' if side == 'test' else 'test'}, since whole {group}s go to one side): "
+                f"{_shown(names)}"
+            )
     return out
 
 
@@ -329,12 +344,16 @@ def _group_keys(t: pa.Table, group: str, msgs: list[str]) -> pa.Array:
             raise ConfigError("group='video' needs a video_id column")
         return t.column("video_id").combine_chunks()
     if "person" not in t.column_names or t.column("person").null_count == t.num_rows:
-        raise ConfigError("group='person': no clip has a person (video ids are not Breakfast-style "
-                          "'<person>_<camera>_<person>_<activity>'); use group='video'")
+        raise ConfigError(
+            "group='person': no clip has a person (video ids are not Breakfast-style "
+            "'<person>_<camera>_<person>_<activity>'); use group='video'"
+        )
     person = t.column("person").combine_chunks()
     if person.null_count:
-        msgs.append(f"group=person: {person.null_count} clip(s) have no person; each of their videos "
-                    "is kept together as its own group")
+        msgs.append(
+            f"group=person: {person.null_count} clip(s) have no person; each of their videos "
+            "is kept together as its own group"
+        )
         fallback = pc.binary_join_element_wise(pa.scalar("video:"), t.column("video_id").combine_chunks(), "")
         person = pc.coalesce(person, fallback)
     return person
@@ -460,13 +479,17 @@ class SplitSummary:
     def to_dict(self) -> dict[str, Any]:
         w = self.max_class_deviation
         return {
-            "clips": self.clips, "ratio_requested": self.ratio_requested, "ratio_achieved": self.ratio_achieved,
-            "splits": {k: asdict(v) for k, v in self.splits.items()}, "videos": self.videos,
+            "clips": self.clips,
+            "ratio_requested": self.ratio_requested,
+            "ratio_achieved": self.ratio_achieved,
+            "splits": {k: asdict(v) for k, v in self.splits.items()},
+            "videos": self.videos,
             "videos_in_several_splits": self.videos_in_several_splits,
             "people_in_several_splits": self.people_in_several_splits,
             "classes": [c.to_dict() for c in self.classes],
-            "max_class_deviation": None if w is None else {"class": w.name, "clips": w.clips, "share": w.share,
-                                                           "size": w.size},
+            "max_class_deviation": None
+            if w is None
+            else {"class": w.name, "clips": w.clips, "share": w.share, "size": w.size},
         }
 
 
@@ -535,10 +558,16 @@ def split_summary(table: pa.Table | Any, ratio: float | None = None) -> SplitSum
         splits[name] = SplitCounts(clips, (clips / n) if n else 0.0, int(videos[i]), int(people[i]))
     classes, worst = _class_splits(t, sc, ref)
     return SplitSummary(
-        clips=n, ratio_requested=ratio, ratio_achieved=achieved, splits=splits,
+        clips=n,
+        ratio_requested=ratio,
+        ratio_achieved=achieved,
+        splits=splits,
         videos=int(len(encode(t.column("video_id"))[1])) if "video_id" in sc.cols else 0,
-        videos_in_several_splits=sc.in_several("video_id"), people_in_several_splits=sc.in_several("person"),
-        classes=classes, max_class_deviation=worst)
+        videos_in_several_splits=sc.in_several("video_id"),
+        people_in_several_splits=sc.in_several("person"),
+        classes=classes,
+        max_class_deviation=worst,
+    )
 
 
 def _class_splits(t: pa.Table, sc: _SplitCodes, ref: float | None) -> tuple[list[ClassSplit], ClassDeviation | None]:
@@ -577,8 +606,9 @@ class SplitOptionsConflict(ConfigError):
 
     def __init__(self, options: Sequence[str]) -> None:
         self.options = tuple(options)
-        super().__init__("keep_released restores the released split; "
-                         f"it cannot be combined with {', '.join(self.options)}")
+        super().__init__(
+            f"keep_released restores the released split; it cannot be combined with {', '.join(self.options)}"
+        )
 
 
 class MissingReleasedSplit(ConfigError):
@@ -586,8 +616,10 @@ class MissingReleasedSplit(ConfigError):
 
     def __init__(self, missing: int, example: str) -> None:
         self.missing, self.example = missing, example
-        super().__init__(f"keep_released: {missing} clip(s) have no released split (e.g. {example}; imported "
-                         "without a split from a file whose name does not give one); split them by a ratio instead")
+        super().__init__(
+            f"keep_released: {missing} clip(s) have no released split (e.g. {example}; imported "
+            "without a split from a file whose name does not give one); split them by a ratio instead"
+        )
 
 
 @dataclass
@@ -616,8 +648,14 @@ class SplitResult:
 _DEFAULTS = {"ratio": 0.7, "seed": 0, "stratify": "auto", "group": "none"}
 
 
-def split_dataset(dataset: Dataset | str | os.PathLike, ratio: float | None = None, seed: int | None = None,
-                  stratify: str | None = None, group: str | None = None, keep_released: bool = False) -> SplitResult:
+def split_dataset(
+    dataset: Dataset | str | os.PathLike,
+    ratio: float | None = None,
+    seed: int | None = None,
+    stratify: str | None = None,
+    group: str | None = None,
+    keep_released: bool = False,
+) -> SplitResult:
     """Set the ``split`` column of ``dataset``'s clips.parquet (see the module doc for the rules).
 
     ``ratio``, ``seed``, ``stratify`` and ``group`` default to 0.7, 0, ``"auto"`` and
@@ -661,16 +699,23 @@ def split_dataset(dataset: Dataset | str | os.PathLike, ratio: float | None = No
     proposal = proposed_mask(ds, clips)  # a run's proposals nobody accepted: not split, their split kept
     data = clips.filter(pc.invert(proposal))
     if data.num_rows == 0:
-        raise ConfigError(f"{ds.path('clips')}: all {clips.num_rows} clips are proposals a run made that nobody "
-                          "accepted yet (review status 'proposed'); accept or fix some first")
+        raise ConfigError(
+            f"{ds.path('clips')}: all {clips.num_rows} clips are proposals a run made that nobody "
+            "accepted yet (review status 'proposed'); accept or fix some first"
+        )
     if keep_released:
         new_split, msgs, params = _released(data), [], {"method": "released"}
     else:
         a = assign_split(data, **opts)
         new_split, msgs = a.split_array(), a.warnings
         method = "grouped" if a.group != "none" else ("stratified" if a.stratify == "action" else "random")
-        params = {"method": method, "ratio": float(opts["ratio"]), "seed": int(opts["seed"]),
-                  "stratify": a.stratify, "group": a.group}
+        params = {
+            "method": method,
+            "ratio": float(opts["ratio"]),
+            "seed": int(opts["seed"]),
+            "stratify": a.stratify,
+            "group": a.group,
+        }
     if data.num_rows < clips.num_rows:
         new_split = pc.replace_with_mask(clips.column("split").combine_chunks(), pc.invert(proposal), new_split)
     with ds.lock():
@@ -683,11 +728,21 @@ def split_dataset(dataset: Dataset | str | os.PathLike, ratio: float | None = No
     for m in msgs:
         warnings.warn(m, SplitWarning, stacklevel=2)
     train, test = summary.splits.get(TRAIN), summary.splits.get(TEST)
-    return SplitResult(method=params["method"], ratio=params.get("ratio"), seed=params.get("seed"),
-                       stratify=params.get("stratify"), group=params.get("group"), clips=data.num_rows,
-                       train=train.clips if train else 0, test=test.clips if test else 0, changed=changed,
-                       written=bool(changed), warnings=msgs, summary=summary,
-                       proposed_left_out=clips.num_rows - data.num_rows)
+    return SplitResult(
+        method=params["method"],
+        ratio=params.get("ratio"),
+        seed=params.get("seed"),
+        stratify=params.get("stratify"),
+        group=params.get("group"),
+        clips=data.num_rows,
+        train=train.clips if train else 0,
+        test=test.clips if test else 0,
+        changed=changed,
+        written=bool(changed),
+        warnings=msgs,
+        summary=summary,
+        proposed_left_out=clips.num_rows - data.num_rows,
+    )
 
 
 def _released(clips: pa.Table) -> pa.Array:
@@ -705,11 +760,11 @@ def _write_split(ds: Dataset, clips: pa.Table, new_split: pa.Array, base_version
     """
     old = clips.column("split")
     changed = int(pc.sum(pc.fill_null(pc.not_equal(old, new_split), True).cast(pa.int64())).as_py() or 0)
-    out = clips.set_column(clips.schema.get_field_index("split"), get_schema("clips").arrow.field("split"),
-                           new_split)
+    out = clips.set_column(clips.schema.get_field_index("split"), get_schema("clips").arrow.field("split"), new_split)
     if changed:
-        out = ds.commit_table("clips", out, command="split", base=clips, base_version=base_version,
-                              derived=("split",)).table
+        out = ds.commit_table(
+            "clips", out, command="split", base=clips, base_version=base_version, derived=("split",)
+        ).table
     if ds.has("actions"):
         # The vocabulary's per-split counts follow the new split (ids, names, kinds unchanged).
         actions = ds.read("actions")

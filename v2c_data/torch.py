@@ -40,6 +40,7 @@ Train your own model on it::
 >>> b["features"].shape, b["words_in"].shape[0], b["actions"].dtype
 (torch.Size([2, 6, 4]), 2, torch.int64)
 """
+
 from __future__ import annotations
 
 import os
@@ -71,10 +72,20 @@ class ClipDataset(torch.utils.data.Dataset):
     which DataLoader workers share for free).
     """
 
-    def __init__(self, dataset: Dataset | str | os.PathLike, features: str, split: str | None = "train", *,
-                 vocab: Vocab | None = None, min_count: int = 1, frames: bool = False, n_frames: int | None = None,
-                 mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR, in_memory: str = "no",
-                 device: torch.device | str = "cpu"):
+    def __init__(
+        self,
+        dataset: Dataset | str | os.PathLike,
+        features: str,
+        split: str | None = "train",
+        *,
+        vocab: Vocab | None = None,
+        min_count: int = 1,
+        frames: bool = False,
+        n_frames: int | None = None,
+        mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR,
+        in_memory: str = "no",
+        device: torch.device | str = "cpu",
+    ):
         ds = Dataset.coerce(dataset)
         store = open_features(ds, features)
         clips, self.missing = load_clips(ds, split, store)
@@ -93,8 +104,14 @@ class ClipDataset(torch.utils.data.Dataset):
             self._clip_files = {c: (p, n) for c, p, n in zip(t["clip_id"], t["clip_path"], t["clip_frames"])}
 
     @classmethod
-    def from_clips(cls, clips: ClipList, store: FeatureStore, vocab: Vocab, device: torch.device | str = "cpu",
-                   in_memory: str = "auto") -> "ClipDataset":
+    def from_clips(
+        cls,
+        clips: ClipList,
+        store: FeatureStore,
+        vocab: Vocab,
+        device: torch.device | str = "cpu",
+        in_memory: str = "auto",
+    ) -> "ClipDataset":
         """A ClipDataset over an already chosen clip list (what the trainer does after its holdout)."""
         self = cls.__new__(cls)
         self._bind(clips, store, vocab, in_memory, device)
@@ -102,8 +119,9 @@ class ClipDataset(torch.utils.data.Dataset):
         self.frames, self.n_frames, self.mean_bgr, self._clip_files = False, store.frames, IMAGENET_MEAN_BGR, {}
         return self
 
-    def _bind(self, clips: ClipList, store: FeatureStore, vocab: Vocab, in_memory: str,
-              device: torch.device | str) -> None:
+    def _bind(
+        self, clips: ClipList, store: FeatureStore, vocab: Vocab, in_memory: str, device: torch.device | str
+    ) -> None:
         self.clips, self.store, self.vocab = clips, store, vocab
         self.table = FeatureTable(store, clips.clip_ids, in_memory, device)
         self.captions = Captions(vocab, clips.commands)
@@ -143,9 +161,14 @@ class ClipDataset(torch.utils.data.Dataset):
         items = []
         for j, i in enumerate(idx.tolist()):
             n = int(self.captions.lengths[i])
-            item = {"clip_id": self.clips.clip_ids[i], "command": self.clips.commands[i],
-                    "tokens": torch.from_numpy(self.captions.targets[i, :n].copy()),
-                    "action": self.actions[i].cpu(), "features": x[j].cpu(), "mask": m[j].cpu()}
+            item = {
+                "clip_id": self.clips.clip_ids[i],
+                "command": self.clips.commands[i],
+                "tokens": torch.from_numpy(self.captions.targets[i, :n].copy()),
+                "action": self.actions[i].cpu(),
+                "features": x[j].cpu(),
+                "mask": m[j].cpu(),
+            }
             if self.frames:
                 item["frames"] = self.clip_frames(self.clips.clip_ids[i])
             items.append(item)
@@ -161,8 +184,9 @@ class ClipDataset(torch.utils.data.Dataset):
         return torch.from_numpy(read_clip_frames(self.dataset.root / path, self.n_frames, count, self.mean_bgr))
 
 
-def read_clip_frames(path: str | os.PathLike, n: int, count: int | None = None,
-                     mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR) -> np.ndarray:
+def read_clip_frames(
+    path: str | os.PathLike, n: int, count: int | None = None, mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR
+) -> np.ndarray:
     """n frames sampled uniformly from a clip file (the rule of :mod:`v2c_data.sampling`), padded.
 
     ``count``: the frames the file holds (``clip_frames`` in clips.parquet), counted when None.
@@ -201,14 +225,18 @@ def collate(items: Sequence[dict[str, Any]]) -> dict[str, Any]:
     targets = torch.full((len(items), L), PAD_ID, dtype=torch.int64)
     for i, it in enumerate(items):
         tok = it["tokens"]
-        targets[i, :len(tok)] = tok
+        targets[i, : len(tok)] = tok
         words_in[i, 0] = BOS_ID
-        words_in[i, 1:len(tok)] = tok[:-1]
+        words_in[i, 1 : len(tok)] = tok[:-1]
     out: dict[str, Any] = {
-        "clip_ids": [it["clip_id"] for it in items], "commands": [it["command"] for it in items],
-        "features": torch.stack([it["features"] for it in items]), "mask": torch.stack([it["mask"] for it in items]),
-        "words_in": words_in, "targets": targets, "actions": torch.stack([it["action"] for it in items])}
+        "clip_ids": [it["clip_id"] for it in items],
+        "commands": [it["command"] for it in items],
+        "features": torch.stack([it["features"] for it in items]),
+        "mask": torch.stack([it["mask"] for it in items]),
+        "words_in": words_in,
+        "targets": targets,
+        "actions": torch.stack([it["action"] for it in items]),
+    }
     if "frames" in items[0]:
         out["frames"] = torch.stack([it["frames"] for it in items])
     return out
-

@@ -12,6 +12,7 @@ is ignored (and replaced on save), never trusted.
 >>> len(c)
 0
 """
+
 from __future__ import annotations
 
 import json
@@ -97,8 +98,11 @@ class TagCache:
         """Write the file atomically when something changed; True when written."""
         if not self.dirty:
             return False
-        data = {"format": CACHE_FORMAT, "version": CACHE_VERSION,
-                "groups": {k: dict(sorted(v.items())) for k, v in self.groups.items()}}
+        data = {
+            "format": CACHE_FORMAT,
+            "version": CACHE_VERSION,
+            "groups": {k: dict(sorted(v.items())) for k, v in self.groups.items()},
+        }
         atomic_write_bytes(self.path, (json.dumps(data, indent=0, sort_keys=False) + "\n").encode())
         self.dirty = False
         return True

@@ -9,6 +9,7 @@ and stores :class:`VerbResult` records), so neither imports the other.
 >>> r.phrase(), r.pos_tags, extractor_signature().startswith(f"x{EXTRACTOR_VERSION}-")
 ('carry', 'righthand/NN carry/VBP cup/NN', True)
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -23,16 +24,62 @@ from ..errors import ConfigError
 EXTRACTOR_VERSION = 3
 
 #: Words after which an object starts again, so the rephrasing puts ``the`` after them.
-LINK_WORDS: frozenset[str] = frozenset({
-    "to", "into", "onto", "in", "on", "from", "with", "over", "under", "inside", "off", "at",
-    "of", "for", "and", "near", "behind", "beside", "across", "through", "towards", "toward",
-})
+LINK_WORDS: frozenset[str] = frozenset(
+    {
+        "to",
+        "into",
+        "onto",
+        "in",
+        "on",
+        "from",
+        "with",
+        "over",
+        "under",
+        "inside",
+        "off",
+        "at",
+        "of",
+        "for",
+        "and",
+        "near",
+        "behind",
+        "beside",
+        "across",
+        "through",
+        "towards",
+        "toward",
+    }
+)
 
 #: Words that need no article in front of them.
-NO_ARTICLE: frozenset[str] = frozenset({
-    "the", "a", "an", "some", "any", "it", "them", "this", "that", "these", "those", "my", "your",
-    "his", "her", "its", "their", "all", "both", "each", "every", "another", "other", "more",
-})
+NO_ARTICLE: frozenset[str] = frozenset(
+    {
+        "the",
+        "a",
+        "an",
+        "some",
+        "any",
+        "it",
+        "them",
+        "this",
+        "that",
+        "these",
+        "those",
+        "my",
+        "your",
+        "his",
+        "her",
+        "its",
+        "their",
+        "all",
+        "both",
+        "each",
+        "every",
+        "another",
+        "other",
+        "more",
+    }
+)
 
 #: The rephrasings: name and the words put before the verb slot.
 TEMPLATES: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -61,8 +108,20 @@ STATUS_NO_ACTION = "no_action"
 
 def extractor_signature() -> str:
     """Identifies the extraction rules; part of every cache key."""
-    rules = json.dumps([EXTRACTOR_VERSION, sorted(AGENT_WORDS), sorted(AGENT_SIDES), sorted(HAND_WORDS), list(PARTICLES), sorted(NO_ACTION_LABELS),
-                        sorted(LINK_WORDS), sorted(NO_ARTICLE), [list(t) for t in TEMPLATES], MAX_VERB_SLOT])
+    rules = json.dumps(
+        [
+            EXTRACTOR_VERSION,
+            sorted(AGENT_WORDS),
+            sorted(AGENT_SIDES),
+            sorted(HAND_WORDS),
+            list(PARTICLES),
+            sorted(NO_ACTION_LABELS),
+            sorted(LINK_WORDS),
+            sorted(NO_ARTICLE),
+            [list(t) for t in TEMPLATES],
+            MAX_VERB_SLOT,
+        ]
+    )
     return f"x{EXTRACTOR_VERSION}-{hashlib.sha256(rules.encode()).hexdigest()[:10]}"
 
 

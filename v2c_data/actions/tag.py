@@ -38,6 +38,7 @@ or ``{"commands": {"righthand stirfry egg": "fry"}, "verbs": {"place": "put"}}``
 >>> [(a["action_id"], a["name"], a["kind"], a["count_total"]) for a in r.actions]
 [(0, 'carry', 'verb', 1), (1, 'garbage', 'garbage', 1)]
 """
+
 from __future__ import annotations
 
 import csv
@@ -62,6 +63,7 @@ from .cache import TagCache
 from .rules import FLAGS, STATUS_VERB, VerbResult, extractor_signature
 from .taggers import Notify, Tagger, get_tagger
 from .verbs import extract_verbs
+
 CACHE_FILE = "cache/tag-actions.json"
 REVIEW_FILE = "reports/tag-actions-review.csv"
 #: the clip fields tag-actions derives from a clip's command
@@ -86,8 +88,12 @@ class Overrides:
         return bool(self.commands or self.verbs)
 
     def to_json(self) -> dict[str, Any]:
-        return {"file": self.source, "sha256": self.sha256, "commands": dict(sorted(self.commands.items())),
-                "verbs": dict(sorted(self.verbs.items()))}
+        return {
+            "file": self.source,
+            "sha256": self.sha256,
+            "commands": dict(sorted(self.commands.items())),
+            "verbs": dict(sorted(self.verbs.items())),
+        }
 
 
 def _norm_key(text: str) -> str:
@@ -144,8 +150,10 @@ def _overrides_from_json(path: Path, text: str, ov: Overrides) -> None:
     except json.JSONDecodeError as e:
         raise ConfigError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
     if not isinstance(data, dict) or set(data) - {"commands", "verbs"}:
-        raise ConfigError(f"{path}: expected an object with 'commands' (command -> verb) and/or "
-                          f"'verbs' (verb -> class); got keys {sorted(data) if isinstance(data, dict) else type(data).__name__}")
+        raise ConfigError(
+            f"{path}: expected an object with 'commands' (command -> verb) and/or "
+            f"'verbs' (verb -> class); got keys {sorted(data) if isinstance(data, dict) else type(data).__name__}"
+        )
     for kind, section in (("command", "commands"), ("verb", "verbs")):
         m = data.get(section, {})
         if not isinstance(m, dict):
@@ -165,21 +173,24 @@ def _overrides_from_lines(path: Path, text: str, ov: Overrides) -> None:
         kind, sep, rest = line.partition(":")
         kind = kind.strip().lower()
         if not sep or kind not in ("command", "verb") or "->" not in rest:
-            raise ConfigError(f"{where}: expected 'command: <command> -> <verb>' or 'verb: <verb> -> <class>', "
-                              f"got {raw.strip()!r}")
+            raise ConfigError(
+                f"{where}: expected 'command: <command> -> <verb>' or 'verb: <verb> -> <class>', got {raw.strip()!r}"
+            )
         key, _, value = rest.partition("->")
         _add(ov, where, kind, key, value)
 
 
 def _override_result(r: VerbResult, value: str | None) -> VerbResult:
     if value is None:
-        return r.with_changes(verb=None, particle=None, status="no_verb", flags=(), source="override",
-                              detail="override: no verb")
+        return r.with_changes(
+            verb=None, particle=None, status="no_verb", flags=(), source="override", detail="override: no verb"
+        )
     words = value.split()
     particle = words[-1] if len(words) > 1 and words[-1] in PARTICLES else None
     verb = " ".join(words[:-1]) if particle else value
-    return r.with_changes(verb=verb, particle=particle, status=STATUS_VERB, flags=(), source="override",
-                          detail=f"override: {value}")
+    return r.with_changes(
+        verb=verb, particle=particle, status=STATUS_VERB, flags=(), source="override", detail=f"override: {value}"
+    )
 
 
 # ---------------------------------------------------------------------------------
@@ -266,8 +277,13 @@ class ActionClasses:
         return next(a["count_total"] for a in self.actions if a["kind"] == GARBAGE)
 
 
-def compute_classes(commands: Sequence[str], splits: Sequence[str | None], results: Sequence[VerbResult],
-                    overrides: Overrides | None = None, particles: str = "drop") -> ActionClasses:
+def compute_classes(
+    commands: Sequence[str],
+    splits: Sequence[str | None],
+    results: Sequence[VerbResult],
+    overrides: Overrides | None = None,
+    particles: str = "drop",
+) -> ActionClasses:
     """Verbs, classes and the class vocabulary of ``commands`` (one per clip) from ``results``
     (one per distinct command), a curator's ``overrides`` and the ``particles`` policy. Pure.
 
@@ -295,8 +311,9 @@ def compute_classes(commands: Sequence[str], splits: Sequence[str | None], resul
     verb_of = {c: r.phrase(particles) for c, r in by_command.items()}
     used_verbs = {v for v in verb_of.values() if v in ov.verbs}
     action_of = {c: GARBAGE if v is None else ov.verbs.get(v, v) for c, v in verb_of.items()}
-    unused = ([f"command: {k}" for k in sorted(set(ov.commands) - used_cmd)]
-              + [f"verb: {k}" for k in sorted(set(ov.verbs) - used_verbs)])
+    unused = [f"command: {k}" for k in sorted(set(ov.commands) - used_cmd)] + [
+        f"verb: {k}" for k in sorted(set(ov.verbs) - used_verbs)
+    ]
     # vocabulary: verb classes sorted by name, then garbage (always present, last)
     names = sorted({a for a in action_of.values() if a != GARBAGE})
     ids = {n: i for i, n in enumerate(names)}
@@ -309,12 +326,15 @@ def compute_classes(commands: Sequence[str], splits: Sequence[str | None], resul
     actions = []
     for n in [*names, GARBAGE]:
         vs = sorted(class_verbs.get(n, ()))
-        actions.append({
-            "action_id": ids[n], "name": n,
-            "verb": None if n == GARBAGE else (n if n in vs or not vs else ", ".join(vs)),
-            "kind": GARBAGE if n == GARBAGE else "verb",
-            **count_columns(counts[n]),
-        })
+        actions.append(
+            {
+                "action_id": ids[n],
+                "name": n,
+                "verb": None if n == GARBAGE else (n if n in vs or not vs else ", ".join(vs)),
+                "kind": GARBAGE if n == GARBAGE else "verb",
+                **count_columns(counts[n]),
+            }
+        )
     return ActionClasses(by_command, verb_of, action_of, ids, actions, applied, unused)
 
 
@@ -332,8 +352,9 @@ def _may_download(spec: "str | Tagger", download: bool | None) -> bool:
     return not _is_auto(spec) and not os.environ.get("V2C_OFFLINE")
 
 
-def _compare_taggers(primary: Tagger, compare: Sequence["str | Tagger"], download: bool | None
-                     ) -> list[tuple[Tagger, bool]]:
+def _compare_taggers(
+    primary: Tagger, compare: Sequence["str | Tagger"], download: bool | None
+) -> list[tuple[Tagger, bool]]:
     """The ``compare`` backends other than ``primary``, each with whether it may download."""
     others: list[tuple[Tagger, bool]] = []
     for c in compare:
@@ -343,11 +364,21 @@ def _compare_taggers(primary: Tagger, compare: Sequence["str | Tagger"], downloa
     return others
 
 
-def tag_actions(dataset: Dataset | str | os.PathLike, tagger: "str | Tagger" = "auto", *, particles: str = "drop",
-                override: str | os.PathLike | Overrides | None = None, review_out: str | os.PathLike | None = None,
-                compare: Sequence["str | Tagger"] = (), model: str | None = None, use_cache: bool = True,
-                download: bool | None = None, notify: Notify | None = None, wait: bool = False,
-                progress: ProgressFn | None = None) -> TagResult:
+def tag_actions(
+    dataset: Dataset | str | os.PathLike,
+    tagger: "str | Tagger" = "auto",
+    *,
+    particles: str = "drop",
+    override: str | os.PathLike | Overrides | None = None,
+    review_out: str | os.PathLike | None = None,
+    compare: Sequence["str | Tagger"] = (),
+    model: str | None = None,
+    use_cache: bool = True,
+    download: bool | None = None,
+    notify: Notify | None = None,
+    wait: bool = False,
+    progress: ProgressFn | None = None,
+) -> TagResult:
     """Tag the commands of ``dataset`` and write verbs, action classes and the vocabulary.
 
     ``tagger``: ``auto`` (first installed of spacy, stanza, nltk), a backend name, or a
@@ -401,32 +432,60 @@ def tag_actions(dataset: Dataset | str | os.PathLike, tagger: "str | Tagger" = "
     other_results = {}
     for o, o_download in others:
         other_results[o.name + (f":{o.model}" if o.model else "")] = extract_verbs(
-            distinct, o, cache=cache, download=o_download, notify=say)
+            distinct, o, cache=cache, download=o_download, notify=say
+        )
         report.advance(len(distinct), item=o.name)
     if cache is not None:
         cache.save()
     classes = compute_classes(commands, clips.column("split").to_pylist(), results, ov, particles)
     review = _review_items(classes, Counter(commands), other_results, particles)
     review_path = Path(review_out) if review_out else ds.root / REVIEW_FILE
-    meta = {**primary.info, "selected_by": "auto" if auto else "name", "extractor": extractor_signature(),
-            "particles": particles, "compare": [o.info for o, _ in others],
-            "overrides": ov.to_json() if ov else None, "verb_classes": classes.verb_classes,
-            "garbage_clips": classes.garbage_clips, "review_items": len(review)}
+    meta = {
+        **primary.info,
+        "selected_by": "auto" if auto else "name",
+        "extractor": extractor_signature(),
+        "particles": particles,
+        "compare": [o.info for o, _ in others],
+        "overrides": ov.to_json() if ov else None,
+        "verb_classes": classes.verb_classes,
+        "garbage_clips": classes.garbage_clips,
+        "review_items": len(review),
+    }
     with ds.lock(wait=True):  # milliseconds: the commit only (``wait`` is kept for callers)
         write_tagging(ds, clips, classes, review, review_path, meta, base_version=base_version)
     report.finish()
-    return TagResult(tagger=primary.info, auto=auto, particles=particles, clips=len(commands),
-                     commands=len(distinct), cached=cached, tagged=len(distinct) - cached,
-                     seconds=time.perf_counter() - t0, actions=classes.actions, review=review,
-                     review_path=review_path, overrides_applied=classes.overrides_applied,
-                     overrides_unused=classes.overrides_unused, compared=[o.info for o, _ in others], notes=notes)
+    return TagResult(
+        tagger=primary.info,
+        auto=auto,
+        particles=particles,
+        clips=len(commands),
+        commands=len(distinct),
+        cached=cached,
+        tagged=len(distinct) - cached,
+        seconds=time.perf_counter() - t0,
+        actions=classes.actions,
+        review=review,
+        review_path=review_path,
+        overrides_applied=classes.overrides_applied,
+        overrides_unused=classes.overrides_unused,
+        compared=[o.info for o, _ in others],
+        notes=notes,
+    )
 
 
 # ---------------------------------------------------------------------------------
 # write manifests
 # ---------------------------------------------------------------------------------
-def write_tagging(ds: Dataset, clips: pa.Table, classes: ActionClasses, review: list[ReviewItem],
-                  review_path: Path, meta: dict[str, Any], *, base_version: int | None = None) -> None:
+def write_tagging(
+    ds: Dataset,
+    clips: pa.Table,
+    classes: ActionClasses,
+    review: list[ReviewItem],
+    review_path: Path,
+    meta: dict[str, Any],
+    *,
+    base_version: int | None = None,
+) -> None:
     """Write the review list, the clips' verb columns, ``actions.parquet`` and ``meta["tagging"]``.
 
     The review list first (a bad ``review_path`` stops here, before anything of the dataset
@@ -438,18 +497,26 @@ def write_tagging(ds: Dataset, clips: pa.Table, classes: ActionClasses, review: 
     try:
         atomic_write_bytes(review_path, _review_csv(review).encode())
     except OSError as e:
-        raise ConfigError(f"{review_path}: cannot write the review list ({e.strerror or e}); "
-                          "nothing was changed") from None
+        raise ConfigError(
+            f"{review_path}: cannot write the review list ({e.strerror or e}); nothing was changed"
+        ) from None
     commands = clips.column("command").to_pylist()
     base = clips
     clips = _set_column(clips, "verb", pa.array([classes.verb_of[c] for c in commands], pa.string()))
     clips = _set_column(clips, "action", pa.array([classes.action_of[c] for c in commands], pa.string()))
-    clips = _set_column(clips, "action_id", pa.array([classes.ids[classes.action_of[c]] for c in commands],
-                                                     pa.int32()))
-    clips = _set_column(clips, "pos_tags", pa.array([classes.by_command[c].pos_tags or None for c in commands],
-                                                    pa.string()))
-    done = ds.commit_table("clips", clips, command="tag-actions", base=base, base_version=base_version,
-                           derived=TAG_FIELDS, inputs=("command",))
+    clips = _set_column(clips, "action_id", pa.array([classes.ids[classes.action_of[c]] for c in commands], pa.int32()))
+    clips = _set_column(
+        clips, "pos_tags", pa.array([classes.by_command[c].pos_tags or None for c in commands], pa.string())
+    )
+    done = ds.commit_table(
+        "clips",
+        clips,
+        command="tag-actions",
+        base=base,
+        base_version=base_version,
+        derived=TAG_FIELDS,
+        inputs=("command",),
+    )
     ds.write("actions", pa.Table.from_pylist(classes.actions))
     ds.meta["tagging"] = meta
     ds.save_meta()
@@ -466,8 +533,9 @@ def _retag_edited(ds: Dataset, clip_ids: list[str]) -> None:
     new = rows
     for f in TAG_FIELDS:
         new = _set_column(new, f, pa.array([derived[c][f] for c in commands], rows.schema.field(f).type))
-    ds.commit_table("clips", new, command="tag-actions", base=rows, base_version=version,
-                    derived=TAG_FIELDS, inputs=("command",))
+    ds.commit_table(
+        "clips", new, command="tag-actions", base=rows, base_version=version, derived=TAG_FIELDS, inputs=("command",)
+    )
 
 
 def count_by_split(actions: Sequence[str | None], splits: Sequence[str | None]) -> dict[str, Counter[str]]:
@@ -485,8 +553,12 @@ def count_by_split(actions: Sequence[str | None], splits: Sequence[str | None]) 
 
 def count_columns(c: Counter[str]) -> dict[str, int]:
     """The ``count_*`` columns of an actions.parquet row from one class's :func:`count_by_split` counter."""
-    return {"count_train": c["train"], "count_test": c["test"], "count_other": c["other"],
-            "count_total": c["train"] + c["test"] + c["other"]}
+    return {
+        "count_train": c["train"],
+        "count_test": c["test"],
+        "count_other": c["other"],
+        "count_total": c["train"] + c["test"] + c["other"],
+    }
 
 
 def recount_actions(actions: pa.Table, clips: pa.Table) -> pa.Table:
@@ -503,17 +575,23 @@ def recount_actions(actions: pa.Table, clips: pa.Table) -> pa.Table:
     [1, 1]
     """
     splits = clips.column("split").to_pylist() if "split" in clips.column_names else [None] * clips.num_rows
-    by_id = "action_id" in clips.column_names and "action_id" in actions.column_names \
+    by_id = (
+        "action_id" in clips.column_names
+        and "action_id" in actions.column_names
         and clips.column("action_id").null_count < clips.num_rows
+    )
     if by_id:
         keys = actions.column("action_id").to_pylist()
         counts = count_by_split(clips.column("action_id").to_pylist(), splits)
     else:
         keys = actions.column("name").to_pylist()
-        counts = count_by_split(clips.column("action").to_pylist() if "action" in clips.column_names
-                                else [None] * clips.num_rows, splits)
-    cols = {k: [count_columns(counts.get(key, Counter()))[k] for key in keys] for k in
-            ("count_train", "count_test", "count_other", "count_total")}
+        counts = count_by_split(
+            clips.column("action").to_pylist() if "action" in clips.column_names else [None] * clips.num_rows, splits
+        )
+    cols = {
+        k: [count_columns(counts.get(key, Counter()))[k] for key in keys]
+        for k in ("count_train", "count_test", "count_other", "count_total")
+    }
     out = actions
     for name, values in cols.items():
         if name not in out.column_names:
@@ -530,8 +608,9 @@ def _set_column(table: pa.Table, name: str, arr: pa.Array) -> pa.Table:
     return table.set_column(i, field_, arr.cast(field_.type))
 
 
-def _review_items(classes: ActionClasses, per_command: Counter, other_results: dict[str, list[VerbResult]],
-                  particles: str) -> list[ReviewItem]:
+def _review_items(
+    classes: ActionClasses, per_command: Counter, other_results: dict[str, list[VerbResult]], particles: str
+) -> list[ReviewItem]:
     by_command, verb_of = classes.by_command, classes.verb_of
     others_by_cmd: dict[str, list[str]] = defaultdict(list)
     for name, rs in other_results.items():
@@ -550,8 +629,19 @@ def _review_items(classes: ActionClasses, per_command: Counter, other_results: d
             reasons.append("backend_disagree")
         if not reasons:
             continue
-        items.append(ReviewItem(cmd, per_command[cmd], verb_of[cmd], classes.action_of[cmd], tuple(reasons),
-                                r.detail, r.pos_tags, r.sentence, "; ".join(others_by_cmd.get(cmd, []))))
+        items.append(
+            ReviewItem(
+                cmd,
+                per_command[cmd],
+                verb_of[cmd],
+                classes.action_of[cmd],
+                tuple(reasons),
+                r.detail,
+                r.pos_tags,
+                r.sentence,
+                "; ".join(others_by_cmd.get(cmd, [])),
+            )
+        )
     order = {f: i for i, f in enumerate(FLAGS)}
     items.sort(key=lambda it: (min(order.get(x, 99) for x in it.reasons), -it.clips, it.command))
     return items
@@ -562,8 +652,19 @@ def _review_csv(items: list[ReviewItem]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(REVIEW_COLUMNS)
     for it in items:
-        w.writerow([it.command, it.clips, it.verb or "", it.action, ";".join(it.reasons), it.detail, it.pos_tags,
-                    it.sentence, it.other_taggers])
+        w.writerow(
+            [
+                it.command,
+                it.clips,
+                it.verb or "",
+                it.action,
+                ";".join(it.reasons),
+                it.detail,
+                it.pos_tags,
+                it.sentence,
+                it.other_taggers,
+            ]
+        )
     return buf.getvalue()
 
 
@@ -579,8 +680,9 @@ def class_verbs(ds: Dataset) -> set[str]:
     return out
 
 
-def actions_for_commands(dataset: Dataset | str | os.PathLike, commands: Sequence[str],
-                         tagger: "str | Tagger | None" = None) -> list[str]:
+def actions_for_commands(
+    dataset: Dataset | str | os.PathLike, commands: Sequence[str], tagger: "str | Tagger | None" = None
+) -> list[str]:
     """The action class of each command under the rules ``dataset`` was tagged with.
 
     Uses the tagger, model, particle policy and overrides recorded in ``dataset.json`` by
@@ -621,8 +723,21 @@ def _classified(ds: Dataset, commands: Sequence[str], tagger: "str | Tagger | No
     return out
 
 
-__all__ = ["tag_actions", "TagResult", "ReviewItem", "Overrides", "load_overrides", "actions_for_commands",
-           "GARBAGE", "ActionClasses", "compute_classes", "write_tagging", "count_by_split", "count_columns", "recount_actions"]
+__all__ = [
+    "tag_actions",
+    "TagResult",
+    "ReviewItem",
+    "Overrides",
+    "load_overrides",
+    "actions_for_commands",
+    "GARBAGE",
+    "ActionClasses",
+    "compute_classes",
+    "write_tagging",
+    "count_by_split",
+    "count_columns",
+    "recount_actions",
+]
 
 
 def derive_tags(ds: Dataset, commands: list[str]) -> dict[str, dict[str, Any]]:
@@ -637,8 +752,12 @@ def derive_tags(ds: Dataset, commands: list[str]) -> dict[str, dict[str, Any]]:
     ids = action_ids(ds)
     out = {}
     for cmd, (a, r) in zip(commands, _classified(ds, commands, None)):
-        out[cmd] = {"verb": None if a == GARBAGE else r.phrase(meta.get("particles", "drop")), "action": a,
-                    "action_id": ids.get(a), "pos_tags": r.pos_tags or None}
+        out[cmd] = {
+            "verb": None if a == GARBAGE else r.phrase(meta.get("particles", "drop")),
+            "action": a,
+            "action_id": ids.get(a),
+            "pos_tags": r.pos_tags or None,
+        }
     return out
 
 

@@ -52,6 +52,7 @@ Uncertain results carry flags (see :data:`FLAGS`) for a curator's review list.
 >>> verbs_for_commands(["lefthand pour juice to cup", "wait", "garbage"], tagger="spacy")
 ['pour', 'wait', None]
 """
+
 from __future__ import annotations
 
 import re
@@ -59,13 +60,30 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
-from ..constants import (AGENT_SIDES, AGENT_WORDS, HAND_WORDS, NO_ACTION_LABELS, PARTICLE_POLICIES, PARTICLES,
-                         command_words)
+from ..constants import (
+    AGENT_SIDES,
+    AGENT_WORDS,
+    HAND_WORDS,
+    NO_ACTION_LABELS,
+    PARTICLE_POLICIES,
+    PARTICLES,
+    command_words,
+)
 from .cache import TagCache
-from .rules import (EXTRACTOR_VERSION, FLAGS, LINK_WORDS, MAX_VERB_SLOT, NO_ARTICLE, STATUS_NO_ACTION,
-                    STATUS_NO_VERB, STATUS_VERB, TEMPLATES, VerbResult, extractor_signature)
+from .rules import (
+    EXTRACTOR_VERSION,
+    FLAGS,
+    LINK_WORDS,
+    MAX_VERB_SLOT,
+    NO_ARTICLE,
+    STATUS_NO_ACTION,
+    STATUS_NO_VERB,
+    STATUS_VERB,
+    TEMPLATES,
+    VerbResult,
+    extractor_signature,
+)
 from .taggers import Notify, Tagger, TaggedWord, get_tagger
-
 
 
 def normalize_command(command: str) -> list[str]:
@@ -118,8 +136,9 @@ def _with_articles(obj: Sequence[str], start: int, rest_pos: list[int | None], o
     return out
 
 
-def _rephrase(rest: Sequence[str], slot: int, prefix: Sequence[str], with_particle: bool,
-              particle_after_object: bool = False) -> _Sentence:
+def _rephrase(
+    rest: Sequence[str], slot: int, prefix: Sequence[str], with_particle: bool, particle_after_object: bool = False
+) -> _Sentence:
     words = list(prefix)
     rest_pos: list[int | None] = [None] * len(rest)
     for j in range(slot):  # words before the verb slot (adverbs), as they are
@@ -256,18 +275,29 @@ def _decide_slot(plan: _Plan, slot: int, tagger: Tagger) -> dict[str, Any]:
     never = _never_verb(word)
     # which rephrasing to report: the first that tagged the word as a verb, else the first
     best_i = next((i for i, tw in enumerate(verb_tags) if is_verb_tag(tw.tag)), 0)
-    return {"votes": votes, "lemma": lemma, "lemmas": lemmas, "particle": particle, "particle_tag": ptag,
-            "best": best_i, "verb_tags": [tw.tag for tw in verb_tags], "lexicon": lex, "noun_only": noun_only,
-            "never_verb": never, "accepted": majority and not never and (trusted or not noun_only)}
+    return {
+        "votes": votes,
+        "lemma": lemma,
+        "lemmas": lemmas,
+        "particle": particle,
+        "particle_tag": ptag,
+        "best": best_i,
+        "verb_tags": [tw.tag for tw in verb_tags],
+        "lexicon": lex,
+        "noun_only": noun_only,
+        "never_verb": never,
+        "accepted": majority and not never and (trusted or not noun_only),
+    }
 
 
 def _agent_tags(plan: _Plan) -> list[str]:
     """``NN`` for the agent's words, ``CC`` for an ``and`` joining two agents."""
-    return ["CC" if w == "and" else "NN" for w in plan.words[:plan.n_agent]]
+    return ["CC" if w == "and" else "NN" for w in plan.words[: plan.n_agent]]
 
 
-def _command_tags(plan: _Plan, sent: _Sentence, tags: list[TaggedWord], slot: int,
-                  particle_tag: str | None) -> tuple[str, ...]:
+def _command_tags(
+    plan: _Plan, sent: _Sentence, tags: list[TaggedWord], slot: int, particle_tag: str | None
+) -> tuple[str, ...]:
     out = _agent_tags(plan)
     if plan.infinitive:
         out.append("TO")
@@ -284,14 +314,27 @@ def _finish(plan: _Plan, tagger: Tagger) -> VerbResult:
     if plan.label:
         sent_tags = plan.tagged[0][0]
         tags = _agent_tags(plan) + (["TO"] if plan.infinitive else []) + [t.tag for t in sent_tags[:-1]]
-        return VerbResult(verb=None, particle=None, status=STATUS_NO_ACTION, tags=tuple(tags),
-                          sentence=" ".join(plan.rest or plan.words) + " .", votes="",
-                          detail="no-action label", **base)
+        return VerbResult(
+            verb=None,
+            particle=None,
+            status=STATUS_NO_ACTION,
+            tags=tuple(tags),
+            sentence=" ".join(plan.rest or plan.words) + " .",
+            votes="",
+            detail="no-action label",
+            **base,
+        )
     if not plan.rest:
         tags = tuple(_agent_tags(plan)) + (("TO",) if plan.infinitive else ())
-        return VerbResult(verb=None, particle=None, status=STATUS_NO_VERB, tags=tags, flags=("no_verb",),
-                          detail="the command has no word after its agent" if plan.words else "empty command",
-                          **base)
+        return VerbResult(
+            verb=None,
+            particle=None,
+            status=STATUS_NO_VERB,
+            tags=tags,
+            flags=("no_verb",),
+            detail="the command has no word after its agent" if plan.words else "empty command",
+            **base,
+        )
     n_t = len(TEMPLATES)
     decisions = {slot: _decide_slot(plan, slot, tagger) for slot in sorted(plan.slots)}
     chosen = next((s for s in sorted(decisions) if decisions[s]["accepted"]), None)
@@ -312,8 +355,17 @@ def _finish(plan: _Plan, tagger: Tagger) -> VerbResult:
         more = [s for s in decisions if s > 0]
         if more:
             why += f"; nor is '{plan.rest[more[0]]}' a verb"
-        return VerbResult(verb=None, particle=None, status=STATUS_NO_VERB, tags=tags, sentence=" ".join(sent.words),
-                          votes=votes, flags=("no_verb",), detail=why, **base)
+        return VerbResult(
+            verb=None,
+            particle=None,
+            status=STATUS_NO_VERB,
+            tags=tags,
+            sentence=" ".join(sent.words),
+            votes=votes,
+            flags=("no_verb",),
+            detail=why,
+            **base,
+        )
     tags = _command_tags(plan, sent, sent_tags, chosen, d["particle_tag"])
     flags: list[str] = []
     notes: list[str] = []
@@ -329,12 +381,24 @@ def _finish(plan: _Plan, tagger: Tagger) -> VerbResult:
     lemma = d["lemma"]
     if d["lexicon"] is not None and "verb" not in d["lexicon"]:
         flags.append("unknown_verb")
-        notes.append(f"the {tagger.name} lexicon knows '{lemma}' only as a noun" if d["noun_only"]
-                     else f"'{lemma}' is not in the {tagger.name} lexicon")
+        notes.append(
+            f"the {tagger.name} lexicon knows '{lemma}' only as a noun"
+            if d["noun_only"]
+            else f"'{lemma}' is not in the {tagger.name} lexicon"
+        )
     verb_index = plan.n_agent + (1 if plan.infinitive else 0) + chosen
-    return VerbResult(verb=lemma, particle=d["particle"], status=STATUS_VERB, tags=tags, verb_index=verb_index,
-                      sentence=" ".join(sent.words), votes=votes, flags=tuple(flags), detail="; ".join(notes),
-                      **base)
+    return VerbResult(
+        verb=lemma,
+        particle=d["particle"],
+        status=STATUS_VERB,
+        tags=tags,
+        verb_index=verb_index,
+        sentence=" ".join(sent.words),
+        votes=votes,
+        flags=tuple(flags),
+        detail="; ".join(notes),
+        **base,
+    )
 
 
 def _extract_uncached(commands: list[str], tagger: Tagger) -> list[VerbResult]:
@@ -363,14 +427,14 @@ def _extract_uncached(commands: list[str], tagger: Tagger) -> list[VerbResult]:
         tagged = tagger.tag(batch)
         i = 0
         for p, n in owners:
-            got = tagged[i:i + n]
+            got = tagged[i : i + n]
             i += n
             store = p.tagged
             if p.label:
                 store[0] = got
                 continue
             sents, shifted, _cand = p.slots[slot]
-            store[slot] = got[:len(sents)]
+            store[slot] = got[: len(sents)]
             if shifted is not None:
                 store[-1 - slot] = [got[len(sents)]]
     return [_finish(p, tagger) for p in plans]
@@ -398,14 +462,19 @@ def verbs_with_objects(results: Iterable[VerbResult]) -> set[str]:
     """
     out = set()
     for r in results:
-        if r.verb is not None and r.verb_index is not None and r.verb_index + 1 < len(r.words) \
-                and not verbless_shape(r.words[r.verb_index:]):
+        if (
+            r.verb is not None
+            and r.verb_index is not None
+            and r.verb_index + 1 < len(r.words)
+            and not verbless_shape(r.words[r.verb_index :])
+        ):
             out.add(r.verb)
     return out
 
 
-def guard_verbless(results: Sequence[VerbResult], tagger: Tagger, known_verbs: Iterable[str] | None = None
-                   ) -> list[VerbResult]:
+def guard_verbless(
+    results: Sequence[VerbResult], tagger: Tagger, known_verbs: Iterable[str] | None = None
+) -> list[VerbResult]:
     """Take the verb away from commands of :func:`verbless_shape` that have no evidence of one.
 
     The rephrasings put the word after the agent in a verb's place, and a tagger then calls
@@ -448,7 +517,7 @@ def nouns_by_use(results: Iterable[VerbResult]) -> set[str]:
     out: set[str] = set()
     for r in results:
         if r.verb is not None and r.verb_index is not None:
-            out.update(w for w in r.words[r.verb_index + 1:] if w != "and")
+            out.update(w for w in r.words[r.verb_index + 1 :] if w != "and")
         rest = _plan(r.command).rest
         if len(rest) > 1 and verbless_shape(rest):
             out.update(rest[0::2])
@@ -480,17 +549,32 @@ def _guard_one(r: VerbResult, tagger: Tagger, known: set[str], alone_ok: set[str
     for j in range(first, len(tags), 2):
         tags[j] = "NN"
     what = "a lone word" if len(words) == 1 else "words joined by 'and'"
-    detail = (f"{what} after the agent ({' '.join(plan.rest)!r}): the rephrasings put any word there in a "
-              f"verb's place; {r.verb!r} is not the verb of a command with an object here, nor a verb only "
-              f"in the {tagger.name} lexicon, nor a word this data never uses as a noun that the tagger "
-              f"reads as a verb on its own")
-    return r.with_changes(verb=None, particle=None, status=STATUS_NO_VERB, tags=tuple(tags), verb_index=None,
-                          flags=("no_verb",), detail=detail)
+    detail = (
+        f"{what} after the agent ({' '.join(plan.rest)!r}): the rephrasings put any word there in a "
+        f"verb's place; {r.verb!r} is not the verb of a command with an object here, nor a verb only "
+        f"in the {tagger.name} lexicon, nor a word this data never uses as a noun that the tagger "
+        f"reads as a verb on its own"
+    )
+    return r.with_changes(
+        verb=None,
+        particle=None,
+        status=STATUS_NO_VERB,
+        tags=tuple(tags),
+        verb_index=None,
+        flags=("no_verb",),
+        detail=detail,
+    )
 
 
-def extract_verbs(commands: Iterable[str], tagger: "str | Tagger" = "auto", cache: "TagCache | None" = None,
-                  download: bool = False, notify: "Notify | None" = None, *,
-                  known_verbs: Iterable[str] | None = None) -> list[VerbResult]:
+def extract_verbs(
+    commands: Iterable[str],
+    tagger: "str | Tagger" = "auto",
+    cache: "TagCache | None" = None,
+    download: bool = False,
+    notify: "Notify | None" = None,
+    *,
+    known_verbs: Iterable[str] | None = None,
+) -> list[VerbResult]:
     """Extract the verb of every command; each distinct command is tagged once.
 
     ``tagger`` is a backend name (see :func:`v2c_data.actions.taggers.get_tagger`) or a
@@ -532,8 +616,9 @@ def extract_verb(command: str, tagger: "str | Tagger" = "auto") -> VerbResult:
     return extract_verbs([command], tagger)[0]
 
 
-def verbs_for_commands(commands: Sequence[str], tagger: "str | Tagger" = "auto", particles: str = "drop",
-                       cache: "TagCache | None" = None) -> list[str | None]:
+def verbs_for_commands(
+    commands: Sequence[str], tagger: "str | Tagger" = "auto", particles: str = "drop", cache: "TagCache | None" = None
+) -> list[str | None]:
     """The verb of each command as an action-class name, None when it has no verb.
 
     The simple entry point for evaluation: run it on generated and reference commands and
@@ -548,10 +633,35 @@ def verbs_for_commands(commands: Sequence[str], tagger: "str | Tagger" = "auto",
     return [r.phrase(particles) for r in extract_verbs(commands, tagger, cache=cache)]
 
 
-__all__ = ["extract_verbs", "extract_verb", "verbs_for_commands", "guard_verbless", "verbless_shape", "nouns_by_use",
-           "verbs_with_objects", "normalize_command", "strip_agent", "is_agent", "is_verb_tag", "VerbResult",
-           "TagCache",
-           # the rules and words, re-exported from rules.py and constants.py where they live
-           "EXTRACTOR_VERSION", "FLAGS", "LINK_WORDS", "MAX_VERB_SLOT", "NO_ARTICLE", "TEMPLATES", "STATUS_VERB",
-           "STATUS_NO_VERB", "STATUS_NO_ACTION", "extractor_signature", "AGENT_WORDS", "AGENT_SIDES", "HAND_WORDS",
-           "NO_ACTION_LABELS", "PARTICLES", "PARTICLE_POLICIES"]
+__all__ = [
+    "extract_verbs",
+    "extract_verb",
+    "verbs_for_commands",
+    "guard_verbless",
+    "verbless_shape",
+    "nouns_by_use",
+    "verbs_with_objects",
+    "normalize_command",
+    "strip_agent",
+    "is_agent",
+    "is_verb_tag",
+    "VerbResult",
+    "TagCache",
+    # the rules and words, re-exported from rules.py and constants.py where they live
+    "EXTRACTOR_VERSION",
+    "FLAGS",
+    "LINK_WORDS",
+    "MAX_VERB_SLOT",
+    "NO_ARTICLE",
+    "TEMPLATES",
+    "STATUS_VERB",
+    "STATUS_NO_VERB",
+    "STATUS_NO_ACTION",
+    "extractor_signature",
+    "AGENT_WORDS",
+    "AGENT_SIDES",
+    "HAND_WORDS",
+    "NO_ACTION_LABELS",
+    "PARTICLES",
+    "PARTICLE_POLICIES",
+]

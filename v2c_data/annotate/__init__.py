@@ -25,13 +25,25 @@ only while the commit is written, so edits never wait for a stage.
 >>> [e.field for e in history(ds, "v_1") if e.operation == "update"]
 ['end_frame']
 """
+
 from __future__ import annotations
 
 from .errors import StaleEditError, EditRefused
 from ..journal import Event, EditResult
-from .versions import (current_version, read_clips, read_reviews, resolve_version, tag, tags, name_a_version,
-                       VersionDiff, diff, compact, at_version)
-from .ops import (add_clip, delete_clip, edit_clip, merge_clips, relabel, split_clip, parse_map_file)
+from .versions import (
+    current_version,
+    read_clips,
+    read_reviews,
+    resolve_version,
+    tag,
+    tags,
+    name_a_version,
+    VersionDiff,
+    diff,
+    compact,
+    at_version,
+)
+from .ops import add_clip, delete_clip, edit_clip, merge_clips, relabel, split_clip, parse_map_file
 from .history import history
 from .revert import revert, undo_batch
 from .review import REVIEW_STATUSES, accept, reject, review_queue, review_progress, set_review
@@ -40,12 +52,42 @@ from .actor import resolve_actor
 from .agree import Agreement, AgreementReport, agreement, cohen_kappa, temporal_iou
 
 __all__ = [
-    "StaleEditError", "EditRefused", "Event", "EditResult",
-    "current_version", "read_clips", "read_reviews", "resolve_version", "tag", "tags", "name_a_version",
-    "VersionDiff", "diff", "at_version",
-    "edit_clip", "add_clip", "delete_clip", "split_clip", "merge_clips", "relabel", "parse_map_file",
-    "history", "revert", "undo_batch",
-    "REVIEW_STATUSES", "accept", "reject", "review_queue", "review_progress", "set_review",
-    "commit_clips", "compact", "resolve_actor",
-    "Agreement", "AgreementReport", "agreement", "cohen_kappa", "temporal_iou",
+    "StaleEditError",
+    "EditRefused",
+    "Event",
+    "EditResult",
+    "current_version",
+    "read_clips",
+    "read_reviews",
+    "resolve_version",
+    "tag",
+    "tags",
+    "name_a_version",
+    "VersionDiff",
+    "diff",
+    "at_version",
+    "edit_clip",
+    "add_clip",
+    "delete_clip",
+    "split_clip",
+    "merge_clips",
+    "relabel",
+    "parse_map_file",
+    "history",
+    "revert",
+    "undo_batch",
+    "REVIEW_STATUSES",
+    "accept",
+    "reject",
+    "review_queue",
+    "review_progress",
+    "set_review",
+    "commit_clips",
+    "compact",
+    "resolve_actor",
+    "Agreement",
+    "AgreementReport",
+    "agreement",
+    "cohen_kappa",
+    "temporal_iou",
 ]

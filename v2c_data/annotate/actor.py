@@ -1,4 +1,5 @@
 """Who makes a change: ``actor`` argument, else ``$V2C_ACTOR``, else the login name."""
+
 from __future__ import annotations
 
 from ..journal.log import default_actor

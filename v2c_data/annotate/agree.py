@@ -10,6 +10,7 @@ classes, exact agreement and BLEU (coco-caption's) on the commands; per video an
 >>> round(cohen_kappa(["a", "a", "b", "b"], ["a", "b", "b", "b"]), 3)
 0.5
 """
+
 from __future__ import annotations
 
 import os
@@ -100,8 +101,12 @@ class AgreementReport:
     notes: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
-        return {"min_iou": self.min_iou, "overall": self.overall.to_json(),
-                "videos": {v: a.to_json() for v, a in sorted(self.videos.items())}, "notes": self.notes}
+        return {
+            "min_iou": self.min_iou,
+            "overall": self.overall.to_json(),
+            "videos": {v: a.to_json() for v, a in sorted(self.videos.items())},
+            "notes": self.notes,
+        }
 
 
 def _bleu(pairs: list[tuple[str, str]]) -> tuple[float | None, float | None]:
@@ -149,12 +154,20 @@ def load_other(other: str | os.PathLike, fmt: str | None = None) -> tuple[list[d
     parsed = parse_file(p, fmt)
     if parsed.problems:
         loc, msg = parsed.problems[0]
-        raise EditRefused(f"{loc}: {msg}" + (f" (and {len(parsed.problems) - 1} more)" if len(parsed.problems) > 1 else ""))
+        raise EditRefused(
+            f"{loc}: {msg}" + (f" (and {len(parsed.problems) - 1} more)" if len(parsed.problems) > 1 else "")
+        )
     return [r.to_row() if hasattr(r, "to_row") else dict(r) for r in parsed.records], False
 
 
-def agreement(dataset: Dataset | str | os.PathLike, other: str | os.PathLike, *, min_iou: float = 0.5,
-              fmt: str | None = None, version: int | str | None = None) -> AgreementReport:
+def agreement(
+    dataset: Dataset | str | os.PathLike,
+    other: str | os.PathLike,
+    *,
+    min_iou: float = 0.5,
+    fmt: str | None = None,
+    version: int | str | None = None,
+) -> AgreementReport:
     """Agreement of ``dataset`` (at ``version``, default now) with ``other`` (dataset or file).
 
     When ``other`` has no action classes and ``dataset`` was tagged, its commands are

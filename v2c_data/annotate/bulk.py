@@ -3,6 +3,7 @@
 Use :meth:`v2c_data.Dataset.commit_table` (with ``base`` / ``base_version`` when the work
 was done without the lock).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -12,8 +13,9 @@ import pyarrow as pa
 from ..dataset import Dataset
 
 
-def commit_clips(ds: Dataset, table: pa.Table | Any, *, command: str, actor: str | None = None,
-                 reason: str | None = None) -> pa.Table:
+def commit_clips(
+    ds: Dataset, table: pa.Table | Any, *, command: str, actor: str | None = None, reason: str | None = None
+) -> pa.Table:
     """Make ``table`` the clips (one logged batch, labelled ``command``); returns the table now.
 
     >>> import tempfile

@@ -6,6 +6,7 @@ deleted since. Fields the stages derive (cut file, frame count, clip status, ver
 tags, split …) never make a person's edit stale: an edit of the command made while
 ``segment`` cuts the clip's file is acknowledged, and both results stay.
 """
+
 from __future__ import annotations
 
 from typing import Any, Iterable
@@ -15,8 +16,20 @@ from ..journal import Event, Live, live
 from .errors import EditRefused, StaleEditError
 
 #: Fields the stages derive (segment, tag-actions, split); a change of them is no conflict for a person.
-STAGE_FIELDS = frozenset({"clip_path", "clip_frames", "clip_status", "clip_reason", "end_frame_original", "verb",
-                          "pos_tags", "action_id", "split", "released_split"})
+STAGE_FIELDS = frozenset(
+    {
+        "clip_path",
+        "clip_frames",
+        "clip_status",
+        "clip_reason",
+        "end_frame_original",
+        "verb",
+        "pos_tags",
+        "action_id",
+        "split",
+        "released_split",
+    }
+)
 #: What a reviewer looks at: a change of these since the reviewer's base makes a review stale.
 SEEN_FIELDS = ("start_frame", "end_frame", "command", "action", "video_id")
 
@@ -31,8 +44,9 @@ def _checked_base(lv: Live, clip_id: str, base_version: Any) -> int:
     return base_version
 
 
-def _conflicting(events: Iterable[Event], fields: frozenset[str] | None, row: dict[str, Any] | None,
-                 wanted: dict[str, Any]) -> list[Event]:
+def _conflicting(
+    events: Iterable[Event], fields: frozenset[str] | None, row: dict[str, Any] | None, wanted: dict[str, Any]
+) -> list[Event]:
     out = []
     for e in events:
         if e.field is None:
@@ -46,8 +60,16 @@ def _conflicting(events: Iterable[Event], fields: frozenset[str] | None, row: di
     return out
 
 
-def check_base(ds: Dataset, lv: Live, clip_id: str, base_version: int | None, wanted: dict[str, Any], *,
-               review: bool = False, whole_clip: bool = False) -> None:
+def check_base(
+    ds: Dataset,
+    lv: Live,
+    clip_id: str,
+    base_version: int | None,
+    wanted: dict[str, Any],
+    *,
+    review: bool = False,
+    whole_clip: bool = False,
+) -> None:
     """Refuse (:class:`StaleEditError`) when another writer changed what this edit changes.
 
     ``wanted`` maps the fields the user asks to change to their new values; with
@@ -66,5 +88,12 @@ def check_base(ds: Dataset, lv: Live, clip_id: str, base_version: int | None, wa
     last = later[-1]
     f = next((e.field for e in reversed(later) if e.field in wanted), None) or last.field
     theirs = (row or {}).get(f) if f and not last.is_review and row is not None else last.new
-    raise StaleEditError(clip_id, f, base_version=base, current_version=last.version,
-                         yours=wanted.get(f) if f else None, theirs=theirs, changed_by=last.actor)
+    raise StaleEditError(
+        clip_id,
+        f,
+        base_version=base,
+        current_version=last.version,
+        yours=wanted.get(f) if f else None,
+        theirs=theirs,
+        changed_by=last.actor,
+    )

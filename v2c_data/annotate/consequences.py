@@ -1,5 +1,6 @@
 """What else an edit changes: the action of a changed command (as tag-actions derives it),
 a cut clip file made stale by changed frames."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -17,8 +18,9 @@ def checked_action(ds: Dataset, action: str, clip_id: str | None = None) -> tupl
         raise EditRefused(f"{ds.root}: no action classes yet; run 'v2c-data tag-actions' first", clip_id)
     if action not in ids:
         shown = ", ".join(sorted(ids)[:12]) + (" ..." if len(ids) > 12 else "")
-        raise EditRefused(f"unknown action class {action!r} (classes: {shown}); new classes come from "
-                          "tag-actions --override", clip_id)
+        raise EditRefused(
+            f"unknown action class {action!r} (classes: {shown}); new classes come from tag-actions --override", clip_id
+        )
     return action, ids[action]
 
 
@@ -36,5 +38,7 @@ def range_consequences(old: dict[str, Any], new: dict[str, Any]) -> None:
         new["end_frame_original"] = None  # a person set the end: no longer a clamped annotation
     if old.get("clip_path") is not None or old.get("clip_status") is not None:
         new["clip_status"] = STALE
-        new["clip_reason"] = (f"frames edited from {old['start_frame']}-{old['end_frame']} to "
-                              f"{new['start_frame']}-{new['end_frame']}; rerun segment (and extract-features)")
+        new["clip_reason"] = (
+            f"frames edited from {old['start_frame']}-{old['end_frame']} to "
+            f"{new['start_frame']}-{new['end_frame']}; rerun segment (and extract-features)"
+        )

@@ -1,4 +1,5 @@
 """Errors of the annotation API: refused edits and stale writes."""
+
 from __future__ import annotations
 
 from ..errors import StaleEditError, V2CError

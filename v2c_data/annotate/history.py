@@ -1,4 +1,5 @@
 """The story of a dataset or one clip, from the log."""
+
 from __future__ import annotations
 
 import os
@@ -7,8 +8,13 @@ from ..dataset import Dataset
 from ..journal import Event, read_events, resolve_version
 
 
-def history(ds: Dataset | str | os.PathLike, clip_id: str | None = None, *, since: int | str | None = None,
-            batch: str | None = None) -> list[Event]:
+def history(
+    ds: Dataset | str | os.PathLike,
+    clip_id: str | None = None,
+    *,
+    since: int | str | None = None,
+    batch: str | None = None,
+) -> list[Event]:
     """Events of ``clip_id`` (all clips when None) after version ``since`` (number or name), in order.
 
     ``batch`` keeps one batch. Reading one clip's history touches only the log, never the

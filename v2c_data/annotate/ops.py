@@ -4,6 +4,7 @@ Every operation validates its result exactly as import does (:mod:`.rules`) befo
 anything is written, checks the ``base_version`` it was given against the clip's events
 (:class:`StaleEditError`), and holds the dataset lock only to check and append.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,12 +28,25 @@ from .review import review_changes_for_edit
 from .rules import check_clip, frame, normalise_command
 from .text import checked_text
 
-CONTENT = ("start_frame", "end_frame", "command", "verb", "action", "action_id", "pos_tags", "video_id", "split",
-           "end_frame_original", "clip_status", "clip_reason")
+CONTENT = (
+    "start_frame",
+    "end_frame",
+    "command",
+    "verb",
+    "action",
+    "action_id",
+    "pos_tags",
+    "video_id",
+    "split",
+    "end_frame_original",
+    "clip_status",
+    "clip_reason",
+)
 
 
-def _begin(ds: Dataset | str | os.PathLike, reason: str, actor: str | None,
-           clip_id: str | None = None) -> tuple[Dataset, str, str]:
+def _begin(
+    ds: Dataset | str | os.PathLike, reason: str, actor: str | None, clip_id: str | None = None
+) -> tuple[Dataset, str, str]:
     """What every logged edit checks first, before it takes the lock: the dataset opens, the
     reason is valid text (a refusal names ``clip_id``), and who makes the change."""
     ds = Dataset.coerce(ds)
@@ -56,15 +70,28 @@ def _apply_command(ds: Dataset, new: dict[str, Any], command: str, action: str |
         tags = retag(ds, [new["command"]]).get(new["command"])
         if tags:
             if tags.get("action") is not None and tags.get("action_id") is None:  # not a class: refused
-                raise EditRefused(f"the command {new['command']!r} implies the action {tags['action']!r}, which is not "
-                                  "an action class of this dataset; give one of its classes as the action too, or "
-                                  "add the class with tag-actions --override", new["clip_id"])
+                raise EditRefused(
+                    f"the command {new['command']!r} implies the action {tags['action']!r}, which is not "
+                    "an action class of this dataset; give one of its classes as the action too, or "
+                    "add the class with tag-actions --override",
+                    new["clip_id"],
+                )
             new.update(tags)
 
 
-def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | None = None, end: int | None = None,
-              command: str | None = None, action: str | None = None, base_version: int | None,
-              actor: str | None = None, reason: str, marks_fixed: bool = False) -> EditResult:
+def edit_clip(
+    ds: Dataset | str | os.PathLike,
+    clip_id: str,
+    *,
+    start: int | None = None,
+    end: int | None = None,
+    command: str | None = None,
+    action: str | None = None,
+    base_version: int | None,
+    actor: str | None = None,
+    reason: str,
+    marks_fixed: bool = False,
+) -> EditResult:
     """Change a clip's frames, command and/or action class: one batch, one new version.
 
     A changed command is re-tagged (its verb and action follow, as tag-actions sets them)
@@ -93,11 +120,15 @@ def edit_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, start: int | Non
         if command is not None:
             _apply_command(ds, new, command, action)
         if action is not None:
-            new["action"], new["action_id"] = checked_action(ds, checked_text(action, "action", clip_id=clip_id),
-                                                             clip_id)
+            new["action"], new["action_id"] = checked_action(
+                ds, checked_text(action, "action", clip_id=clip_id), clip_id
+            )
         range_consequences(old, new)
-        asked = [k for k, v in (("start_frame", start), ("end_frame", end), ("command", command),
-                                ("action", action)) if v is not None]
+        asked = [
+            k
+            for k, v in (("start_frame", start), ("end_frame", end), ("command", command), ("action", action))
+            if v is not None
+        ]
         check_base(ds, lv, clip_id, base_version, {k: new[k] for k in asked})  # a stale edit says so first
         check_clip(lv, ds.root, new, held=[(old["start_frame"], old["end_frame"])])
         changes = _updates(clip_id, old, new, "update")
@@ -127,24 +158,40 @@ def plan_updates(ds: Dataset, lv: Live, updates: dict[str, dict[str, Any]], who:
         if "command" in want:
             _apply_command(ds, new, want["command"], want.get("action"))
         if want.get("action") is not None:
-            new["action"], new["action_id"] = checked_action(ds, checked_text(want["action"], "action",
-                                                                              clip_id=cid), cid)
+            new["action"], new["action_id"] = checked_action(
+                ds, checked_text(want["action"], "action", clip_id=cid), cid
+            )
         if "split" in want:
             new["split"] = checked_text(want["split"], "split", max_len=50, clip_id=cid)
         range_consequences(old, new)
         news[cid] = new
-    moved = [cid for cid in news if (olds[cid]["start_frame"], olds[cid]["end_frame"])
-             != (news[cid]["start_frame"], news[cid]["end_frame"])]
+    moved = [
+        cid
+        for cid in news
+        if (olds[cid]["start_frame"], olds[cid]["end_frame"]) != (news[cid]["start_frame"], news[cid]["end_frame"])
+    ]
     for cid in moved:  # each against the dataset, the other moved clips in their new places
         new = news[cid]
-        check_clip(lv, ds.root, new, held=[(olds[cid]["start_frame"], olds[cid]["end_frame"])],
-                   ignore=[c for c in moved if c != cid])
+        check_clip(
+            lv,
+            ds.root,
+            new,
+            held=[(olds[cid]["start_frame"], olds[cid]["end_frame"])],
+            ignore=[c for c in moved if c != cid],
+        )
         for other in moved:
             o = news[other]
-            if other != cid and o["video_id"] == new["video_id"] and o["start_frame"] < new["end_frame"] \
-                    and new["start_frame"] < o["end_frame"]:
-                raise EditRefused(f"clip {cid}: frames [{new['start_frame']}, {new['end_frame']}) would overlap "
-                                  f"clip {other} [{o['start_frame']}, {o['end_frame']}), also updated", cid)
+            if (
+                other != cid
+                and o["video_id"] == new["video_id"]
+                and o["start_frame"] < new["end_frame"]
+                and new["start_frame"] < o["end_frame"]
+            ):
+                raise EditRefused(
+                    f"clip {cid}: frames [{new['start_frame']}, {new['end_frame']}) would overlap "
+                    f"clip {other} [{o['start_frame']}, {o['end_frame']}), also updated",
+                    cid,
+                )
     changes: list[Change] = []
     for cid, new in news.items():
         ch = _updates(cid, olds[cid], new, "update")
@@ -170,9 +217,20 @@ def _neighbour(lv: Live, video_id: str, start: int) -> dict[str, Any] | None:
     return max(before, key=lambda r: (r["start_frame"], r["clip_id"])) if before else None
 
 
-def add_clip(ds: Dataset | str | os.PathLike, *, video_id: str, start: int, end: int, command: str,
-             split: str | None = None, clip_id: str | None = None, action: str | None = None,
-             base_version: int | None = None, actor: str | None = None, reason: str) -> EditResult:
+def add_clip(
+    ds: Dataset | str | os.PathLike,
+    *,
+    video_id: str,
+    start: int,
+    end: int,
+    command: str,
+    split: str | None = None,
+    clip_id: str | None = None,
+    action: str | None = None,
+    base_version: int | None = None,
+    actor: str | None = None,
+    reason: str,
+) -> EditResult:
     """Add a clip of ``video_id`` (id ``<video_id>_<k>`` with the next free k unless given)."""
     ds, why, who = _begin(ds, reason, actor)
     with ds.lock():
@@ -181,18 +239,28 @@ def add_clip(ds: Dataset | str | os.PathLike, *, video_id: str, start: int, end:
         if lv.row(cid) is not None:
             raise EditRefused(f"clip {cid} already exists", cid)
         if cid in lv.retired:
-            raise EditRefused(f"clip id {cid} belonged to a deleted clip, and ids are never reused (its review "
-                              "state and history stay its own): leave the id out to get a new one, or revert "
-                              "the delete to bring that clip back", cid)
+            raise EditRefused(
+                f"clip id {cid} belonged to a deleted clip, and ids are never reused (its review "
+                "state and history stay its own): leave the id out to get a new one, or revert "
+                "the delete to bring that clip back",
+                cid,
+            )
         if split is not None:
             split = checked_text(split, "split", max_len=50, clip_id=cid)
         first = frame(start, "start frame", cid)
         nb = _neighbour(lv, video_id, first)
         # an added clip comes from no annotation file: its source is who added it, in which version
-        row = make_record(clip_id=cid, video_id=video_id, start=first, end=frame(end, "end frame", cid),
-                          command=normalise_command(command, cid),
-                          split=split if split is not None else (nb or {}).get("split"), fmt=ADDED_FORMAT,
-                          file=f"{ADDED_FORMAT}:{who}", line=lv.version + 1).to_row()
+        row = make_record(
+            clip_id=cid,
+            video_id=video_id,
+            start=first,
+            end=frame(end, "end frame", cid),
+            command=normalise_command(command, cid),
+            split=split if split is not None else (nb or {}).get("split"),
+            fmt=ADDED_FORMAT,
+            file=f"{ADDED_FORMAT}:{who}",
+            line=lv.version + 1,
+        ).to_row()
         row["released_split"] = None
         check_clip(lv, ds.root, row)
         _apply_command(ds, row, row["command"], action)
@@ -200,24 +268,38 @@ def add_clip(ds: Dataset | str | os.PathLike, *, video_id: str, start: int, end:
             row["action"], row["action_id"] = checked_action(ds, action, cid)
         if base_version is not None:
             check_base(ds, lv, cid, base_version, {})
-        return ds.commit([Change(cid, "create", None, None, row)], command="add", actor=who, reason=why,
-                              base_version=base_version)
+        return ds.commit(
+            [Change(cid, "create", None, None, row)], command="add", actor=who, reason=why, base_version=base_version
+        )
 
 
-def delete_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, base_version: int | None,
-                actor: str | None = None, reason: str) -> EditResult:
+def delete_clip(
+    ds: Dataset | str | os.PathLike, clip_id: str, *, base_version: int | None, actor: str | None = None, reason: str
+) -> EditResult:
     """Delete a clip (its whole row is kept in the log, so revert brings it back)."""
     ds, why, who = _begin(ds, reason, actor, clip_id)
     with ds.lock():
         lv = live(ds.root)
         old = _current(lv, clip_id)
         check_base(ds, lv, clip_id, base_version, {}, whole_clip=True)
-        return ds.commit([Change(clip_id, "delete", None, old, None)], command="delete", actor=who,
-                              reason=why, base_version=base_version)
+        return ds.commit(
+            [Change(clip_id, "delete", None, old, None)],
+            command="delete",
+            actor=who,
+            reason=why,
+            base_version=base_version,
+        )
 
 
-def split_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, at: int, base_version: int | None,
-               actor: str | None = None, reason: str) -> EditResult:
+def split_clip(
+    ds: Dataset | str | os.PathLike,
+    clip_id: str,
+    *,
+    at: int,
+    base_version: int | None,
+    actor: str | None = None,
+    reason: str,
+) -> EditResult:
     """Cut a clip in two at frame ``at``: it keeps ``[start, at)``, a new clip gets ``[at, end)``.
 
     The new clip keeps the command, action and split (both halves stay on the same side,
@@ -229,12 +311,20 @@ def split_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, at: int, base_v
         old = _current(lv, clip_id)
         at = frame(at, "split frame", clip_id)
         if not old["start_frame"] < at < old["end_frame"]:
-            raise EditRefused(f"clip {clip_id}: split frame {at} is not inside ({old['start_frame']}, "
-                              f"{old['end_frame']})", clip_id)
+            raise EditRefused(
+                f"clip {clip_id}: split frame {at} is not inside ({old['start_frame']}, {old['end_frame']})", clip_id
+            )
         check_base(ds, lv, clip_id, base_version, {"end_frame": at})
         first = {**old, "end_frame": at}
-        second = {**old, "clip_id": _next_clip_id(lv, old["video_id"]), "start_frame": at,
-                  "clip_index": None, "clip_path": None, "clip_frames": None, "clip_write_mode": None}
+        second = {
+            **old,
+            "clip_id": _next_clip_id(lv, old["video_id"]),
+            "start_frame": at,
+            "clip_index": None,
+            "clip_path": None,
+            "clip_frames": None,
+            "clip_write_mode": None,
+        }
         p = split_clip_id(second["clip_id"])
         second["clip_index"] = p[1] if p and p[1] < 2**31 else None
         first["end_frame_original"] = None
@@ -248,8 +338,9 @@ def split_clip(ds: Dataset | str | os.PathLike, clip_id: str, *, at: int, base_v
         return ds.commit(changes, command="split-clip", actor=who, reason=why, base_version=base_version)
 
 
-def merge_clips(ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version: int | None,
-                actor: str | None = None, reason: str) -> EditResult:
+def merge_clips(
+    ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version: int | None, actor: str | None = None, reason: str
+) -> EditResult:
     """Merge clip ``b`` into ``a`` (same video, same split): ``a`` spans both, ``b`` is deleted.
 
     ``a`` keeps its command and action.
@@ -263,19 +354,36 @@ def merge_clips(ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version
         if ra["video_id"] != rb["video_id"]:
             raise EditRefused(f"clips {a} and {b} are from different videos ({ra['video_id']}, {rb['video_id']})", a)
         if ra.get("split") != rb.get("split"):
-            raise EditRefused(f"clips {a} ({ra.get('split')}) and {b} ({rb.get('split')}) are in different splits; "
-                              "merging would move frames across the split", a)
-        merged = {**ra, "start_frame": min(ra["start_frame"], rb["start_frame"]),
-                  "end_frame": max(ra["end_frame"], rb["end_frame"])}
-        between = [r["clip_id"] for r in _video_rows(lv, ra["video_id"]) if r["clip_id"] not in (a, b)
-                   and r["start_frame"] >= merged["start_frame"] and r["end_frame"] <= merged["end_frame"]]
+            raise EditRefused(
+                f"clips {a} ({ra.get('split')}) and {b} ({rb.get('split')}) are in different splits; "
+                "merging would move frames across the split",
+                a,
+            )
+        merged = {
+            **ra,
+            "start_frame": min(ra["start_frame"], rb["start_frame"]),
+            "end_frame": max(ra["end_frame"], rb["end_frame"]),
+        }
+        between = [
+            r["clip_id"]
+            for r in _video_rows(lv, ra["video_id"])
+            if r["clip_id"] not in (a, b)
+            and r["start_frame"] >= merged["start_frame"]
+            and r["end_frame"] <= merged["end_frame"]
+        ]
         if between:
-            raise EditRefused(f"clips {a} and {b} are not neighbours: {', '.join(sorted(between)[:5])} lies "
-                              "between them", a)
+            raise EditRefused(
+                f"clips {a} and {b} are not neighbours: {', '.join(sorted(between)[:5])} lies between them", a
+            )
         if rb["end_frame"] >= ra["end_frame"]:
             merged["end_frame_original"] = rb.get("end_frame_original")
-        check_clip(lv, ds.root, merged, held=[(ra["start_frame"], ra["end_frame"]), (rb["start_frame"], rb["end_frame"])],
-                   ignore=[a, b])
+        check_clip(
+            lv,
+            ds.root,
+            merged,
+            held=[(ra["start_frame"], ra["end_frame"]), (rb["start_frame"], rb["end_frame"])],
+            ignore=[a, b],
+        )
         range_consequences(ra, merged)
         check_base(ds, lv, a, base_version, {k: merged[k] for k in ("start_frame", "end_frame")})
         check_base(ds, lv, b, base_version, {}, whole_clip=True)
@@ -305,8 +413,10 @@ def check_mapping(mapping: dict[str, str] | list[tuple[str, str]], what: str = "
         out[old] = new
     for old, new in out.items():
         if new in out:
-            raise EditRefused(f"{what}: {new!r} is mapped and also a target ({old!r} -> {new!r} -> {out[new]!r}): "
-                              "chains and cycles are ambiguous; map each value straight to its final label")
+            raise EditRefused(
+                f"{what}: {new!r} is mapped and also a target ({old!r} -> {new!r} -> {out[new]!r}): "
+                "chains and cycles are ambiguous; map each value straight to its final label"
+            )
     return out
 
 
@@ -340,9 +450,16 @@ def _relabelled(value: str, mapping: dict[str, str], patterns: re.Pattern | None
     return patterns.sub(lambda m: mapping[m.group(0)], value)
 
 
-def relabel(ds: Dataset | str | os.PathLike, mapping: dict[str, str] | list[tuple[str, str]], *,
-            field: str = "command", whole_word: bool = False, base_version: int | None = None,
-            actor: str | None = None, reason: str) -> EditResult:
+def relabel(
+    ds: Dataset | str | os.PathLike,
+    mapping: dict[str, str] | list[tuple[str, str]],
+    *,
+    field: str = "command",
+    whole_word: bool = False,
+    base_version: int | None = None,
+    actor: str | None = None,
+    reason: str,
+) -> EditResult:
     """Relabel commands or action classes in one batch: exact values, or whole words/phrases.
 
     ``field="command"``: commands equal to OLD (or, with ``whole_word``, the word or phrase
@@ -361,8 +478,11 @@ def relabel(ds: Dataset | str | os.PathLike, mapping: dict[str, str] | list[tupl
     else:
         for new in m.values():
             checked_action(ds, new)
-    pat = (re.compile(r"(?<![^ ])(?:" + "|".join(re.escape(k) for k in sorted(m, key=len, reverse=True))
-                      + r")(?![^ ])") if whole_word and field == "command" else None)
+    pat = (
+        re.compile(r"(?<![^ ])(?:" + "|".join(re.escape(k) for k in sorted(m, key=len, reverse=True)) + r")(?![^ ])")
+        if whole_word and field == "command"
+        else None
+    )
     with ds.lock():
         lv = live(ds.root)
         t = lv.table()

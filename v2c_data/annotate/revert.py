@@ -3,6 +3,7 @@
 Nothing is rewritten: a revert is one more batch in the log (command ``revert``), so it can
 be reverted itself.
 """
+
 from __future__ import annotations
 
 import os
@@ -15,8 +16,9 @@ from .errors import EditRefused, StaleEditError
 from .text import checked_text
 
 
-def undo_batch(ds: Dataset | str | os.PathLike, batch_id: str, *, actor: str | None = None,
-               reason: str = "undo") -> EditResult:
+def undo_batch(
+    ds: Dataset | str | os.PathLike, batch_id: str, *, actor: str | None = None, reason: str = "undo"
+) -> EditResult:
     """Undo one batch. Refused (StaleEditError) when a later batch changed the same fields."""
     ds = Dataset.coerce(ds)
     why = checked_text(reason, "reason")
@@ -34,25 +36,43 @@ def undo_batch(ds: Dataset | str | os.PathLike, batch_id: str, *, actor: str | N
             if e.kind == "set":
                 now = (row or {}).get(e.field) if row is not None else None
                 if now != e.new:
-                    raise StaleEditError(e.clip_id, e.field, base_version=e.version, current_version=head,
-                                         yours=e.old, theirs=now)
+                    raise StaleEditError(
+                        e.clip_id, e.field, base_version=e.version, current_version=head, yours=e.old, theirs=now
+                    )
                 changes.append(Change(e.clip_id, "review" if e.is_review else "revert", e.field, e.new, e.old))
             elif e.kind == "create":
                 if row is None:
-                    raise StaleEditError(e.clip_id, None, base_version=e.version, current_version=head,
-                                         yours="delete", theirs="already deleted")
+                    raise StaleEditError(
+                        e.clip_id,
+                        None,
+                        base_version=e.version,
+                        current_version=head,
+                        yours="delete",
+                        theirs="already deleted",
+                    )
                 changes.append(Change(e.clip_id, "review" if e.is_review else "revert", None, row, None))
             else:
                 if row is not None and not e.is_review:
-                    raise StaleEditError(e.clip_id, None, base_version=e.version, current_version=head,
-                                         yours="restore", theirs="exists again")
+                    raise StaleEditError(
+                        e.clip_id,
+                        None,
+                        base_version=e.version,
+                        current_version=head,
+                        yours="restore",
+                        theirs="exists again",
+                    )
                 changes.append(Change(e.clip_id, "review" if e.is_review else "revert", None, None, e.old))
-        return ds.commit(changes, command="revert", actor=who, reason=f"{why} (batch {batch_id})",
-                              base_version=head)
+        return ds.commit(changes, command="revert", actor=who, reason=f"{why} (batch {batch_id})", base_version=head)
 
 
-def revert(ds: Dataset | str | os.PathLike, *, batch: str | None = None, to: int | str | None = None,
-           actor: str | None = None, reason: str = "revert") -> EditResult:
+def revert(
+    ds: Dataset | str | os.PathLike,
+    *,
+    batch: str | None = None,
+    to: int | str | None = None,
+    actor: str | None = None,
+    reason: str = "revert",
+) -> EditResult:
     """Undo one ``batch``, or bring clips and reviews back ``to`` a version or tag.
 
     ``to``: one batch whose events turn the current state into the state at that version,
@@ -70,5 +90,4 @@ def revert(ds: Dataset | str | os.PathLike, *, batch: str | None = None, to: int
         target: dict[str, Any] = {"clips": state_at(ds.root, "clips", v), "reviews": state_at(ds.root, "reviews", v)}
         changes = table_changes(live(ds.root, "clips").table(), target["clips"], "clips", "revert")
         changes += table_changes(live(ds.root, "reviews").table(), target["reviews"], "reviews", "revert")
-        return ds.commit(changes, command="revert", actor=who, reason=f"{why} (to version {v})",
-                              base_version=None)
+        return ds.commit(changes, command="revert", actor=who, reason=f"{why} (to version {v})", base_version=None)

@@ -8,6 +8,7 @@ An edit of a clip that was accepted, rejected or proposed sets it to ``fixed`` (
 review: it needs another look). The review queue lists what needs a look, the clips
 tag-actions flagged as uncertain first.
 """
+
 from __future__ import annotations
 
 import csv
@@ -36,8 +37,9 @@ MODEL_ACTOR = "model:"
 _EDIT_FIXES = ("accepted", "rejected", "proposed")
 
 
-def _review_change(clip_id: str, old: dict[str, Any] | None, status: str, reviewer: str,
-                   comment: str | None) -> list[Change]:
+def _review_change(
+    clip_id: str, old: dict[str, Any] | None, status: str, reviewer: str, comment: str | None
+) -> list[Change]:
     old = old or {"status": "unreviewed", "reviewer": None, "comment": None}
     new = {"status": status, "reviewer": reviewer, "comment": comment}
     return [Change(clip_id, REVIEW_OPERATION, k, old.get(k), v) for k, v in new.items() if old.get(k) != v]
@@ -53,8 +55,15 @@ def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str, *, always: bo
     return _review_change(clip_id, old, "fixed", actor, (old or {}).get("comment"))
 
 
-def set_review(ds: Dataset | str | os.PathLike, clip_id: str, status: str, *, base_version: int | None,
-               actor: str | None = None, comment: str | None = None) -> EditResult:
+def set_review(
+    ds: Dataset | str | os.PathLike,
+    clip_id: str,
+    status: str,
+    *,
+    base_version: int | None,
+    actor: str | None = None,
+    comment: str | None = None,
+) -> EditResult:
     """Set the review status of a clip; refused when the clip changed after ``base_version``."""
     ds = Dataset.coerce(ds)
     if status not in REVIEW_STATUSES:
@@ -65,9 +74,12 @@ def set_review(ds: Dataset | str | os.PathLike, clip_id: str, status: str, *, ba
     if status not in PERSON_STATUSES and status != current and not model:
         # the workflow: a person accepts, rejects or comments (keeping the status); ``proposed``
         # comes only from ``propose`` (reviewer model:RUN), ``fixed`` from an edit of a reviewed clip
-        raise EditRefused(f"clip {clip_id}: a review accepts or rejects (or comments, keeping the status "
-                          f"{current!r}), it cannot set {status!r}: 'proposed' is set by `v2c-data propose`, "
-                          "'fixed' by an edit of a reviewed clip", clip_id)
+        raise EditRefused(
+            f"clip {clip_id}: a review accepts or rejects (or comments, keeping the status "
+            f"{current!r}), it cannot set {status!r}: 'proposed' is set by `v2c-data propose`, "
+            "'fixed' by an edit of a reviewed clip",
+            clip_id,
+        )
     if comment is not None:
         comment = checked_text(comment, "comment", clip_id=clip_id, allow_empty=True) or None
     with ds.lock():
@@ -77,18 +89,35 @@ def set_review(ds: Dataset | str | os.PathLike, clip_id: str, status: str, *, ba
         check_base(ds, lv, clip_id, base_version, {"status": status}, review=True)
         old = live(ds.root, "reviews").row(clip_id)
         changes = _review_change(clip_id, old, status, who, comment)
-        return ds.commit(changes, command={"accepted": "accept", "rejected": "reject"}.get(status, "review"),
-                              actor=who, reason=comment, base_version=base_version)
+        return ds.commit(
+            changes,
+            command={"accepted": "accept", "rejected": "reject"}.get(status, "review"),
+            actor=who,
+            reason=comment,
+            base_version=base_version,
+        )
 
 
-def accept(ds: Dataset | str | os.PathLike, clip_id: str, *, base_version: int | None, actor: str | None = None,
-           comment: str | None = None) -> EditResult:
+def accept(
+    ds: Dataset | str | os.PathLike,
+    clip_id: str,
+    *,
+    base_version: int | None,
+    actor: str | None = None,
+    comment: str | None = None,
+) -> EditResult:
     """Mark a clip accepted (a reviewer checked it as it is at ``base_version``)."""
     return set_review(ds, clip_id, "accepted", base_version=base_version, actor=actor, comment=comment)
 
 
-def reject(ds: Dataset | str | os.PathLike, clip_id: str, *, base_version: int | None, actor: str | None = None,
-           comment: str | None = None) -> EditResult:
+def reject(
+    ds: Dataset | str | os.PathLike,
+    clip_id: str,
+    *,
+    base_version: int | None,
+    actor: str | None = None,
+    comment: str | None = None,
+) -> EditResult:
     """Mark a clip rejected (it needs a fix); the comment says what is wrong."""
     return set_review(ds, clip_id, "rejected", base_version=base_version, actor=actor, comment=comment)
 
@@ -102,8 +131,14 @@ def uncertain_commands(ds: Dataset) -> dict[str, str]:
         return {r["command"]: r.get("reasons", "") for r in csv.DictReader(f)}
 
 
-def review_queue(ds: Dataset | str | os.PathLike, *, action: str | None = None, uncertain: bool = False,
-                 status: str | list[str] | None = None, limit: int | None = None) -> list[dict[str, Any]]:
+def review_queue(
+    ds: Dataset | str | os.PathLike,
+    *,
+    action: str | None = None,
+    uncertain: bool = False,
+    status: str | list[str] | None = None,
+    limit: int | None = None,
+) -> list[dict[str, Any]]:
     """Clips that need a look: uncertain tags first, then rejected, fixed, unreviewed.
 
     ``status`` (one or several) replaces the default statuses (everything but accepted);
@@ -129,11 +164,25 @@ def review_queue(ds: Dataset | str | os.PathLike, *, action: str | None = None, 
         st = rv.get("status") or "unreviewed"
         if st not in wanted:
             continue
-        items.append({**r, "status": st, "reviewer": rv.get("reviewer"), "comment": rv.get("comment"),
-                      "flags": flagged.get(r["command"]) or None})
+        items.append(
+            {
+                **r,
+                "status": st,
+                "reviewer": rv.get("reviewer"),
+                "comment": rv.get("comment"),
+                "flags": flagged.get(r["command"]) or None,
+            }
+        )
     rank = {s: i for i, s in enumerate(NEEDS_LOOK)}
-    items.sort(key=lambda it: (it["flags"] is None, rank.get(it["status"], 9), it["video_id"], it["start_frame"],
-                               it["clip_id"]))
+    items.sort(
+        key=lambda it: (
+            it["flags"] is None,
+            rank.get(it["status"], 9),
+            it["video_id"],
+            it["start_frame"],
+            it["clip_id"],
+        )
+    )
     return items[:limit] if limit is not None else items
 
 

@@ -2,6 +2,7 @@
 no new overlap (:func:`check_clip`, the one check every path that makes or moves a clip calls:
 edit, add, split, merge, the page's create / edit / split / merge and the team API, which all go
 through :mod:`.ops`)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -75,8 +76,9 @@ def known_videos(root: Path) -> frozenset[str]:
     return _videos_file(root)[1]
 
 
-def check_clip(lv: Live, root: Path, row: dict[str, Any], *, held: Iterable[tuple[int, int]] = (),
-               ignore: Iterable[str] = ()) -> None:
+def check_clip(
+    lv: Live, root: Path, row: dict[str, Any], *, held: Iterable[tuple[int, int]] = (), ignore: Iterable[str] = ()
+) -> None:
     """Refuse a clip row that breaks the dataset's clip rules (raises :class:`EditRefused`):
 
     * what import refuses (ids, frames, command) and frames past the video's decodable ones
@@ -95,8 +97,11 @@ def check_clip(lv: Live, root: Path, row: dict[str, Any], *, held: Iterable[tupl
         same = t.filter(pc.equal(t.column("video_id"), vid)).select(["clip_id", "start_frame", "end_frame"])
         rows = same.to_pylist()
     if not rows and vid not in known_videos(root):
-        raise EditRefused(f"clip {cid}: video {vid!r} is not known to this dataset (no clip of it, not in "
-                          "videos.parquet); register it with `v2c-data add-videos` or import its annotations", cid)
+        raise EditRefused(
+            f"clip {cid}: video {vid!r} is not known to this dataset (no clip of it, not in "
+            "videos.parquet); register it with `v2c-data add-videos` or import its annotations",
+            cid,
+        )
     skip = {cid, *ignore}
     held = list(held)
     for o in rows:
@@ -104,9 +109,12 @@ def check_clip(lv: Live, root: Path, row: dict[str, Any], *, held: Iterable[tupl
             continue
         if any(hs < o["end_frame"] and o["start_frame"] < he for hs, he in held):
             continue  # an overlap the dataset already holds (imported so): kept, not made
-        raise EditRefused(f"clip {cid}: frames [{s}, {e}) overlap clip {o['clip_id']} [{o['start_frame']}, "
-                          f"{o['end_frame']}) of video {vid}; clips of a video do not overlap (move that clip's "
-                          "boundary first)", cid)
+        raise EditRefused(
+            f"clip {cid}: frames [{s}, {e}) overlap clip {o['clip_id']} [{o['start_frame']}, "
+            f"{o['end_frame']}) of video {vid}; clips of a video do not overlap (move that clip's "
+            "boundary first)",
+            cid,
+        )
 
 
 def check_row(row: dict[str, Any], root: Path) -> None:
@@ -121,6 +129,7 @@ def check_row(row: dict[str, Any], root: Path) -> None:
         raise EditRefused(f"clip {cid}: start frame {s} is not before end frame {e}", cid)
     limit = decodable_frames(root).get(row["video_id"])
     if limit is not None and e > limit:
-        raise EditRefused(f"clip {cid}: end frame {e} is past the {limit} decodable frames of video "
-                          f"{row['video_id']}", cid)
+        raise EditRefused(
+            f"clip {cid}: end frame {e} is past the {limit} decodable frames of video {row['video_id']}", cid
+        )
     normalise_command(row["command"], cid)

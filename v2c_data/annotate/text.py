@@ -1,4 +1,5 @@
 """Checks for free text that goes into the log (reasons, comments, actors, commands)."""
+
 from __future__ import annotations
 
 import unicodedata
@@ -9,8 +10,9 @@ MAX_REASON = 2000
 MAX_COMMAND = 500
 
 
-def checked_text(value: str, what: str, *, max_len: int = MAX_REASON, clip_id: str | None = None,
-                 allow_empty: bool = False) -> str:
+def checked_text(
+    value: str, what: str, *, max_len: int = MAX_REASON, clip_id: str | None = None, allow_empty: bool = False
+) -> str:
     """``value`` stripped, or :class:`EditRefused` for control characters, newlines, huge text.
 
     >>> checked_text("  boundary late ", "reason")
@@ -26,8 +28,11 @@ def checked_text(value: str, what: str, *, max_len: int = MAX_REASON, clip_id: s
         raise EditRefused(f"{what} is {len(value)} characters long (at most {max_len})", clip_id)
     for i, ch in enumerate(value):
         if unicodedata.category(ch) in ("Cc", "Cf", "Cs", "Co", "Zl", "Zp"):
-            raise EditRefused(f"{what} contains a control character (U+{ord(ch):04X} at position {i + 1}); "
-                              "use one line of plain text", clip_id)
+            raise EditRefused(
+                f"{what} contains a control character (U+{ord(ch):04X} at position {i + 1}); "
+                "use one line of plain text",
+                clip_id,
+            )
     value = value.strip()
     if not value and not allow_empty:
         raise EditRefused(f"{what} is empty", clip_id)

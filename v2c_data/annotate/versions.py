@@ -4,6 +4,7 @@ Thin: each function opens the dataset (a path or a :class:`~v2c_data.Dataset`) a
 the journal (:mod:`v2c_data.journal.versions`). A **version name** is what the CLI calls
 a tag (``v2c-data tag``); :func:`tag` / :func:`tags` keep the CLI's words.
 """
+
 from __future__ import annotations
 
 import os
@@ -61,8 +62,9 @@ def tags(ds: Dataset | str | os.PathLike) -> dict[str, dict[str, Any]]:
     return version_names(Dataset.coerce(ds).root)
 
 
-def tag(ds: Dataset | str | os.PathLike, name: str, version: int | str | None = None, *,
-        actor: str | None = None) -> int:
+def tag(
+    ds: Dataset | str | os.PathLike, name: str, version: int | str | None = None, *, actor: str | None = None
+) -> int:
     """Name ``version`` (default: the current one) ``name``; returns the version named.
 
     A name is never moved: naming another version with an existing name is an error.
@@ -90,5 +92,16 @@ def compact(ds: Dataset | str | os.PathLike) -> dict[str, Any]:
         return _compact(ds.root)
 
 
-__all__ = ["current_version", "resolve_version", "read_clips", "read_reviews", "at_version", "tags", "tag",
-           "name_a_version", "diff", "compact", "VersionDiff"]
+__all__ = [
+    "current_version",
+    "resolve_version",
+    "read_clips",
+    "read_reviews",
+    "at_version",
+    "tags",
+    "tag",
+    "name_a_version",
+    "diff",
+    "compact",
+    "VersionDiff",
+]

@@ -11,6 +11,7 @@ docs/architecture.md.
 >>> REGISTRY["csv"].description.split(":")[0]
 'CSV with a header'
 """
+
 from __future__ import annotations
 
 import importlib
@@ -24,8 +25,15 @@ from .tabular import parse_tabular
 
 # The built-in modules first, so the order of the choices stays the same; any other module after.
 _FIRST = ("iit_v2c", "breakfast", "tabular")
-_NOT_FORMATS = {"common", "importer", "export", "validate", "proposed",  # the stages that use the formats
-                "segments", "timecode"}  # shared by the annotation-tool formats
+_NOT_FORMATS = {
+    "common",
+    "importer",
+    "export",
+    "validate",
+    "proposed",  # the stages that use the formats
+    "segments",
+    "timecode",
+}  # shared by the annotation-tool formats
 
 
 def _discover() -> dict[str, AnnotationFormat]:
@@ -44,9 +52,15 @@ REGISTRY: dict[str, AnnotationFormat] = _discover()
 FORMATS: tuple[str, ...] = tuple(REGISTRY)
 
 
-def parse_file(path: str | Path, fmt: str, split: str | None = None, keep_silence: bool = False,
-               mapping: dict[str, str] | None = None, video_id: str | None = None,
-               fps: float | None = None) -> ParseResult:
+def parse_file(
+    path: str | Path,
+    fmt: str,
+    split: str | None = None,
+    keep_silence: bool = False,
+    mapping: dict[str, str] | None = None,
+    video_id: str | None = None,
+    fps: float | None = None,
+) -> ParseResult:
     """Parse one annotation file of format ``fmt`` (one of :data:`FORMATS`).
 
     ``fps``: the videos' frame rate, for the formats that count time (ELAN, VIA, Label Studio).
@@ -56,6 +70,17 @@ def parse_file(path: str | Path, fmt: str, split: str | None = None, keep_silenc
     return REGISTRY[fmt].parse(Path(path), ParseOptions(split, keep_silence, mapping, video_id, fps))
 
 
-__all__ = ["FORMATS", "REGISTRY", "AnnotationFormat", "ParseOptions", "ParseResult", "parse_file", "parse_iit_v2c",
-           "parse_breakfast_segments", "parse_breakfast_framewise", "parse_tabular", "read_mapping",
-           "format_iit_v2c"]
+__all__ = [
+    "FORMATS",
+    "REGISTRY",
+    "AnnotationFormat",
+    "ParseOptions",
+    "ParseResult",
+    "parse_file",
+    "parse_iit_v2c",
+    "parse_breakfast_segments",
+    "parse_breakfast_framewise",
+    "parse_tabular",
+    "read_mapping",
+    "format_iit_v2c",
+]

@@ -11,6 +11,7 @@ A label becomes a command by replacing ``_`` with spaces (``take_bowl`` → ``ta
 >>> [(c.start_frame, c.end_frame, c.command) for c in r.records]
 [(30, 75, 'take cup')]
 """
+
 from __future__ import annotations
 
 import re
@@ -60,8 +61,15 @@ def label_to_command(label: str) -> str:
     return " ".join(command_words(label))
 
 
-def _segments_to_records(res: ParseResult, segs: list[tuple[int, int, str, int]], video_id: str,
-                         fmt: str, name: str, split: str | None, keep_silence: bool) -> None:
+def _segments_to_records(
+    res: ParseResult,
+    segs: list[tuple[int, int, str, int]],
+    video_id: str,
+    fmt: str,
+    name: str,
+    split: str | None,
+    keep_silence: bool,
+) -> None:
     k = 0
     for start, end, label, line in segs:
         if label in SILENCE and not keep_silence:
@@ -71,16 +79,31 @@ def _segments_to_records(res: ParseResult, segs: list[tuple[int, int, str, int]]
         if bad:
             res.problems.append((Location(name, line), bad))
             continue
-        res.records.append(make_record(clip_id=f"{video_id}_{k}", video_id=video_id, start=start, end=end,
-                                       command=label_to_command(label), split=split, fmt=fmt, file=name,
-                                       line=line))
+        res.records.append(
+            make_record(
+                clip_id=f"{video_id}_{k}",
+                video_id=video_id,
+                start=start,
+                end=end,
+                command=label_to_command(label),
+                split=split,
+                fmt=fmt,
+                file=name,
+                line=line,
+            )
+        )
 
 
 def _resolve_video(path: Path, video_id: str | None, res: ParseResult) -> str | None:
     vid = video_id_for(path, video_id)
     if vid is None:
-        res.problems.append((Location(path.name), "cannot tell the video id from the file name (it must be like "
-                             "P03_cam01_P03_coffee.txt, or P03_coffee.avi.labels in a P03/cam01/ folder); give the video id"))
+        res.problems.append(
+            (
+                Location(path.name),
+                "cannot tell the video id from the file name (it must be like "
+                "P03_cam01_P03_coffee.txt, or P03_coffee.avi.labels in a P03/cam01/ folder); give the video id",
+            )
+        )
         return None
     bad = id_problem(vid, "video id")
     if bad:
@@ -89,8 +112,9 @@ def _resolve_video(path: Path, video_id: str | None, res: ParseResult) -> str | 
     return vid
 
 
-def parse_breakfast_segments(path: str | Path, split: str | None = None, keep_silence: bool = False,
-                             video_id: str | None = None) -> ParseResult:
+def parse_breakfast_segments(
+    path: str | Path, split: str | None = None, keep_silence: bool = False, video_id: str | None = None
+) -> ParseResult:
     """Parse a segment file; SIL segments are dropped unless ``keep_silence``."""
     path = Path(path)
     res = ParseResult()
@@ -104,7 +128,9 @@ def parse_breakfast_segments(path: str | Path, split: str | None = None, keep_si
             continue
         m = _SEG.fullmatch(line)
         if not m:
-            res.problems.append((Location(path.name, i), f"expected 'START-END LABEL' (e.g. '1-30 SIL'), got {line.strip()[:80]!r}"))
+            res.problems.append(
+                (Location(path.name, i), f"expected 'START-END LABEL' (e.g. '1-30 SIL'), got {line.strip()[:80]!r}")
+            )
             continue
         a, err = parse_int(m[1], "start frame")
         b, err2 = parse_int(m[2], "end frame")
@@ -153,8 +179,13 @@ def _mapped(label: str, mapping: dict[str, str], names: set[str], loc: Location,
     return None
 
 
-def parse_breakfast_framewise(path: str | Path, split: str | None = None, keep_silence: bool = False,
-                              mapping: dict[str, str] | None = None, video_id: str | None = None) -> ParseResult:
+def parse_breakfast_framewise(
+    path: str | Path,
+    split: str | None = None,
+    keep_silence: bool = False,
+    mapping: dict[str, str] | None = None,
+    video_id: str | None = None,
+) -> ParseResult:
     """Frame-wise ground truth (one label or mapping id per line, frame 0 first) → segments."""
     path = Path(path)
     res = ParseResult()
@@ -170,7 +201,9 @@ def parse_breakfast_framewise(path: str | Path, split: str | None = None, keep_s
     for f, line in enumerate(lines):
         label = None if line is None else line.strip()
         if not label or " " in label:
-            res.problems.append((Location(path.name, f + 1), "expected one label per line" if label else "frame has no label"))
+            res.problems.append(
+                (Location(path.name, f + 1), "expected one label per line" if label else "frame has no label")
+            )
             label = None
         elif mapping is not None:
             label = _mapped(label, mapping, names, Location(path.name, f + 1), res)
@@ -186,10 +219,14 @@ def parse_breakfast_framewise(path: str | Path, split: str | None = None, keep_s
 
 
 ANNOTATION_FORMATS = (
-    AnnotationFormat("breakfast-segments",
-                     lambda path, o: parse_breakfast_segments(path, o.split, o.keep_silence, o.video_id),
-                     "Breakfast segment files: '1-30 SIL' lines, 1-based and inclusive"),
-    AnnotationFormat("breakfast-framewise",
-                     lambda path, o: parse_breakfast_framewise(path, o.split, o.keep_silence, o.mapping, o.video_id),
-                     "Breakfast frame-wise ground truth: one label (or mapping id) per frame"),
+    AnnotationFormat(
+        "breakfast-segments",
+        lambda path, o: parse_breakfast_segments(path, o.split, o.keep_silence, o.video_id),
+        "Breakfast segment files: '1-30 SIL' lines, 1-based and inclusive",
+    ),
+    AnnotationFormat(
+        "breakfast-framewise",
+        lambda path, o: parse_breakfast_framewise(path, o.split, o.keep_silence, o.mapping, o.video_id),
+        "Breakfast frame-wise ground truth: one label (or mapping id) per frame",
+    ),
 )

@@ -1,4 +1,5 @@
 """Shared pieces of the annotation parsers and exporters: reading with precise problems, records."""
+
 from __future__ import annotations
 
 import re
@@ -129,7 +130,9 @@ def read_text_lines(path: Path, result: ParseResult, strict_ascii_layout: bool =
         return []
     if data.startswith(b"\xef\xbb\xbf"):
         if strict_ascii_layout:
-            result.problems.append((Location(name, 1), "file starts with a UTF-8 byte-order mark (BOM); save it without BOM"))
+            result.problems.append(
+                (Location(name, 1), "file starts with a UTF-8 byte-order mark (BOM); save it without BOM")
+            )
         data = data[3:]
     raw_lines = data.split(b"\n")
     if raw_lines and raw_lines[-1] == b"":
@@ -138,10 +141,14 @@ def read_text_lines(path: Path, result: ParseResult, strict_ascii_layout: bool =
     for i, raw in enumerate(raw_lines, start=1):
         if raw.endswith(b"\r"):
             if strict_ascii_layout:
-                result.problems.append((Location(name, i), "line ends with CRLF; expected LF line endings (convert with dos2unix)"))
+                result.problems.append(
+                    (Location(name, i), "line ends with CRLF; expected LF line endings (convert with dos2unix)")
+                )
             raw = raw[:-1]
         if len(raw) > MAX_LINE:
-            result.problems.append((Location(name, i), f"line is {len(raw)} bytes long; expected a short annotation line"))
+            result.problems.append(
+                (Location(name, i), f"line is {len(raw)} bytes long; expected a short annotation line")
+            )
             lines.append(None)
             continue
         if b"\x00" in raw:
@@ -151,7 +158,9 @@ def read_text_lines(path: Path, result: ParseResult, strict_ascii_layout: bool =
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as e:
-            result.problems.append((Location(name, i), f"not valid UTF-8 (byte 0x{raw[e.start]:02x} at column {e.start + 1})"))
+            result.problems.append(
+                (Location(name, i), f"not valid UTF-8 (byte 0x{raw[e.start]:02x} at column {e.start + 1})")
+            )
             lines.append(None)
             continue
         if "\t" in text and strict_ascii_layout:
@@ -213,16 +222,35 @@ def annotated_end(row: dict[str, Any]) -> int:
     return int(orig if orig is not None else row["end_frame"])
 
 
-def make_record(*, clip_id: str, video_id: str, start: int, end: int, command: str, split: str | None,
-                fmt: str, file: str, line: int) -> ClipRecord:
+def make_record(
+    *,
+    clip_id: str,
+    video_id: str,
+    start: int,
+    end: int,
+    command: str,
+    split: str | None,
+    fmt: str,
+    file: str,
+    line: int,
+) -> ClipRecord:
     """A clips.parquet row as an importer makes it (person/camera/activity derived).
 
     >>> make_record(clip_id="v_1", video_id="v", start=0, end=9, command="wait", split=None, fmt="csv",
     ...             file="a.csv", line=2).clip_index
     1
     """
-    return ClipRecord.from_annotation(clip_id=clip_id, video_id=video_id, start=start, end=end, command=command,
-                                      split=split, fmt=fmt, file=file, line=line)
+    return ClipRecord.from_annotation(
+        clip_id=clip_id,
+        video_id=video_id,
+        start=start,
+        end=end,
+        command=command,
+        split=split,
+        fmt=fmt,
+        file=file,
+        line=line,
+    )
 
 
 def check_ids(clip_id: str, video_id: str) -> str | None:

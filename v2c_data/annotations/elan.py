@@ -15,6 +15,7 @@ is ``v2c_data.video_id``, else the media file's name, else the .eaf file's name.
 Unaligned time slots, missing references and ``TIME_UNITS`` other than milliseconds are
 located errors; a ``DOCTYPE`` (entities) is refused outright.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -34,13 +35,16 @@ from .timecode import DEFAULT_FPS, fps_problem, frame_to_ms, ms_to_frame
 
 FORMAT = "elan"
 MAX_BYTES = 256 * 2**20
-NOT_EXPORTED = ("action/verb/pos_tags (derived; rerun tag-actions)",
-                "end_frame clamping by segment (the annotated end is exported)")
+NOT_EXPORTED = (
+    "action/verb/pos_tags (derived; rerun tag-actions)",
+    "end_frame clamping by segment (the annotated end is exported)",
+)
 
 
 # -- export ------------------------------------------------------------------------------------
-def export_elan(rows: list[dict[str, Any]], out: Path, videos: dict[str, dict[str, Any]],
-                date: str | None = None) -> list[Path]:
+def export_elan(
+    rows: list[dict[str, Any]], out: Path, videos: dict[str, dict[str, Any]], date: str | None = None
+) -> list[Path]:
     """Write one ``elan/<video id>.eaf`` per video of ``rows`` into ``out``.
 
     ``date``: the documents' DATE (default now; the dataset's creation time keeps exports byte-stable).
@@ -72,43 +76,55 @@ def eaf_document(video_id: str, rows: list[dict[str, Any]], video: dict[str, Any
     media = video.get("media_url") or video.get("path") or f"{video_id}.avi"
     relative = video.get("relative_media") or "./" + PurePosixPath(video.get("path") or media).name
     mime = video.get("mime") or "video/x-msvideo"
-    out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           '<ANNOTATION_DOCUMENT AUTHOR="v2c-data" DATE=' + quoteattr(date or _now()) + ' FORMAT="3.0" VERSION="3.0" '
-           'xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
-           'xsi:noNamespaceSchemaLocation="http://www.mpi.nl/tools/elan/EAFv3.0.xsd">',
-           '  <HEADER MEDIA_FILE="" TIME_UNITS="milliseconds">',
-           f'    <MEDIA_DESCRIPTOR MEDIA_URL={quoteattr(media)} MIME_TYPE={quoteattr(mime)} '
-           f'RELATIVE_MEDIA_URL={quoteattr(relative)}/>',
-           f'    <PROPERTY NAME="v2c_data.video_id">{escape(video_id)}</PROPERTY>',
-           f'    <PROPERTY NAME="v2c_data.fps">{fps!r}</PROPERTY>',
-           f'    <PROPERTY NAME="lastUsedAnnotationId">{2 * len(rows) + ref_no}</PROPERTY>',
-           '  </HEADER>', '  <TIME_ORDER>']
+    out = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        '<ANNOTATION_DOCUMENT AUTHOR="v2c-data" DATE=' + quoteattr(date or _now()) + ' FORMAT="3.0" VERSION="3.0" '
+        'xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
+        'xsi:noNamespaceSchemaLocation="http://www.mpi.nl/tools/elan/EAFv3.0.xsd">',
+        '  <HEADER MEDIA_FILE="" TIME_UNITS="milliseconds">',
+        f"    <MEDIA_DESCRIPTOR MEDIA_URL={quoteattr(media)} MIME_TYPE={quoteattr(mime)} "
+        f"RELATIVE_MEDIA_URL={quoteattr(relative)}/>",
+        f'    <PROPERTY NAME="v2c_data.video_id">{escape(video_id)}</PROPERTY>',
+        f'    <PROPERTY NAME="v2c_data.fps">{fps!r}</PROPERTY>',
+        f'    <PROPERTY NAME="lastUsedAnnotationId">{2 * len(rows) + ref_no}</PROPERTY>',
+        "  </HEADER>",
+        "  <TIME_ORDER>",
+    ]
     out += [f'    <TIME_SLOT TIME_SLOT_ID="{ts}" TIME_VALUE="{ms}"/>' for ms, ts in sorted(slots.items())]
-    out.append('  </TIME_ORDER>')
+    out.append("  </TIME_ORDER>")
     for tier, anns in sorted(tiers.items()):
         out.append(f'  <TIER LINGUISTIC_TYPE_REF="v2c-command" TIER_ID={quoteattr(tier)}>')
         for aid, r in anns:
             t1, t2 = slots[frame_to_ms(int(r["start_frame"]), fps)], slots[frame_to_ms(annotated_end(r), fps)]
-            out.append(f'    <ANNOTATION><ALIGNABLE_ANNOTATION ANNOTATION_ID="{aid}" TIME_SLOT_REF1="{t1}" '
-                       f'TIME_SLOT_REF2="{t2}"><ANNOTATION_VALUE>{escape(r["command"])}</ANNOTATION_VALUE>'
-                       '</ALIGNABLE_ANNOTATION></ANNOTATION>')
-        out.append('  </TIER>')
+            out.append(
+                f'    <ANNOTATION><ALIGNABLE_ANNOTATION ANNOTATION_ID="{aid}" TIME_SLOT_REF1="{t1}" '
+                f'TIME_SLOT_REF2="{t2}"><ANNOTATION_VALUE>{escape(r["command"])}</ANNOTATION_VALUE>'
+                "</ALIGNABLE_ANNOTATION></ANNOTATION>"
+            )
+        out.append("  </TIER>")
         for what in ("clip_id", "split"):
-            out.append(f'  <TIER LINGUISTIC_TYPE_REF="v2c-ref" PARENT_REF={quoteattr(tier)} '
-                       f'TIER_ID={quoteattr(what + "@" + tier)}>')
+            out.append(
+                f'  <TIER LINGUISTIC_TYPE_REF="v2c-ref" PARENT_REF={quoteattr(tier)} '
+                f"TIER_ID={quoteattr(what + '@' + tier)}>"
+            )
             for aid, r in anns:
                 value = r["clip_id"] if what == "clip_id" else r.get("split")
                 if value is None:
                     continue
                 ref_no += 1
-                out.append(f'    <ANNOTATION><REF_ANNOTATION ANNOTATION_ID="r{ref_no}" ANNOTATION_REF="{aid}">'
-                           f'<ANNOTATION_VALUE>{escape(value)}</ANNOTATION_VALUE></REF_ANNOTATION></ANNOTATION>')
-            out.append('  </TIER>')
-    out += ['  <LINGUISTIC_TYPE GRAPHIC_REFERENCES="false" LINGUISTIC_TYPE_ID="v2c-command" TIME_ALIGNABLE="true"/>',
-            '  <LINGUISTIC_TYPE CONSTRAINTS="Symbolic_Association" GRAPHIC_REFERENCES="false" '
-            'LINGUISTIC_TYPE_ID="v2c-ref" TIME_ALIGNABLE="false"/>',
-            '  <CONSTRAINT DESCRIPTION="1-1 association with a parent annotation" STEREOTYPE="Symbolic_Association"/>',
-            '</ANNOTATION_DOCUMENT>', '']
+                out.append(
+                    f'    <ANNOTATION><REF_ANNOTATION ANNOTATION_ID="r{ref_no}" ANNOTATION_REF="{aid}">'
+                    f"<ANNOTATION_VALUE>{escape(value)}</ANNOTATION_VALUE></REF_ANNOTATION></ANNOTATION>"
+                )
+            out.append("  </TIER>")
+    out += [
+        '  <LINGUISTIC_TYPE GRAPHIC_REFERENCES="false" LINGUISTIC_TYPE_ID="v2c-command" TIME_ALIGNABLE="true"/>',
+        '  <LINGUISTIC_TYPE CONSTRAINTS="Symbolic_Association" GRAPHIC_REFERENCES="false" '
+        'LINGUISTIC_TYPE_ID="v2c-ref" TIME_ALIGNABLE="false"/>',
+        '  <CONSTRAINT DESCRIPTION="1-1 association with a parent annotation" STEREOTYPE="Symbolic_Association"/>',
+        "</ANNOTATION_DOCUMENT>",
+        "",
+    ]
     return "\n".join(out)
 
 
@@ -174,8 +190,7 @@ def parse_elan(path: str | os.PathLike, split: str | None = None, fps: float | N
     return res
 
 
-def _document_segments(root: _El, path: Path, split: str | None, fps: float | None,
-                       res: ParseResult) -> list[Segment]:
+def _document_segments(root: _El, path: Path, split: str | None, fps: float | None, res: ParseResult) -> list[Segment]:
     name = path.name
 
     def bad(line: int | None, msg: str) -> list[Segment]:
@@ -207,8 +222,11 @@ def _document_segments(root: _El, path: Path, split: str | None, fps: float | No
         for ts in to.find("TIME_SLOT"):
             v = ts.attrs.get("TIME_VALUE")
             if v is not None and not (v.isascii() and v.isdigit()):
-                return bad(ts.line, f"TIME_SLOT {ts.attrs.get('TIME_SLOT_ID', '?')[:40]}: TIME_VALUE {v[:40]!r} is "
-                                    "not a whole number of milliseconds")
+                return bad(
+                    ts.line,
+                    f"TIME_SLOT {ts.attrs.get('TIME_SLOT_ID', '?')[:40]}: TIME_VALUE {v[:40]!r} is "
+                    "not a whole number of milliseconds",
+                )
             slots[ts.attrs.get("TIME_SLOT_ID", "")] = int(v) if v is not None else None
     refs: dict[str, dict[str, str]] = {"clip_id": {}, "split": {}}
     for tier in root.find("TIER"):
@@ -217,7 +235,8 @@ def _document_segments(root: _El, path: Path, split: str | None, fps: float | No
             for ann in tier.find("ANNOTATION"):
                 for ra in ann.find("REF_ANNOTATION"):
                     refs[what][ra.attrs.get("ANNOTATION_REF", "")] = "".join(
-                        v.text for v in ra.find("ANNOTATION_VALUE")).strip()
+                        v.text for v in ra.find("ANNOTATION_VALUE")
+                    ).strip()
     segs = []
     for tier in root.find("TIER"):
         tid = tier.attrs.get("TIER_ID", "?")[:40]
@@ -229,8 +248,16 @@ def _document_segments(root: _El, path: Path, split: str | None, fps: float | No
     return segs
 
 
-def _annotation_segment(aa: _El, tier: str, slots: dict[str, int | None], rate: Any, video_id: str,
-                        refs: dict[str, dict[str, str]], res: ParseResult, name: str) -> Segment | None:
+def _annotation_segment(
+    aa: _El,
+    tier: str,
+    slots: dict[str, int | None],
+    rate: Any,
+    video_id: str,
+    refs: dict[str, dict[str, str]],
+    res: ParseResult,
+    name: str,
+) -> Segment | None:
     aid = aa.attrs.get("ANNOTATION_ID", "")
     where = f"tier {tier} annotation {aid[:40] or '?'}"
     values = aa.find("ANNOTATION_VALUE")
@@ -244,12 +271,24 @@ def _annotation_segment(aa: _El, tier: str, slots: dict[str, int | None], rate: 
             res.problems.append((Location(name, aa.line), f"{where}: {key} {str(ref)[:40]!r} names no TIME_SLOT"))
             return None
         if slots[ref] is None:
-            res.problems.append((Location(name, aa.line), f"{where}: time slot {ref[:40]} is unaligned (no "
-                                                          "TIME_VALUE); align it in ELAN"))
+            res.problems.append(
+                (
+                    Location(name, aa.line),
+                    f"{where}: time slot {ref[:40]} is unaligned (no TIME_VALUE); align it in ELAN",
+                )
+            )
             return None
         times.append(ms_to_frame(slots[ref], rate))
-    return Segment(video_id, times[0], times[1], command, clip_id=refs["clip_id"].get(aid) or None,
-                   split=refs["split"].get(aid) or None, line=aa.line, where=where)
+    return Segment(
+        video_id,
+        times[0],
+        times[1],
+        command,
+        clip_id=refs["clip_id"].get(aid) or None,
+        split=refs["split"].get(aid) or None,
+        line=aa.line,
+        where=where,
+    )
 
 
 def _stem(url: str | None) -> str | None:
@@ -259,5 +298,4 @@ def _stem(url: str | None) -> str | None:
     return (stem.rsplit(".", 1)[0] if "." in stem else stem) or None
 
 
-ANNOTATION_FORMATS = (tool_format("elan", parse_elan,
-                                  "ELAN .eaf: every time-aligned annotation is a clip (--fps)"),)
+ANNOTATION_FORMATS = (tool_format("elan", parse_elan, "ELAN .eaf: every time-aligned annotation is a clip (--fps)"),)

@@ -4,6 +4,7 @@ An IIT-V2C export of an unchanged IIT-V2C import reproduces the original files b
 byte: one file per split (``train.txt``, ``test.txt``), records in the order of the
 source file and line they were imported from.
 """
+
 from __future__ import annotations
 
 import csv
@@ -22,6 +23,7 @@ from ..records import ADDED_FORMAT, PROPOSED_FORMAT, ClipRecord
 
 EXPORT_FORMATS = ("iit-v2c", "csv", "jsonl", "coco-captions")
 from .tools import EXPORTERS as TOOL_EXPORTERS, MEDIA_OPTIONS  # noqa: E402  (label-studio, elan, via, hf)
+
 EXPORT_FORMATS += tuple(TOOL_EXPORTERS)
 TABULAR_COLUMNS = ("clip_id", "video_id", "start_frame", "end_frame", "command", "split", "verb", "action", "action_id")
 
@@ -59,8 +61,9 @@ def _by_split(rows: list[ClipRecord]) -> dict[str, list[ClipRecord]]:
     return dict(sorted(out.items()))
 
 
-def export_dataset(dataset: Dataset | str | os.PathLike, fmt: str, out: str | os.PathLike,
-                   **options: Any) -> list[Path]:
+def export_dataset(
+    dataset: Dataset | str | os.PathLike, fmt: str, out: str | os.PathLike, **options: Any
+) -> list[Path]:
     """Export ``dataset``'s clips in format ``fmt`` into directory ``out``; returns files written.
 
     Clips a run proposed that nobody accepted or fixed yet (review status ``proposed``) are left out.

@@ -7,6 +7,7 @@
 >>> r.records[0].video_id, r.records[0].end_frame, r.records[0].split
 ('P03_cam01_P03_coffee', 45, 'train')
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,11 +16,25 @@ from typing import Iterable
 from ..errors import Location
 from ..ids import id_problem, split_clip_id
 from ..records import ClipRecord
-from .common import AnnotationFormat, ParseResult, check_ids, command_problem, make_record, parse_int, read_text_lines, split_from_name
+from .common import (
+    AnnotationFormat,
+    ParseResult,
+    check_ids,
+    command_problem,
+    make_record,
+    parse_int,
+    read_text_lines,
+    split_from_name,
+)
 
 FORMAT = "iit-v2c"
-ANNOTATION_FORMATS = (AnnotationFormat(FORMAT, lambda path, o: parse_iit_v2c(path, o.split),
-                                       "IIT-V2C train.txt/test.txt: clip id, 'start end', command, blank line"),)
+ANNOTATION_FORMATS = (
+    AnnotationFormat(
+        FORMAT,
+        lambda path, o: parse_iit_v2c(path, o.split),
+        "IIT-V2C train.txt/test.txt: clip id, 'start end', command, blank line",
+    ),
+)
 EXPECT = "records are 4 lines: clip id, 'start end', command, blank line"
 
 
@@ -29,7 +44,9 @@ def parse_iit_v2c(path: str | Path, split: str | None = None) -> ParseResult:
     res = ParseResult()
     split = split or split_from_name(path)
     if split is None:
-        res.problems.append((Location(path.name), "cannot tell the split from the file name; give the split (e.g. split='train')"))
+        res.problems.append(
+            (Location(path.name), "cannot tell the split from the file name; give the split (e.g. split='train')")
+        )
     elif id_problem(split, "split"):
         res.problems.append((Location(path.name), str(id_problem(split, "split"))))
     lines = read_text_lines(path, res)
@@ -42,7 +59,7 @@ def parse_iit_v2c(path: str | Path, split: str | None = None) -> ParseResult:
             res.problems.append((Location(name, first), f"unexpected blank line ({EXPECT})"))
             i += 1
             continue
-        block = lines[i:i + 4]
+        block = lines[i : i + 4]
         problem = _record_problem(block, n - i)
         if problem is None:
             clip_id, frames, command = block[0], block[1], block[2]
@@ -53,8 +70,19 @@ def parse_iit_v2c(path: str | Path, split: str | None = None) -> ParseResult:
                 problem = (0, f"clip id {clip_id} already used at line {seen[clip_id]}")
             else:
                 seen[clip_id] = first
-                res.records.append(make_record(clip_id=clip_id, video_id=video_id, start=start, end=end,
-                                               command=command, split=split, fmt=FORMAT, file=name, line=first))
+                res.records.append(
+                    make_record(
+                        clip_id=clip_id,
+                        video_id=video_id,
+                        start=start,
+                        end=end,
+                        command=command,
+                        split=split,
+                        fmt=FORMAT,
+                        file=name,
+                        line=first,
+                    )
+                )
                 i += 4
                 continue
         offset, msg = problem

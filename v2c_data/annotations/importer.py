@@ -12,6 +12,7 @@ nothing; a clip id that exists with other content is an error naming both source
 >>> r.added, r.unchanged
 (1, 0)
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -49,11 +50,21 @@ class ImportResult:
     updated: int = 0  # existing clips changed as the files say (``update``)
 
 
-def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str | os.PathLike], fmt: str,
-                       split: str | None = None, skip_bad: bool = False, keep_silence: bool = False,
-                       mapping: str | os.PathLike | None = None, video_id: str | None = None,
-                       *, fps: float | None = None, update: bool = False, actor: str | None = None,
-                       reason: str | None = None) -> ImportResult:
+def import_annotations(
+    dataset: Dataset | str | os.PathLike,
+    files: Sequence[str | os.PathLike],
+    fmt: str,
+    split: str | None = None,
+    skip_bad: bool = False,
+    keep_silence: bool = False,
+    mapping: str | os.PathLike | None = None,
+    video_id: str | None = None,
+    *,
+    fps: float | None = None,
+    update: bool = False,
+    actor: str | None = None,
+    reason: str | None = None,
+) -> ImportResult:
     """Import annotation ``files`` of format ``fmt`` into ``dataset`` (created if missing).
 
     ``fps``: the videos' frame rate, for formats that count time (ELAN, VIA, Label Studio).
@@ -76,8 +87,9 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
     action_of: dict[int, str] = {}  # position -> the action class the tool's file gives
     rejects: list[dict[str, Any]] = []
     for f in files:
-        parsed = parse_file(Path(f), fmt, split=split, keep_silence=keep_silence, mapping=mapping_d, video_id=video_id,
-                            fps=fps)
+        parsed = parse_file(
+            Path(f), fmt, split=split, keep_silence=keep_silence, mapping=mapping_d, video_id=video_id, fps=fps
+        )
         n = len(new_records)
         generated |= {n + i for i, r in enumerate(parsed.records) if r.clip_id in parsed.generated_ids}
         for i, r in enumerate(parsed.records):
@@ -91,8 +103,10 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
             rejects.append({"file": loc.file, "line": loc.line, "reason": msg, "text": parsed.rejected_text.get(loc)})
 
     if not new_records:  # records or tasks found but no clip made (all bad, or nothing to import): said, exit 1
-        raise AnnotationError(result.problems or [(Location(str(f)), f"no clips found in this {fmt} file: nothing "
-                                                   "was imported") for f in files])
+        raise AnnotationError(
+            result.problems
+            or [(Location(str(f)), f"no clips found in this {fmt} file: nothing was imported") for f in files]
+        )
     if ds is None:
         if result.problems and not skip_bad:
             raise AnnotationError(result.problems)
@@ -161,6 +175,7 @@ def import_annotations(dataset: Dataset | str | os.PathLike, files: Sequence[str
         if changes:
             from ..annotate.actor import resolve_actor
             from ..annotate.text import checked_text
+
             why = checked_text(reason or f"import --update from {', '.join(Path(f).name for f in files)}", "reason")
             ds.commit(changes, command="import", actor=resolve_actor(actor), reason=why)
         result.updated = len(updates)
@@ -178,8 +193,11 @@ def _differences(old: ClipRecord, rec: ClipRecord, action: str | None, *, tool: 
     """``(field, ours, the file's)`` for each field the file gives the clip otherwise. A tool's
     file (Label Studio, ELAN, VIA) was exported from the clips as they are now, so its split is
     the clip's current split; a release file's is the released split."""
-    out = [(k, _annotated(old, k), getattr(rec, k)) for k in ("video_id", "start_frame", "end_frame", "command")
-           if _annotated(old, k) != getattr(rec, k)]
+    out = [
+        (k, _annotated(old, k), getattr(rec, k))
+        for k in ("video_id", "start_frame", "end_frame", "command")
+        if _annotated(old, k) != getattr(rec, k)
+    ]
     if tool:
         if rec.released_split is not None and rec.released_split != old.split:
             out.append(("split", old.split, rec.released_split))
@@ -190,8 +208,9 @@ def _differences(old: ClipRecord, rec: ClipRecord, action: str | None, *, tool: 
     return out
 
 
-def _planned_updates(ds: Dataset, updates: dict[str, dict[str, Any]], where: dict[str, tuple[Location, str]],
-                     actor: str | None) -> list[Any]:
+def _planned_updates(
+    ds: Dataset, updates: dict[str, dict[str, Any]], where: dict[str, tuple[Location, str]], actor: str | None
+) -> list[Any]:
     """The edits ``update`` makes, all checked first: a refusal is a problem naming the file's place."""
     # imported here: the edit operations build on this package (records, rules)
     from ..annotate.actor import resolve_actor
@@ -203,9 +222,14 @@ def _planned_updates(ds: Dataset, updates: dict[str, dict[str, Any]], where: dic
         for k in ("video_id", "released_split"):
             if k in want:
                 loc, at = where[cid]
-                problems.append((loc, f"{at}clip {cid}: the file gives it another {k} ({want[k]!r}); an import does "
-                                      "not move a clip to another video or change what was released (add a clip "
-                                      "of that video instead, or edit the split)"))
+                problems.append(
+                    (
+                        loc,
+                        f"{at}clip {cid}: the file gives it another {k} ({want[k]!r}); an import does "
+                        "not move a clip to another video or change what was released (add a clip "
+                        "of that video instead, or edit the split)",
+                    )
+                )
     if problems:
         raise AnnotationError(problems)
     try:

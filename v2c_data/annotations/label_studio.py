@@ -25,6 +25,7 @@ regions (``start``/``end`` in seconds) are read too, rounded to frames as in
 When a task's ``fps`` differs from the frame rate asked for, frames are converted
 through time (nearest frame). The JSON_MIN export is refused with what it lacks.
 """
+
 from __future__ import annotations
 
 import json
@@ -46,13 +47,16 @@ FORMAT = "label-studio"
 UNLABELLED = "unlabelled"
 MAX_BYTES = 512 * 2**20
 #: What a Label Studio export does not carry (derived columns come back with tag-actions).
-NOT_EXPORTED = ("verb/pos_tags (derived; rerun tag-actions)",
-                "end_frame clamping by segment (the annotated end is exported)")
+NOT_EXPORTED = (
+    "verb/pos_tags (derived; rerun tag-actions)",
+    "end_frame clamping by segment (the annotated end is exported)",
+)
 
 
 # -- export ------------------------------------------------------------------------------------
-def export_label_studio(rows: list[dict[str, Any]], out: Path, videos: dict[str, dict[str, Any]],
-                        model_version: str) -> list[Path]:
+def export_label_studio(
+    rows: list[dict[str, Any]], out: Path, videos: dict[str, dict[str, Any]], model_version: str
+) -> list[Path]:
     """Write tasks.json + label_config.xml for ``rows`` (clips.parquet rows) into ``out/label-studio``."""
     d = out / "label-studio"
     d.mkdir(parents=True, exist_ok=True)
@@ -63,13 +67,22 @@ def export_label_studio(rows: list[dict[str, Any]], out: Path, videos: dict[str,
         for r in sorted(rs, key=lambda r: (r["start_frame"], r["clip_id"])):
             rng = {"start": int(r["start_frame"]) + 1, "end": annotated_end(r)}
             base = {"id": r["clip_id"], "to_name": "video", "origin": "prediction"}
-            result.append({**base, "from_name": "action", "type": "timelinelabels",
-                           "value": {"ranges": [rng], "timelinelabels": [r.get("action") or UNLABELLED]}})
+            result.append(
+                {
+                    **base,
+                    "from_name": "action",
+                    "type": "timelinelabels",
+                    "value": {"ranges": [rng], "timelinelabels": [r.get("action") or UNLABELLED]},
+                }
+            )
             result.append({**base, "from_name": "command", "type": "textarea", "value": {"text": [r["command"]]}})
             if r.get("split"):
                 result.append({**base, "from_name": "split", "type": "choices", "value": {"choices": [r["split"]]}})
-        data = {"video": v.get("media_url") or v.get("path") or f"{vid}.avi", "video_id": vid,
-                "fps": float(v.get("fps") or DEFAULT_FPS)}
+        data = {
+            "video": v.get("media_url") or v.get("path") or f"{vid}.avi",
+            "video_id": vid,
+            "fps": float(v.get("fps") or DEFAULT_FPS),
+        }
         if v.get("frame_offset") is not None:  # a playable copy: the source frame of its first frame
             data["frame_offset"] = int(v["frame_offset"])
         tasks.append({"data": data, "predictions": [{"model_version": model_version, "result": result}]})
@@ -85,10 +98,12 @@ def label_config(labels: list[str], splits: list[str]) -> str:
     """The labelling interface: video, timeline labels, a command text and a split per region."""
     lab = "\n".join(f"    <Label value={quoteattr(x)}/>" for x in labels)
     spl = "\n".join(f"    <Choice value={quoteattr(x)}/>" for x in splits)
-    return (f'<View>\n  <Video name="video" value="$video" frameRate="$fps" timelineHeight="120"/>\n'
-            f'  <TimelineLabels name="action" toName="video">\n{lab}\n  </TimelineLabels>\n'
-            '  <TextArea name="command" toName="video" perRegion="true" editable="true" maxSubmissions="1"/>\n'
-            f'  <Choices name="split" toName="video" perRegion="true">\n{spl}\n  </Choices>\n</View>\n')
+    return (
+        f'<View>\n  <Video name="video" value="$video" frameRate="$fps" timelineHeight="120"/>\n'
+        f'  <TimelineLabels name="action" toName="video">\n{lab}\n  </TimelineLabels>\n'
+        '  <TextArea name="command" toName="video" perRegion="true" editable="true" maxSubmissions="1"/>\n'
+        f'  <Choices name="split" toName="video" perRegion="true">\n{spl}\n  </Choices>\n</View>\n'
+    )
 
 
 # -- import ------------------------------------------------------------------------------------
@@ -129,22 +144,24 @@ def parse_label_studio(path: str | os.PathLike, split: str | None = None, fps: f
 
 
 #: What a JSON_MIN export lacks (said instead of "no 'data' object" for each of its tasks).
-JSON_MIN = ("this looks like Label Studio's JSON_MIN export (each task flattened: its data and one annotation's "
-            "values side by side, no 'data', 'annotations' or region ids), which drops the region ids that name our "
-            "clips and the link between a range and its command and split; export the project as JSON instead "
-            "(Export → JSON, or GET /api/projects/ID/export?exportType=JSON)")
+JSON_MIN = (
+    "this looks like Label Studio's JSON_MIN export (each task flattened: its data and one annotation's "
+    "values side by side, no 'data', 'annotations' or region ids), which drops the region ids that name our "
+    "clips and the link between a range and its command and split; export the project as JSON instead "
+    "(Export → JSON, or GET /api/projects/ID/export?exportType=JSON)"
+)
 
 
 def _looks_min(task: dict[str, Any]) -> bool:
     """A JSON_MIN task: annotation fields at the top, or a region list (``[{"ranges": …}]``) as a value."""
     if {"annotation_id", "annotator", "lead_time"} & set(task):
         return True
-    return any(isinstance(v, list) and v and all(isinstance(x, dict) and "ranges" in x for x in v)
-               for v in task.values())
+    return any(
+        isinstance(v, list) and v and all(isinstance(x, dict) and "ranges" in x for x in v) for v in task.values()
+    )
 
 
-def _task_segments(task: dict[str, Any], where: str, fps: float | None, name: str,
-                   res: ParseResult) -> list[Segment]:
+def _task_segments(task: dict[str, Any], where: str, fps: float | None, name: str, res: ParseResult) -> list[Segment]:
     def bad(msg: str) -> list[Segment]:
         res.problems.append((Location(name), f"{where}: {msg}"))
         return []
@@ -188,11 +205,13 @@ def _task_segments(task: dict[str, Any], where: str, fps: float | None, name: st
 
 
 #: A task of Label Studio's JSON export that holds only pre-annotations: ``"predictions": [1]``.
-IDS_ONLY = ("it holds no annotations, and its predictions are ids only ('predictions': [1], as Label Studio's "
-            "JSON export lists the pre-annotations of a task nobody annotated), so there are no segments to "
-            "import: annotate (or accept the predictions of) the tasks in Label Studio first, or export a "
-            "snapshot whose predictions are whole (POST /api/projects/ID/exports with serialization_options "
-            "{\"predictions\": {\"only_id\": false}}) to import the predictions themselves")
+IDS_ONLY = (
+    "it holds no annotations, and its predictions are ids only ('predictions': [1], as Label Studio's "
+    "JSON export lists the pre-annotations of a task nobody annotated), so there are no segments to "
+    "import: annotate (or accept the predictions of) the tasks in Label Studio first, or export a "
+    "snapshot whose predictions are whole (POST /api/projects/ID/exports with serialization_options "
+    '{"predictions": {"only_id": false}}) to import the predictions themselves'
+)
 
 
 def _pick_result(task: dict[str, Any]) -> list[Any] | str:
@@ -215,8 +234,16 @@ def _num(v: Any) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else -1.0
 
 
-def _region_segment(rid: str, parts: dict[str, dict[str, Any]], video_id: str, scale: tuple[Any, Any] | None,
-                    rate: Any, where: str, res: ParseResult, name: str) -> Segment | None:
+def _region_segment(
+    rid: str,
+    parts: dict[str, dict[str, Any]],
+    video_id: str,
+    scale: tuple[Any, Any] | None,
+    rate: Any,
+    where: str,
+    res: ParseResult,
+    name: str,
+) -> Segment | None:
     def bad(msg: str) -> None:
         res.problems.append((Location(name), f"{where}: {msg}"))
         return None
@@ -266,7 +293,7 @@ def _region_segment(rid: str, parts: dict[str, dict[str, Any]], video_id: str, s
         if not (isinstance(ch, list) and len(ch) == 1 and isinstance(ch[0], str)):
             return bad(f"split choice {ch!r} is not one value")
         split = ch[0]
-    ours = rid if rid.startswith(video_id + "_") and rid[len(video_id) + 1:].isdigit() else None
+    ours = rid if rid.startswith(video_id + "_") and rid[len(video_id) + 1 :].isdigit() else None
     return Segment(video_id, start, end, command, clip_id=ours, split=split, where=where, action=action)
 
 
@@ -281,5 +308,8 @@ def _stem_of_url(url: Any) -> str | None:
     return stem or None
 
 
-ANNOTATION_FORMATS = (tool_format("label-studio", parse_label_studio,
-                                  "Label Studio JSON export of video TimelineLabels segments (--fps)"),)
+ANNOTATION_FORMATS = (
+    tool_format(
+        "label-studio", parse_label_studio, "Label Studio JSON export of video TimelineLabels segments (--fps)"
+    ),
+)

@@ -16,6 +16,7 @@ whatever uses the clips as data leaves it out and says how many it left out: ``s
 >>> kept.column("clip_id").to_pylist(), left_out
 (['v_1'], 1)
 """
+
 from __future__ import annotations
 
 import pyarrow as pa

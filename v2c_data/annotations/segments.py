@@ -12,6 +12,7 @@ video and skipping the k already taken.
 >>> [(r.clip_id, r.start_frame) for r in segments_to_records(segs, "elan", "a.eaf", None, res)]
 [('vid_1', 0), ('vid_2', 30)]
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -45,8 +46,10 @@ def segment_problem(s: Segment) -> str | None:
     if s.start < 0:
         return f"segment starts before the video (frame {s.start})"
     if s.end <= s.start:
-        return (f"segment [{s.start}, {s.end}) holds no frame (end is exclusive; a segment shorter than one "
-                "frame rounds to nothing)")
+        return (
+            f"segment [{s.start}, {s.end}) holds no frame (end is exclusive; a segment shorter than one "
+            "frame rounds to nothing)"
+        )
     if s.end > INT64_MAX:
         return f"end frame {s.end} does not fit in 64 bits"
     if not isinstance(s.command, str):
@@ -59,8 +62,9 @@ def segment_problem(s: Segment) -> str | None:
     return None
 
 
-def segments_to_records(segments: list[Segment], fmt: str, file: str, split: str | None,
-                        res: ParseResult) -> list[ClipRecord]:
+def segments_to_records(
+    segments: list[Segment], fmt: str, file: str, split: str | None, res: ParseResult
+) -> list[ClipRecord]:
     """Check ``segments``, name them, and append clips.parquet rows to ``res.records``.
 
     Bad segments become located problems in ``res``; ``split`` is the split of segments
@@ -101,8 +105,19 @@ def segments_to_records(segments: list[Segment], fmt: str, file: str, split: str
             res.where[cid] = s.where
         if s.action:
             res.actions[cid] = s.action
-        out.append(make_record(clip_id=cid, video_id=s.video_id, start=s.start, end=s.end, command=s.command,
-                               split=s.split or split, fmt=fmt, file=file, line=s.line or 1))
+        out.append(
+            make_record(
+                clip_id=cid,
+                video_id=s.video_id,
+                start=s.start,
+                end=s.end,
+                command=s.command,
+                split=s.split or split,
+                fmt=fmt,
+                file=file,
+                line=s.line or 1,
+            )
+        )
     out.sort(key=lambda r: (r.source_line, r.clip_id))
     res.records.extend(out)
     return out
@@ -114,9 +129,11 @@ def _problem(res: ParseResult, file: str, s: Segment, msg: str) -> None:
     res.rejected_text[loc] = f"{s.video_id} [{s.start}, {s.end}) {s.command!r}"[:2000]
 
 
-def tool_format(name: str, parse: Callable[[Path, str | None, float | None], ParseResult],
-                description: str) -> AnnotationFormat:
+def tool_format(
+    name: str, parse: Callable[[Path, str | None, float | None], ParseResult], description: str
+) -> AnnotationFormat:
     """An :class:`AnnotationFormat` of a tool that counts time: checks the asked frame rate first."""
+
     def run(path: Path, o: ParseOptions) -> ParseResult:
         why = fps_problem(o.fps) if o.fps is not None else None
         if why:

@@ -10,6 +10,7 @@ Columns: ``clip_id``, ``start_frame``, ``end_frame``, ``command`` (required), ``
 >>> parse_tabular(p, "csv").records[0].video_id
 'vid1'
 """
+
 from __future__ import annotations
 
 import csv
@@ -27,10 +28,16 @@ REQUIRED = ("clip_id", "start_frame", "end_frame", "command")
 IGNORED = ("verb", "action", "action_id")
 KNOWN = REQUIRED + ("video_id", "split", "clip_index") + IGNORED
 ANNOTATION_FORMATS = (
-    AnnotationFormat("csv", lambda path, o: parse_tabular(path, "csv", o.split),
-                     "CSV with a header: clip_id, start_frame, end_frame, command [, video_id, split]"),
-    AnnotationFormat("jsonl", lambda path, o: parse_tabular(path, "jsonl", o.split),
-                     "JSON Lines, one object per clip with the CSV's keys"),
+    AnnotationFormat(
+        "csv",
+        lambda path, o: parse_tabular(path, "csv", o.split),
+        "CSV with a header: clip_id, start_frame, end_frame, command [, video_id, split]",
+    ),
+    AnnotationFormat(
+        "jsonl",
+        lambda path, o: parse_tabular(path, "jsonl", o.split),
+        "JSON Lines, one object per clip with the CSV's keys",
+    ),
 )
 
 
@@ -65,7 +72,9 @@ def parse_tabular(path: str | Path, fmt: str, split: str | None = None) -> Parse
             continue
         assert rec is not None
         if rec.clip_id in seen:
-            res.problems.append((Location(path.name, i), f"clip id {rec.clip_id} already used at line {seen[rec.clip_id]}"))
+            res.problems.append(
+                (Location(path.name, i), f"clip id {rec.clip_id} already used at line {seen[rec.clip_id]}")
+            )
             continue
         seen[rec.clip_id] = i
         res.records.append(rec)
@@ -92,7 +101,12 @@ def _csv_rows(lines: list[str | None], name: str, res: ParseResult, rows: list[t
         return False
     missing = [c for c in REQUIRED if c not in cols]
     if missing:
-        res.problems.append((Location(name, header_line), f"header lacks column(s) {', '.join(missing)}; expected {', '.join(REQUIRED)}"))
+        res.problems.append(
+            (
+                Location(name, header_line),
+                f"header lacks column(s) {', '.join(missing)}; expected {', '.join(REQUIRED)}",
+            )
+        )
         return False
     while True:
         line_no = first + reader.line_num + 1  # the line this record starts on
@@ -154,5 +168,14 @@ def _row_to_record(row: dict[str, Any], split: str | None, fmt: str, name: str, 
         bad = id_problem(sp, "split")
         if bad:
             return None, bad
-    return make_record(clip_id=clip_id, video_id=video_id, start=start, end=end, command=command, split=sp,
-                       fmt=fmt, file=name, line=line), None
+    return make_record(
+        clip_id=clip_id,
+        video_id=video_id,
+        start=start,
+        end=end,
+        command=command,
+        split=sp,
+        fmt=fmt,
+        file=name,
+        line=line,
+    ), None

@@ -13,6 +13,7 @@ rounding. A segment that rounds to no frame at all is reported by the importer.
 >>> frame_to_ms(7, 15), ms_to_frame(467, 15)
 (467, 7)
 """
+
 from __future__ import annotations
 
 import math

@@ -6,6 +6,7 @@ when used). ``EXPORTERS[fmt](dataset, rows, out, **options)`` writes an export a
 returns the files; ``NOT_EXPORTED[fmt]`` says what the format cannot carry (the CLI
 prints it).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -42,8 +43,9 @@ def media_url(prefix: str, path: str) -> str:
     return prefix + sep + quote(path)
 
 
-def media_videos(ds: Any, rows: list[Any], out: Path, media_url_prefix: str | None = None,
-                 playable: bool = False) -> dict[str, dict[str, Any]]:
+def media_videos(
+    ds: Any, rows: list[Any], out: Path, media_url_prefix: str | None = None, playable: bool = False
+) -> dict[str, dict[str, Any]]:
     """``video id -> {path, fps, ...}`` for a tool export, with where the tool finds the video.
 
     ``playable``: each video of ``rows`` is copied as VP8 WebM to ``out/media/<id>.webm``
@@ -57,8 +59,12 @@ def media_videos(ds: Any, rows: list[Any], out: Path, media_url_prefix: str | No
         for vid in sorted({r["video_id"] for r in _dicts(rows)}):
             meta = playable_copy(ds, vid, out / "media" / f"{vid}.webm")
             vids.setdefault(vid, {"video_id": vid}).update(
-                path=f"media/{vid}.webm", fps=meta["fps"], mime="video/webm", frame_offset=meta["frames"][0],
-                relative_media=f"../media/{vid}.webm")
+                path=f"media/{vid}.webm",
+                fps=meta["fps"],
+                mime="video/webm",
+                frame_offset=meta["frames"][0],
+                relative_media=f"../media/{vid}.webm",
+            )
     if media_url_prefix:
         for v in vids.values():
             if v.get("path"):
@@ -66,20 +72,23 @@ def media_videos(ds: Any, rows: list[Any], out: Path, media_url_prefix: str | No
     return vids
 
 
-def _export_ls(ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False,
-               **_: Any) -> list[Path]:
-    return label_studio.export_label_studio(_dicts(rows), out, media_videos(ds, rows, out, media_url, playable),
-                                            f"v2c-data {__version__}")
+def _export_ls(
+    ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False, **_: Any
+) -> list[Path]:
+    return label_studio.export_label_studio(
+        _dicts(rows), out, media_videos(ds, rows, out, media_url, playable), f"v2c-data {__version__}"
+    )
 
 
-def _export_elan(ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False,
-                 **_: Any) -> list[Path]:
-    return elan.export_elan(_dicts(rows), out, media_videos(ds, rows, out, media_url, playable),
-                            ds.meta.get("created"))
+def _export_elan(
+    ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False, **_: Any
+) -> list[Path]:
+    return elan.export_elan(_dicts(rows), out, media_videos(ds, rows, out, media_url, playable), ds.meta.get("created"))
 
 
-def _export_via(ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False,
-                **_: Any) -> list[Path]:
+def _export_via(
+    ds: Any, rows: list[Any], out: Path, media_url: str | None = None, playable: bool = False, **_: Any
+) -> list[Path]:
     """``via/project.json`` (VIA 3 opens it: Project → Open a VIA Project) and ``via/clips.csv``
     (VIA's own CSV export format, which VIA cannot open but other scripts read)."""
     rows = _dicts(rows)
@@ -112,7 +121,14 @@ ANNOTATION_FORMATS = (
     AnnotationFormat("hf", _parse_hf, "a Hugging Face dataset folder written by 'export --format hf'"),
 )
 EXPORTERS: dict[str, Callable[..., list[Path]]] = {
-    "label-studio": _export_ls, "elan": _export_elan, "via": _export_via, "hf": _export_hf}
+    "label-studio": _export_ls,
+    "elan": _export_elan,
+    "via": _export_via,
+    "hf": _export_hf,
+}
 NOT_EXPORTED: dict[str, tuple[str, ...]] = {
-    "label-studio": label_studio.NOT_EXPORTED, "elan": elan.NOT_EXPORTED, "via": via.NOT_EXPORTED,
-    "hf": ("pos_tags, source_file/source_line, clip_status (dataset-internal columns)",)}
+    "label-studio": label_studio.NOT_EXPORTED,
+    "elan": elan.NOT_EXPORTED,
+    "via": via.NOT_EXPORTED,
+    "hf": ("pos_tags, source_file/source_line, clip_status (dataset-internal columns)",),
+}

@@ -5,6 +5,7 @@
 >>> [p.code for p in validate_dataset(root).problems]
 ['overlap']
 """
+
 from __future__ import annotations
 
 import os
@@ -116,14 +117,21 @@ def _check_clip(c: ClipRecord, seen: dict[str, str], videos: dict[str, dict], ad
         err("markup", markup_problem(cmd), "warning")
     v = videos.get(c.video_id)
     if v is None and videos:
-        err("unknown-video", f"video {c.video_id} is not in videos.parquet: the dataset does not know it (index it "
-            "with `v2c-data segment`, or register it with `v2c-data add-videos`)")
+        err(
+            "unknown-video",
+            f"video {c.video_id} is not in videos.parquet: the dataset does not know it (index it "
+            "with `v2c-data segment`, or register it with `v2c-data add-videos`)",
+        )
     if v is not None and v.get("frames_decodable") is not None:
         limit = v["frames_decodable"]
         if c.annotated_end > limit:
             level = "warning" if c.end_frame_original is not None else "error"
-            err("past-end", f"end frame {c.annotated_end} past the {limit} decodable frames of {c.video_id}"
-                + (" (clamped by segment)" if level == "warning" else ""), level)
+            err(
+                "past-end",
+                f"end frame {c.annotated_end} past the {limit} decodable frames of {c.video_id}"
+                + (" (clamped by segment)" if level == "warning" else ""),
+                level,
+            )
     if v is not None and v["status"] in ("missing", "unreadable"):
         err("video", f"video {c.video_id} is {v['status']}: {v.get('reason') or ''}".rstrip(": "))
 
@@ -131,14 +139,18 @@ def _check_clip(c: ClipRecord, seen: dict[str, str], videos: dict[str, dict], ad
 def _check_clip_file(ds: Dataset, c: ClipRecord, add: Callable[[Problem], None]) -> None:
     """A cut clip file: how it was written is known, it exists inside the dataset, and it holds
     ``clip_frames`` frames, which are the clip's (unless an edit made the file stale)."""
+
     def err(code: str, msg: str, level: str = "error") -> None:
         add(Problem(level, code, msg, c.clip_id, c.where))
 
     if c.clip_write_mode is not None and c.clip_write_mode not in WRITE_MODES:
         err("clip-write-mode", f"clip_write_mode {c.clip_write_mode!r} is not one of {', '.join(WRITE_MODES)}")
     elif c.clip_write_mode is None:
-        err("clip-write-mode", "clip file written before clip_write_mode was recorded; rerun segment --write-clips",
-            "warning")
+        err(
+            "clip-write-mode",
+            "clip file written before clip_write_mode was recorded; rerun segment --write-clips",
+            "warning",
+        )
     p = (ds.root / str(c.clip_path)).resolve()
     if ds.root.resolve() not in p.parents or not p.is_file():
         err("clip-file", f"clip file {c.clip_path} is missing (or outside the dataset)")
@@ -151,8 +163,11 @@ def _check_clip_file(ds: Dataset, c: ClipRecord, add: Callable[[Problem], None])
     if c.clip_frames is not None and n != c.clip_frames:
         err("clip-frames", f"clip file {c.clip_path} holds {n} frames, clip_frames says {c.clip_frames}")
     elif c.clip_status in ("ok", "clamped") and n != c.end_frame - c.start_frame:
-        err("clip-frames", f"clip file {c.clip_path} holds {n} frames, the clip {c.start_frame}-{c.end_frame} has "
-            f"{c.end_frame - c.start_frame}")
+        err(
+            "clip-frames",
+            f"clip file {c.clip_path} holds {n} frames, the clip {c.start_frame}-{c.end_frame} has "
+            f"{c.end_frame - c.start_frame}",
+        )
 
 
 def _check_overlaps(vid: str, cs: list[ClipRecord], add: Callable[[Problem], None]) -> None:
@@ -164,9 +179,16 @@ def _check_overlaps(vid: str, cs: list[ClipRecord], add: Callable[[Problem], Non
         if a is None or b.end_frame > a.end_frame:
             reach = b
         if a is not None and b.start_frame < a.end_frame:
-            add(Problem("warning", "overlap",
-                        f"clip {b.clip_id} ({b.start_frame}-{b.end_frame}) overlaps "
-                        f"{a.clip_id} ({a.start_frame}-{a.end_frame}) in video {vid}", b.clip_id, b.where))
+            add(
+                Problem(
+                    "warning",
+                    "overlap",
+                    f"clip {b.clip_id} ({b.start_frame}-{b.end_frame}) overlaps "
+                    f"{a.clip_id} ({a.start_frame}-{a.end_frame}) in video {vid}",
+                    b.clip_id,
+                    b.where,
+                )
+            )
 
 
 def stale_problems(ds: Dataset, clips: list[dict[str, Any]]) -> list[tuple[str, str, str, str]]:
@@ -179,12 +201,18 @@ def stale_problems(ds: Dataset, clips: list[dict[str, Any]]) -> list[tuple[str, 
     out = []
     for c in clips:
         if c.get("clip_status") == STALE_CLIP:
-            out.append(("warning", "stale-clip", f"clip {c['clip_id']}: {c.get('clip_reason') or 'frames edited'}",
-                        c["clip_id"]))
+            out.append(
+                (
+                    "warning",
+                    "stale-clip",
+                    f"clip {c['clip_id']}: {c.get('clip_reason') or 'frames edited'}",
+                    c["clip_id"],
+                )
+            )
     feats = ds.root / "features"
     if not feats.is_dir():
         return out
-    
+
     frames = {c["clip_id"]: (c["start_frame"], c["end_frame"]) for c in clips}
     for d in sorted(p for p in feats.iterdir() if p.is_dir()):
         try:
@@ -193,7 +221,13 @@ def stale_problems(ds: Dataset, clips: list[dict[str, Any]]) -> list[tuple[str, 
             continue  # an unreadable store is the feature checks' business
         for cid, r in sorted(ranges.items()):
             if r is not None and cid in frames and tuple(r) != frames[cid]:
-                out.append(("warning", "stale-features",
-                            f"clip {cid}: features/{d.name} were computed from frames {r[0]}-{r[1]}, the clip is now "
-                            f"{frames[cid][0]}-{frames[cid][1]}; rerun extract-features", cid))
+                out.append(
+                    (
+                        "warning",
+                        "stale-features",
+                        f"clip {cid}: features/{d.name} were computed from frames {r[0]}-{r[1]}, the clip is now "
+                        f"{frames[cid][0]}-{frames[cid][1]}; rerun extract-features",
+                        cid,
+                    )
+                )
     return out

@@ -15,6 +15,7 @@ A still frame ``[t]`` or a region with spatial coordinates is not a segment: a l
 error. Times go to the nearest frame boundary at the asked frame rate, else the video's own
 (``V2C_VIDEOS``, ``V2C_FPS``), else 15.
 """
+
 from __future__ import annotations
 
 import csv
@@ -36,15 +37,35 @@ FORMAT = "via"
 HEADER = ("metadata_id", "file_list", "flags", "temporal_coordinates", "spatial_coordinates", "metadata")
 ANCHOR = "FILE1_Z2_XY0"  # VIA 3: an attribute of a temporal segment in a video
 TEXT = 1
-NOT_EXPORTED = ("action/verb/pos_tags (derived; rerun tag-actions)",
-                "end_frame clamping by segment (the annotated end is exported)")
+NOT_EXPORTED = (
+    "action/verb/pos_tags (derived; rerun tag-actions)",
+    "end_frame clamping by segment (the annotated end is exported)",
+)
 ATTRIBUTES = {
-    "1": {"aname": "command", "anchor_id": ANCHOR, "type": TEXT, "desc": "the clip's command", "options": {},
-          "default_option_id": ""},
-    "2": {"aname": "clip_id", "anchor_id": ANCHOR, "type": TEXT, "desc": "v2c-data clip id", "options": {},
-          "default_option_id": ""},
-    "3": {"aname": "split", "anchor_id": ANCHOR, "type": TEXT, "desc": "train / test / …", "options": {},
-          "default_option_id": ""},
+    "1": {
+        "aname": "command",
+        "anchor_id": ANCHOR,
+        "type": TEXT,
+        "desc": "the clip's command",
+        "options": {},
+        "default_option_id": "",
+    },
+    "2": {
+        "aname": "clip_id",
+        "anchor_id": ANCHOR,
+        "type": TEXT,
+        "desc": "v2c-data clip id",
+        "options": {},
+        "default_option_id": "",
+    },
+    "3": {
+        "aname": "split",
+        "anchor_id": ANCHOR,
+        "type": TEXT,
+        "desc": "train / test / …",
+        "options": {},
+        "default_option_id": "",
+    },
 }
 
 
@@ -55,12 +76,15 @@ def export_via(rows: list[dict[str, Any]], out: Path, videos: dict[str, dict[str
     buf = io.StringIO()
     buf.write("# Exported using v2c-data for VGG Image Annotator (VIA 3)\n")
     buf.write("# - temporal coordinate of [1.349,2.741] denotes a temporal segment from 1.349 s to 2.741 s\n")
-    buf.write("# FLAG_ID = {\"RESERVED_FOR_FUTURE\":1}\n")
+    buf.write('# FLAG_ID = {"RESERVED_FOR_FUTURE":1}\n')
     buf.write("# ATTRIBUTE = " + json.dumps(ATTRIBUTES, separators=(",", ":")) + "\n")
     media_of = media_files(sorted(fps), videos)
     buf.write("# V2C_FPS = " + json.dumps(fps, separators=(",", ":")) + "\n")
-    buf.write("# V2C_VIDEOS = " + json.dumps({media_of[v]: {"video_id": v, "fps": fps[v]} for v in fps},
-                                            separators=(",", ":")) + "\n")
+    buf.write(
+        "# V2C_VIDEOS = "
+        + json.dumps({media_of[v]: {"video_id": v, "fps": fps[v]} for v in fps}, separators=(",", ":"))
+        + "\n"
+    )
     buf.write("# CSV_HEADER = " + ",".join(HEADER) + "\n")
     w = csv.writer(buf, lineterminator="\n", quoting=csv.QUOTE_NONNUMERIC)
     views = {vid: i for i, vid in enumerate(fps, start=1)}
@@ -72,8 +96,16 @@ def export_via(rows: list[dict[str, Any]], out: Path, videos: dict[str, dict[str
         meta = {"1": r["command"], "2": r["clip_id"]}
         if r.get("split"):
             meta["3"] = r["split"]
-        w.writerow([f"{views[vid]}_{r['clip_id']}", json.dumps([media]), 0, t, "[]",
-                    json.dumps(meta, separators=(",", ":"), ensure_ascii=False)])
+        w.writerow(
+            [
+                f"{views[vid]}_{r['clip_id']}",
+                json.dumps([media]),
+                0,
+                t,
+                "[]",
+                json.dumps(meta, separators=(",", ":"), ensure_ascii=False),
+            ]
+        )
     return buf.getvalue().encode("utf-8")
 
 
@@ -169,8 +201,9 @@ class _Row:
     text: str = ""
 
 
-def _segments(rows: list[_Row], named: dict[str, Any], rates: dict[str, Any], fps: float | None, name: str,
-              res: ParseResult) -> list[Segment]:
+def _segments(
+    rows: list[_Row], named: dict[str, Any], rates: dict[str, Any], fps: float | None, name: str, res: ParseResult
+) -> list[Segment]:
     """Segments of ``rows``, each file's video and frame rate resolved (:func:`video_of_file`);
     two files that read as one video are refused rather than merged."""
     clip_videos: dict[str, set[str]] = {}
@@ -191,8 +224,10 @@ def _segments(rows: list[_Row], named: dict[str, Any], rates: dict[str, Any], fp
             why = f"file {r.file!r}: no video id ({how})"
         elif len(files_of[vid]) > 1:
             others = [f for f in files_of[vid] if f != r.file]
-            why = (f"files {r.file!r} and {others[0]!r} both read as video {vid} (from {how}): name the videos "
-                   "(a v2c-data export carries them in '# V2C_VIDEOS') instead of merging two videos")
+            why = (
+                f"files {r.file!r} and {others[0]!r} both read as video {vid} (from {how}): name the videos "
+                "(a v2c-data export carries them in '# V2C_VIDEOS') instead of merging two videos"
+            )
         else:
             entry = named.get(r.file) if isinstance(named.get(r.file), dict) else {}
             rate = fps or entry.get("fps") or rates.get(vid) or DEFAULT_FPS
@@ -222,7 +257,7 @@ def _comment(line: str, attrs: dict[str, dict[str, Any]], rates: dict[str, Any],
     if key == "V2C_VIDEOS":
         for f, entry in obj.items():
             if not isinstance(entry, dict) or not isinstance(entry.get("video_id"), str):
-                return f"# V2C_VIDEOS: file {str(f)[:40]}: expected {{\"video_id\": …, \"fps\": …}}"
+                return f'# V2C_VIDEOS: file {str(f)[:40]}: expected {{"video_id": …, "fps": …}}'
             if entry.get("fps") is not None and fps_problem(entry["fps"]):
                 return f"# V2C_VIDEOS: file {str(f)[:40]}: {fps_problem(entry['fps'])}"
         named.update(obj)
@@ -239,9 +274,9 @@ def _comment(line: str, attrs: dict[str, dict[str, Any]], rates: dict[str, Any],
 
 
 def _row_segment(vals: list[str], attrs: dict[str, dict[str, Any]], line: int) -> tuple[_Row | None, str | None]:
-    if len(vals) < len(HEADER) or any(v.strip() for v in vals[len(HEADER):]):
+    if len(vals) < len(HEADER) or any(v.strip() for v in vals[len(HEADER) :]):
         return None, f"expected the {len(HEADER)} VIA columns ({', '.join(HEADER)}), got {len(vals)}"
-    mid, files, _flags, tc, sc, meta = vals[:len(HEADER)]
+    mid, files, _flags, tc, sc, meta = vals[: len(HEADER)]
     try:
         files_l, tc_l, sc_l, meta_d = (json.loads(x) for x in (files, tc, sc, meta))
     except (json.JSONDecodeError, RecursionError):
@@ -251,8 +286,9 @@ def _row_segment(vals: list[str], attrs: dict[str, dict[str, Any]], line: int) -
     if not isinstance(sc_l, list) or sc_l:
         return None, f"metadata {mid[:40]!r} has spatial coordinates: a region, not a temporal segment"
     if not isinstance(tc_l, list) or len(tc_l) != 2:
-        return None, (f"temporal coordinates {tc[:60]} are not [start, end] (a still frame or a region is "
-                      "not a segment)")
+        return None, (
+            f"temporal coordinates {tc[:60]} are not [start, end] (a still frame or a region is not a segment)"
+        )
     if not isinstance(meta_d, dict):
         return None, "metadata is not a JSON object"
     values = {attrs.get(k, {}).get("aname", k): _value(attrs.get(k), v) for k, v in meta_d.items()}

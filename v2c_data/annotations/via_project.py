@@ -19,6 +19,7 @@ copy, the source frame of its first frame. **Import** reads any VIA 3 project: s
 metadata with two times and no region; a file's video from ``v2c``, else its segments' clip
 ids, the Breakfast layout of its name, its name (:func:`.via.video_of_file`).
 """
+
 from __future__ import annotations
 
 import json
@@ -38,19 +39,47 @@ MAX_BYTES = 512 * 2**20
 VIDEO, LOCAL, URL = 4, 1, 2  # VIA's _VIA_FILE_TYPE.VIDEO, _VIA_FILE_LOC.LOCAL / URIHTTP
 TRACK = "clips"
 ATTRIBUTES = {
-    "1": {"aname": "track", "anchor_id": ANCHOR, "type": TEXT, "desc": "one timeline row for the clips",
-          "options": {}, "default_option_id": ""},
-    "2": {"aname": "command", "anchor_id": ANCHOR, "type": TEXT, "desc": "the clip's command", "options": {},
-          "default_option_id": ""},
-    "3": {"aname": "clip_id", "anchor_id": ANCHOR, "type": TEXT, "desc": "v2c-data clip id (leave empty on a new "
-          "segment)", "options": {}, "default_option_id": ""},
-    "4": {"aname": "split", "anchor_id": ANCHOR, "type": TEXT, "desc": "train / test / …", "options": {},
-          "default_option_id": ""},
+    "1": {
+        "aname": "track",
+        "anchor_id": ANCHOR,
+        "type": TEXT,
+        "desc": "one timeline row for the clips",
+        "options": {},
+        "default_option_id": "",
+    },
+    "2": {
+        "aname": "command",
+        "anchor_id": ANCHOR,
+        "type": TEXT,
+        "desc": "the clip's command",
+        "options": {},
+        "default_option_id": "",
+    },
+    "3": {
+        "aname": "clip_id",
+        "anchor_id": ANCHOR,
+        "type": TEXT,
+        "desc": "v2c-data clip id (leave empty on a new segment)",
+        "options": {},
+        "default_option_id": "",
+    },
+    "4": {
+        "aname": "split",
+        "anchor_id": ANCHOR,
+        "type": TEXT,
+        "desc": "train / test / …",
+        "options": {},
+        "default_option_id": "",
+    },
 }
 
 
-def export_via_project(rows: list[dict[str, Any]], videos: dict[str, dict[str, Any]], media_of: dict[str, str],
-                       name: str = "v2c-data clips") -> bytes:
+def export_via_project(
+    rows: list[dict[str, Any]],
+    videos: dict[str, dict[str, Any]],
+    media_of: dict[str, str],
+    name: str = "v2c-data clips",
+) -> bytes:
     """The VIA 3 project JSON of ``rows`` (clips.parquet rows).
 
     ``videos``: video id -> ``{fps, media_url?, path?, frame_offset?}`` (a playable copy's
@@ -62,8 +91,7 @@ def export_via_project(rows: list[dict[str, Any]], videos: dict[str, dict[str, A
         v = videos.get(vid, {})
         fid = str(i)
         url = v.get("media_url")
-        file[fid] = {"fid": fid, "fname": media_of[vid], "type": VIDEO, "loc": URL if url else LOCAL,
-                     "src": url or ""}
+        file[fid] = {"fid": fid, "fname": media_of[vid], "type": VIDEO, "loc": URL if url else LOCAL, "src": url or ""}
         view[fid] = {"fid_list": [fid]}
         fps = float(v.get("fps") or DEFAULT_FPS)
         v2c[fid] = {"video_id": vid, "fps": fps, "frame_offset": int(v.get("frame_offset") or 0)}
@@ -71,21 +99,41 @@ def export_via_project(rows: list[dict[str, Any]], videos: dict[str, dict[str, A
     for r in sorted(rows, key=lambda r: (r["video_id"], r["start_frame"], r["clip_id"])):
         fid = fid_of[r["video_id"]]
         fps, off = v2c[fid]["fps"], v2c[fid]["frame_offset"]
-        z = [float(frame_to_seconds(int(r["start_frame"]) - off, fps)), float(frame_to_seconds(annotated_end(r) - off, fps))]
+        z = [
+            float(frame_to_seconds(int(r["start_frame"]) - off, fps)),
+            float(frame_to_seconds(annotated_end(r) - off, fps)),
+        ]
         av = {"1": TRACK, "2": r["command"], "3": r["clip_id"]}
         if r.get("split"):
             av["4"] = r["split"]
         meta[f"{fid}_{r['clip_id']}"] = {"vid": fid, "flg": 0, "z": z, "xy": [], "av": av}
     doc = {
-        "project": {"pid": "__VIA_PROJECT_ID__", "rev": "__VIA_PROJECT_REV_ID__",
-                    "rev_timestamp": "__VIA_PROJECT_REV_TIMESTAMP__", "pname": name,
-                    "creator": "v2c-data, for VGG Image Annotator (http://www.robots.ox.ac.uk/~vgg/software/via)",
-                    "created": 0, "data_format_version": "3.1.1", "vid_list": list(view)},
-        "config": {"file": {"loc_prefix": {"1": "", "2": "", "3": "", "4": ""}},
-                   "ui": {"file_content_align": "center", "file_metadata_editor_visible": True,
-                          "spatial_metadata_editor_visible": True, "temporal_segment_metadata_editor_visible": True,
-                          "spatial_region_label_attribute_id": "", "gtimeline_visible_row_count": "4"}},
-        "attribute": ATTRIBUTES, "file": file, "view": view, "metadata": meta, "v2c": v2c,
+        "project": {
+            "pid": "__VIA_PROJECT_ID__",
+            "rev": "__VIA_PROJECT_REV_ID__",
+            "rev_timestamp": "__VIA_PROJECT_REV_TIMESTAMP__",
+            "pname": name,
+            "creator": "v2c-data, for VGG Image Annotator (http://www.robots.ox.ac.uk/~vgg/software/via)",
+            "created": 0,
+            "data_format_version": "3.1.1",
+            "vid_list": list(view),
+        },
+        "config": {
+            "file": {"loc_prefix": {"1": "", "2": "", "3": "", "4": ""}},
+            "ui": {
+                "file_content_align": "center",
+                "file_metadata_editor_visible": True,
+                "spatial_metadata_editor_visible": True,
+                "temporal_segment_metadata_editor_visible": True,
+                "spatial_region_label_attribute_id": "",
+                "gtimeline_visible_row_count": "4",
+            },
+        },
+        "attribute": ATTRIBUTES,
+        "file": file,
+        "view": view,
+        "metadata": meta,
+        "v2c": v2c,
     }
     return (json.dumps(doc, indent=1, ensure_ascii=False) + "\n").encode("utf-8")
 
@@ -96,8 +144,9 @@ def _decode(data: bytes) -> Any:
     except UnicodeDecodeError as e:
         raise DocumentProblem(f"not valid UTF-8 (byte {e.start + 1})") from e
     except (json.JSONDecodeError, RecursionError) as e:
-        raise DocumentProblem(f"not valid JSON: {getattr(e, 'msg', 'nested too deeply')}",
-                              getattr(e, "lineno", None)) from e
+        raise DocumentProblem(
+            f"not valid JSON: {getattr(e, 'msg', 'nested too deeply')}", getattr(e, "lineno", None)
+        ) from e
 
 
 def parse_via_project(path: str | os.PathLike, split: str | None = None, fps: float | None = None) -> ParseResult:
@@ -182,8 +231,17 @@ def parse_via_project(path: str | os.PathLike, split: str | None = None, fps: fl
             res.problems.append((Location(name), f"{where}: {why}"))
             continue
         cid, sp = values.get("clip_id"), values.get("split")
-        segs.append(Segment(vid, start, end, command, clip_id=cid if isinstance(cid, str) and cid else None,
-                            split=sp if isinstance(sp, str) and sp else None, where=where))
+        segs.append(
+            Segment(
+                vid,
+                start,
+                end,
+                command,
+                clip_id=cid if isinstance(cid, str) and cid else None,
+                split=sp if isinstance(sp, str) and sp else None,
+                where=where,
+            )
+        )
     segments_to_records(segs, FORMAT, name, split, res)
     return res
 
@@ -199,5 +257,6 @@ def parse_via_any(path: str | os.PathLike, split: str | None = None, fps: float 
     return (parse_via_project if head.startswith(b"{") else parse_via)(path, split, fps)
 
 
-ANNOTATION_FORMATS = (tool_format("via", parse_via_any,
-                                  "VIA 3 project JSON (Project → Save) or its temporal-segment CSV export (--fps)"),)
+ANNOTATION_FORMATS = (
+    tool_format("via", parse_via_any, "VIA 3 project JSON (Project → Save) or its temporal-segment CSV export (--fps)"),
+)

@@ -24,6 +24,7 @@ the same clips.
 >>> w.flush(); sorted(w.done)
 ['v_1', 'v_2']
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -39,18 +40,18 @@ from .store import FeatureWriter
 @dataclass(eq=False)
 class _VideoState:
     plan: VideoPlan
-    pending: list[ClipPlan]          # clips not written or failed yet, in ``need`` order
+    pending: list[ClipPlan]  # clips not written or failed yet, in ``need`` order
     feats: np.ndarray | None = None  # (len(unique), dim), allocated on the first features
-    have: np.ndarray | None = None   # which positions have features
-    computed: int = 0                # positions with features
+    have: np.ndarray | None = None  # which positions have features
+    computed: int = 0  # positions with features
     end: VideoEnd | None = None
 
 
 @dataclass
 class AssemblerCounts:
-    computed: int = 0                # clips written
+    computed: int = 0  # clips written
     failed: dict[str, str] = field(default_factory=dict)
-    frames_computed: int = 0         # distinct frames with features (+1 for the padding frame)
+    frames_computed: int = 0  # distinct frames with features (+1 for the padding frame)
     frames_decoded: int = 0
 
 
@@ -61,8 +62,15 @@ class ClipAssembler:
     the padding feature (:meth:`set_padding`) before they can be written.
     """
 
-    def __init__(self, writer: FeatureWriter, videos: list[VideoPlan], *, frames: int, dim: int,
-                 progress: ProgressFn | None = None):
+    def __init__(
+        self,
+        writer: FeatureWriter,
+        videos: list[VideoPlan],
+        *,
+        frames: int,
+        dim: int,
+        progress: ProgressFn | None = None,
+    ):
         self.writer, self.n, self.dim = writer, frames, dim
         self.videos = {v.no: _VideoState(v, list(v.clips)) for v in videos}
         self.counts = AssemblerCounts()
@@ -170,7 +178,7 @@ class ClipAssembler:
         feat[: c.sample.real] = v.feats[c.pos]
         if c.sample.real < self.n:
             assert self.pad is not None
-            feat[c.sample.real:] = self.pad
+            feat[c.sample.real :] = self.pad
         self.writer.add(c.clip_id, feat, c.sample.real, frame_range=(c.start, c.end))
         self.counts.computed += 1
 
@@ -182,6 +190,8 @@ class ClipAssembler:
             return f"video unreadable: {err}"
         first_missing = int(unique[delivered]) if delivered < len(unique) else c.end
         why = f" ({err})" if err else ""
-        return (f"clip frames [{c.start}, {c.end}) run past the end of {v.plan.path.name}: decoding stopped at frame "
-                f"{v.end.decoded}{why}, sampled frame {first_missing} is needed; run segment to clamp clips "
-                "to the decodable frames")
+        return (
+            f"clip frames [{c.start}, {c.end}) run past the end of {v.plan.path.name}: decoding stopped at frame "
+            f"{v.end.decoded}{why}, sampled frame {first_missing} is needed; run segment to clamp clips "
+            "to the decodable frames"
+        )

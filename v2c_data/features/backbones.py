@@ -28,6 +28,7 @@ Whatever is used is recorded as ``{"name", "sha256", ...}`` with the features.
 >>> b.weights["name"], b.dim
 ('none', 2048)
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -52,8 +53,12 @@ IMAGENET_MEAN_RGB = (0.485, 0.456, 0.406)
 IMAGENET_STD_RGB = (0.229, 0.224, 0.225)
 
 #: A typed warning (see :mod:`v2c_data.notices`): front ends show it loudly by its severity.
-RANDOM_WARNING = Notice("--weights none: the CNN is RANDOMLY INITIALISED; these features mean nothing "
-                        "and are for tests and benchmarks only", code="random-weights", severity="danger")
+RANDOM_WARNING = Notice(
+    "--weights none: the CNN is RANDOMLY INITIALISED; these features mean nothing "
+    "and are for tests and benchmarks only",
+    code="random-weights",
+    severity="danger",
+)
 
 
 @dataclass(frozen=True)
@@ -71,12 +76,23 @@ class BackboneSpec:
 
 
 SPECS: dict[str, BackboneSpec] = {
-    "resnet50": BackboneSpec("resnet50", "avgpool (pool5, after the last bottleneck), flattened", 2048,
-                             (224, 224), head_prefixes=("fc.",)),
-    "vgg16": BackboneSpec("vgg16", "fc2 (classifier[3]) after its ReLU (classifier[4])", 4096,
-                          (224, 224), head_prefixes=("classifier.6.",)),
-    "inception_v3": BackboneSpec("inception_v3", "avgpool (global pool before fc), flattened", 2048,
-                                 (299, 299), head_prefixes=("fc.", "AuxLogits.")),
+    "resnet50": BackboneSpec(
+        "resnet50", "avgpool (pool5, after the last bottleneck), flattened", 2048, (224, 224), head_prefixes=("fc.",)
+    ),
+    "vgg16": BackboneSpec(
+        "vgg16",
+        "fc2 (classifier[3]) after its ReLU (classifier[4])",
+        4096,
+        (224, 224),
+        head_prefixes=("classifier.6.",),
+    ),
+    "inception_v3": BackboneSpec(
+        "inception_v3",
+        "avgpool (global pool before fc), flattened",
+        2048,
+        (299, 299),
+        head_prefixes=("fc.", "AuxLogits."),
+    ),
 }
 
 
@@ -147,8 +163,9 @@ def checkpoint_dir() -> Path:
     return Path(torch.hub.get_dir()) / "checkpoints"
 
 
-def resolve_weights(cnn: str, weights: str | os.PathLike = "imagenet", *, download: bool | None = None,
-                    seed: int = 0) -> WeightsChoice:
+def resolve_weights(
+    cnn: str, weights: str | os.PathLike = "imagenet", *, download: bool | None = None, seed: int = 0
+) -> WeightsChoice:
     """Find (and, for torchvision weights, fetch once) the weights a run will use.
 
     ``download=None`` means: download unless the environment variable ``V2C_OFFLINE`` is
@@ -166,8 +183,10 @@ def resolve_weights(cnn: str, weights: str | os.PathLike = "imagenet", *, downlo
     if tv_name is None:
         p = Path(w).expanduser()
         if not p.is_file():
-            raise ConfigError(f"weights {w!r}: no such file; use imagenet, none, one of torchvision's "
-                              f"{spec.cnn} weights ({', '.join(names)}), or the path of a state dict")
+            raise ConfigError(
+                f"weights {w!r}: no such file; use imagenet, none, one of torchvision's "
+                f"{spec.cnn} weights ({', '.join(names)}), or the path of a state dict"
+            )
         return WeightsChoice("file", p.name, path=p.resolve(), sha256=sha256_file(p))
     member = enum[tv_name]
     url = member.url
@@ -176,20 +195,26 @@ def resolve_weights(cnn: str, weights: str | os.PathLike = "imagenet", *, downlo
         if download is None:
             download = not os.environ.get("V2C_OFFLINE")
         if not download:
-            raise FeatureError(_offline_message(spec.cnn, f"{type(member).__name__}.{tv_name}", url, dst,
-                                                "downloads are disabled (V2C_OFFLINE)"))
+            raise FeatureError(
+                _offline_message(
+                    spec.cnn, f"{type(member).__name__}.{tv_name}", url, dst, "downloads are disabled (V2C_OFFLINE)"
+                )
+            )
         _download(spec.cnn, f"{type(member).__name__}.{tv_name}", url, dst)
-    return WeightsChoice("torchvision", f"{type(member).__name__}.{tv_name}", path=dst, url=url,
-                         sha256=sha256_file(dst))
+    return WeightsChoice(
+        "torchvision", f"{type(member).__name__}.{tv_name}", path=dst, url=url, sha256=sha256_file(dst)
+    )
 
 
 def _offline_message(cnn: str, name: str, url: str, dst: Path, why: str) -> str:
-    return (f"{name} weights are not on this machine and cannot be downloaded ({why}).\n"
-            f"  Either copy {dst.name} (from {url}, or from ~/.cache/torch/hub/checkpoints/ of a connected "
-            f"machine after `python -c \"import torchvision; torchvision.models.{cnn}(weights='{name.rsplit('.', 1)[-1]}')\"`) "
-            f"to {dst}\n"
-            f"  or give the weights as a file, /path/to/{dst.name} (any state dict of torchvision's {cnn}),\n"
-            f"  or weights 'none' for a smoke test (random features that mean nothing).")
+    return (
+        f"{name} weights are not on this machine and cannot be downloaded ({why}).\n"
+        f"  Either copy {dst.name} (from {url}, or from ~/.cache/torch/hub/checkpoints/ of a connected "
+        f"machine after `python -c \"import torchvision; torchvision.models.{cnn}(weights='{name.rsplit('.', 1)[-1]}')\"`) "
+        f"to {dst}\n"
+        f"  or give the weights as a file, /path/to/{dst.name} (any state dict of torchvision's {cnn}),\n"
+        f"  or weights 'none' for a smoke test (random features that mean nothing)."
+    )
 
 
 def _download(cnn: str, name: str, url: str, dst: Path) -> None:
@@ -258,8 +283,11 @@ def build_backbone(cnn: str, choice: WeightsChoice) -> Backbone:
         expected = model.state_dict()
         # Files saved before PyTorch 0.4.1 lack BatchNorm's num_batches_tracked; torchvision
         # loads them anyway (the buffer is not used in eval mode), so must we.
-        missing = [k for k in expected if k not in sd and not k.startswith(spec.head_prefixes)
-                   and not k.endswith("num_batches_tracked")]
+        missing = [
+            k
+            for k in expected
+            if k not in sd and not k.startswith(spec.head_prefixes) and not k.endswith("num_batches_tracked")
+        ]
         unexpected = [k for k in sd if k not in expected]
         wrong = [k for k in expected if k in sd and tuple(sd[k].shape) != tuple(expected[k].shape)]
         if missing or unexpected or wrong:
@@ -269,16 +297,30 @@ def build_backbone(cnn: str, choice: WeightsChoice) -> Backbone:
                     parts.append(f"{len(keys)} {what} ({', '.join(keys[:4])}{', ...' if len(keys) > 4 else ''})")
             raise FeatureError(f"{choice.path}: not a state dict of torchvision's {cnn}: " + "; ".join(parts))
         model.load_state_dict(sd, strict=False)
-    return Backbone(name=cnn, module=_cut(cnn, model), dim=spec.dim, input_size=spec.input_size,
-                    mean=spec.mean, std=spec.std, layer=spec.layer, weights=choice.describe())
+    return Backbone(
+        name=cnn,
+        module=_cut(cnn, model),
+        dim=spec.dim,
+        input_size=spec.input_size,
+        mean=spec.mean,
+        std=spec.std,
+        layer=spec.layer,
+        weights=choice.describe(),
+    )
 
 
 def _default_warn(msg: str) -> None:
     warnings.warn(msg, UserWarning, stacklevel=3)
 
 
-def load_backbone(cnn: str = "resnet50", weights: str | os.PathLike = "imagenet", *, download: bool | None = None,
-                  seed: int = 0, warn: Callable[[str], None] | None = None) -> Backbone:
+def load_backbone(
+    cnn: str = "resnet50",
+    weights: str | os.PathLike = "imagenet",
+    *,
+    download: bool | None = None,
+    seed: int = 0,
+    warn: Callable[[str], None] | None = None,
+) -> Backbone:
     """Resolve the weights and build the backbone in one call (see the module docs).
 
     With ``weights="none"`` a loud warning goes to ``warn`` (default: ``warnings.warn``).

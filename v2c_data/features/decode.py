@@ -21,6 +21,7 @@ the clips' failure reasons. Anything else (a bug) propagates.
 >>> [(type(m).__name__, m.start, len(m.frames)) for m in msgs[:-1]], msgs[-1]
 ([('Frames', 0, 2), ('Frames', 2, 1)], VideoEnd(video=0, decoded=5, delivered=3, error=None))
 """
+
 from __future__ import annotations
 
 import os
@@ -71,8 +72,9 @@ class DecodeCrash:
     error: BaseException
 
 
-def decode_video(video: int, path: str | os.PathLike, unique: np.ndarray, *, chunk: int = CHUNK,
-                 stop: threading.Event | None = None) -> Iterator[Frames | VideoEnd]:
+def decode_video(
+    video: int, path: str | os.PathLike, unique: np.ndarray, *, chunk: int = CHUNK, stop: threading.Event | None = None
+) -> Iterator[Frames | VideoEnd]:
     """Decode ``path`` once and yield its sampled frames ``unique`` (sorted) in order.
 
     Chunks hold at most ``chunk`` frames of one size; the last message is a

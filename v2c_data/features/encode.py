@@ -5,6 +5,7 @@ frame size, at most ``batch_size`` per batch; the padding feature is the mean fr
 CNN's input size through the same encoder (:func:`padding_feature`). :class:`ModelSource`
 says how to build the backbone where the encoder runs (a Ray actor builds its own).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -23,8 +24,13 @@ from .decode import padding_frame
 DEVICES = ("auto", "cpu", "cuda")
 
 
-def preprocess(frames_rgb: np.ndarray | torch.Tensor, input_size: tuple[int, int],
-               mean: Sequence[float], std: Sequence[float], device: str | torch.device = "cpu") -> torch.Tensor:
+def preprocess(
+    frames_rgb: np.ndarray | torch.Tensor,
+    input_size: tuple[int, int],
+    mean: Sequence[float],
+    std: Sequence[float],
+    device: str | torch.device = "cpu",
+) -> torch.Tensor:
     """``(N, H, W, 3)`` uint8 RGB frames → ``(N, 3, h, w)`` float32 CNN input.
 
     The whole frame is resized to ``input_size`` (aspect ratio not kept, nothing cropped)
@@ -139,6 +145,7 @@ class FrameEncoder:
                 def result() -> np.ndarray:
                     ev.synchronize()
                     return out.numpy()
+
                 return result
             arr = y.numpy()
             return lambda: arr

@@ -43,6 +43,7 @@ and the rest goes on.
 >>> extract_features(d + "/ds", cnn=tiny, frames=4, videos=s.flat_root).nothing_to_do
 True
 """
+
 from __future__ import annotations
 
 import os
@@ -70,8 +71,18 @@ from .local_runner import LocalPipeline
 from .plan import ExtractPlan, plan_extraction
 from .store import FeatureWriter, features_dir, store_lock
 
-__all__ = ["extract_features", "ExtractResult", "clip_frames", "clip_input", "default_feature_name", "preprocess",
-           "PRECISIONS", "DEVICES", "DTYPES", "RUNNERS"]
+__all__ = [
+    "extract_features",
+    "ExtractResult",
+    "clip_frames",
+    "clip_input",
+    "default_feature_name",
+    "preprocess",
+    "PRECISIONS",
+    "DEVICES",
+    "DTYPES",
+    "RUNNERS",
+]
 
 PRECISIONS = PRECISION_CHOICES  # auto, fp32, bf16, fp16 (see v2c_data.hardware)
 DTYPES = ("float32", "float16")
@@ -80,8 +91,10 @@ RUNNERS = ("local", "ray")
 
 # -- public helpers: what the CNN is fed -------------------------------------------------
 
-def clip_frames(path: str | os.PathLike, start: int, end: int, frames: int = 30,
-                mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR) -> tuple[np.ndarray, np.ndarray]:
+
+def clip_frames(
+    path: str | os.PathLike, start: int, end: int, frames: int = 30, mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR
+) -> tuple[np.ndarray, np.ndarray]:
     """The ``(frames, H, W, 3)`` uint8 RGB frames a clip feeds the CNN, and its mask.
 
     Sampled with the shared rule, padded at the end with the mean frame. Raises
@@ -95,8 +108,14 @@ def clip_frames(path: str | os.PathLike, start: int, end: int, frames: int = 30,
     return out, sample.mask
 
 
-def clip_input(path: str | os.PathLike, start: int, end: int, backbone: Backbone, frames: int = 30,
-               mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR) -> tuple[torch.Tensor, np.ndarray]:
+def clip_input(
+    path: str | os.PathLike,
+    start: int,
+    end: int,
+    backbone: Backbone,
+    frames: int = 30,
+    mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR,
+) -> tuple[torch.Tensor, np.ndarray]:
     """The preprocessed ``(frames, 3, h, w)`` batch of one clip (what extraction feeds the CNN)."""
     rgb, mask = clip_frames(path, start, end, frames, mean_bgr)
     return preprocess(rgb, backbone.input_size, backbone.mean, backbone.std), mask
@@ -104,21 +123,22 @@ def clip_input(path: str | os.PathLike, start: int, end: int, backbone: Backbone
 
 # -- results ------------------------------------------------------------------------------
 
+
 @dataclass
 class ExtractResult:
     """What a run did. ``ok`` is False when any clip of the store has no features."""
 
     name: str
     directory: Path
-    clips_total: int = 0       # clips considered
-    already_done: int = 0      # had features before this run
-    computed: int = 0          # written by this run
+    clips_total: int = 0  # clips considered
+    already_done: int = 0  # had features before this run
+    computed: int = 0  # written by this run
     failed: dict[str, str] = field(default_factory=dict)  # failed in this run: clip id -> reason
-    failed_earlier: int = 0    # failures kept from earlier runs (not retried)
-    frames_computed: int = 0   # frames through the CNN (shared frames and padding count once)
+    failed_earlier: int = 0  # failures kept from earlier runs (not retried)
+    frames_computed: int = 0  # frames through the CNN (shared frames and padding count once)
     frames_decoded: int = 0
-    seconds: float = 0.0       # pipeline time, after the model is built
-    waited_s: float = 0.0      # of which the CNN side waited for decoded frames
+    seconds: float = 0.0  # pipeline time, after the model is built
+    waited_s: float = 0.0  # of which the CNN side waited for decoded frames
     nothing_to_do: bool = False
     device: str = "cpu"
     precision: PrecisionChoice | None = None  # what ran, and why (auto or asked for)
@@ -138,8 +158,14 @@ class ExtractResult:
         return not self.failed and not self.failed_earlier
 
 
-def default_feature_name(cnn: str, weights_label: str = "", frames: int = 30, precision: str = "fp32",
-                         dtype: str = "float32", mean_bgr: Sequence[int] = IMAGENET_MEAN_BGR) -> str:
+def default_feature_name(
+    cnn: str,
+    weights_label: str = "",
+    frames: int = 30,
+    precision: str = "fp32",
+    dtype: str = "float32",
+    mean_bgr: Sequence[int] = IMAGENET_MEAN_BGR,
+) -> str:
     """A store name that differs whenever a setting that changes the features differs.
 
     >>> default_feature_name("resnet50")
@@ -163,17 +189,37 @@ def default_feature_name(cnn: str, weights_label: str = "", frames: int = 30, pr
 
 # -- the run --------------------------------------------------------------------------------
 
-def extract_features(dataset: Dataset | str | os.PathLike, cnn: str | Backbone = "resnet50", *,
-                     weights: str | os.PathLike = "imagenet", frames: int = 30, batch_size: int | None = None,
-                     precision: str = "fp32", device: str = "auto", dtype: str = "float32",
-                     name: str | None = None, videos: str | os.PathLike | None = None, layout: str = "auto",
-                     stereo_channel: str = "ch0", workers: int | None = None,
-                     mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR, clips: Sequence[str] | None = None,
-                     retry_failed: bool = False, shard_size: int = 256, flush_seconds: float = 30.0,
-                     seed: int = 0, download: bool | None = None, runner: str = "local",
-                     ray_address: str | None = None, decode_workers: int | None = None,
-                     cnn_workers: int | None = None, progress: ProgressFn | None = None,
-                     warn: Callable[[str], None] | None = None, hardware: Capabilities | None = None) -> ExtractResult:
+
+def extract_features(
+    dataset: Dataset | str | os.PathLike,
+    cnn: str | Backbone = "resnet50",
+    *,
+    weights: str | os.PathLike = "imagenet",
+    frames: int = 30,
+    batch_size: int | None = None,
+    precision: str = "fp32",
+    device: str = "auto",
+    dtype: str = "float32",
+    name: str | None = None,
+    videos: str | os.PathLike | None = None,
+    layout: str = "auto",
+    stereo_channel: str = "ch0",
+    workers: int | None = None,
+    mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR,
+    clips: Sequence[str] | None = None,
+    retry_failed: bool = False,
+    shard_size: int = 256,
+    flush_seconds: float = 30.0,
+    seed: int = 0,
+    download: bool | None = None,
+    runner: str = "local",
+    ray_address: str | None = None,
+    decode_workers: int | None = None,
+    cnn_workers: int | None = None,
+    progress: ProgressFn | None = None,
+    warn: Callable[[str], None] | None = None,
+    hardware: Capabilities | None = None,
+) -> ExtractResult:
     """Extract ``frames`` CNN features per clip of ``dataset`` into ``features/<name>/``.
 
     ``cnn``: resnet50, vgg16, inception_v3 (see :mod:`v2c_data.features.backbones`), or a
@@ -217,17 +263,27 @@ def extract_features(dataset: Dataset | str | os.PathLike, cnn: str | Backbone =
     name = name or default_feature_name(model.cnn, model.label, frames, precision, dtype, mean_bgr)
     settings = _feature_settings(model, frames, precision, mean_bgr)
     settings["precision_choice"] = pchoice.to_json()  # provenance, not a guarded setting (store._STATE_KEYS)
-    result = ExtractResult(name=name, directory=features_dir(ds, name), device=str(dev), precision=pchoice,
-                           warnings=warnings_seen)
-    run = _RunSettings(dev, precision, frames, batch_size, workers, mean_bgr, runner, ray_address, decode_workers,
-                       cnn_workers)
+    result = ExtractResult(
+        name=name, directory=features_dir(ds, name), device=str(dev), precision=pchoice, warnings=warnings_seen
+    )
+    run = _RunSettings(
+        dev, precision, frames, batch_size, workers, mean_bgr, runner, ray_address, decode_workers, cnn_workers
+    )
     try:
         result.directory.mkdir(parents=True, exist_ok=True)
         with store_lock(result.directory):
             writer = FeatureWriter(ds, name, settings, dtype=dtype, shard_size=shard_size, flush_seconds=flush_seconds)
             result.settings = writer.meta
-            plan = plan_extraction(ds, writer, frames, only=clips, retry_failed=retry_failed, videos=videos,
-                                   layout=layout, stereo_channel=stereo_channel)
+            plan = plan_extraction(
+                ds,
+                writer,
+                frames,
+                only=clips,
+                retry_failed=retry_failed,
+                videos=videos,
+                layout=layout,
+                stereo_channel=stereo_channel,
+            )
             _run(writer, plan, model, run, result, progress)
     finally:
         if runner == "ray":
@@ -235,8 +291,9 @@ def extract_features(dataset: Dataset | str | os.PathLike, cnn: str | Backbone =
     return result
 
 
-def _check_options(*, frames: int, dtype: str, layout: str, mean_bgr: Sequence[int],
-                   runner: str) -> tuple[int, int, int]:
+def _check_options(
+    *, frames: int, dtype: str, layout: str, mean_bgr: Sequence[int], runner: str
+) -> tuple[int, int, int]:
     """Refuse impossible options before any work; returns the mean colour as three ints."""
     if frames < 1:
         raise ConfigError("frames must be at least 1")
@@ -266,9 +323,11 @@ def _batch_and_workers(device_type: str, batch_size: int | None, workers: int | 
 
 def _collecting(seen: list[str], warn: Callable[[str], None]) -> Callable[[str], None]:
     """A warn function that also keeps the warnings for the result."""
+
     def say(msg: str) -> None:
         seen.append(msg)
         warn(msg)
+
     return say
 
 
@@ -285,8 +344,9 @@ class _Model:
     std: tuple[float, ...]
 
 
-def _model(cnn: str | Backbone, weights: str | os.PathLike, *, download: bool | None, seed: int,
-           say: Callable[[str], None]) -> _Model:
+def _model(
+    cnn: str | Backbone, weights: str | os.PathLike, *, download: bool | None, seed: int, say: Callable[[str], None]
+) -> _Model:
     """Resolve the weights first (cheap): they are part of the settings that name and guard the store."""
     if isinstance(cnn, Backbone):
         b_settings = cnn.settings()
@@ -300,8 +360,9 @@ def _model(cnn: str | Backbone, weights: str | os.PathLike, *, download: bool | 
     b_settings = {"model": spec.cnn, "layer": spec.layer, "dim": spec.dim, "weights": choice.describe()}
     if choice.kind == "none":
         say(RANDOM_WARNING)
-    return _Model(ModelSource(spec.cnn, choice=choice), b_settings, choice.label, spec.cnn, spec.input_size, spec.mean,
-                  spec.std)
+    return _Model(
+        ModelSource(spec.cnn, choice=choice), b_settings, choice.label, spec.cnn, spec.input_size, spec.mean, spec.std
+    )
 
 
 def _feature_settings(model: _Model, frames: int, precision: str, mean_bgr: tuple[int, int, int]) -> dict[str, Any]:
@@ -313,14 +374,14 @@ def _feature_settings(model: _Model, frames: int, precision: str, mean_bgr: tupl
         "preprocessing": {
             "input_size": list(model.input_size),
             "resize": "whole frame to input_size (aspect not kept, no crop), bilinear with antialias "
-                      "(torch interpolate = torchvision Resize(antialias=True))",
+            "(torch interpolate = torchvision Resize(antialias=True))",
             "color": "RGB (converted from the decoder's BGR)",
             "scale": "1/255",
             "mean": list(model.mean),
             "std": list(model.std),
         },
         "sampling": "v2c_data.sampling: centres of n equal bins of [start, end), end exclusive; "
-                    "short clips keep every frame",
+        "short clips keep every frame",
         "padding": {"mean_bgr": list(mean_bgr), "where": "end", "mask": "real_frames"},
     }
 
@@ -341,11 +402,20 @@ class _RunSettings:
     cnn_workers: int | None
 
 
-def _run(writer: FeatureWriter, plan: ExtractPlan, model: _Model, run: _RunSettings, result: ExtractResult,
-         progress: ProgressFn | None) -> None:
+def _run(
+    writer: FeatureWriter,
+    plan: ExtractPlan,
+    model: _Model,
+    run: _RunSettings,
+    result: ExtractResult,
+    progress: ProgressFn | None,
+) -> None:
     """Compute the planned clips into ``writer``'s store with the chosen runner."""
-    result.clips_total, result.already_done, result.failed_earlier = (plan.clips_total, plan.already_done,
-                                                                      plan.failed_earlier)
+    result.clips_total, result.already_done, result.failed_earlier = (
+        plan.clips_total,
+        plan.already_done,
+        plan.failed_earlier,
+    )
     if not plan.todo:
         result.nothing_to_do = True
         if not writer.meta.get("complete"):
@@ -359,9 +429,17 @@ def _run(writer: FeatureWriter, plan: ExtractPlan, model: _Model, run: _RunSetti
 
             t0 = time.monotonic()  # the actors build the CNN inside the run: counted
             asm.start(plan.todo)
-            RayExtraction(plan, asm, model.source, device=run.device, precision=run.precision,
-                          batch_size=run.batch_size, mean_bgr=run.mean_bgr, decode_workers=run.decode_workers,
-                          cnn_workers=run.cnn_workers).run()
+            RayExtraction(
+                plan,
+                asm,
+                model.source,
+                device=run.device,
+                precision=run.precision,
+                batch_size=run.batch_size,
+                mean_bgr=run.mean_bgr,
+                decode_workers=run.decode_workers,
+                cnn_workers=run.cnn_workers,
+            ).run()
         else:
             encoder = FrameEncoder(model.source.build(), run.device, run.precision)
             t0 = time.monotonic()

@@ -19,6 +19,7 @@ Resumable like extraction: an interrupted import continues, a finished one does 
 >>> r.imported, r.frames, r.dim, r.real_frames["P03_cam01_P03_coffee_1"]
 (1, 5, 8, 3)
 """
+
 from __future__ import annotations
 
 import os
@@ -72,8 +73,10 @@ def _peek(path: Path) -> tuple[tuple[int, ...], np.dtype]:
 
 def _check_dtype(path: Path, dtype: np.dtype) -> None:
     if dtype.hasobject:
-        raise FeatureError(f"{path}: holds Python objects (dtype {dtype}); only numeric arrays are accepted, "
-                           "pickled data is never loaded")
+        raise FeatureError(
+            f"{path}: holds Python objects (dtype {dtype}); only numeric arrays are accepted, "
+            "pickled data is never loaded"
+        )
     if dtype.fields is not None or dtype.kind not in "fiu":
         raise FeatureError(f"{path}: dtype {dtype} is not numeric (expected float or integer features)")
 
@@ -95,24 +98,36 @@ def _common_shape(files: list[Path], frames: int | None) -> tuple[int, int]:
     fitting = [sh for sh in counts if frames is None or sh[0] == frames]
     if not fitting:  # e.g. transposed (2048, 30) arrays throughout
         sh = counts.most_common(1)[0][0]
-        raise FeatureError(f"{files[0].parent}: arrays of shape {sh[0]}, expected {frames} frames first "
-                           f"(the released features are (30, 2048)); give the right frames if this is intended")
+        raise FeatureError(
+            f"{files[0].parent}: arrays of shape {sh[0]}, expected {frames} frames first "
+            f"(the released features are (30, 2048)); give the right frames if this is intended"
+        )
     ref = max(fitting, key=lambda sh: counts[sh])
     odd = [p for p in files if shapes[p] != ref]
     if odd:
         shown = ", ".join(f"{p.name} {shapes[p]}" for p in odd[:5]) + (", ..." if len(odd) > 5 else "")
-        raise FeatureError(f"{odd[0]}: shape {shapes[odd[0]]} differs from {ref} of the other "
-                           f"{len(files) - len(odd)} file(s); all clips must have the same (frames, dim) "
-                           f"({len(odd)} differ: {shown})")
+        raise FeatureError(
+            f"{odd[0]}: shape {shapes[odd[0]]} differs from {ref} of the other "
+            f"{len(files) - len(odd)} file(s); all clips must have the same (frames, dim) "
+            f"({len(odd)} differ: {shown})"
+        )
     if ref[0] < 1 or ref[1] < 1:
         raise FeatureError(f"{files[0]}: empty feature array {ref}")
     return ref[0], ref[1]
 
 
-def import_npy_features(dataset: Dataset | str | os.PathLike, source: str | os.PathLike, *,
-                        name: str = "resnet50-released", fmt: str = "npy-per-clip", skip_unknown: bool = False,
-                        dtype: str = "float32", model: str = "resnet50 (released features)",
-                        frames: int | None = 30, progress: ProgressFn | None = None) -> ImportFeaturesResult:
+def import_npy_features(
+    dataset: Dataset | str | os.PathLike,
+    source: str | os.PathLike,
+    *,
+    name: str = "resnet50-released",
+    fmt: str = "npy-per-clip",
+    skip_unknown: bool = False,
+    dtype: str = "float32",
+    model: str = "resnet50 (released features)",
+    frames: int | None = 30,
+    progress: ProgressFn | None = None,
+) -> ImportFeaturesResult:
     """Import ``source/<clip_id>.npy`` arrays into ``features/<name>/`` of ``dataset``.
 
     The names, shapes and dtypes of all files are checked first (reading headers only);
@@ -137,16 +152,29 @@ def import_npy_features(dataset: Dataset | str | os.PathLike, source: str | os.P
         (known if p.stem in length else unknown).append(p)
     if unknown and not skip_unknown:
         shown = ", ".join(p.name for p in unknown[:5]) + (", ..." if len(unknown) > 5 else "")
-        raise FeatureError(f"{src}: {len(unknown)} file(s) name no clip of clips.parquet ({shown}); "
-                           "fix the names or skip unknown files (skip_unknown) to leave them out")
+        raise FeatureError(
+            f"{src}: {len(unknown)} file(s) name no clip of clips.parquet ({shown}); "
+            "fix the names or skip unknown files (skip_unknown) to leave them out"
+        )
     if not known:
         raise FeatureError(f"{src}: none of the {len(files)} .npy files names a clip of clips.parquet")
     first_shape = _common_shape(known, frames)
     n, dim = first_shape
-    settings = {"frames": n, "dim": dim, "model": model, "source_format": fmt,
-                "real_frames": "unknown in the source: min(end_frame - start_frame, frames) from clips.parquet"}
-    result = ImportFeaturesResult(name=name, directory=features_dir(ds, name), files=len(files),
-                                  skipped_unknown=[p.stem for p in unknown], frames=n, dim=dim)
+    settings = {
+        "frames": n,
+        "dim": dim,
+        "model": model,
+        "source_format": fmt,
+        "real_frames": "unknown in the source: min(end_frame - start_frame, frames) from clips.parquet",
+    }
+    result = ImportFeaturesResult(
+        name=name,
+        directory=features_dir(ds, name),
+        files=len(files),
+        skipped_unknown=[p.stem for p in unknown],
+        frames=n,
+        dim=dim,
+    )
     result.clips_without_file = len(set(length) - {p.stem for p in known})
     result.directory.mkdir(parents=True, exist_ok=True)
     with store_lock(result.directory):

@@ -7,6 +7,7 @@ number of clips and videos into batches of ``batch_size`` for the CNN step
 while the previous one runs. Finished batches go to the store step
 (:class:`v2c_data.features.assemble.ClipAssembler`).
 """
+
 from __future__ import annotations
 
 import math
@@ -75,8 +76,9 @@ def _decode_worker(jobs: Iterator[VideoPlan], lock: threading.Lock, q: queue.Que
 class LocalPipeline:
     """Decode threads → batches → CNN → store, in this process (see the module docs)."""
 
-    def __init__(self, videos: list[VideoPlan], encoder: FrameEncoder, assembler: ClipAssembler, *,
-                 batch_size: int, workers: int):
+    def __init__(
+        self, videos: list[VideoPlan], encoder: FrameEncoder, assembler: ClipAssembler, *, batch_size: int, workers: int
+    ):
         self.videos, self.encoder, self.asm = videos, encoder, assembler
         self.batch_size, self.workers = batch_size, workers
         self.q: queue.Queue = queue.Queue(maxsize=max(8, 2 * math.ceil(batch_size / CHUNK) + 2 * workers))
@@ -90,9 +92,12 @@ class LocalPipeline:
     def run(self) -> None:
         """Run until every video is decoded and every frame computed and stored."""
         job_iter, lock = iter(self.videos), threading.Lock()
-        self.threads = [threading.Thread(target=_decode_worker, args=(job_iter, lock, self.q, self.stop),
-                                         name=f"v2c-decode-{i}", daemon=True)
-                        for i in range(min(self.workers, len(self.videos)))]
+        self.threads = [
+            threading.Thread(
+                target=_decode_worker, args=(job_iter, lock, self.q, self.stop), name=f"v2c-decode-{i}", daemon=True
+            )
+            for i in range(min(self.workers, len(self.videos)))
+        ]
         for t in self.threads:
             t.start()
         inflight: _Batch | None = None
@@ -168,7 +173,7 @@ class LocalPipeline:
         out = batch.result()
         off = 0
         for p in batch.pieces:
-            self.asm.add(p.video, p.start, out[off: off + p.count], settle=False)
+            self.asm.add(p.video, p.start, out[off : off + p.count], settle=False)
             off += p.count
         for no in dict.fromkeys(p.video for p in batch.pieces):
             self.asm.settle(no)

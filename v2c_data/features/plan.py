@@ -12,6 +12,7 @@ never the order in which it is done.
 >>> v.unique.tolist(), [(c.clip_id, c.pos.tolist()) for c in v.clips]
 ([1, 3, 4, 5, 7], [('v_2', [2, 3]), ('v_1', [0, 1, 3, 4])])
 """
+
 from __future__ import annotations
 
 import os
@@ -38,7 +39,7 @@ class ClipPlan:
     end: int
     sample: FrameSample
     pos: np.ndarray  # positions of the real frames in the video's unique frame list
-    need: int        # 1 + the last of those positions
+    need: int  # 1 + the last of those positions
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,9 @@ class ExtractPlan:
         return any(c.sample.real < len(c.sample.indices) for v in self.videos for c in v.clips)
 
 
-def plan_video(no: int, video_id: str, path: str | os.PathLike, clips: Sequence[tuple[str, int, int]],
-               n: int) -> VideoPlan:
+def plan_video(
+    no: int, video_id: str, path: str | os.PathLike, clips: Sequence[tuple[str, int, int]], n: int
+) -> VideoPlan:
     """The decode plan of one video's clips ``(clip_id, start, end)`` with ``n`` frames each."""
     samples = [(cid, s, e, sample_frame_indices(s, e, n)) for cid, s, e in clips]
     unique = np.unique(np.concatenate([smp.indices[: smp.real] for *_, smp in samples]))
@@ -81,12 +83,23 @@ def plan_video(no: int, video_id: str, path: str | os.PathLike, clips: Sequence[
     return VideoPlan(no, video_id, Path(path), unique, tuple(out))
 
 
-def plan_extraction(ds: Dataset, writer: FeatureWriter, n: int, *, only: Sequence[str] | None = None,
-                    retry_failed: bool = False, videos: str | os.PathLike | None = None, layout: str = "auto",
-                    stereo_channel: str = "ch0") -> ExtractPlan:
+def plan_extraction(
+    ds: Dataset,
+    writer: FeatureWriter,
+    n: int,
+    *,
+    only: Sequence[str] | None = None,
+    retry_failed: bool = False,
+    videos: str | os.PathLike | None = None,
+    layout: str = "auto",
+    stereo_channel: str = "ch0",
+) -> ExtractPlan:
     """Plan extracting ``n`` frames per clip of ``ds`` into ``writer``'s store (see the module docs)."""
-    cols = ds.read("clips").select(["clip_id", "video_id", "start_frame", "end_frame", "clip_status",
-                                    "clip_reason"]).to_pydict()
+    cols = (
+        ds.read("clips")
+        .select(["clip_id", "video_id", "start_frame", "end_frame", "clip_status", "clip_reason"])
+        .to_pydict()
+    )
     rows = list(zip(*cols.values())) if cols["clip_id"] else []
     if only is not None:
         wanted = set(only)
@@ -124,8 +137,9 @@ def plan_extraction(ds: Dataset, writer: FeatureWriter, n: int, *, only: Sequenc
     return plan
 
 
-def video_paths(ds: Dataset, video_ids: Sequence[str], videos: str | os.PathLike | None, layout: str,
-                stereo_channel: str) -> dict[str, tuple[Path | None, str | None]]:
+def video_paths(
+    ds: Dataset, video_ids: Sequence[str], videos: str | os.PathLike | None, layout: str, stereo_channel: str
+) -> dict[str, tuple[Path | None, str | None]]:
     """``video id -> (path, None)`` or ``(None, reason)``: from ``videos`` or from what segment recorded."""
     out: dict[str, tuple[Path | None, str | None]] = {}
     if videos is not None:
@@ -138,12 +152,16 @@ def video_paths(ds: Dataset, video_ids: Sequence[str], videos: str | os.PathLike
         return out
     root_s = ds.meta.get("video_root")
     if not root_s:
-        raise ConfigError(f"{ds.root}: no video root known; run `v2c-data segment {ds.root} --videos ROOT` first "
-                          "or pass --videos ROOT")
+        raise ConfigError(
+            f"{ds.root}: no video root known; run `v2c-data segment {ds.root} --videos ROOT` first "
+            "or pass --videos ROOT"
+        )
     root = Path(root_s)
     rows: dict[str, dict[str, Any]] = {}
     if ds.has("videos"):
-        rows = {r["video_id"]: r for r in ds.read("videos").select(["video_id", "path", "status", "reason"]).to_pylist()}
+        rows = {
+            r["video_id"]: r for r in ds.read("videos").select(["video_id", "path", "status", "reason"]).to_pylist()
+        }
     seg = ds.meta.get("segment") or {}
     for vid in video_ids:
         r = rows.get(vid)

@@ -23,6 +23,7 @@ loses at most that much work and resumes by skipping the clips already stored.
 >>> arr, mask = fs.get("a_1"); arr.shape, mask.tolist()
 ((2, 3), [True, False])
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -80,8 +81,15 @@ class FeatureWriter:
     configurations never overwrite each other (give them different names).
     """
 
-    def __init__(self, dataset: Dataset | str | os.PathLike, name: str, settings: dict[str, Any],
-                 dtype: str = "float32", shard_size: int = 256, flush_seconds: float = 30.0):
+    def __init__(
+        self,
+        dataset: Dataset | str | os.PathLike,
+        name: str,
+        settings: dict[str, Any],
+        dtype: str = "float32",
+        shard_size: int = 256,
+        flush_seconds: float = 30.0,
+    ):
         self.ds = _as_dataset(dataset)
         self.name = name
         self.dir = features_dir(self.ds, name)
@@ -101,7 +109,8 @@ class FeatureWriter:
                 diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
                 raise FeatureError(
                     f"{self.dir}: holds features made with other settings ({', '.join(diff)}); "
-                    "choose another --name, or delete that folder to recompute")
+                    "choose another --name, or delete that folder to recompute"
+                )
             meta = {**old, **meta, "complete": old.get("complete", False)}
         else:
             meta["complete"] = False
@@ -142,11 +151,14 @@ class FeatureWriter:
         old = self.ranges.get(clip_id)
         return frame_range is None or old is None or tuple(old) == tuple(frame_range)
 
-    def add(self, clip_id: str, features: np.ndarray, real_frames: int,
-            frame_range: tuple[int, int] | None = None) -> None:
+    def add(
+        self, clip_id: str, features: np.ndarray, real_frames: int, frame_range: tuple[int, int] | None = None
+    ) -> None:
         """Queue one clip's features; flushes a shard when it is full or old enough."""
         if features.shape != (self.frames, self.dim):
-            raise FeatureError(f"clip {clip_id}: features of shape {features.shape}, expected {(self.frames, self.dim)}")
+            raise FeatureError(
+                f"clip {clip_id}: features of shape {features.shape}, expected {(self.frames, self.dim)}"
+            )
         if self.has(clip_id, frame_range):
             return
         self._buf.append(np.asarray(features, dtype=self.dtype))
@@ -176,7 +188,9 @@ class FeatureWriter:
             return
         if self.meta.get("complete"):  # new clips: the index is stale until finalize
             self.meta = {**self.meta, "complete": False}
-            atomic_write_bytes(self.dir / "meta.json", (json.dumps(self.meta, indent=2, sort_keys=True) + "\n").encode())
+            atomic_write_bytes(
+                self.dir / "meta.json", (json.dumps(self.meta, indent=2, sort_keys=True) + "\n").encode()
+            )
         no = self._next_shard
         arr = np.stack(self._buf)
         atomic_write_with(self.dir / f"shard-{no:05d}.npy", lambda p: _save_npy(p, arr), suffix=".npy")
@@ -298,8 +312,10 @@ class FeatureStore:
                     for k, v in zip(t, (cid, no, row, real, "ok")):
                         t[k].append(v)
         self._loc: dict[str, tuple[int, int, int]] = {
-            c: (s, r, n) for c, s, r, n, st in zip(t["clip_id"], t["shard"], t["row"], t["real_frames"], t["status"])
-            if st == "ok"}
+            c: (s, r, n)
+            for c, s, r, n, st in zip(t["clip_id"], t["shard"], t["row"], t["real_frames"], t["status"])
+            if st == "ok"
+        }
         self.failed = {c for c, st in zip(t["clip_id"], t["status"]) if st != "ok"}
         self.clip_ids: list[str] = sorted(self._loc)
         self._shards: dict[int, np.ndarray] = {}

@@ -10,6 +10,7 @@ at a version, version names, diffs) and :mod:`.compaction`.
 The journal works on a dataset directory (a ``Path``) and knows nothing of
 :class:`v2c_data.Dataset`, which sits on top of it and holds the lock around each commit.
 """
+
 from __future__ import annotations
 
 from .commit import COMPACT_BYTES, Merged, commit_changes, merge_changes, table_changes
@@ -21,7 +22,27 @@ from .snapshot import LOGGED
 from .versions import VersionDiff, diff, head_version, name_version, resolve_version, state_at, version_names
 
 __all__ = [
-    "COMPACT_BYTES", "Merged", "commit_changes", "merge_changes", "table_changes", "compact", "EVENT_FIELDS",
-    "REVIEW_OPERATION", "Change", "EditResult", "Event", "Live", "live", "read_events", "read_head", "LOGGED",
-    "VersionDiff", "diff", "head_version", "name_version", "resolve_version", "state_at", "version_names",
+    "COMPACT_BYTES",
+    "Merged",
+    "commit_changes",
+    "merge_changes",
+    "table_changes",
+    "compact",
+    "EVENT_FIELDS",
+    "REVIEW_OPERATION",
+    "Change",
+    "EditResult",
+    "Event",
+    "Live",
+    "live",
+    "read_events",
+    "read_head",
+    "LOGGED",
+    "VersionDiff",
+    "diff",
+    "head_version",
+    "name_version",
+    "resolve_version",
+    "state_at",
+    "version_names",
 ]

@@ -15,6 +15,7 @@ Work that takes long (a stage) computes against a **base version** without the l
 commits with :func:`merge_changes`: a three-way, field-level merge of its changes with what
 other writers committed since the base (see there).
 """
+
 from __future__ import annotations
 
 import atexit
@@ -47,8 +48,9 @@ DERIVE = "derive"
 _OPERATION = {"import": "import", "tag-actions": DERIVE, "segment": DERIVE, "split": DERIVE, "revert": "revert"}
 
 
-def commit_changes(root: Path, changes: list[Change], *, command: str, actor: str, reason: str | None,
-                   base_version: int | None) -> EditResult:
+def commit_changes(
+    root: Path, changes: list[Change], *, command: str, actor: str, reason: str | None, base_version: int | None
+) -> EditResult:
     """Append ``changes`` as one batch and make the snapshot files current (caller holds the lock).
 
     Returns the new version (the old one, with 0 events, when ``changes`` is empty).
@@ -79,10 +81,18 @@ def _check_no_reused_id(clips: Live, changes: list[Change]) -> None:
     """Refuse a new clip under the id of a deleted one, whatever path made it: ids are never
     reused (only reverting that very delete brings the id back, as the same clip)."""
     for c in changes:
-        if (c.operation != REVIEW_OPERATION and c.old is None and c.new is not None and c.field is None
-                and c.operation != "revert" and c.clip_id in clips.retired):
-            raise DatasetError(f"clip id {c.clip_id} belonged to a deleted clip; ids are never reused (a new "
-                               "clip gets a new id; revert the delete to bring that clip back)")
+        if (
+            c.operation != REVIEW_OPERATION
+            and c.old is None
+            and c.new is not None
+            and c.field is None
+            and c.operation != "revert"
+            and c.clip_id in clips.retired
+        ):
+            raise DatasetError(
+                f"clip id {c.clip_id} belonged to a deleted clip; ids are never reused (a new "
+                "clip gets a new id; revert the delete to bring that clip back)"
+            )
 
 
 def write_current_files(root: Path, views: dict[str, Live]) -> list[str]:
@@ -207,8 +217,9 @@ class Merged:
     dropped: set[str] = field(default_factory=set)
 
 
-def merge_changes(lv: Live, ours: Iterable[Change], base_version: int, *, derived: Iterable[str] = (),
-                  inputs: Iterable[str] = ()) -> Merged:
+def merge_changes(
+    lv: Live, ours: Iterable[Change], base_version: int, *, derived: Iterable[str] = (), inputs: Iterable[str] = ()
+) -> Merged:
     """Three-way, field-level merge of ``ours`` (computed from ``base_version``) with the present.
 
     Per change of ``ours`` against the events other writers committed after the base:
@@ -236,8 +247,9 @@ def merge_changes(lv: Live, ours: Iterable[Change], base_version: int, *, derive
     return out
 
 
-def _merge_one(lv: Live, c: Change, theirs: dict[str | None, Any], base: int, derived: frozenset,
-               inputs: frozenset, out: Merged) -> None:
+def _merge_one(
+    lv: Live, c: Change, theirs: dict[str | None, Any], base: int, derived: frozenset, inputs: frozenset, out: Merged
+) -> None:
     now = lv.row(c.clip_id)
     if c.field is None:  # a whole-row create or delete of ours
         if c.new is not None and now is not None and {k: now.get(k) for k in c.new} != c.new:
@@ -266,8 +278,24 @@ def _merge_one(lv: Live, c: Change, theirs: dict[str | None, Any], base: int, de
 
 def _conflict(c: Change, base: int, lv: Live, theirs: dict[str | None, Any], now: dict[str, Any] | None) -> None:
     e = theirs.get(c.field) or next(iter(theirs.values()))
-    raise StaleEditError(c.clip_id, c.field, base_version=base, current_version=lv.version,
-                         yours=c.new, theirs=(now or {}).get(c.field) if c.field else e.new, changed_by=e.actor)
+    raise StaleEditError(
+        c.clip_id,
+        c.field,
+        base_version=base,
+        current_version=lv.version,
+        yours=c.new,
+        theirs=(now or {}).get(c.field) if c.field else e.new,
+        changed_by=e.actor,
+    )
 
 
-__all__ = ["COMPACT_BYTES", "commit_changes", "coalesce_snapshot_writes", "flush_coalesced", "table_changes", "merge_changes", "Merged", "BULK_EVENTS"]
+__all__ = [
+    "COMPACT_BYTES",
+    "commit_changes",
+    "coalesce_snapshot_writes",
+    "flush_coalesced",
+    "table_changes",
+    "merge_changes",
+    "Merged",
+    "BULK_EVENTS",
+]

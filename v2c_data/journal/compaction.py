@@ -5,6 +5,7 @@ Every commit already rewrites the snapshot files, so compaction only renames
 that a killed writer left behind the log. Commits seal automatically once the active file
 passes :data:`v2c_data.journal.commit.COMPACT_BYTES`. The caller holds the dataset lock.
 """
+
 from __future__ import annotations
 
 import time
@@ -27,8 +28,9 @@ def compact(root: Path) -> dict[str, Any]:
     for name in LOGGED:
         p = snapshot_path(root, name)
         lv = live(root, name)
-        if (p.exists() and snapshot_version(p) >= lv.changed_at) or (not p.exists() and lv.table().num_rows == 0
-                                                                   and name == "reviews"):
+        if (p.exists() and snapshot_version(p) >= lv.changed_at) or (
+            not p.exists() and lv.table().num_rows == 0 and name == "reviews"
+        ):
             continue
         write_snapshot(root, name, lv.table(), head.version, lv.retired)
         written.append(name)

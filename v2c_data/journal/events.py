@@ -7,6 +7,7 @@ meaning for replay comes from ``field``/``old``/``new``: a field name means "set
 delete, split, merge, review, import, tag, revert …); review events change the clip's review
 state instead of its clips.parquet row.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
@@ -15,8 +16,23 @@ from typing import Any
 #: Fields of a review state (reviews.parquet) set by ``review`` events.
 REVIEW_OPERATION = "review"
 
-EVENT_FIELDS = ("event_id", "seq", "time", "actor", "tool_version", "batch_id", "version", "command",
-                "clip_id", "operation", "field", "old", "new", "base_version", "reason")
+EVENT_FIELDS = (
+    "event_id",
+    "seq",
+    "time",
+    "actor",
+    "tool_version",
+    "batch_id",
+    "version",
+    "command",
+    "clip_id",
+    "operation",
+    "field",
+    "old",
+    "new",
+    "base_version",
+    "reason",
+)
 
 
 @dataclass(slots=True)  # not frozen: replaying 10,000s of events must be cheap (treat as read-only)

@@ -7,6 +7,7 @@ commit costs reading that commit's lines, never re-reading a million-clip snapsh
 commit made in this process updates it directly (:meth:`Live.committed`). One ``Live`` per
 dataset directory and manifest per process (:func:`live`).
 """
+
 from __future__ import annotations
 
 import json
@@ -68,8 +69,11 @@ class Live:
 
     # -- following the files ------------------------------------------------------------
     def _signature(self) -> tuple:
-        return (_stat(snapshot_path(self.root, self.name)), _segment_names(self.root),
-                _stat(log_dir(self.root) / ACTIVE))
+        return (
+            _stat(snapshot_path(self.root, self.name)),
+            _segment_names(self.root),
+            _stat(log_dir(self.root) / ACTIVE),
+        )
 
     def refresh(self) -> "Live":
         """Catch up with the files (cheap when nothing changed: three ``stat`` calls)."""
@@ -132,8 +136,9 @@ class Live:
             self._active = (None, 0)
             names = _segment_names(self.root)
             # sealed segments first, pushing the review filter down (a bulk import segment is skipped)
-            events = read_events(self.root, after=self.version, active=False,
-                                 review_only=self.name == "reviews") + self._tail(active)
+            events = read_events(
+                self.root, after=self.version, active=False, review_only=self.name == "reviews"
+            ) + self._tail(active)
             if _segment_names(self.root) == names:  # no seal renamed active.jsonl meanwhile
                 return events
         return read_events(self.root, after=self.version, review_only=self.name == "reviews")
@@ -244,13 +249,17 @@ class Live:
             if clip_id is not None:
                 mine = [e for e in self.by_clip.get(clip_id, ()) if e.version > base_version]
             else:
-                mine = sorted((e for evs in self.by_clip.values() for e in evs if e.version > base_version),
-                              key=lambda e: e.seq)
+                mine = sorted(
+                    (e for evs in self.by_clip.values() for e in evs if e.version > base_version), key=lambda e: e.seq
+                )
             if base_version >= self.start_version:
                 return mine
             review = self.name == "reviews"
-            older = [e for e in read_events(self.root, after=base_version, upto=self.start_version, clip_id=clip_id)
-                     if e.is_review == review]
+            older = [
+                e
+                for e in read_events(self.root, after=base_version, upto=self.start_version, clip_id=clip_id)
+                if e.is_review == review
+            ]
             return older + mine
 
 

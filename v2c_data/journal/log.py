@@ -13,6 +13,7 @@ and is written with one ``write`` + ``fsync`` under the dataset lock: a line wit
 final newline is a batch that was never acknowledged (the writer was killed), readers skip
 it and the next writer cuts it off. Events are never rewritten; sealing only renames.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -85,7 +86,7 @@ def _last_line(path: Path) -> bytes | None:
             complete = buf[:cut]  # drop a torn tail
             start = complete.rfind(b"\n")
             if start >= 0 or pos == 0:
-                return complete[start + 1:] or None
+                return complete[start + 1 :] or None
         return None
 
 
@@ -152,8 +153,15 @@ def _parquet_events(path: Path, after: int, upto: int | None, clip_id: str | Non
     return [Event.from_json(r) for r in rows]
 
 
-def read_events(root: Path, *, after: int = 0, upto: int | None = None, clip_id: str | None = None,
-                active: bool = True, review_only: bool = False) -> list[Event]:
+def read_events(
+    root: Path,
+    *,
+    after: int = 0,
+    upto: int | None = None,
+    clip_id: str | None = None,
+    active: bool = True,
+    review_only: bool = False,
+) -> list[Event]:
     """Events of versions ``after < v <= upto`` (all when ``upto`` is None), in log order.
 
     ``clip_id`` keeps one clip's events (Parquet segments are read with a pushed-down
@@ -167,8 +175,11 @@ def read_events(root: Path, *, after: int = 0, upto: int | None = None, clip_id:
             continue
         if upto is not None and _first_version(p) > upto:
             break
-        out.extend(_parquet_events(p, after, upto, clip_id, review_only) if p.suffix == ".parquet"
-                   else _jsonl_events(p, after, upto, clip_id, review_only))
+        out.extend(
+            _parquet_events(p, after, upto, clip_id, review_only)
+            if p.suffix == ".parquet"
+            else _jsonl_events(p, after, upto, clip_id, review_only)
+        )
     path = log_dir(root) / ACTIVE
     if active and path.exists():
         out.extend(_jsonl_events(path, after, upto, clip_id, review_only))
@@ -248,16 +259,34 @@ def default_actor(actor: str | None = None) -> str:
         return f"uid{os.getuid()}"
 
 
-def stamp(changes: Iterable[Change], head: Head, *, command: str, actor: str, reason: str | None,
-          base_version: int | None) -> tuple[str, list[Event]]:
+def stamp(
+    changes: Iterable[Change], head: Head, *, command: str, actor: str, reason: str | None, base_version: int | None
+) -> tuple[str, list[Event]]:
     """Number and stamp ``changes`` as the next batch after ``head``."""
     batch_id = uuid.uuid4().hex[:12]
     version = head.version + 1
     now = _now()
     # event id = batch id + sequence number: unique (batch ids are random, seqs never repeat)
-    events = [Event(f"{batch_id}-{head.seq + 1 + i}", head.seq + 1 + i, now, actor, __version__, batch_id, version,
-                    command, c.clip_id, c.operation, c.field, c.old, c.new, base_version, reason)
-              for i, c in enumerate(changes)]
+    events = [
+        Event(
+            f"{batch_id}-{head.seq + 1 + i}",
+            head.seq + 1 + i,
+            now,
+            actor,
+            __version__,
+            batch_id,
+            version,
+            command,
+            c.clip_id,
+            c.operation,
+            c.field,
+            c.old,
+            c.new,
+            base_version,
+            reason,
+        )
+        for i, c in enumerate(changes)
+    ]
     return batch_id, events
 
 
@@ -270,8 +299,17 @@ def append_batch(root: Path, events: list[Event]) -> None:
         _write_parquet_segment(d / f"seg-{events[0].version:012d}.parquet", events)
         return
     e0 = events[0]
-    line = json.dumps({"batch_id": e0.batch_id, "version": e0.version, "first_seq": e0.seq, "n": len(events),
-                       "events": [e.to_json() for e in events]}, separators=(",", ":"), ensure_ascii=True)
+    line = json.dumps(
+        {
+            "batch_id": e0.batch_id,
+            "version": e0.version,
+            "first_seq": e0.seq,
+            "n": len(events),
+            "events": [e.to_json() for e in events],
+        },
+        separators=(",", ":"),
+        ensure_ascii=True,
+    )
     path = d / ACTIVE
     _repair_active(path)
     created = not path.exists()
@@ -299,12 +337,27 @@ def _write_parquet_segment(path: Path, events: list[Event]) -> None:
     t = pa.Table.from_pydict(cols, schema=sch.arrow)
     # clip order: one clip's history sits in one row group, found through the statistics
     t = t.sort_by([("clip_id", "ascending"), ("seq", "ascending")])
-    meta = {**(t.schema.metadata or {}), META_LOG_FIRST: str(events[0].version).encode(),
-            META_LOG_LAST: str(events[-1].version).encode(), META_LOG_SEQ: str(events[-1].seq).encode()}
+    meta = {
+        **(t.schema.metadata or {}),
+        META_LOG_FIRST: str(events[0].version).encode(),
+        META_LOG_LAST: str(events[-1].version).encode(),
+        META_LOG_SEQ: str(events[-1].seq).encode(),
+    }
     t = t.replace_schema_metadata(meta)
-    atomic_write_with(path, lambda tmp: pq.write_table(t, tmp, compression="zstd", row_group_size=4096),
-                      suffix=".parquet")
+    atomic_write_with(
+        path, lambda tmp: pq.write_table(t, tmp, compression="zstd", row_group_size=4096), suffix=".parquet"
+    )
     _fsync_dir(path.parent)
 
 
-__all__ = ["Head", "default_actor", "read_head", "read_events", "append_batch", "stamp", "seal_active", "active_size", "log_dir"]
+__all__ = [
+    "Head",
+    "default_actor",
+    "read_head",
+    "read_events",
+    "append_batch",
+    "stamp",
+    "seal_active",
+    "active_size",
+    "log_dir",
+]

@@ -4,6 +4,7 @@ Replay is vectorised: events are first folded per clip in Python (O(events)), th
 changed column is patched with one ``replace_with_mask`` and deleted rows are filtered
 out, so replaying 10,000 edits onto 1,000,000 clips costs about one column copy each.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -37,8 +38,25 @@ def inverse(events: Iterable[Event]) -> list[Event]:
     """
     out = []
     for e in reversed(list(events)):
-        out.append(Event(e.event_id, e.seq, e.time, e.actor, e.tool_version, e.batch_id, e.version, e.command,
-                         e.clip_id, e.operation, e.field, e.new, e.old, e.base_version, e.reason))
+        out.append(
+            Event(
+                e.event_id,
+                e.seq,
+                e.time,
+                e.actor,
+                e.tool_version,
+                e.batch_id,
+                e.version,
+                e.command,
+                e.clip_id,
+                e.operation,
+                e.field,
+                e.new,
+                e.old,
+                e.base_version,
+                e.reason,
+            )
+        )
     return out
 
 

@@ -3,6 +3,7 @@
 Every commit rewrites the snapshot of each manifest it changed (atomic replace), so the
 files are what any outside reader (pandas, DuckDB, polars, ``datasets``) should see.
 """
+
 from __future__ import annotations
 
 import json
@@ -49,8 +50,9 @@ def check_snapshot_file(root: Path, name: str) -> None:
     try:
         schema = pq.read_schema(path)
     except (pa.ArrowInvalid, OSError) as e:
-        raise SchemaError(f"{path}: not a readable Parquet file ({e}); restore it or rerun the command that "
-                          "writes it") from None
+        raise SchemaError(
+            f"{path}: not a readable Parquet file ({e}); restore it or rerun the command that writes it"
+        ) from None
     get_schema(name).check_file_schema(schema, str(path))
 
 
@@ -80,8 +82,9 @@ def snapshot_retired(path: Path) -> set[str] | None:
     return {str(i) for i in ids} if isinstance(ids, list) else None
 
 
-def write_snapshot(root: Path, name: str, table: pa.Table, version: int,
-                   retired: Iterable[str] | None = None) -> pa.Table:
+def write_snapshot(
+    root: Path, name: str, table: pa.Table, version: int, retired: Iterable[str] | None = None
+) -> pa.Table:
     """Write ``table`` atomically as the snapshot of ``name`` at ``version`` (``retired``: the
     deleted clip ids up to that version, recorded in a ``clips`` snapshot)."""
     sch = get_schema(name)

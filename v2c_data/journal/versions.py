@@ -6,6 +6,7 @@ replayed forwards when ``v > s``, or events ``v < e <= s`` undone backwards when
 ``v < s`` (events keep old values, so no older snapshot is needed). A **version name**
 (``v-fixed``; the CLI calls it a tag) names one version for good.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -69,8 +70,11 @@ def name_version(root: Path, name: str, version: int, *, actor: str) -> int:
         if old["version"] == version:
             return version
         raise ConfigError(f"tag {name} already names version {old['version']}; tags are never moved")
-    names[name] = {"version": version, "actor": actor,
-                   "time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    names[name] = {
+        "version": version,
+        "actor": actor,
+        "time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
     log_dir(root).mkdir(exist_ok=True)
     atomic_write_bytes(_names_path(root), (json.dumps(names, indent=1, sort_keys=True) + "\n").encode())
     return version
@@ -106,9 +110,14 @@ class VersionDiff:
     reviews: dict[str, dict[str, tuple[Any, Any]]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
-        return {"a": self.a, "b": self.b, "added": self.added, "removed": self.removed,
-                "changed": {c: {f: list(v) for f, v in fs.items()} for c, fs in self.changed.items()},
-                "reviews": {c: {f: list(v) for f, v in fs.items()} for c, fs in self.reviews.items()}}
+        return {
+            "a": self.a,
+            "b": self.b,
+            "added": self.added,
+            "removed": self.removed,
+            "changed": {c: {f: list(v) for f, v in fs.items()} for c, fs in self.changed.items()},
+            "reviews": {c: {f: list(v) for f, v in fs.items()} for c, fs in self.reviews.items()},
+        }
 
 
 def _net(events: list[Event]) -> tuple[dict[str, Any], dict[str, dict[str, list[Any]]]]:

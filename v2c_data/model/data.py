@@ -19,6 +19,7 @@ longest caption *of the batch* (no steps wasted on a global maximum length).
 >>> w_in.tolist(), tgt.tolist()
 ([[1, 4, 5], [1, 6, 0]], [[4, 5, 2], [6, 2, 0]])
 """
+
 from __future__ import annotations
 
 import os
@@ -51,11 +52,17 @@ class ClipList:
 
     def subset(self, idx: np.ndarray) -> "ClipList":
         idx = np.asarray(idx, dtype=np.int64)
-        return ClipList([self.clip_ids[i] for i in idx], [self.commands[i] for i in idx], self.actions[idx],
-                        [self.action_names[i] for i in idx])
+        return ClipList(
+            [self.clip_ids[i] for i in idx],
+            [self.commands[i] for i in idx],
+            self.actions[idx],
+            [self.action_names[i] for i in idx],
+        )
 
 
-def load_clips(ds: Dataset, split: str | None, store: FeatureStore, need_features: bool = True) -> tuple[ClipList, list[str]]:
+def load_clips(
+    ds: Dataset, split: str | None, store: FeatureStore, need_features: bool = True
+) -> tuple[ClipList, list[str]]:
     """Clips of ``split`` (all clips when None) that have features, and the ids that have none.
 
     A run's proposals that nobody accepted are no training or test data: left out, and
@@ -71,10 +78,12 @@ def load_clips(ds: Dataset, split: str | None, store: FeatureStore, need_feature
     if need_features:
         rows = [i for i in rows if t["clip_id"][i] in store]
     rows.sort(key=lambda i: t["clip_id"][i])
-    acts = np.array([IGNORE_ACTION if t["action_id"][i] is None else int(t["action_id"][i]) for i in rows],
-                    dtype=np.int64)
-    return ClipList([t["clip_id"][i] for i in rows], [t["command"][i] for i in rows], acts,
-                    [t["action"][i] for i in rows], left_out), missing
+    acts = np.array(
+        [IGNORE_ACTION if t["action_id"][i] is None else int(t["action_id"][i]) for i in rows], dtype=np.int64
+    )
+    return ClipList(
+        [t["clip_id"][i] for i in rows], [t["command"][i] for i in rows], acts, [t["action"][i] for i in rows], left_out
+    ), missing
 
 
 def class_names(ds: Dataset) -> list[str]:
@@ -108,9 +117,9 @@ class Captions:
         self.words_in = np.full((len(enc), width), PAD_ID, dtype=np.int64)
         self.targets = np.full((len(enc), width), PAD_ID, dtype=np.int64)
         for i, e in enumerate(enc):
-            self.targets[i, :len(e)] = e
+            self.targets[i, : len(e)] = e
             self.words_in[i, 0] = BOS_ID
-            self.words_in[i, 1:len(e)] = e[:-1]
+            self.words_in[i, 1 : len(e)] = e[:-1]
 
     def batch(self, idx: np.ndarray, device: torch.device | str = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
         """``(words_in, targets)`` as (B, L) long tensors, L = the batch's longest caption + 1."""
@@ -130,8 +139,9 @@ def _available_ram() -> int:
 class FeatureTable:
     """Features and masks of ``clip_ids`` (row ``i`` = ``clip_ids[i]``), served by :meth:`batch`."""
 
-    def __init__(self, store: FeatureStore, clip_ids: list[str], in_memory: str = "auto",
-                 device: torch.device | str = "cpu"):
+    def __init__(
+        self, store: FeatureStore, clip_ids: list[str], in_memory: str = "auto", device: torch.device | str = "cpu"
+    ):
         if in_memory not in ("auto", "yes", "no"):
             raise ConfigError(f"in_memory must be auto, yes or no, not {in_memory!r}")
         self.store, self.device = store, torch.device(device)
@@ -200,10 +210,12 @@ def epoch_batches(n: int, batch_size: int, seed: int, epoch: int, shuffle: bool 
     if batch_size < 1:
         raise ConfigError(f"batch size must be at least 1, not {batch_size}")
     order = np.random.default_rng([seed, epoch]).permutation(n) if shuffle else np.arange(n)
-    return [order[i:i + batch_size] for i in range(0, n, batch_size)]
+    return [order[i : i + batch_size] for i in range(0, n, batch_size)]
 
 
 def check_store(store: FeatureStore, frames: int, dim: int) -> None:
     if (store.frames, store.dim) != (frames, dim):
-        raise FeatureError(f"{store.dir}: features are ({store.frames}, {store.dim}) per clip, the run was "
-                           f"trained on ({frames}, {dim})")
+        raise FeatureError(
+            f"{store.dir}: features are ({store.frames}, {store.dim}) per clip, the run was "
+            f"trained on ({frames}, {dim})"
+        )

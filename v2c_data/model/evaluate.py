@@ -23,6 +23,7 @@ merged into ``runs/<name>/metrics.json`` under that tag.
 >>> round(s["BLEU-1"], 6), round(s["BLEU-2"], 6), round(s["ROUGE_L"], 6)
 (0.666667, 0.57735, 0.666667)
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -72,8 +73,7 @@ def fallback_verbs(commands: Sequence[str]) -> list[str | None]:
     return [simple_verb(c) for c in commands]
 
 
-def command_action_resolver(ds: Dataset, verb_extractor: VerbExtractor | None = None
-                            ) -> tuple[CommandActions, str]:
+def command_action_resolver(ds: Dataset, verb_extractor: VerbExtractor | None = None) -> tuple[CommandActions, str]:
     """How generated commands get their action class, and a description of it.
 
     - ``verb_extractor`` given: its verbs, mapped to classes by :func:`verbs_to_actions`;
@@ -87,10 +87,12 @@ def command_action_resolver(ds: Dataset, verb_extractor: VerbExtractor | None = 
         name = getattr(verb_extractor, "__name__", "custom verb extractor")
         return (lambda cmds: verbs_to_actions(list(verb_extractor(cmds)), rows)), name
     if ds.meta.get("tagging"):
-        return (lambda cmds: list(actions_for_commands(ds, cmds))), \
-            "v2c_data.actions.tag.actions_for_commands (the dataset's tag-actions rules)"
-    return (lambda cmds: verbs_to_actions(fallback_verbs(cmds), rows)), \
-        "fallback: the word after the agent word (v2c_data.model.evaluate.fallback_verbs)"
+        return (
+            lambda cmds: list(actions_for_commands(ds, cmds))
+        ), "v2c_data.actions.tag.actions_for_commands (the dataset's tag-actions rules)"
+    return (
+        lambda cmds: verbs_to_actions(fallback_verbs(cmds), rows)
+    ), "fallback: the word after the agent word (v2c_data.model.evaluate.fallback_verbs)"
 
 
 def verbs_to_actions(verbs: Sequence[str | None], classes: Sequence[Mapping[str, Any]]) -> list[str | None]:
@@ -124,7 +126,7 @@ def java_available() -> bool:
 def simple_tokenize(caption: str) -> str:
     """PTBTokenizer's result for plain word captions: lower case, punctuation split off and dropped."""
     s = re.sub(r"([.,!?;:()\[\]{}\"`])", r" \1 ", caption.lower())
-    return " ".join(t for t in s.split() if t not in _PTB_PUNCT and t not in "()[]{}\"")
+    return " ".join(t for t in s.split() if t not in _PTB_PUNCT and t not in '()[]{}"')
 
 
 def tokenize(captions: Mapping[str, Sequence[str]], tokenizer: str = "auto") -> tuple[dict[str, list[str]], str]:
@@ -164,8 +166,11 @@ def ptb_tokenize(sentences: Sequence[str]) -> list[str]:
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "captions.txt"
         f.write_text(text, encoding="utf-8")
-        r = subprocess.run(["java", "-cp", str(jar), "edu.stanford.nlp.process.PTBTokenizer", "-preserveLines",
-                            "-lowerCase", str(f)], capture_output=True, check=False)
+        r = subprocess.run(
+            ["java", "-cp", str(jar), "edu.stanford.nlp.process.PTBTokenizer", "-preserveLines", "-lowerCase", str(f)],
+            capture_output=True,
+            check=False,
+        )
     lines = r.stdout.decode("utf-8").split("\n")
     if r.returncode != 0 or len(lines) < len(live):
         raise ConfigError(f"PTBTokenizer failed (exit {r.returncode}): {r.stderr.decode(errors='replace')[-300:]}")
@@ -174,9 +179,13 @@ def ptb_tokenize(sentences: Sequence[str]) -> list[str]:
     return out
 
 
-def caption_scores(references: Mapping[str, Sequence[str]], predictions: Mapping[str, str],
-                   meteor: bool | None = None, tokenizer: str = "auto",
-                   notes: list[str] | None = None) -> dict[str, float | None]:
+def caption_scores(
+    references: Mapping[str, Sequence[str]],
+    predictions: Mapping[str, str],
+    meteor: bool | None = None,
+    tokenizer: str = "auto",
+    notes: list[str] | None = None,
+) -> dict[str, float | None]:
     """coco-caption scores of ``predictions`` (one per id) against ``references`` (a list per id).
 
     ``meteor``: None = when Java is available; METEOR is None (and a note is added to
@@ -237,8 +246,9 @@ def paper_row(metrics: Mapping[str, float | None]) -> str:
 
 # -- decoding a split -------------------------------------------------------------------------
 @torch.no_grad()
-def decode_clips(model: V2CNet, vocab, table: FeatureTable, max_len: int, beam: int = 1,
-                 batch_size: int = 64) -> tuple[list[str], np.ndarray, np.ndarray | None]:
+def decode_clips(
+    model: V2CNet, vocab, table: FeatureTable, max_len: int, beam: int = 1, batch_size: int = 64
+) -> tuple[list[str], np.ndarray, np.ndarray | None]:
     """Commands (greedy, or beam search with ``beam`` > 1), their log-probs, action probabilities."""
     cmds: list[str] = []
     scores, probs = [], []
@@ -276,8 +286,9 @@ def _trained_clips(run_dir: Path) -> set[str] | None:
         raise ConfigError(f"{p}: damaged; it lists the clips the run trained on") from None
 
 
-def _scored_clips(ds: Dataset, run_dir: Path, conf: dict[str, Any], store: Any, split: str
-                  ) -> tuple[ClipList, list[str]]:
+def _scored_clips(
+    ds: Dataset, run_dir: Path, conf: dict[str, Any], store: Any, split: str
+) -> tuple[ClipList, list[str]]:
     """The clips to score (``holdout``: the run's held-out training clips) and notes about them."""
     if split == "holdout":
         hp = run_dir / "holdout.json"
@@ -292,13 +303,17 @@ def _scored_clips(ds: Dataset, run_dir: Path, conf: dict[str, Any], store: Any, 
         raise ConfigError(f"{ds.root}: no '{split}' clips with features in features/{store.dir.name}")
     notes: list[str] = []
     if conf.get("features", {}).get("weights") != store.meta.get("weights"):
-        notes.append(f"WARNING: features/{store.dir.name} was made with other CNN weights than the run was "
-                     "trained on (re-extracted since?)")
+        notes.append(
+            f"WARNING: features/{store.dir.name} was made with other CNN weights than the run was "
+            "trained on (re-extracted since?)"
+        )
     trained_on = _trained_clips(run_dir)
     overlap = len(trained_on.intersection(clips.clip_ids)) if trained_on is not None else 0
     if overlap:
-        notes.append(f"WARNING: {overlap} of the {len(clips)} scored clips were trained on (the split changed "
-                     "since training?); these scores are not held-out results")
+        notes.append(
+            f"WARNING: {overlap} of the {len(clips)} scored clips were trained on (the split changed "
+            "since training?); these scores are not held-out results"
+        )
     if missing:
         notes.append(f"{len(missing)} '{split}' clip(s) have no features and are not scored")
     return clips, notes
@@ -315,8 +330,15 @@ class ActionScores:
     labelled: np.ndarray
 
 
-def _score_actions(clips: ClipList, preds: list[str], probs: np.ndarray | None, classes: list[str],
-                   resolve: CommandActions, resolver_name: str, notes: list[str]) -> ActionScores:
+def _score_actions(
+    clips: ClipList,
+    preds: list[str],
+    probs: np.ndarray | None,
+    classes: list[str],
+    resolve: CommandActions,
+    resolver_name: str,
+    notes: list[str],
+) -> ActionScores:
     cmd_actions = list(resolve(preds))
     if len(cmd_actions) != len(preds):
         raise ConfigError(f"{resolver_name} returned {len(cmd_actions)} actions for {len(preds)} commands")
@@ -325,34 +347,58 @@ def _score_actions(clips: ClipList, preds: list[str], probs: np.ndarray | None, 
         # By name, not id: tag-actions may have been rerun since training and renumbered.
         cls_pred = [classes[i] if i < len(classes) else None for i in probs.argmax(1)]
         if not {a for a in clips.action_names if a is not None} <= set(classes):
-            notes.append("the split has action classes the run was not trained on (tag-actions changed?); "
-                         "those clips count as failures for the classifier")
+            notes.append(
+                "the split has action classes the run was not trained on (tag-actions changed?); "
+                "those clips count as failures for the classifier"
+            )
     truth = clips.action_names
     cls_ok = np.array(correct(truth, cls_pred) if cls_pred is not None else [False] * len(truth), dtype=bool)
-    return ActionScores(cls_pred, cmd_actions, cls_ok, np.array(correct(truth, cmd_actions), dtype=bool),
-                        np.array([a is not None for a in truth], dtype=bool))
+    return ActionScores(
+        cls_pred,
+        cmd_actions,
+        cls_ok,
+        np.array(correct(truth, cmd_actions), dtype=bool),
+        np.array([a is not None for a in truth], dtype=bool),
+    )
 
 
 def _per_class(clips: ClipList, acts: ActionScores) -> list[dict[str, Any]]:
     out = []
     for name in sorted({a for a in clips.action_names if a is not None}):
         sel = np.array([a == name for a in clips.action_names])
-        out.append({"action": name, "clips": int(sel.sum()),
-                    "classifier_accuracy": float(acts.classifier_ok[sel].mean()) if acts.classifier is not None
-                    else None, "command_accuracy": float(acts.command_ok[sel].mean())})
+        out.append(
+            {
+                "action": name,
+                "clips": int(sel.sum()),
+                "classifier_accuracy": float(acts.classifier_ok[sel].mean()) if acts.classifier is not None else None,
+                "command_accuracy": float(acts.command_ok[sel].mean()),
+            }
+        )
     return out
 
 
-def _write_outputs(run_dir: Path, tag: str, clips: ClipList, decoded: tuple[list[str], np.ndarray, np.ndarray | None],
-                   acts: ActionScores, metrics: dict[str, Any], per_class: list[dict[str, Any]], split: str) -> Path:
+def _write_outputs(
+    run_dir: Path,
+    tag: str,
+    clips: ClipList,
+    decoded: tuple[list[str], np.ndarray, np.ndarray | None],
+    acts: ActionScores,
+    metrics: dict[str, Any],
+    per_class: list[dict[str, Any]],
+    split: str,
+) -> Path:
     """predictions.parquet, per_class.csv, metrics.json, and the run's metrics.json summary."""
     out_dir = run_dir / "eval" / tag
     out_dir.mkdir(parents=True, exist_ok=True)
     _write_predictions(out_dir / "predictions.parquet", clips, decoded, acts, split=split)
-    pc = pa.table({"action": pa.array([r["action"] for r in per_class], pa.string()),
-                   "clips": pa.array([r["clips"] for r in per_class], pa.int64()),
-                   "classifier_accuracy": pa.array([r["classifier_accuracy"] for r in per_class], pa.float64()),
-                   "command_accuracy": pa.array([r["command_accuracy"] for r in per_class], pa.float64())})
+    pc = pa.table(
+        {
+            "action": pa.array([r["action"] for r in per_class], pa.string()),
+            "clips": pa.array([r["clips"] for r in per_class], pa.int64()),
+            "classifier_accuracy": pa.array([r["classifier_accuracy"] for r in per_class], pa.float64()),
+            "command_accuracy": pa.array([r["command_accuracy"] for r in per_class], pa.float64()),
+        }
+    )
     atomic_write_with(out_dir / "per_class.csv", lambda p: pacsv.write_csv(pc, p), suffix=".csv")
     atomic_write_bytes(out_dir / "metrics.json", (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())
     summary_path = run_dir / "metrics.json"
@@ -369,10 +415,20 @@ def _run_recipe(conf: dict[str, Any]) -> dict[str, Any]:
     return recipe_of(TrainConfig.from_json(conf["train"]))
 
 
-def evaluate_run(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, split: str = "test", *,
-                 checkpoint: str = CHECKPOINT_DEFAULT, beam: int = 1, batch_size: int = 64, device: str = "auto",
-                 verb_extractor: VerbExtractor | None = None, meteor: bool | None = None,
-                 tokenizer: str = "auto", progress: ProgressFn | None = None) -> EvalResult:
+def evaluate_run(
+    dataset: Dataset | str | os.PathLike,
+    run: str | os.PathLike,
+    split: str = "test",
+    *,
+    checkpoint: str = CHECKPOINT_DEFAULT,
+    beam: int = 1,
+    batch_size: int = 64,
+    device: str = "auto",
+    verb_extractor: VerbExtractor | None = None,
+    meteor: bool | None = None,
+    tokenizer: str = "auto",
+    progress: ProgressFn | None = None,
+) -> EvalResult:
     """Decode ``split`` with the run's checkpoint and write metrics, predictions, per-class table.
 
     ``progress`` gets :class:`~v2c_data.progress.ProgressEvent` values: four steps (decode,
@@ -411,13 +467,23 @@ def evaluate_run(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, s
     ckpt_name = Path(ckpt["path"]).stem
     tag = f"{split}-{ckpt_name}-{'greedy' if beam == 1 else f'beam{beam}'}"
     recipe = _run_recipe(conf)
-    metrics.update({"split": split, "clips": len(clips), "clips_with_action": n_lab, "model": model.cfg.name,
-                    "checkpoint": Path(ckpt["path"]).name, "epoch": int(ckpt["epoch"]),
-                    "recipe": recipe["name"], "recipe_differs": recipe["differs"],
-                    "action_success_definition": TABLE2_DEFINITION,
-                    "decoding": "greedy" if beam == 1 else f"beam search, beam {beam}",
-                    "command_action_rule": resolver_name, "exact_match": float(np.mean(
-                        [p == r for p, r in zip(preds, clips.commands)])), "notes": notes})
+    metrics.update(
+        {
+            "split": split,
+            "clips": len(clips),
+            "clips_with_action": n_lab,
+            "model": model.cfg.name,
+            "checkpoint": Path(ckpt["path"]).name,
+            "epoch": int(ckpt["epoch"]),
+            "recipe": recipe["name"],
+            "recipe_differs": recipe["differs"],
+            "action_success_definition": TABLE2_DEFINITION,
+            "decoding": "greedy" if beam == 1 else f"beam search, beam {beam}",
+            "command_action_rule": resolver_name,
+            "exact_match": float(np.mean([p == r for p, r in zip(preds, clips.commands)])),
+            "notes": notes,
+        }
+    )
     if not n_lab:
         for k in (*SUCCESS_TABLE2, *SUCCESS_VERBS):
             metrics[k] = None
@@ -429,8 +495,14 @@ def evaluate_run(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, s
     return EvalResult(metrics, out_dir, per_class, notes)
 
 
-def _write_predictions(path: Path, clips: ClipList, decoded: tuple[list[str], np.ndarray, np.ndarray | None],
-                       acts: ActionScores, *, split: str) -> None:
+def _write_predictions(
+    path: Path,
+    clips: ClipList,
+    decoded: tuple[list[str], np.ndarray, np.ndarray | None],
+    acts: ActionScores,
+    *,
+    split: str,
+) -> None:
     preds, scores, probs = decoded
     n = len(clips)
     cls_pred = acts.classifier if acts.classifier is not None else [None] * n
@@ -444,24 +516,34 @@ def _write_predictions(path: Path, clips: ClipList, decoded: tuple[list[str], np
         "action": pa.array(clips.action_names, pa.string()),
         "action_id": pa.array([None if a == IGNORE_ACTION else int(a) for a in clips.actions], pa.int32()),
         "predicted_action": pa.array(cls_pred, pa.string()),
-        "predicted_action_id": pa.array([None] * n if probs is None else probs.argmax(1).astype(np.int32).tolist(),
-                                        pa.int32()),
-        "predicted_action_prob": pa.array([None] * n if probs is None else probs.max(1).astype(np.float32).tolist(),
-                                          pa.float32()),
-        "action_probs": pa.array([None] * n if probs is None else [list(map(float, r)) for r in probs],
-                                 pa.list_(pa.float32())),
+        "predicted_action_id": pa.array(
+            [None] * n if probs is None else probs.argmax(1).astype(np.int32).tolist(), pa.int32()
+        ),
+        "predicted_action_prob": pa.array(
+            [None] * n if probs is None else probs.max(1).astype(np.float32).tolist(), pa.float32()
+        ),
+        "action_probs": pa.array(
+            [None] * n if probs is None else [list(map(float, r)) for r in probs], pa.list_(pa.float32())
+        ),
         "command_action": pa.array(acts.command, pa.string()),
-        "classifier_correct": pa.array([bool(c) if lab and probs is not None else None
-                                        for c, lab in zip(acts.classifier_ok, acts.labelled)], pa.bool_()),
-        "command_correct": pa.array([bool(c) if lab else None for c, lab in zip(acts.command_ok, acts.labelled)],
-                                    pa.bool_()),
+        "classifier_correct": pa.array(
+            [bool(c) if lab and probs is not None else None for c, lab in zip(acts.classifier_ok, acts.labelled)],
+            pa.bool_(),
+        ),
+        "command_correct": pa.array(
+            [bool(c) if lab else None for c, lab in zip(acts.command_ok, acts.labelled)], pa.bool_()
+        ),
     }
     t = pa.table(cols)
     atomic_write_with(path, lambda p: pq.write_table(t, p, compression="zstd"), suffix=".parquet")
 
 
-def most_frequent_baseline(train_commands: Sequence[str], references: Mapping[str, Sequence[str]],
-                           meteor: bool | None = False, tokenizer: str = "simple") -> dict[str, float | None]:
+def most_frequent_baseline(
+    train_commands: Sequence[str],
+    references: Mapping[str, Sequence[str]],
+    meteor: bool | None = False,
+    tokenizer: str = "simple",
+) -> dict[str, float | None]:
     """Scores of predicting the most frequent training command for every clip (a floor)."""
     vals, counts = np.unique(np.asarray(list(train_commands)), return_counts=True)
     best = str(vals[counts.argmax()])

@@ -17,6 +17,7 @@ kind of features it was trained on. The CNN's weights must be the same as the st
 >>> isinstance(p.command, str), len(p.actions) > 0
 (True, True)
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -50,9 +51,15 @@ class Prediction:
     reference: str | None = None  # the clip's annotated command, for a dataset clip
 
     def to_json(self) -> dict[str, Any]:
-        return {"source": self.source, "command": self.command, "log_prob": self.log_prob,
-                "real_frames": self.real_frames, "command_action": self.command_action, "reference": self.reference,
-                "actions": [{"action": a, "probability": p} for a, p in self.actions]}
+        return {
+            "source": self.source,
+            "command": self.command,
+            "log_prob": self.log_prob,
+            "real_frames": self.real_frames,
+            "command_action": self.command_action,
+            "reference": self.reference,
+            "actions": [{"action": a, "probability": p} for a, p in self.actions],
+        }
 
 
 def _dataset_of_run(run_dir: Path) -> Dataset:
@@ -73,8 +80,10 @@ def store_backbone(meta: dict[str, Any], backbone: Any = None, weights: str | os
     if backbone is None:
         cnn = meta.get("model")
         if cnn not in CNNS:
-            raise FeatureError(f"the run's features were made with {cnn!r}, which predict cannot rebuild; "
-                               "pass the backbone (library) or use --clip")
+            raise FeatureError(
+                f"the run's features were made with {cnn!r}, which predict cannot rebuild; "
+                "pass the backbone (library) or use --clip"
+            )
         if weights is None:
             name = str(recorded.get("name", ""))
             if name == "none":
@@ -82,13 +91,20 @@ def store_backbone(meta: dict[str, Any], backbone: Any = None, weights: str | os
             elif "." in name and recorded.get("url"):
                 weights = name.rsplit(".", 1)[-1]
             else:
-                raise ConfigError(f"the run's features were made with the weights file {recorded.get('file') or name!r}; "
-                                  "pass --weights PATH to that file")
+                raise ConfigError(
+                    f"the run's features were made with the weights file {recorded.get('file') or name!r}; "
+                    "pass --weights PATH to that file"
+                )
         backbone = load_backbone(cnn, weights, seed=int(recorded.get("seed") or 0), warn=lambda m: None)
-        if recorded.get("sha256") and backbone.weights.get("sha256") and \
-                backbone.weights["sha256"] != recorded["sha256"]:
-            raise FeatureError("these CNN weights are not the ones the run's features were made with "
-                               f"(sha256 {backbone.weights['sha256'][:12]}… vs {recorded['sha256'][:12]}…)")
+        if (
+            recorded.get("sha256")
+            and backbone.weights.get("sha256")
+            and backbone.weights["sha256"] != recorded["sha256"]
+        ):
+            raise FeatureError(
+                "these CNN weights are not the ones the run's features were made with "
+                f"(sha256 {backbone.weights['sha256'][:12]}… vs {recorded['sha256'][:12]}…)"
+            )
     size = (meta.get("preprocessing") or {}).get("input_size")
     if size and tuple(int(v) for v in size) != tuple(backbone.input_size):  # e.g. the demo's smaller input
         backbone = dataclasses.replace(backbone, input_size=(int(size[0]), int(size[1])))
@@ -109,9 +125,15 @@ def embed(backbone: Any, x: torch.Tensor, meta: dict[str, Any], device: str | to
     return y.reshape(y.shape[0], -1).float().cpu().numpy()
 
 
-def video_features(video: str | os.PathLike, start: int, end: int, meta: dict[str, Any], backbone: Any = None,
-                   weights: str | os.PathLike | None = None, device: str | torch.device = "cpu"
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def video_features(
+    video: str | os.PathLike,
+    start: int,
+    end: int,
+    meta: dict[str, Any],
+    backbone: Any = None,
+    weights: str | os.PathLike | None = None,
+    device: str | torch.device = "cpu",
+) -> tuple[np.ndarray, np.ndarray]:
     """``(frames, dim)`` features and mask of ``video[start:end)`` made as the store ``meta`` says.
 
     ``backbone`` and ``weights``: as for :func:`store_backbone`.
@@ -144,8 +166,9 @@ class Predictor:
     resolve_action: Any
     device: torch.device
 
-    def __call__(self, feats: np.ndarray, mask: np.ndarray, *, beam: int = 1, top: int = 5
-                 ) -> tuple[str, float, str | None, list[tuple[str, float]]]:
+    def __call__(
+        self, feats: np.ndarray, mask: np.ndarray, *, beam: int = 1, top: int = 5
+    ) -> tuple[str, float, str | None, list[tuple[str, float]]]:
         """``(command, log_prob, command's action, classifier top-k)`` of one clip's features."""
         x = torch.from_numpy(np.array(feats, dtype=np.float32))[None].to(self.device)
         m = torch.from_numpy(np.asarray(mask, dtype=bool))[None].to(self.device)
@@ -163,21 +186,37 @@ class Predictor:
         return command, float(score[0]), action, actions
 
 
-def load_predictor(run_dir: str | os.PathLike, checkpoint: str = CHECKPOINT_DEFAULT, device: str = "auto",
-                   verb_extractor: VerbExtractor | None = None) -> Predictor:
+def load_predictor(
+    run_dir: str | os.PathLike,
+    checkpoint: str = CHECKPOINT_DEFAULT,
+    device: str = "auto",
+    verb_extractor: VerbExtractor | None = None,
+) -> Predictor:
     """The run of ``run_dir`` (in ``<dataset>/runs/``) loaded once, for many predictions."""
     run_dir = Path(run_dir)
     model, conf, vocab, _ = load_run_model(run_dir, checkpoint, device)
     ds = _dataset_of_run(run_dir)
     store = open_features(ds, conf["train"]["features"])
-    return Predictor(model, conf, vocab, ds, store, command_action_resolver(ds, verb_extractor)[0],
-                     next(model.parameters()).device)
+    return Predictor(
+        model, conf, vocab, ds, store, command_action_resolver(ds, verb_extractor)[0], next(model.parameters()).device
+    )
 
 
-def predict(run_dir: str | os.PathLike, clip: str | None = None, *, video: str | os.PathLike | None = None,
-            start: int | None = None, end: int | None = None, checkpoint: str = CHECKPOINT_DEFAULT, beam: int = 1,
-            top: int = 5, device: str = "auto", backbone: Any = None, weights: str | os.PathLike | None = None,
-            verb_extractor: VerbExtractor | None = None) -> Prediction:
+def predict(
+    run_dir: str | os.PathLike,
+    clip: str | None = None,
+    *,
+    video: str | os.PathLike | None = None,
+    start: int | None = None,
+    end: int | None = None,
+    checkpoint: str = CHECKPOINT_DEFAULT,
+    beam: int = 1,
+    top: int = 5,
+    device: str = "auto",
+    backbone: Any = None,
+    weights: str | os.PathLike | None = None,
+    verb_extractor: VerbExtractor | None = None,
+) -> Prediction:
     """Predict the command and action of a dataset ``clip`` or of ``video[start:end)``.
 
     ``checkpoint``: as for :func:`v2c_data.model.evaluate.evaluate_run` (default ``last``).
@@ -195,8 +234,15 @@ def predict(run_dir: str | os.PathLike, clip: str | None = None, *, video: str |
     else:
         if start is None or end is None:
             raise ConfigError("--video needs --start and --end (frames, end exclusive)")
-        feats, mask = video_features(video, int(start), int(end), pr.store.meta, backbone, weights,  # type: ignore[arg-type]
-                                     pr.device)
+        feats, mask = video_features(
+            video,
+            int(start),
+            int(end),
+            pr.store.meta,
+            backbone,
+            weights,  # type: ignore[arg-type]
+            pr.device,
+        )
         source = f"{video} frames [{start}, {end})"
     command, log_prob, action, actions = pr(feats, mask, beam=beam, top=top)
     return Prediction(source, command, log_prob, int(np.asarray(mask).sum()), action, actions, reference)

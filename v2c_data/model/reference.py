@@ -14,6 +14,7 @@ written the way public video-captioning code of the time is:
 
 Not for training models: only for measuring what the batched implementation saves.
 """
+
 from __future__ import annotations
 
 import time
@@ -44,8 +45,9 @@ class ReferenceV2CNet(nn.Module):
         self.convs: nn.ModuleList | None = None
         if cfg.classifier:
             chans = (cfg.feature_dim,) + cfg.tcn_channels
-            self.convs = nn.ModuleList(nn.Conv1d(a, b, cfg.tcn_kernel, padding=cfg.tcn_kernel // 2)
-                                       for a, b in zip(chans[:-1], chans[1:]))
+            self.convs = nn.ModuleList(
+                nn.Conv1d(a, b, cfg.tcn_kernel, padding=cfg.tcn_kernel // 2) for a, b in zip(chans[:-1], chans[1:])
+            )
             self.pool = nn.MaxPool1d(2, 2, ceil_mode=True)
             self.pools = len(self.convs) - (0 if cfg.pool_last else 1)
             self.fc = nn.Linear(pooled_length(cfg.frames, self.pools) * chans[-1], cfg.fc)
@@ -72,8 +74,9 @@ class ReferenceV2CNet(nn.Module):
         h = cell(x, state)
         return h, h
 
-    def loss(self, feats: torch.Tensor, mask: torch.Tensor, captions: torch.Tensor, actions: torch.Tensor
-             ) -> torch.Tensor:
+    def loss(
+        self, feats: torch.Tensor, mask: torch.Tensor, captions: torch.Tensor, actions: torch.Tensor
+    ) -> torch.Tensor:
         """L_trans + L_cls for ``captions`` (B, T) = words, ``<eos>``, ``<pad>``… (fixed T)."""
         b, n, d = feats.shape
         x = feats * mask.unsqueeze(-1).float() if self.cfg.mask_frames else feats
@@ -104,8 +107,9 @@ class ReferenceV2CNet(nn.Module):
             y = y.transpose(1, 2).flatten(1)  # (time, channels) order, as V2CNet flattens
             logits = self.cls_out(F.relu(self.fc(y)))
             lab = actions != IGNORE_ACTION
-            loss = loss + F.cross_entropy(logits, actions, ignore_index=IGNORE_ACTION, reduction="sum") / \
-                lab.sum().clamp(min=1)
+            loss = loss + F.cross_entropy(
+                logits, actions, ignore_index=IGNORE_ACTION, reduction="sum"
+            ) / lab.sum().clamp(min=1)
         return loss
 
 
@@ -135,8 +139,15 @@ def reference_from(model: V2CNet) -> ReferenceV2CNet:
 class ClipFeatures(TorchDataset):
     """Public-style data: one clip per ``__getitem__``, read from the store, caption padded to ``max_len``."""
 
-    def __init__(self, store: FeatureStore, clip_ids: list[str], commands: list[str], actions: np.ndarray,
-                 vocab: Vocab, max_len: int):
+    def __init__(
+        self,
+        store: FeatureStore,
+        clip_ids: list[str],
+        commands: list[str],
+        actions: np.ndarray,
+        vocab: Vocab,
+        max_len: int,
+    ):
         self.store, self.ids, self.actions = store, clip_ids, actions
         self.caps = []
         for c in commands:
@@ -148,13 +159,24 @@ class ClipFeatures(TorchDataset):
 
     def __getitem__(self, i: int):
         feats, mask = self.store.get(self.ids[i])
-        return (torch.from_numpy(np.array(feats)), torch.from_numpy(mask), torch.tensor(self.caps[i]),
-                torch.tensor(int(self.actions[i])))
+        return (
+            torch.from_numpy(np.array(feats)),
+            torch.from_numpy(mask),
+            torch.tensor(self.caps[i]),
+            torch.tensor(int(self.actions[i])),
+        )
 
 
-def reference_train(model: ReferenceV2CNet, data: ClipFeatures, batch_size: int, lr: float = 1e-4, seed: int = 0,
-                    max_batches: int | None = None, device: str = "cpu",
-                    opt: torch.optim.Optimizer | None = None) -> tuple[float, int]:
+def reference_train(
+    model: ReferenceV2CNet,
+    data: ClipFeatures,
+    batch_size: int,
+    lr: float = 1e-4,
+    seed: int = 0,
+    max_batches: int | None = None,
+    device: str = "cpu",
+    opt: torch.optim.Optimizer | None = None,
+) -> tuple[float, int]:
     """Train the reference for (up to ``max_batches`` batches of) one epoch; ``(seconds, batches)``."""
     torch.manual_seed(seed)
     opt = opt or torch.optim.Adam(model.parameters(), lr=lr)

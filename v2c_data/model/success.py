@@ -18,6 +18,7 @@ when ``garbage`` is common.
 >>> r["action_success_classifier_verbs"], r["action_success_command_verbs"]
 (0.6666666666666666, 0.6666666666666666)
 """
+
 from __future__ import annotations
 
 from typing import Sequence
@@ -25,10 +26,12 @@ from typing import Sequence
 from ..constants import GARBAGE, SUCCESS_TABLE2, SUCCESS_VERBS
 
 #: How the Table 2 rates are defined (written into every ``metrics.json``).
-TABLE2_DEFINITION = ("correct predictions over all scored clips (the paper's Table 2), for the classification "
-                     "branch (action_success_classifier) and the translation branch: the class of the generated "
-                     "command's verb (action_success_command); *_verbs: over clips of verb classes only "
-                     "(garbage left out), not in the paper")
+TABLE2_DEFINITION = (
+    "correct predictions over all scored clips (the paper's Table 2), for the classification "
+    "branch (action_success_classifier) and the translation branch: the class of the generated "
+    "command's verb (action_success_command); *_verbs: over clips of verb classes only "
+    "(garbage left out), not in the paper"
+)
 
 
 def correct(truth: Sequence[str | None], predicted: Sequence[str | None]) -> list[bool]:
@@ -47,8 +50,13 @@ def _rate(ok: Sequence[bool], keep: Sequence[bool]) -> float | None:
     return sum(o for o, k in zip(ok, keep) if k) / n if n else None
 
 
-def success_rates(truth: Sequence[str | None], *, classifier: Sequence[str | None] | None,
-                  command: Sequence[str | None], garbage: str = GARBAGE) -> dict[str, float | None]:
+def success_rates(
+    truth: Sequence[str | None],
+    *,
+    classifier: Sequence[str | None] | None,
+    command: Sequence[str | None],
+    garbage: str = GARBAGE,
+) -> dict[str, float | None]:
     """The four action success rates of :data:`SUCCESS_TABLE2` and :data:`SUCCESS_VERBS`.
 
     ``truth``: each clip's action class (None: no label, a failure); ``classifier``: the

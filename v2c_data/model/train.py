@@ -31,6 +31,7 @@ bit-deterministic, so runs agree only to floating-point noise there.
 >>> r.epochs_done, sorted(p.name for p in (r.run_dir / "checkpoints").iterdir())
 (1, ['last.pt'])
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -70,9 +71,20 @@ RESUMABLE = ("epochs", "checkpoint_every", "device", "amp", "in_memory", "run", 
 #: and what every run is compared with (``config.json`` → ``recipe``). ``val: none`` means
 #: all of the training split is trained on; ``evaluate_checkpoint``: the last epoch is scored.
 PAPER_RECIPE: dict[str, Any] = {
-    "train_split": "train", "val": "none", "epochs": 300, "optimizer": "adam", "lr": 1e-4, "batch_size": 16,
-    "evaluate_checkpoint": "last", "rnn": "lstm", "hidden": 512, "init_state": "uniform", "init_range": 0.1,
-    "max_words": 30, "tcn_channels": [2048, 1024, 512], "fc": 256,
+    "train_split": "train",
+    "val": "none",
+    "epochs": 300,
+    "optimizer": "adam",
+    "lr": 1e-4,
+    "batch_size": 16,
+    "evaluate_checkpoint": "last",
+    "rnn": "lstm",
+    "hidden": 512,
+    "init_state": "uniform",
+    "init_range": 0.1,
+    "max_words": 30,
+    "tcn_channels": [2048, 1024, 512],
+    "fc": 256,
 }
 
 
@@ -168,8 +180,9 @@ def recipe_of(config: TrainConfig, init_range: float = 0.1) -> dict[str, Any]:
     values.update(optimizer="adam", evaluate_checkpoint=CHECKPOINT_DEFAULT, init_range=init_range)
     if config.init_state != "uniform":
         values["init_range"] = None
-    differs = {k: {"paper": PAPER_RECIPE[k], "run": values[k]} for k in sorted(PAPER_RECIPE)
-               if values[k] != PAPER_RECIPE[k]}
+    differs = {
+        k: {"paper": PAPER_RECIPE[k], "run": values[k]} for k in sorted(PAPER_RECIPE) if values[k] != PAPER_RECIPE[k]
+    }
     return {"name": "custom" if differs else "paper", "values": values, "differs": differs}
 
 
@@ -198,9 +211,11 @@ def resolve_device(device: str = "auto") -> torch.device:
 
 
 #: the refusal of bf16 training on a CPU without native bf16 units (one line).
-CPU_CANNOT_TRAIN_BF16 = ("this CPU cannot train in bf16: it has no native bf16 units (AMX-BF16 or AVX512-BF16), "
-                         "so oneDNN's bf16 LSTM is missing or emulated (slower than fp32); train with amp auto or "
-                         "off (fp32 on this CPU)")
+CPU_CANNOT_TRAIN_BF16 = (
+    "this CPU cannot train in bf16: it has no native bf16 units (AMX-BF16 or AVX512-BF16), "
+    "so oneDNN's bf16 LSTM is missing or emulated (slower than fp32); train with amp auto or "
+    "off (fp32 on this CPU)"
+)
 
 
 def amp_choice(device: torch.device, amp: str = "auto", *, caps: Capabilities | None = None) -> PrecisionChoice:
@@ -275,8 +290,9 @@ def save_checkpoint(path: Path, ckpt: dict[str, Any]) -> None:
         torch.save(ckpt, tmp)
 
 
-def load_checkpoint(path: str | os.PathLike, model_cfg: ModelConfig | None = None,
-                    vocab: Vocab | None = None) -> dict[str, Any]:
+def load_checkpoint(
+    path: str | os.PathLike, model_cfg: ModelConfig | None = None, vocab: Vocab | None = None
+) -> dict[str, Any]:
     """Load a checkpoint with ``weights_only=True`` and refuse one that does not match.
 
     ``model_cfg`` / ``vocab``: what the caller's run says; a checkpoint made for other
@@ -300,8 +316,10 @@ def load_checkpoint(path: str | os.PathLike, model_cfg: ModelConfig | None = Non
         diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
         if diff:
             shown = ", ".join(f"{k} {theirs.get(k)!r} vs {ours.get(k)!r}" for k in diff)
-            raise ConfigError(f"{p}: checkpoint is for another model configuration ({shown}); "
-                              "use the run it belongs to, or start a new --run")
+            raise ConfigError(
+                f"{p}: checkpoint is for another model configuration ({shown}); "
+                "use the run it belongs to, or start a new --run"
+            )
     if vocab is not None and ckpt.get("vocab_sha256") != vocab.fingerprint:
         raise ConfigError(f"{p}: checkpoint was trained with another vocabulary than this run's vocab.json")
     return ckpt
@@ -362,20 +380,30 @@ def feature_stats(store: Any, clip_ids: list[str], chunk: int = 256) -> tuple[np
     sq = np.zeros(store.dim, np.float64)
     n = 0
     for i in range(0, len(clip_ids), chunk):
-        feats, mask = store.batch(clip_ids[i:i + chunk])
+        feats, mask = store.batch(clip_ids[i : i + chunk])
         real = feats[mask].astype(np.float64)
         total += real.sum(0)
-        sq += (real ** 2).sum(0)
+        sq += (real**2).sum(0)
         n += len(real)
     mean = total / max(n, 1)
-    std = np.sqrt(np.maximum(sq / max(n, 1) - mean ** 2, 0.0))
+    std = np.sqrt(np.maximum(sq / max(n, 1) - mean**2, 0.0))
     return mean.astype(np.float32), np.maximum(std, 1e-6).astype(np.float32)
 
 
-def train_epoch(model: V2CNet, opt: torch.optim.Optimizer, data: Batches, batch_size: int, seed: int, epoch: int, *,
-                autocast_dtype: torch.dtype | None = None, scaler: Any = None, max_batches: int | None = None,
-                on_batch: Callable[[int, int, float | None], None] | None = None,
-                report_every: int = 1) -> dict[str, float]:
+def train_epoch(
+    model: V2CNet,
+    opt: torch.optim.Optimizer,
+    data: Batches,
+    batch_size: int,
+    seed: int,
+    epoch: int,
+    *,
+    autocast_dtype: torch.dtype | None = None,
+    scaler: Any = None,
+    max_batches: int | None = None,
+    on_batch: Callable[[int, int, float | None], None] | None = None,
+    report_every: int = 1,
+) -> dict[str, float]:
     """One epoch of teacher-forced training; returns mean losses (weighted by clips)."""
     model.train()
     batches = epoch_batches(len(data.clips), batch_size, seed, epoch)
@@ -407,8 +435,9 @@ def train_epoch(model: V2CNet, opt: torch.optim.Optimizer, data: Batches, batch_
 
 
 @torch.no_grad()
-def validate(model: V2CNet, data: Batches, batch_size: int = 64,
-             autocast_dtype: torch.dtype | None = None) -> dict[str, float]:
+def validate(
+    model: V2CNet, data: Batches, batch_size: int = 64, autocast_dtype: torch.dtype | None = None
+) -> dict[str, float]:
     """Teacher-forced validation: losses, word accuracy, classifier action accuracy."""
     model.eval()
     dev = next(model.parameters()).device
@@ -423,12 +452,10 @@ def validate(model: V2CNet, data: Batches, batch_size: int = 64,
         lab = a != IGNORE_ACTION
         act_ok = (out.action_logits.argmax(-1) == a) & lab if out.action_logits is not None else lab & False
         n = len(idx)
-        tot += torch.stack([loss * n, trans * n, cls * n, correct.sum(), real.sum(), act_ok.sum(),
-                            lab.sum()]).double()
+        tot += torch.stack([loss * n, trans * n, cls * n, correct.sum(), real.sum(), act_ok.sum(), lab.sum()]).double()
     v = tot.tolist()
     n = max(len(data.clips), 1)
-    res = {"val_loss": v[0] / n, "val_trans": v[1] / n, "val_cls": v[2] / n,
-           "val_word_acc": v[3] / max(v[4], 1)}
+    res = {"val_loss": v[0] / n, "val_trans": v[1] / n, "val_cls": v[2] / n, "val_word_acc": v[3] / max(v[4], 1)}
     if model.classifier is not None:
         res["val_action_acc"] = v[5] / max(v[6], 1)
     return res
@@ -446,8 +473,9 @@ def _classes(ds: Dataset) -> list[str]:
     return names
 
 
-def train_baseline(dataset: Dataset | str | os.PathLike, config: TrainConfig, resume: bool = False,
-                   progress: ProgressFn | None = None) -> TrainResult:
+def train_baseline(
+    dataset: Dataset | str | os.PathLike, config: TrainConfig, resume: bool = False, progress: ProgressFn | None = None
+) -> TrainResult:
     """Train (or, with ``resume``, continue) the run ``config.run_name`` of ``dataset``.
 
     ``progress`` receives :class:`~v2c_data.progress.ProgressEvent` values: stage
@@ -490,14 +518,18 @@ def _load_data(ds: Dataset, store: Any, config: TrainConfig) -> _Data:
     """Section 1: the clips, classes and vocabulary of the run, and its ``config.json``."""
     train_clips, missing = load_clips(ds, config.train_split, store)
     if not len(train_clips):
-        raise ConfigError(f"{ds.root}: no '{config.train_split}' clips with features in features/{config.features}"
-                          + (f" ({len(missing)} clips lack features)" if missing else "")
-                          + "; run split and extract-features first")
+        raise ConfigError(
+            f"{ds.root}: no '{config.train_split}' clips with features in features/{config.features}"
+            + (f" ({len(missing)} clips lack features)" if missing else "")
+            + "; run split and extract-features first"
+        )
     classes = _classes(ds) if config.classifier else []
     if config.classifier:
         if not classes:
-            raise ConfigError(f"{ds.root}: no action classes (actions.parquet is empty); run 'v2c-data tag-actions' "
-                              "first, or train EDNet with --no-classifier")
+            raise ConfigError(
+                f"{ds.root}: no action classes (actions.parquet is empty); run 'v2c-data tag-actions' "
+                "first, or train EDNet with --no-classifier"
+            )
         if not (train_clips.actions != IGNORE_ACTION).any():
             raise ConfigError("no training clip has an action label; run 'v2c-data tag-actions' first")
     left_out = train_clips.proposed_left_out  # a run's proposals nobody accepted: no training data
@@ -512,26 +544,51 @@ def _load_data(ds: Dataset, store: Any, config: TrainConfig) -> _Data:
     train_clips = cap_words(train_clips, config.max_words)
     vocab = Vocab.build(train_clips.commands, config.min_count)
     model_cfg = ModelConfig(
-        feature_dim=store.dim, frames=store.frames, vocab_size=len(vocab), num_classes=len(classes),
-        classifier=config.classifier, rnn=config.rnn, hidden=config.hidden, embed=config.embed or config.hidden,
-        tcn_channels=config.tcn_channels, tcn_kernel=config.tcn_kernel, fc=config.fc, dropout=config.dropout,
-        mask_frames=config.mask_frames, normalize=config.normalize, init_state=config.init_state,
-        word_input=config.word_input, pool_last=config.pool_last)
+        feature_dim=store.dim,
+        frames=store.frames,
+        vocab_size=len(vocab),
+        num_classes=len(classes),
+        classifier=config.classifier,
+        rnn=config.rnn,
+        hidden=config.hidden,
+        embed=config.embed or config.hidden,
+        tcn_channels=config.tcn_channels,
+        tcn_kernel=config.tcn_kernel,
+        fc=config.fc,
+        dropout=config.dropout,
+        mask_frames=config.mask_frames,
+        normalize=config.normalize,
+        init_state=config.init_state,
+        word_input=config.word_input,
+        pool_last=config.pool_last,
+    )
     # words + <eos> + slack, never past the cap
     max_len = min(int(max(len(c.split()) for c in train_clips.commands)) + 3, config.max_words + 1)
-    conf = {"format": "v2c-run", "version": 1, "tool_version": __version__, "train": config.to_json(),
-            "model": model_cfg.to_json(), "recipe": recipe_of(config, model_cfg.init_range),
-            "vocab_sha256": vocab.fingerprint, "classes": classes,
-            "max_len": max_len, "features": {k: v for k, v in store.meta.items() if k != "complete"},
-            "clips": {"train": len(train_clips), "val": len(val_clips) if val_clips is not None else 0,
-                      "train_without_features": len(missing)}}
+    conf = {
+        "format": "v2c-run",
+        "version": 1,
+        "tool_version": __version__,
+        "train": config.to_json(),
+        "model": model_cfg.to_json(),
+        "recipe": recipe_of(config, model_cfg.init_range),
+        "vocab_sha256": vocab.fingerprint,
+        "classes": classes,
+        "max_len": max_len,
+        "features": {k: v for k, v in store.meta.items() if k != "complete"},
+        "clips": {
+            "train": len(train_clips),
+            "val": len(val_clips) if val_clips is not None else 0,
+            "train_without_features": len(missing),
+        },
+    }
     if left_out:  # only then: the clips of a run made before proposals existed compare equal
         conf["clips"]["proposed_left_out"] = left_out
     return _Data(train_clips, val_clips, classes, vocab, model_cfg, conf)
 
 
-def _existing_run(run_dir: Path, config: TrainConfig, data: _Data, resume: bool
-                  ) -> tuple[dict[str, Any], dict[str, Any] | None, TrainResult | None]:
+def _existing_run(
+    run_dir: Path, config: TrainConfig, data: _Data, resume: bool
+) -> tuple[dict[str, Any], dict[str, Any] | None, TrainResult | None]:
     """Section 2: ``(old config.json, checkpoint to resume, result when there is nothing to do)``."""
     last = run_dir / "checkpoints" / "last.pt"
     if not (run_dir / "config.json").exists():
@@ -544,19 +601,32 @@ def _existing_run(run_dir: Path, config: TrainConfig, data: _Data, resume: bool
     same_model = ModelConfig.from_json(old_conf.get("model", {})).to_json() == data.model_cfg.to_json()
     if diff or not same_data or not same_model:
         what = ", ".join(f"{k} {a[k]!r} → {b.get(k)!r}" for k in diff) or "the data or vocabulary changed"
-        raise ConfigError(f"{run_dir}: a run with other settings exists ({what}); choose another --run or "
-                          "delete that folder")
+        raise ConfigError(
+            f"{run_dir}: a run with other settings exists ({what}); choose another --run or delete that folder"
+        )
     if not last.exists():
         return old_conf, None, None
     ckpt = load_checkpoint(last, data.model_cfg, data.vocab)
     if ckpt["epoch"] >= config.epochs:
         _dump(run_dir / "config.json", {**old_conf, "train": config.to_json()})
         hist = _read_metrics(run_dir / "metrics.jsonl", ckpt["epoch"])
-        return old_conf, ckpt, TrainResult(run_dir, ckpt["epoch"], ckpt.get("best_epoch"), ckpt.get("best_val_loss"),
-                                           hist, note=f"run already trained for {ckpt['epoch']} epoch(s); nothing to do")
+        return (
+            old_conf,
+            ckpt,
+            TrainResult(
+                run_dir,
+                ckpt["epoch"],
+                ckpt.get("best_epoch"),
+                ckpt.get("best_val_loss"),
+                hist,
+                note=f"run already trained for {ckpt['epoch']} epoch(s); nothing to do",
+            ),
+        )
     if not resume:
-        raise ConfigError(f"{run_dir}: run exists with {ckpt['epoch']} of {config.epochs} epoch(s) done; "
-                          "pass --resume to continue it, or choose another --run")
+        raise ConfigError(
+            f"{run_dir}: run exists with {ckpt['epoch']} of {config.epochs} epoch(s) done; "
+            "pass --resume to continue it, or choose another --run"
+        )
     return old_conf, ckpt, None
 
 
@@ -575,8 +645,9 @@ class _State:
     precision: PrecisionChoice | None = None  # what amp resolved to here, and why
 
 
-def _build(store: Any, config: TrainConfig, data: _Data, ckpt: dict[str, Any] | None, device: torch.device,
-           run_dir: Path) -> _State:
+def _build(
+    store: Any, config: TrainConfig, data: _Data, ckpt: dict[str, Any] | None, device: torch.device, run_dir: Path
+) -> _State:
     """Section 3: the model from the seed (the first hidden state too), or from the checkpoint."""
     torch.manual_seed(config.seed)
     model = V2CNet(data.model_cfg).to(device)
@@ -601,15 +672,17 @@ def _build(store: Any, config: TrainConfig, data: _Data, ckpt: dict[str, Any] | 
     return st
 
 
-def _write_run_files(run_dir: Path, config: TrainConfig, data: _Data, st: _State, old_conf: dict[str, Any],
-                     resumed: bool) -> None:
+def _write_run_files(
+    run_dir: Path, config: TrainConfig, data: _Data, st: _State, old_conf: dict[str, Any], resumed: bool
+) -> None:
     """Section 4: vocab.json, config.json (with the recipe), holdout.json, train_clips.json, metrics.jsonl."""
     data.vocab.save(run_dir / "vocab.json")
     conf = dict(data.conf)
     if st.precision is not None:  # what ran and why (auto on another machine may pick otherwise)
         conf["precision"] = st.precision.to_json()
-    conf["created"] = (old_conf.get("created") if resumed else None) or \
-        _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    conf["created"] = (old_conf.get("created") if resumed else None) or _dt.datetime.now(_dt.timezone.utc).replace(
+        microsecond=0
+    ).isoformat()
     _dump(run_dir / "config.json", conf)
     if data.val is not None and config.val == "holdout":
         _dump(run_dir / "holdout.json", {"clip_ids": data.val.clip_ids})
@@ -620,15 +693,35 @@ def _write_run_files(run_dir: Path, config: TrainConfig, data: _Data, st: _State
 
 
 def _checkpoint_state(st: _State, data: _Data, epoch: int, device: torch.device) -> dict[str, Any]:
-    return {"format": CHECKPOINT_FORMAT, "version": 1, "epoch": epoch, "model": st.model.state_dict(),
-            "optimizer": st.opt.state_dict(), "scaler": st.scaler.state_dict() if st.scaler is not None else {},
-            "rng": _rng_state(device), "model_config": data.model_cfg.to_json(),
-            "vocab_sha256": data.vocab.fingerprint, "classes": data.classes, "best_epoch": st.best_epoch,
-            "best_val_loss": st.best_val, "tool_version": __version__}
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "version": 1,
+        "epoch": epoch,
+        "model": st.model.state_dict(),
+        "optimizer": st.opt.state_dict(),
+        "scaler": st.scaler.state_dict() if st.scaler is not None else {},
+        "rng": _rng_state(device),
+        "model_config": data.model_cfg.to_json(),
+        "vocab_sha256": data.vocab.fingerprint,
+        "classes": data.classes,
+        "best_epoch": st.best_epoch,
+        "best_val_loss": st.best_val,
+        "tool_version": __version__,
+    }
 
 
-def _epochs(run_dir: Path, config: TrainConfig, data: _Data, st: _State, *, train_data: Batches,
-            val_data: Batches | None, device: torch.device, emit: ProgressFn | None, epochs: reporter) -> None:
+def _epochs(
+    run_dir: Path,
+    config: TrainConfig,
+    data: _Data,
+    st: _State,
+    *,
+    train_data: Batches,
+    val_data: Batches | None,
+    device: torch.device,
+    emit: ProgressFn | None,
+    epochs: reporter,
+) -> None:
     """Section 5: the epochs; metrics first, then the checkpoints (a resume trims metrics to them)."""
     ckpt_dir = run_dir / "checkpoints"
     report_every = 1 if device.type == "cpu" else 20
@@ -641,10 +734,24 @@ def _epochs(run_dir: Path, config: TrainConfig, data: _Data, st: _State, *, trai
         def on_batch(b: int, nb: int, loss: float | None, _bar=batches) -> None:
             _bar.advance(b - _bar.done, metrics={"loss": loss} if loss is not None else None)
 
-        tr = train_epoch(st.model, st.opt, train_data, config.batch_size, config.seed, epoch, autocast_dtype=st.adt,
-                         scaler=st.scaler, on_batch=on_batch, report_every=report_every)
-        rec: dict[str, Any] = {"epoch": epoch, "train_loss": tr["loss"], "train_trans": tr["trans"],
-                               "train_cls": tr["cls"]}
+        tr = train_epoch(
+            st.model,
+            st.opt,
+            train_data,
+            config.batch_size,
+            config.seed,
+            epoch,
+            autocast_dtype=st.adt,
+            scaler=st.scaler,
+            on_batch=on_batch,
+            report_every=report_every,
+        )
+        rec: dict[str, Any] = {
+            "epoch": epoch,
+            "train_loss": tr["loss"],
+            "train_trans": tr["trans"],
+            "train_cls": tr["cls"],
+        }
         if val_data is not None:
             rec.update(validate(st.model, val_data, autocast_dtype=st.adt))
         rec["seconds"] = round(time.perf_counter() - t_ep, 3)
@@ -666,8 +773,9 @@ def _epochs(run_dir: Path, config: TrainConfig, data: _Data, st: _State, *, trai
         epochs.advance(item=f"epoch {epoch}", metrics={k: v for k, v in rec.items() if isinstance(v, (int, float))})
 
 
-def _train(ds: Dataset, store, run_dir: Path, config: TrainConfig, resume: bool,
-           emit: ProgressFn | None) -> TrainResult:
+def _train(
+    ds: Dataset, store, run_dir: Path, config: TrainConfig, resume: bool, emit: ProgressFn | None
+) -> TrainResult:
     device = resolve_device(config.device)
     if config.threads:
         torch.set_num_threads(int(config.threads))
@@ -688,28 +796,42 @@ def _train(ds: Dataset, store, run_dir: Path, config: TrainConfig, resume: bool,
     t0 = time.perf_counter()
     train_clips, val_clips, vocab = data.train, data.val, data.vocab
     train_data = ClipDataset.from_clips(train_clips, store, vocab, device, config.in_memory)
-    val_data = ClipDataset.from_clips(val_clips, store, vocab, device, config.in_memory) if val_clips is not None else None
-    facts = {"load_seconds": time.perf_counter() - t0, "train_clips": len(train_clips),
-             "val_clips": len(val_clips) if val_clips is not None else 0, "vocab": len(vocab),
-             "classes": len(data.classes), "parameters": sum(p.numel() for p in st.model.parameters())}
+    val_data = (
+        ClipDataset.from_clips(val_clips, store, vocab, device, config.in_memory) if val_clips is not None else None
+    )
+    facts = {
+        "load_seconds": time.perf_counter() - t0,
+        "train_clips": len(train_clips),
+        "val_clips": len(val_clips) if val_clips is not None else 0,
+        "vocab": len(vocab),
+        "classes": len(data.classes),
+        "parameters": sum(p.numel() for p in st.model.parameters()),
+    }
     recipe = data.conf["recipe"]
     differs = f" (differs: {', '.join(recipe['differs'])})" if recipe["differs"] else ""
     epochs = reporter("train-baseline", emit, unit="epochs")
-    epochs.start(config.epochs, done=st.start_epoch - 1, message=(
-        f"{data.model_cfg.name} on {device} (amp {str(st.adt).replace('torch.', '') if st.adt else 'off'}), "
-        f"{facts['parameters']:,} parameters; {facts['train_clips']} train / {facts['val_clips']} val clips, "
-        f"vocabulary {facts['vocab']}, {facts['classes']} classes; features {train_data.table.mode} "
-        f"(loaded in {facts['load_seconds']:.1f}s); recipe {recipe['name']}{differs}\nrun: {run_dir}"
-        + (f"\nprecision: {st.precision.reason}" if st.precision is not None else "")),
-        metrics=facts)
-    _epochs(run_dir, config, data, st, train_data=train_data, val_data=val_data, device=device, emit=emit,
-            epochs=epochs)
+    epochs.start(
+        config.epochs,
+        done=st.start_epoch - 1,
+        message=(
+            f"{data.model_cfg.name} on {device} (amp {str(st.adt).replace('torch.', '') if st.adt else 'off'}), "
+            f"{facts['parameters']:,} parameters; {facts['train_clips']} train / {facts['val_clips']} val clips, "
+            f"vocabulary {facts['vocab']}, {facts['classes']} classes; features {train_data.table.mode} "
+            f"(loaded in {facts['load_seconds']:.1f}s); recipe {recipe['name']}{differs}\nrun: {run_dir}"
+            + (f"\nprecision: {st.precision.reason}" if st.precision is not None else "")
+        ),
+        metrics=facts,
+    )
+    _epochs(
+        run_dir, config, data, st, train_data=train_data, val_data=val_data, device=device, emit=emit, epochs=epochs
+    )
     epochs.finish()
     return TrainResult(run_dir, config.epochs, st.best_epoch, st.best_val, st.history, note=left_out)
 
 
-def load_run_model(run_dir: str | os.PathLike, checkpoint: str = "auto", device: str | torch.device = "cpu"
-                   ) -> tuple[V2CNet, dict[str, Any], Vocab, dict[str, Any]]:
+def load_run_model(
+    run_dir: str | os.PathLike, checkpoint: str = "auto", device: str | torch.device = "cpu"
+) -> tuple[V2CNet, dict[str, Any], Vocab, dict[str, Any]]:
     """``(model in eval mode, config.json, vocab, checkpoint)`` of a run.
 
     ``checkpoint``: ``auto`` (best.pt when there is one and it was not selected on the
@@ -735,6 +857,22 @@ def load_run_model(run_dir: str | os.PathLike, checkpoint: str = "auto", device:
     return model.to(dev).eval(), conf, vocab, ckpt
 
 
-__all__ = ["TrainConfig", "TrainResult", "PAPER_RECIPE", "recipe_of", "cap_words", "train_baseline", "train_epoch", "validate", "load_checkpoint",
-           "save_checkpoint", "load_run_model", "read_run", "resolve_device", "autocast", "make_optimizer",
-           "amp_dtype", "amp_choice"]
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "PAPER_RECIPE",
+    "recipe_of",
+    "cap_words",
+    "train_baseline",
+    "train_epoch",
+    "validate",
+    "load_checkpoint",
+    "save_checkpoint",
+    "load_run_model",
+    "read_run",
+    "resolve_device",
+    "autocast",
+    "make_optimizer",
+    "amp_dtype",
+    "amp_choice",
+]

@@ -62,6 +62,7 @@ True
 >>> [k for k, _ in V2CNet(ModelConfig(16, 6, 10, classifier=False, init_state="zeros")).named_buffers()]
 []
 """
+
 from __future__ import annotations
 
 import math
@@ -299,8 +300,10 @@ class V2CNet(nn.Module):
     # -- helpers ------------------------------------------------------------------
     def _inputs(self, feats: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         if feats.dim() != 3 or feats.shape[1:] != (self.cfg.frames, self.cfg.feature_dim):
-            raise ConfigError(f"features of shape {tuple(feats.shape)}, the model expects "
-                              f"(batch, {self.cfg.frames}, {self.cfg.feature_dim})")
+            raise ConfigError(
+                f"features of shape {tuple(feats.shape)}, the model expects "
+                f"(batch, {self.cfg.frames}, {self.cfg.feature_dim})"
+            )
         x = feats.float()
         if self.cfg.normalize:
             x = (x - self.feat_mean) / self.feat_std
@@ -319,8 +322,9 @@ class V2CNet(nn.Module):
     def _layer1(self, x: torch.Tensor, decode_steps: int) -> torch.Tensor:
         """Layer-1 outputs over the frames and then ``decode_steps`` padding frames."""
         b = x.shape[0]
-        h1, _ = self._run(self.rnn1, torch.cat([x, x.new_zeros(b, decode_steps, x.shape[2])], 1),
-                          self.initial_state(1, b))
+        h1, _ = self._run(
+            self.rnn1, torch.cat([x, x.new_zeros(b, decode_steps, x.shape[2])], 1), self.initial_state(1, b)
+        )
         return h1
 
     def _encode2(self, h1_frames: torch.Tensor) -> State:
@@ -367,7 +371,7 @@ class V2CNet(nn.Module):
         out = x.new_full((b, max_len), PAD_ID, dtype=torch.long)
         score = x.new_zeros(b)
         for j in range(max_len):
-            inp = torch.cat([h1[:, n + j:n + j + 1], self.embed(tok).unsqueeze(1).to(h1.dtype)], -1)
+            inp = torch.cat([h1[:, n + j : n + j + 1], self.embed(tok).unsqueeze(1).to(h1.dtype)], -1)
             h2, state = self._run(self.rnn2, inp, state)
             logp = torch.log_softmax(self.out(h2[:, 0]).float(), -1)
             lp, nxt = logp.max(-1)
@@ -381,8 +385,9 @@ class V2CNet(nn.Module):
         return out, score
 
     @torch.no_grad()
-    def beam_search(self, feats: torch.Tensor, mask: torch.Tensor | None, max_len: int, beam: int = 5,
-                    length_penalty: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    def beam_search(
+        self, feats: torch.Tensor, mask: torch.Tensor | None, max_len: int, beam: int = 5, length_penalty: float = 0.0
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Beam search: the best of ``beam`` hypotheses per clip by log-prob / length**penalty.
 
         Returns ``(tokens (B, max_len), score (B,))``. ``beam=1`` equals :meth:`greedy`.
@@ -402,7 +407,7 @@ class V2CNet(nn.Module):
         tok = x.new_full((b * k,), BOS_ID, dtype=torch.long)
         base = (torch.arange(b, device=dev) * k).unsqueeze(1)
         for j in range(max_len):
-            inp = torch.cat([h1[:, n + j:n + j + 1], self.embed(tok).unsqueeze(1).to(h1.dtype)], -1)
+            inp = torch.cat([h1[:, n + j : n + j + 1], self.embed(tok).unsqueeze(1).to(h1.dtype)], -1)
             h2, state = self._run(self.rnn2, inp, state)
             logp = torch.log_softmax(self.out(h2[:, 0]).float(), -1).view(b, k, -1)
             v = logp.shape[-1]
@@ -429,8 +434,9 @@ class V2CNet(nn.Module):
         return tokens.gather(1, pick).squeeze(1), scores.gather(1, best.view(b, 1)).squeeze(1)
 
 
-def v2c_loss(out: ModelOutput, targets: torch.Tensor, actions: torch.Tensor | None = None
-             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def v2c_loss(
+    out: ModelOutput, targets: torch.Tensor, actions: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(L, L_trans, L_cls)`` with L = L_cls + L_trans.
 
     ``targets`` (B, L) are the words then ``<eos>``, ``<pad>`` after (no loss); ``actions``

@@ -17,6 +17,7 @@ alphabetically, so the same commands always give the same ids.
 >>> v.decode([5, 6, 4, 2, 0])
 'righthand carry cup'
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -91,8 +92,14 @@ class Vocab:
         return hashlib.sha256("\n".join(self.words).encode()).hexdigest()
 
     def to_json(self) -> dict:
-        return {"format": "v2c-vocab", "version": 1, "specials": {"pad": PAD_ID, "bos": BOS_ID, "eos": EOS_ID,
-                "unk": UNK_ID}, "words": self.words, "counts": self.counts, "sha256": self.fingerprint}
+        return {
+            "format": "v2c-vocab",
+            "version": 1,
+            "specials": {"pad": PAD_ID, "bos": BOS_ID, "eos": EOS_ID, "unk": UNK_ID},
+            "words": self.words,
+            "counts": self.counts,
+            "sha256": self.fingerprint,
+        }
 
     def save(self, path: str | os.PathLike) -> None:
         """Write ``vocab.json`` atomically."""

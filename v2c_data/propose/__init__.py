@@ -6,6 +6,7 @@
 learnt boundary model, segment precision / recall / F1), ``run.py`` (the command),
 ``disagree.py`` (the ``disagreement`` queue).
 """
+
 from __future__ import annotations
 
 from .boundaries import METHODS, segment_scores

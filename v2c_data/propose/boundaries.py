@@ -17,6 +17,7 @@ one with true clips at temporal IoU ≥ 0.5 (greedy, best IoU first) → precisi
 >>> segment_scores([(0, 10), (10, 20)], [(0, 9), (9, 20)])["f1"]
 1.0
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -36,19 +37,27 @@ class Track:
     """One video's grid frames, features, and (for fitting) its true clip ranges."""
 
     video_id: str
-    frames: np.ndarray          # grid frame numbers
-    feats: np.ndarray           # (n, dim)
+    frames: np.ndarray  # grid frame numbers
+    feats: np.ndarray  # (n, dim)
     clips: list[tuple[int, int]] = field(default_factory=list)
 
 
-def segment_scores(pred: Sequence[tuple[int, int]], true: Sequence[tuple[int, int]],
-                   threshold: float = 0.5) -> dict[str, float]:
+def segment_scores(
+    pred: Sequence[tuple[int, int]], true: Sequence[tuple[int, int]], threshold: float = 0.5
+) -> dict[str, float]:
     """Precision, recall and F1 of segments ``pred`` against ``true`` at temporal IoU ≥ ``threshold``.
 
     Also ``tp``, ``n_pred``, ``n_true`` so scores of several videos can be summed.
     """
-    pairs = sorted(((temporal_iou(p, t), i, j) for i, p in enumerate(pred) for j, t in enumerate(true)
-                    if temporal_iou(p, t) >= threshold), reverse=True)
+    pairs = sorted(
+        (
+            (temporal_iou(p, t), i, j)
+            for i, p in enumerate(pred)
+            for j, t in enumerate(true)
+            if temporal_iou(p, t) >= threshold
+        ),
+        reverse=True,
+    )
     used_p, used_t, tp = set(), set(), 0
     for _, i, j in pairs:
         if i not in used_p and j not in used_t:
@@ -61,8 +70,14 @@ def prf(tp: int, n_pred: int, n_true: int) -> dict[str, float]:
     """Precision / recall / F1 from counts (0 when undefined)."""
     p = tp / n_pred if n_pred else 0.0
     r = tp / n_true if n_true else 0.0
-    return {"precision": p, "recall": r, "f1": 2 * p * r / (p + r) if p + r else 0.0, "tp": tp, "n_pred": n_pred,
-            "n_true": n_true}
+    return {
+        "precision": p,
+        "recall": r,
+        "f1": 2 * p * r / (p + r) if p + r else 0.0,
+        "tp": tp,
+        "n_pred": n_pred,
+        "n_true": n_true,
+    }
 
 
 def _normalised(feats: np.ndarray, dims: int = 16) -> np.ndarray:
@@ -81,7 +96,7 @@ def changepoints(feats: np.ndarray, penalty: float) -> list[int]:
     if len(feats) < 3:
         return []
     x = _normalised(feats)
-    scale = float((x ** 2).sum(1).mean()) + 1e-12  # the penalty is relative to the features' spread
+    scale = float((x**2).sum(1).mean()) + 1e-12  # the penalty is relative to the features' spread
     bk = rpt.Pelt(model="l2", min_size=1, jump=1).fit(x).predict(pen=penalty * scale)
     return [int(b) for b in bk if 0 < b < len(x)]
 
@@ -94,7 +109,7 @@ def step_features(feats: np.ndarray) -> np.ndarray:
     for w in (1, 2, 4):
         d = np.zeros(n - 1)
         for t in range(1, n):
-            a, b = x[max(0, t - w):t].mean(0), x[t:min(n, t + w)].mean(0)
+            a, b = x[max(0, t - w) : t].mean(0), x[t : min(n, t + w)].mean(0)
             d[t - 1] = 1 - float(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-8)
         cols += [d, d / (np.median(d) + 1e-6)]
     return np.stack(cols, axis=1) if n > 1 else np.zeros((0, 6))
@@ -134,8 +149,13 @@ class BoundaryModel:
         return out
 
     def to_json(self) -> dict[str, Any]:
-        return {"mean": self.mean.tolist(), "std": self.std.tolist(), "w": self.w.tolist(), "b": self.b,
-                "threshold": self.threshold}
+        return {
+            "mean": self.mean.tolist(),
+            "std": self.std.tolist(),
+            "w": self.w.tolist(),
+            "b": self.b,
+            "threshold": self.threshold,
+        }
 
 
 def train_boundary_model(tracks: Sequence[Track], epochs: int = 300, lr: float = 0.1) -> BoundaryModel:
@@ -156,7 +176,9 @@ def train_boundary_model(tracks: Sequence[Track], epochs: int = 300, lr: float =
     return BoundaryModel(mean, std, w, b)
 
 
-def to_segments(frames: np.ndarray, cuts: Sequence[int], start: int, end: int, min_len: int = 1) -> list[tuple[int, int]]:
+def to_segments(
+    frames: np.ndarray, cuts: Sequence[int], start: int, end: int, min_len: int = 1
+) -> list[tuple[int, int]]:
     """Segments of ``[start, end)`` cut before the grid indices ``cuts``; pieces shorter than ``min_len`` join the one before.
 
     >>> to_segments(np.array([0, 4, 8, 12]), [2], 0, 14)
@@ -203,8 +225,13 @@ class Detector:
         return to_segments(f, self.cuts(x) if len(x) >= 3 else [], start, end, self.min_len)
 
     def to_json(self) -> dict[str, Any]:
-        return {"method": self.method, "penalty": self.penalty, "min_len": self.min_len,
-                "model": self.model.to_json() if self.model else None, "scores": self.scores}
+        return {
+            "method": self.method,
+            "penalty": self.penalty,
+            "min_len": self.min_len,
+            "model": self.model.to_json() if self.model else None,
+            "scores": self.scores,
+        }
 
 
 def score(det: Detector, tracks: Sequence[Track]) -> dict[str, float]:
@@ -225,8 +252,10 @@ def fit_detector(method: str, tracks: Sequence[Track], min_len: int = 1) -> Dete
         cands = [Detector("changepoint", penalty=p, min_len=min_len) for p in PENALTIES]
     else:
         bm = train_boundary_model(tracks)
-        cands = [Detector("model", model=BoundaryModel(bm.mean, bm.std, bm.w, bm.b, th), min_len=min_len)
-                 for th in THRESHOLDS]
+        cands = [
+            Detector("model", model=BoundaryModel(bm.mean, bm.std, bm.w, bm.b, th), min_len=min_len)
+            for th in THRESHOLDS
+        ]
     best = max(cands, key=lambda d: score(d, tracks)["f1"])
     best.scores["fit"] = score(best, tracks)
     return best
@@ -246,5 +275,17 @@ def choose_detector(tracks: Sequence[Track], method: str = "auto", min_len: int 
     return det
 
 
-__all__ = ["METHODS", "Track", "Detector", "BoundaryModel", "segment_scores", "prf", "changepoints",
-           "train_boundary_model", "to_segments", "score", "fit_detector", "choose_detector"]
+__all__ = [
+    "METHODS",
+    "Track",
+    "Detector",
+    "BoundaryModel",
+    "segment_scores",
+    "prf",
+    "changepoints",
+    "train_boundary_model",
+    "to_segments",
+    "score",
+    "fit_detector",
+    "choose_detector",
+]

@@ -9,6 +9,7 @@ annotated one, and the classifier's probability of the annotated action. The que
 a different action (verb) first, then low BLEU-4, then low classifier confidence; that is
 where annotation errors hide. A clip edited since the comparison is marked ``stale``.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -54,8 +55,11 @@ def sentence_bleu4(references: list[str], predictions: list[str]) -> list[float]
 def _rows(ds: Dataset, pr: Predictor) -> list[dict[str, Any]]:
     proposed = proposed_ids(ds)
     cols = ["clip_id", "video_id", "start_frame", "end_frame", "command", "action"]
-    clips = [c for c in ds.read("clips").select(cols).to_pylist() if c["clip_id"] not in proposed
-             and c["clip_id"] in pr.store]
+    clips = [
+        c
+        for c in ds.read("clips").select(cols).to_pylist()
+        if c["clip_id"] not in proposed and c["clip_id"] in pr.store
+    ]
     classes = list(pr.conf.get("classes") or [])
     out = []
     for c in clips:
@@ -63,22 +67,46 @@ def _rows(ds: Dataset, pr: Predictor) -> list[dict[str, Any]]:
         command, _, action, actions = pr(feats, mask, top=max(1, len(classes)))
         probs = dict(actions)
         annotated = list(pr.resolve_action([c["command"]]))[0] if c["action"] is None else c["action"]
-        out.append({**c, "action": annotated, "model_command": command, "model_action": action,
-                    "action_differs": annotated != action,
-                    "confidence": float(probs.get(annotated, 0.0)) if probs else None})
+        out.append(
+            {
+                **c,
+                "action": annotated,
+                "model_command": command,
+                "model_action": action,
+                "action_differs": annotated != action,
+                "confidence": float(probs.get(annotated, 0.0)) if probs else None,
+            }
+        )
     for r, b in zip(out, sentence_bleu4([r["command"] for r in out], [r["model_command"] for r in out])):
         r["bleu4"] = 1.0 if r["command"] == r["model_command"] else b  # BLEU-4 of a short exact match is ~0
     return out
 
 
-_SCHEMA = pa.schema([("clip_id", pa.string()), ("video_id", pa.string()), ("start_frame", pa.int64()),
-                     ("end_frame", pa.int64()), ("command", pa.string()), ("action", pa.string()),
-                     ("model_command", pa.string()), ("model_action", pa.string()), ("action_differs", pa.bool_()),
-                     ("bleu4", pa.float64()), ("confidence", pa.float64()), ("version", pa.int64())])
+_SCHEMA = pa.schema(
+    [
+        ("clip_id", pa.string()),
+        ("video_id", pa.string()),
+        ("start_frame", pa.int64()),
+        ("end_frame", pa.int64()),
+        ("command", pa.string()),
+        ("action", pa.string()),
+        ("model_command", pa.string()),
+        ("model_action", pa.string()),
+        ("action_differs", pa.bool_()),
+        ("bleu4", pa.float64()),
+        ("confidence", pa.float64()),
+        ("version", pa.int64()),
+    ]
+)
 
 
-def compare_run(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, *,
-                checkpoint: str = CHECKPOINT_DEFAULT, device: str = "cpu") -> Path:
+def compare_run(
+    dataset: Dataset | str | os.PathLike,
+    run: str | os.PathLike,
+    *,
+    checkpoint: str = CHECKPOINT_DEFAULT,
+    device: str = "cpu",
+) -> Path:
     """Write ``runs/<run>/disagreement.parquet`` for the dataset's clips as they are now; returns its path."""
     ds = Dataset.coerce(dataset)
     rdir = run_dir_for(ds, run)
@@ -130,8 +158,9 @@ def compared_runs(dataset: Dataset | str | os.PathLike) -> list[str]:
     return sorted(p.parent.name for p in (Dataset.coerce(dataset).root / "runs").glob(f"*/{FILE}"))
 
 
-def disagreement_queue(dataset: Dataset | str | os.PathLike, run: str | os.PathLike,
-                       limit: int | None = None) -> list[dict[str, Any]]:
+def disagreement_queue(
+    dataset: Dataset | str | os.PathLike, run: str | os.PathLike, limit: int | None = None
+) -> list[dict[str, Any]]:
     """Clips ordered by disagreement (see the module docs); ``stale``: edited since the comparison."""
     ds = Dataset.coerce(dataset)
     items = pq.read_table(comparison_path(ds, run)).to_pylist()
@@ -140,5 +169,13 @@ def disagreement_queue(dataset: Dataset | str | os.PathLike, run: str | os.PathL
     return items[:limit] if limit is not None else items
 
 
-__all__ = ["compare_run", "disagreement_queue", "rank_disagreement", "disagreement_key", "comparison_path", "compared_runs", "sentence_bleu4",
-           "FILE"]
+__all__ = [
+    "compare_run",
+    "disagreement_queue",
+    "rank_disagreement",
+    "disagreement_key",
+    "comparison_path",
+    "compared_runs",
+    "sentence_bleu4",
+    "FILE",
+]

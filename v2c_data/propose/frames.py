@@ -8,6 +8,7 @@ one entry per :data:`CHUNK` grid frames, id ``<video id>.c<n>``, its frame range
 so a rerun computes only what is missing and a store made with another CNN, weights or
 preprocessing is refused (the writer compares the settings).
 """
+
 from __future__ import annotations
 
 import os
@@ -24,8 +25,18 @@ from ..video.reader import read_rgb_frames
 
 CHUNK = 64  # grid frames per store entry
 #: meta.json keys of the run's set that do not describe how one frame's features are made
-_NOT_COPIED = ("name", "dtype", "frames", "tool_version", "complete", "clips", "failed", "precision_choice",
-               "sampling", "padding")
+_NOT_COPIED = (
+    "name",
+    "dtype",
+    "frames",
+    "tool_version",
+    "complete",
+    "clips",
+    "failed",
+    "precision_choice",
+    "sampling",
+    "padding",
+)
 
 
 def frame_set_name(features: str, every: int) -> str:
@@ -40,8 +51,14 @@ def frame_set_name(features: str, every: int) -> str:
 def frame_settings(meta: dict[str, Any], every: int) -> dict[str, Any]:
     """The settings of a frame-feature set made like the feature set described by ``meta``."""
     out = {k: v for k, v in meta.items() if k not in _NOT_COPIED}
-    return {**out, "frames": CHUNK, "every": int(every), "kind": "video-frames",
-            "source_features": meta.get("name"), "sampling": f"frames 0, {every}, {2 * every}, ... of the whole video"}
+    return {
+        **out,
+        "frames": CHUNK,
+        "every": int(every),
+        "kind": "video-frames",
+        "source_features": meta.get("name"),
+        "sampling": f"frames 0, {every}, {2 * every}, ... of the whole video",
+    }
 
 
 def _chunk_id(video_id: str, i: int) -> str:
@@ -57,26 +74,35 @@ def grid(length: int, every: int) -> np.ndarray:
     return np.arange(0, max(int(length), 0), int(every), dtype=np.int64)
 
 
-def _compute(path: Path, frames: np.ndarray, backbone: Any, meta: dict[str, Any], device: Any,
-             batch: int = 32) -> np.ndarray:
+def _compute(
+    path: Path, frames: np.ndarray, backbone: Any, meta: dict[str, Any], device: Any, batch: int = 32
+) -> np.ndarray:
     """``(len(frames), dim)`` features of the given frames of ``path`` (one sequential decode)."""
     got = read_rgb_frames(path, frames)
     out = []
     for s in range(0, len(frames), batch):
-        rgb = np.stack([got[int(i)] for i in frames[s:s + batch]])
+        rgb = np.stack([got[int(i)] for i in frames[s : s + batch]])
         out.append(embed(backbone, preprocess(rgb, backbone.input_size, backbone.mean, backbone.std), meta, device))
     return np.concatenate(out)
 
 
-def ensure_frame_features(ds: Dataset, name: str, settings: dict[str, Any], videos: Sequence[tuple[str, Path, int]],
-                          *, backbone: Any, device: Any, advance: Any = None) -> None:
+def ensure_frame_features(
+    ds: Dataset,
+    name: str,
+    settings: dict[str, Any],
+    videos: Sequence[tuple[str, Path, int]],
+    *,
+    backbone: Any,
+    device: Any,
+    advance: Any = None,
+) -> None:
     """Compute the missing chunks of ``videos`` (``(video id, file, length)``) into the set ``name``."""
     every = int(settings["every"])
     with FeatureWriter(ds, name, settings, shard_size=64) as w:
         for vid, path, length in videos:
             g = grid(length, every)
             for i, s in enumerate(range(0, len(g), CHUNK)):
-                part = g[s:s + CHUNK]
+                part = g[s : s + CHUNK]
                 rng = (int(part[0]), int(part[-1]) + 1)
                 if w.has(_chunk_id(vid, i), rng):
                     continue
@@ -88,8 +114,9 @@ def ensure_frame_features(ds: Dataset, name: str, settings: dict[str, Any], vide
                 advance(vid)
 
 
-def read_frame_features(dataset: Dataset | str | os.PathLike, name: str, video_id: str,
-                        length: int) -> tuple[np.ndarray, np.ndarray]:
+def read_frame_features(
+    dataset: Dataset | str | os.PathLike, name: str, video_id: str, length: int
+) -> tuple[np.ndarray, np.ndarray]:
     """``(grid frames, (n, dim) features)`` of one video from the set ``name``."""
     store = open_features(dataset, name)
     every = int(store.meta["every"])

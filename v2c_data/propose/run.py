@@ -15,6 +15,7 @@ work: a run whose action classes are not the dataset's, whose vocabulary misses 
 the dataset's words (a run of another dataset), or whose feature set changed since it was
 trained.
 """
+
 from __future__ import annotations
 
 import json
@@ -80,25 +81,36 @@ def check_run(ds: Dataset, pr: Predictor, run: str) -> None:
     names = sorted(ds.read("actions").column("name").to_pylist())
     if classes and sorted(c for c in classes if not c.startswith("class-")) != names:
         extra = sorted(set(classes) - set(names))[:5]
-        raise ConfigError(f"run {run}: its {len(classes)} action classes are not the dataset's {len(names)} "
-                          f"({', '.join(extra) or 'other names'} ...): the actions changed since it was trained; "
-                          "train the run again")
+        raise ConfigError(
+            f"run {run}: its {len(classes)} action classes are not the dataset's {len(names)} "
+            f"({', '.join(extra) or 'other names'} ...): the actions changed since it was trained; "
+            "train the run again"
+        )
     words = Counter(w for c in ds.read("clips").column("command").to_pylist() for w in c.split())
     known = sum(n for w, n in words.items() if w in pr.vocab.index)
     if words and known / sum(words.values()) < MIN_VOCAB_COVERAGE:
         missing = [w for w, _ in words.most_common() if w not in pr.vocab.index][:5]
-        raise ConfigError(f"run {run}: its vocabulary knows {known / sum(words.values()):.0%} of the dataset's words "
-                          f"(not: {', '.join(missing)}): it was trained on other data; train one on this dataset")
+        raise ConfigError(
+            f"run {run}: its vocabulary knows {known / sum(words.values()):.0%} of the dataset's words "
+            f"(not: {', '.join(missing)}): it was trained on other data; train one on this dataset"
+        )
     then = {k: v for k, v in (pr.conf.get("features") or {}).items() if k not in _STATE_KEYS}
     now = {k: v for k, v in pr.store.meta.items() if k not in _STATE_KEYS}
     if then != now:
         diff = sorted(k for k in set(then) | set(now) if then.get(k) != now.get(k))
-        raise ConfigError(f"run {run}: feature set {pr.store.meta.get('name')} changed since the run was trained "
-                          f"({', '.join(diff)}); train the run again")
+        raise ConfigError(
+            f"run {run}: feature set {pr.store.meta.get('name')} changed since the run was trained "
+            f"({', '.join(diff)}); train the run again"
+        )
 
 
-def _proposal_rows(ds: Dataset, video_id: str, segs: list[tuple[int, int]], commands: list[tuple[str, str | None]],
-                   new_ids: Sequence[str]) -> list[dict[str, Any]]:
+def _proposal_rows(
+    ds: Dataset,
+    video_id: str,
+    segs: list[tuple[int, int]],
+    commands: list[tuple[str, str | None]],
+    new_ids: Sequence[str],
+) -> list[dict[str, Any]]:
     """Clip rows of the proposals, named ``new_ids`` (fresh ids of the video: past every k it ever
     had); the action is tag-actions' for the command when the dataset was tagged so, else the run's."""
     tags = retag(ds, sorted({c for c, _ in commands}))
@@ -106,17 +118,31 @@ def _proposal_rows(ds: Dataset, video_id: str, segs: list[tuple[int, int]], comm
     rows = []
     for i, ((s, e), (cmd, action)) in enumerate(zip(segs, commands)):
         cid = new_ids[i]
-        row = make_record(clip_id=cid, video_id=video_id, start=s, end=e, command=cmd, split=None, fmt=PROPOSED_FORMAT,
-                          file=PROPOSED_FORMAT, line=0).to_row()
+        row = make_record(
+            clip_id=cid,
+            video_id=video_id,
+            start=s,
+            end=e,
+            command=cmd,
+            split=None,
+            fmt=PROPOSED_FORMAT,
+            file=PROPOSED_FORMAT,
+            line=0,
+        ).to_row()
         row["released_split"] = None
         row.update(tags.get(cmd) or {"action": action, "action_id": ids.get(action) if action else None})
         rows.append(row)
     return rows
 
 
-def _commit_video(ds: Dataset, video_id: str, length: int,
-                  proposals: list[tuple[tuple[int, int], tuple[str, str | None]]],
-                  actor: str, run: str) -> list[str]:
+def _commit_video(
+    ds: Dataset,
+    video_id: str,
+    length: int,
+    proposals: list[tuple[tuple[int, int], tuple[str, str | None]]],
+    actor: str,
+    run: str,
+) -> list[str]:
     """One batch: the proposals of one video that still lie in a gap (someone may have annotated meanwhile)."""
     with ds.lock():
         clips = ds.read("clips").select(["clip_id", "video_id", "start_frame", "end_frame"]).to_pylist()
@@ -125,12 +151,15 @@ def _commit_video(ds: Dataset, video_id: str, length: int,
         ok = [(seg, c) for seg, c in proposals if any(g.start <= seg[0] and seg[1] <= g.end for g in free)]
         if not ok:
             return []
-        rows = _proposal_rows(ds, video_id, [s for s, _ in ok], [c for _, c in ok],
-                              live(ds.root).fresh_clip_ids(video_id, len(ok)))
+        rows = _proposal_rows(
+            ds, video_id, [s for s, _ in ok], [c for _, c in ok], live(ds.root).fresh_clip_ids(video_id, len(ok))
+        )
         changes = [Change(r["clip_id"], "create", None, None, r) for r in rows]
         for r in rows:
-            changes += [Change(r["clip_id"], REVIEW_OPERATION, "status", "unreviewed", "proposed"),
-                        Change(r["clip_id"], REVIEW_OPERATION, "reviewer", None, actor)]
+            changes += [
+                Change(r["clip_id"], REVIEW_OPERATION, "status", "unreviewed", "proposed"),
+                Change(r["clip_id"], REVIEW_OPERATION, "reviewer", None, actor),
+            ]
         ds.commit(changes, command="propose", actor=default_actor(actor), reason=f"proposed by run {run}")
         return [r["clip_id"] for r in rows]
 
@@ -163,10 +192,21 @@ def _fit_tracks(job: _Job, fit_videos: int, proposed: set[str]) -> list[Track]:
     return [Track(v, np.zeros(0), np.zeros((0, 1)), sorted(per[v])) for v in vids[:fit_videos]]
 
 
-def propose(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, *, videos: Sequence[str] | None = None,
-            every: int = 4, method: str = "auto", checkpoint: str = CHECKPOINT_DEFAULT, device: str = "cpu",
-            backbone: Any = None, weights: str | os.PathLike | None = None, fit_videos: int = 20,
-            min_frames: int | None = None, progress: ProgressFn | None = None) -> ProposeResult:
+def propose(
+    dataset: Dataset | str | os.PathLike,
+    run: str | os.PathLike,
+    *,
+    videos: Sequence[str] | None = None,
+    every: int = 4,
+    method: str = "auto",
+    checkpoint: str = CHECKPOINT_DEFAULT,
+    device: str = "cpu",
+    backbone: Any = None,
+    weights: str | os.PathLike | None = None,
+    fit_videos: int = 20,
+    min_frames: int | None = None,
+    progress: ProgressFn | None = None,
+) -> ProposeResult:
     """Propose clips for the gaps of ``videos`` (default: every indexed video) with the run ``run``.
 
     See the module docs. ``every``: the frame step of the boundary features; ``method``:
@@ -189,7 +229,9 @@ def propose(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, *, vid
     if videos is not None:
         unknown = sorted(set(videos) - set(lengths))
         if unknown:
-            raise ConfigError(f"{ds.root}: no indexed, readable video {', '.join(unknown[:5])} (add-videos registers one)")
+            raise ConfigError(
+                f"{ds.root}: no indexed, readable video {', '.join(unknown[:5])} (add-videos registers one)"
+            )
     gaps = find_gaps(ds, videos=videos, min_frames=min_frames or 2 * every)
     res = ProposeResult(name, f"model:{name}", frame_set_name(pr.conf["train"]["features"], every))
     res.gaps = len(gaps)
@@ -204,12 +246,22 @@ def propose(dataset: Dataset | str | os.PathLike, run: str | os.PathLike, *, vid
         return res
     settings = frame_settings({**pr.store.meta, "name": pr.conf["train"]["features"]}, every)
     rep = reporter("propose", progress, unit="videos")
-    rep.start(len(tracks) + 2 * len(targets), message=f"{len(targets)} video(s) with gaps; {len(tracks)} annotated "
-                                                      "video(s) to fit the boundary detector")
-    todo = [(t.video_id, job.paths[t.video_id][0], int(lengths[t.video_id])) for t in tracks] + \
-           [(v, job.paths[v][0], int(lengths[v])) for v in targets]
-    ensure_frame_features(ds, res.frame_set, settings, todo, backbone=bb, device=pr.device,  # type: ignore[arg-type]
-                          advance=lambda v: rep.advance(item=f"features {v}"))
+    rep.start(
+        len(tracks) + 2 * len(targets),
+        message=f"{len(targets)} video(s) with gaps; {len(tracks)} annotated video(s) to fit the boundary detector",
+    )
+    todo = [(t.video_id, job.paths[t.video_id][0], int(lengths[t.video_id])) for t in tracks] + [
+        (v, job.paths[v][0], int(lengths[v])) for v in targets
+    ]
+    ensure_frame_features(
+        ds,
+        res.frame_set,
+        settings,
+        todo,
+        backbone=bb,
+        device=pr.device,  # type: ignore[arg-type]
+        advance=lambda v: rep.advance(item=f"features {v}"),
+    )
     for t in tracks:
         t.frames, t.feats = read_frame_features(ds, res.frame_set, t.video_id, int(lengths[t.video_id]))
     det = _detector(tracks, method, every)

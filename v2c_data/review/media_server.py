@@ -15,6 +15,7 @@ Range) behind its CORS middleware, for the origins named, on loopback by default
 >>> r.status_code, r.content == bytes(range(10, 20)), r.headers["access-control-allow-origin"]
 (206, True, 'http://localhost:8080')
 """
+
 from __future__ import annotations
 
 import os
@@ -59,13 +60,25 @@ def media_app(root: str | os.PathLike, origins: Sequence[str], *, hosts: Iterabl
         routes=[Mount("/", StaticFiles(directory=root), name="media")],
         middleware=[
             Middleware(TrustedHostMiddleware, allowed_hosts=sorted(hosts)),
-            Middleware(CORSMiddleware, allow_origins=[check_origin(o) for o in origins], allow_methods=["GET", "HEAD"],
-                       allow_headers=["range"], expose_headers=["content-range", "accept-ranges", "content-length"]),
-        ])
+            Middleware(
+                CORSMiddleware,
+                allow_origins=[check_origin(o) for o in origins],
+                allow_methods=["GET", "HEAD"],
+                allow_headers=["range"],
+                expose_headers=["content-range", "accept-ranges", "content-length"],
+            ),
+        ],
+    )
 
 
-def serve_media(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8081,
-                origins: Sequence[str] = DEFAULT_ORIGINS, on_ready: Callable[[str], None] | None = None) -> None:
+def serve_media(
+    root: str | os.PathLike,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 8081,
+    origins: Sequence[str] = DEFAULT_ORIGINS,
+    on_ready: Callable[[str], None] | None = None,
+) -> None:
     """Serve ``root`` until interrupted; ``on_ready`` gets the URL prefix (for ``--media-url``)."""
     import uvicorn
 
@@ -77,8 +90,15 @@ def serve_media(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int =
     names = {"127.0.0.1", "localhost", where.address, where.host.strip("[]")}
     shown = f"[{where.address}]" if ":" in where.address else where.address
     app = media_app(root, origins, hosts=names if ":" not in where.address else {"*"})
-    server = uvicorn.Server(uvicorn.Config(app, log_level=os.environ.get("V2C_REVIEW_LOG", "warning"),
-                                           access_log=False, server_header=False, lifespan="off"))
+    server = uvicorn.Server(
+        uvicorn.Config(
+            app,
+            log_level=os.environ.get("V2C_REVIEW_LOG", "warning"),
+            access_log=False,
+            server_header=False,
+            lifespan="off",
+        )
+    )
     (on_ready or (lambda u: print(u, flush=True)))(f"http://{shown}:{real_port}")
     try:
         server.run(sockets=[sock])

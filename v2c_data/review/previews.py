@@ -24,6 +24,7 @@ True
 >>> ensure_preview(d + "/ds", c.clip_id, context=3).cached
 True
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -71,9 +72,19 @@ class Preview:
     build_s: float = 0.0
 
     def to_json(self, url: str) -> dict[str, Any]:
-        return {"clip_id": self.clip_id, "url": url, "frames": self.frames, "pts": self.pts, "fps": self.fps,
-                "source": self.source, "cached": self.cached, "build_s": round(self.build_s, 4),
-                "width": self.meta.get("width"), "height": self.meta.get("height"), "note": self.meta.get("note")}
+        return {
+            "clip_id": self.clip_id,
+            "url": url,
+            "frames": self.frames,
+            "pts": self.pts,
+            "fps": self.fps,
+            "source": self.source,
+            "cached": self.cached,
+            "build_s": round(self.build_s, 4),
+            "width": self.meta.get("width"),
+            "height": self.meta.get("height"),
+            "note": self.meta.get("note"),
+        }
 
 
 @dataclass(frozen=True)
@@ -104,8 +115,13 @@ def _key_lock(key: str) -> Iterator[None]:
         yield
 
 
-def ensure_preview(dataset: Dataset | str | os.PathLike, clip_id: str, *, context: int = DEFAULT_CONTEXT,
-                   clip: dict[str, Any] | None = None) -> Preview:
+def ensure_preview(
+    dataset: Dataset | str | os.PathLike,
+    clip_id: str,
+    *,
+    context: int = DEFAULT_CONTEXT,
+    clip: dict[str, Any] | None = None,
+) -> Preview:
     """The preview of ``clip_id`` (its frames plus ``context`` frames each side), made when missing.
 
     ``clip`` may pass the clip's current row (``video_id``, ``start_frame``, ``end_frame``,
@@ -124,13 +140,25 @@ def ensure_preview(dataset: Dataset | str | os.PathLike, clip_id: str, *, contex
     stat = src.path.stat()
     with _key_lock(str(webm)):
         meta = _read_sidecar(sidecar)
-        if meta and meta.get("source_size") == stat.st_size and meta.get("source_mtime_ns") == stat.st_mtime_ns \
-                and webm.is_file():
+        if (
+            meta
+            and meta.get("source_size") == stat.st_size
+            and meta.get("source_mtime_ns") == stat.st_mtime_ns
+            and webm.is_file()
+        ):
             return _preview_from(clip_id, webm, meta, cached=True)
         t0 = time.perf_counter()
         meta = _build(src, first, stop, webm)
-        meta.update({"version": SIDECAR_VERSION, "clip_id": clip_id, "video_id": str(row["video_id"]),
-                     "source_size": stat.st_size, "source_mtime_ns": stat.st_mtime_ns, "note": src.note})
+        meta.update(
+            {
+                "version": SIDECAR_VERSION,
+                "clip_id": clip_id,
+                "video_id": str(row["video_id"]),
+                "source_size": stat.st_size,
+                "source_mtime_ns": stat.st_mtime_ns,
+                "note": src.note,
+            }
+        )
         atomic_write_bytes(sidecar, (json.dumps(meta) + "\n").encode())
         p = _preview_from(clip_id, webm, meta, cached=False)
         p.build_s = time.perf_counter() - t0
@@ -149,15 +177,26 @@ def playable_copy(dataset: Dataset | str | os.PathLike, video_id: str, webm: Pat
         raise VideoError(f"video {video_id}: no source video to copy ({src.note})")
     sidecar, stat = webm.with_suffix(".json"), src.path.stat()
     meta = _read_sidecar(sidecar)
-    if meta and meta.get("source_size") == stat.st_size and meta.get("source_mtime_ns") == stat.st_mtime_ns \
-            and webm.is_file():
+    if (
+        meta
+        and meta.get("source_size") == stat.st_size
+        and meta.get("source_mtime_ns") == stat.st_mtime_ns
+        and webm.is_file()
+    ):
         return meta
     row = video_rows(ds).get(video_id) or {}
     stop = int(src.length or row.get("frames_reported") or 10**9)
     webm.parent.mkdir(parents=True, exist_ok=True)
     meta = _build(src, 0, stop, webm)
-    meta.update({"version": SIDECAR_VERSION, "video_id": video_id, "first_frame": meta["frames"][0],
-                 "source_size": stat.st_size, "source_mtime_ns": stat.st_mtime_ns})
+    meta.update(
+        {
+            "version": SIDECAR_VERSION,
+            "video_id": video_id,
+            "first_frame": meta["frames"][0],
+            "source_size": stat.st_size,
+            "source_mtime_ns": stat.st_mtime_ns,
+        }
+    )
     atomic_write_bytes(sidecar, (json.dumps(meta) + "\n").encode())
     return meta
 
@@ -186,8 +225,13 @@ def _source_for(ds: Dataset, row: dict[str, Any]) -> _Source:
     if cp:
         p = (ds.root / cp).resolve()
         if p.is_file() and ds.root.resolve() in p.parents:
-            return _Source("clip", p, int(row["start_frame"]), row.get("clip_frames"),
-                           note="source video not found: the clip file has no context frames")
+            return _Source(
+                "clip",
+                p,
+                int(row["start_frame"]),
+                row.get("clip_frames"),
+                note="source video not found: the clip file has no context frames",
+            )
     where = f"under {root_s}" if root_s else "(no video root; run segment --videos ROOT)"
     raise VideoError(f"clip {row.get('clip_id')}: no source video for {vid} {where} and no clip file")
 
@@ -229,15 +273,27 @@ def _read_sidecar(path: Path) -> dict[str, Any] | None:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None  # missing or torn by a crash: make it again
-    ok = isinstance(meta, dict) and meta.get("version") == SIDECAR_VERSION and \
-        isinstance(meta.get("frames"), list) and isinstance(meta.get("pts"), list) and \
-        len(meta["frames"]) == len(meta["pts"]) > 0
+    ok = (
+        isinstance(meta, dict)
+        and meta.get("version") == SIDECAR_VERSION
+        and isinstance(meta.get("frames"), list)
+        and isinstance(meta.get("pts"), list)
+        and len(meta["frames"]) == len(meta["pts"]) > 0
+    )
     return meta if ok else None
 
 
 def _preview_from(clip_id: str, webm: Path, meta: dict[str, Any], *, cached: bool) -> Preview:
-    return Preview(clip_id, webm, [int(x) for x in meta["frames"]], [float(x) for x in meta["pts"]],
-                   float(meta["fps"]), str(meta["source"]), meta, cached=cached)
+    return Preview(
+        clip_id,
+        webm,
+        [int(x) for x in meta["frames"]],
+        [float(x) for x in meta["pts"]],
+        float(meta["fps"]),
+        str(meta["source"]),
+        meta,
+        cached=cached,
+    )
 
 
 def _build(src: _Source, first: int, stop: int, webm: Path) -> dict[str, Any]:
@@ -266,8 +322,16 @@ def _build(src: _Source, first: int, stop: int, webm: Path) -> dict[str, Any]:
             pts = _read_pts(tmp, len(frames))
     finally:
         cap.release()
-    return {"frames": frames, "pts": pts, "fps": fps, "source": src.kind, "source_path": str(src.path),
-            "width": size[0], "height": size[1], "codec": FOURCC}
+    return {
+        "frames": frames,
+        "pts": pts,
+        "fps": fps,
+        "source": src.kind,
+        "source_path": str(src.path),
+        "width": size[0],
+        "height": size[1],
+        "codec": FOURCC,
+    }
 
 
 def _out_size(w: int, h: int) -> tuple[int, int]:
@@ -309,4 +373,12 @@ def _read_pts(path: Path, expected: int) -> list[float]:
     return out
 
 
-__all__ = ["Preview", "ensure_preview", "playable_copy", "preview_paths", "video_rows", "PREVIEW_DIR", "DEFAULT_CONTEXT"]
+__all__ = [
+    "Preview",
+    "ensure_preview",
+    "playable_copy",
+    "preview_paths",
+    "video_rows",
+    "PREVIEW_DIR",
+    "DEFAULT_CONTEXT",
+]

@@ -27,6 +27,7 @@ v2c_data.errors.ConfigError: queue term 'colour:red': unknown key 'colour' (use 
 >>> select(rows, parse_queue("unreviewed"))
 ['v_1']
 """
+
 from __future__ import annotations
 
 from collections import Counter
@@ -39,9 +40,16 @@ STATUSES = ("unreviewed", "accepted", "rejected", "fixed", "proposed")
 FIELDS = ("action", "verb", "person", "camera", "activity", "video", "split")
 FACETS = ("action", "verb", "person", "camera", "activity")
 #: The queues the page offers in its first menu, with their labels.
-QUEUES = (("all", "all clips"), ("unreviewed", "unreviewed"), ("uncertain", "uncertain tag-actions"),
-          ("flagged", "flagged by validate"), ("accepted", "accepted"), ("rejected", "rejected"), ("fixed", "fixed"),
-          ("proposed", "proposed by a run"))
+QUEUES = (
+    ("all", "all clips"),
+    ("unreviewed", "unreviewed"),
+    ("uncertain", "uncertain tag-actions"),
+    ("flagged", "flagged by validate"),
+    ("accepted", "accepted"),
+    ("rejected", "rejected"),
+    ("fixed", "fixed"),
+    ("proposed", "proposed by a run"),
+)
 _COLUMN = {"video": "video_id"}
 
 
@@ -58,7 +66,9 @@ class QueueSpec:
     disagreement: str | None = None  # the run whose disagreement orders the clips
 
     def text(self) -> str:
-        parts = ["unannotated"] * self.unannotated + ([f"disagreement:{self.disagreement}"] if self.disagreement else [])
+        parts = ["unannotated"] * self.unannotated + (
+            [f"disagreement:{self.disagreement}"] if self.disagreement else []
+        )
         parts += [self.status] if self.status else []
         parts += ["uncertain"] * self.uncertain + ["flagged"] * self.flagged
         parts += [f"{k}:{v}" for k, v in self.fields.items()]
@@ -79,9 +89,15 @@ class QueueSpec:
         return "uncertain" if self.uncertain else "flagged" if self.flagged else self.status or "all"
 
     def without(self, key: str) -> "QueueSpec":
-        return QueueSpec(self.status, self.uncertain, self.flagged,
-                         {k: v for k, v in self.fields.items() if k != key}, self.since, self.unannotated,
-                         self.disagreement)
+        return QueueSpec(
+            self.status,
+            self.uncertain,
+            self.flagged,
+            {k: v for k, v in self.fields.items() if k != key},
+            self.since,
+            self.unannotated,
+            self.disagreement,
+        )
 
 
 def parse_queue(spec: str | None) -> QueueSpec:
@@ -101,8 +117,10 @@ def parse_queue(spec: str | None) -> QueueSpec:
             elif term in ("uncertain", "flagged"):
                 uncertain, flagged = uncertain or term == "uncertain", flagged or term == "flagged"
             else:
-                raise ConfigError(f"queue term {term!r}: not a status ({', '.join(STATUSES)}), 'uncertain', "
-                                  "'flagged', 'unannotated' or KEY:VALUE")
+                raise ConfigError(
+                    f"queue term {term!r}: not a status ({', '.join(STATUSES)}), 'uncertain', "
+                    "'flagged', 'unannotated' or KEY:VALUE"
+                )
             continue
         if not value:
             raise ConfigError(f"queue term {term!r}: no value after ':'")
@@ -117,15 +135,23 @@ def parse_queue(spec: str | None) -> QueueSpec:
         elif key in FIELDS:
             fields[key] = value
         else:
-            raise ConfigError(f"queue term {term!r}: unknown key {key!r} (use status, {', '.join(FIELDS)}, since, "
-                              "disagreement, or uncertain / flagged / unannotated)")
+            raise ConfigError(
+                f"queue term {term!r}: unknown key {key!r} (use status, {', '.join(FIELDS)}, since, "
+                "disagreement, or uncertain / flagged / unannotated)"
+            )
     if unannotated and disagreement:
         raise ConfigError("queue: 'unannotated' lists frames without clips, 'disagreement' lists clips: choose one")
     return QueueSpec(status, uncertain, flagged, fields, since, unannotated, disagreement)
 
 
-def matches(row: Mapping[str, Any], q: QueueSpec, *, uncertain: set[str] | None = None,
-            flagged: set[str] | None = None, changed: set[str] | None = None) -> bool:
+def matches(
+    row: Mapping[str, Any],
+    q: QueueSpec,
+    *,
+    uncertain: set[str] | None = None,
+    flagged: set[str] | None = None,
+    changed: set[str] | None = None,
+) -> bool:
     """Does one clip row (with its review ``status``) meet every term of ``q``?"""
     if q.status and row.get("status", "unreviewed") != q.status:
         return False
@@ -152,14 +178,23 @@ def _failing(row: Mapping[str, Any], q: QueueSpec, unc: set[str], flg: set[str],
     if q.status and row.get("status", "unreviewed") != q.status:
         out.append("status")
     cid = row["clip_id"]
-    if (q.uncertain and cid not in unc) or (q.flagged and cid not in flg) or \
-            (q.since is not None and cid not in (changed or set())):
+    if (
+        (q.uncertain and cid not in unc)
+        or (q.flagged and cid not in flg)
+        or (q.since is not None and cid not in (changed or set()))
+    ):
         out.append("other")
     return out
 
 
-def facet_counts(rows: Iterable[Mapping[str, Any]], q: QueueSpec, *, uncertain: set[str] | None = None,
-                 flagged: set[str] | None = None, changed: set[str] | None = None) -> dict[str, list[tuple[str, int]]]:
+def facet_counts(
+    rows: Iterable[Mapping[str, Any]],
+    q: QueueSpec,
+    *,
+    uncertain: set[str] | None = None,
+    flagged: set[str] | None = None,
+    changed: set[str] | None = None,
+) -> dict[str, list[tuple[str, int]]]:
     """Per facet, its values and how many clips each would give with that facet's term replaced (one pass)."""
     counts: dict[str, Counter] = {f: Counter() for f in (*FACETS, "status")}
     unc, flg = uncertain or set(), flagged or set()
@@ -173,8 +208,14 @@ def facet_counts(rows: Iterable[Mapping[str, Any]], q: QueueSpec, *, uncertain: 
     return {f: sorted(c.items()) for f, c in counts.items()}
 
 
-def queue_counts(rows: Sequence[Mapping[str, Any]], q: QueueSpec, *, uncertain: set[str] | None = None,
-             flagged: set[str] | None = None, changed: set[str] | None = None) -> dict[str, int]:
+def queue_counts(
+    rows: Sequence[Mapping[str, Any]],
+    q: QueueSpec,
+    *,
+    uncertain: set[str] | None = None,
+    flagged: set[str] | None = None,
+    changed: set[str] | None = None,
+) -> dict[str, int]:
     """How many clips each entry of :data:`QUEUES` would hold with the other terms of ``q`` kept (one pass)."""
     rest = QueueSpec(None, False, False, q.fields, q.since)
     unc, flg = uncertain or set(), flagged or set()

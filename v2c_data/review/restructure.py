@@ -12,6 +12,7 @@ as the actor, so history, undo and stale-edit refusal apply as to every other ed
 >>> vocabulary(svc.ds)["agents"], vocabulary(svc.ds)["verbs"]
 ([['righthand', 1]], [['carry', 1]])
 """
+
 from __future__ import annotations
 
 from collections import Counter
@@ -51,6 +52,7 @@ def vocabulary(ds: Dataset) -> dict[str, Any]:
 
     def ranked(c: Counter) -> list[list[Any]]:
         return [[w, n] for w, n in sorted(c.items(), key=lambda x: (-x[1], x[0]))]
+
     return {"agents": ranked(agents), "verbs": ranked(verbs), "objects": ranked(objects)}
 
 
@@ -68,9 +70,13 @@ def locate(svc: ReviewService, video_id: str, frame: int) -> dict[str, Any]:
     g = next((g for g in gaps if g.start <= frame < g.end), None)
     if g is None:
         raise ConfigError(f"frame {frame} is outside video {video_id} ({frames} frames)")
-    return {"gap": g.to_json(), "version": st.version, "frames": frames, "refused": svc.refused_here(video_id),
-            "neighbours": [{k: r[k] for k in ("clip_id", "start_frame", "end_frame", "command", "status")}
-                           for r in clips]}
+    return {
+        "gap": g.to_json(),
+        "version": st.version,
+        "frames": frames,
+        "refused": svc.refused_here(video_id),
+        "neighbours": [{k: r[k] for k in ("clip_id", "start_frame", "end_frame", "command", "status")} for r in clips],
+    }
 
 
 def gap_preview(svc: ReviewService, video_id: str, start: int, end: int, frame: int) -> Any:
@@ -81,16 +87,32 @@ def gap_preview(svc: ReviewService, video_id: str, start: int, end: int, frame: 
     return ensure_preview(svc.ds, row["clip_id"], context=0, clip=row)
 
 
-def create(svc: ReviewService, video_id: str, *, start: int, end: int, command: str, base_version: int) -> dict[str, Any]:
+def create(
+    svc: ReviewService, video_id: str, *, start: int, end: int, command: str, base_version: int
+) -> dict[str, Any]:
     """Create a clip on a gap (refused as stale when another page created there since ``base_version``)."""
-    res = create_in_gap(svc.ds, video_id=video_id, start=start, end=end, command=command, base_version=base_version,
-                        actor=svc.actor, reason="created on the review page")
+    res = create_in_gap(
+        svc.ds,
+        video_id=video_id,
+        start=start,
+        end=end,
+        command=command,
+        base_version=base_version,
+        actor=svc.actor,
+        reason="created on the review page",
+    )
     return svc._written(res.clip_ids[0], res)
 
 
 def split(svc: ReviewService, clip_id: str, *, at: int, base_version: int) -> dict[str, Any]:
-    res = an.split_clip(svc.ds, clip_id, at=at, base_version=base_version, actor=svc.actor,
-                        reason="split at the playhead on the review page")
+    res = an.split_clip(
+        svc.ds,
+        clip_id,
+        at=at,
+        base_version=base_version,
+        actor=svc.actor,
+        reason="split at the playhead on the review page",
+    )
     return svc._written(clip_id, res)
 
 
@@ -100,7 +122,9 @@ def next_clip(st: Any, clip_id: str) -> dict[str, Any] | None:
     row = st.by_id.get(clip_id)
     if row is None:
         return None
-    after = [r for r in st.by_video[row["video_id"]] if r["start_frame"] >= row["end_frame"] and r["clip_id"] != clip_id]
+    after = [
+        r for r in st.by_video[row["video_id"]] if r["start_frame"] >= row["end_frame"] and r["clip_id"] != clip_id
+    ]
     return min(after, key=lambda r: (r["start_frame"], r["clip_id"])) if after else None
 
 
@@ -113,17 +137,29 @@ def merge_next(svc: ReviewService, clip_id: str, *, base_version: int) -> dict[s
     nxt = next_clip(st, clip_id)
     if nxt is None:
         raise ConfigError(f"clip {clip_id} is the last clip of video {row['video_id']}: nothing to merge with")
-    res = an.merge_clips(svc.ds, clip_id, nxt["clip_id"], base_version=base_version, actor=svc.actor,
-                         reason="merged with the next clip on the review page")
+    res = an.merge_clips(
+        svc.ds,
+        clip_id,
+        nxt["clip_id"],
+        base_version=base_version,
+        actor=svc.actor,
+        reason="merged with the next clip on the review page",
+    )
     return {**svc._written(clip_id, res), "merged": nxt["clip_id"]}
 
 
 def delete(svc: ReviewService, clip_id: str, *, base_version: int) -> dict[str, Any]:
     row = svc.state().by_id.get(clip_id) or {}
-    res = an.delete_clip(svc.ds, clip_id, base_version=base_version, actor=svc.actor,
-                         reason="deleted on the review page")
-    return {"version": res.version, "batch_id": res.batch_id, "deleted": clip_id, "video_id": row.get("video_id"),
-            "start_frame": row.get("start_frame")}
+    res = an.delete_clip(
+        svc.ds, clip_id, base_version=base_version, actor=svc.actor, reason="deleted on the review page"
+    )
+    return {
+        "version": res.version,
+        "batch_id": res.batch_id,
+        "deleted": clip_id,
+        "video_id": row.get("video_id"),
+        "start_frame": row.get("start_frame"),
+    }
 
 
 def model_opinions(svc: ReviewService, clip_id: str) -> list[dict[str, Any]]:
@@ -132,14 +168,28 @@ def model_opinions(svc: ReviewService, clip_id: str) -> list[dict[str, Any]]:
     for path in sorted((svc.ds.root / "runs").glob(f"*/{FILE}")):
         t = pq.read_table(path)
         for r in t.filter(pc.equal(t.column("clip_id"), clip_id)).to_pylist():
-            out.append({"run": path.parent.name, "command": r["model_command"], "action": r["model_action"],
-                        "bleu4": r["bleu4"], "confidence": r["confidence"], "annotated": r["command"]})
+            out.append(
+                {
+                    "run": path.parent.name,
+                    "command": r["model_command"],
+                    "action": r["model_action"],
+                    "bleu4": r["bleu4"],
+                    "confidence": r["confidence"],
+                    "annotated": r["command"],
+                }
+            )
     return out
 
 
-def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dict], int],
-           as_int: Callable[[Any, str], int | None], as_str: Callable[[Any, str], str | None]) -> list[Any]:
+def routes(
+    svc: ReviewService,
+    endpoint: Callable[..., Any],
+    base: Callable[[dict], int],
+    as_int: Callable[[Any, str], int | None],
+    as_str: Callable[[Any, str], str | None],
+) -> list[Any]:
     """The routes of these operations (``endpoint``, ``base`` … are the server's request helpers)."""
+
     def need_int(body: dict, key: str) -> int:
         v = as_int(body.get(key), key)
         if v is None:
@@ -157,8 +207,9 @@ def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dic
 
     def r_gap_preview(request: Any, body: dict) -> Any:
         a = q(request)
-        p = gap_preview(svc, request.path_params["video_id"], need_int(a, "start"), need_int(a, "end"),
-                        need_int(a, "frame"))
+        p = gap_preview(
+            svc, request.path_params["video_id"], need_int(a, "start"), need_int(a, "end"), need_int(a, "frame")
+        )
         rel = p.path.relative_to(svc.ds.root / "previews").as_posix()
         return p.to_json(f"/media/{rel}?s={p.meta.get('source_mtime_ns', 0)}")
 
@@ -166,8 +217,14 @@ def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dic
         return {"opinions": model_opinions(svc, request.path_params["clip_id"])}
 
     def r_create(request: Any, body: dict) -> Any:
-        return create(svc, request.path_params["video_id"], start=need_int(body, "start"), end=need_int(body, "end"),
-                      command=as_str(body.get("command"), "command") or "", base_version=base(body))
+        return create(
+            svc,
+            request.path_params["video_id"],
+            start=need_int(body, "start"),
+            end=need_int(body, "end"),
+            command=as_str(body.get("command"), "command") or "",
+            base_version=base(body),
+        )
 
     def r_split(request: Any, body: dict) -> Any:
         return split(svc, request.path_params["clip_id"], at=need_int(body, "at"), base_version=base(body))
@@ -190,4 +247,15 @@ def routes(svc: ReviewService, endpoint: Callable[..., Any], base: Callable[[dic
     ]
 
 
-__all__ = ["vocabulary", "model_opinions", "locate", "gap_preview", "create", "split", "merge_next", "delete", "routes", "GAP_WINDOW"]
+__all__ = [
+    "vocabulary",
+    "model_opinions",
+    "locate",
+    "gap_preview",
+    "create",
+    "split",
+    "merge_next",
+    "delete",
+    "routes",
+    "GAP_WINDOW",
+]

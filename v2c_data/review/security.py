@@ -27,6 +27,7 @@ The server is meant for one person on one machine, so the rules are strict and s
 >>> g.check("GET", "/", {"host": "evil.example:8000", "cookie": "v2c_review=t0k"}, "")
 (403, 'foreign Host header')
 """
+
 from __future__ import annotations
 
 import hmac
@@ -38,8 +39,10 @@ from urllib.parse import parse_qs, urlencode, urlsplit
 
 COOKIE = "v2c_review"
 SAFE_METHODS = ("GET", "HEAD")
-CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; media-src 'self'; "
-       "connect-src 'self'; font-src 'self'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'")
+CSP = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; media-src 'self'; "
+    "connect-src 'self'; font-src 'self'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'"
+)
 SECURITY_HEADERS = [
     (b"content-security-policy", CSP.encode()),
     (b"x-content-type-options", b"nosniff"),
@@ -91,7 +94,9 @@ class Guard:
                 return 403, "state-changing request without Origin"
             if not headers.get("content-type", "").lower().startswith("application/json"):
                 return 415, "state-changing requests take application/json"
-        if not (self.token_ok(cookie_token(headers.get("cookie", ""), self.cookie)) or self.token_ok(query_token(query))):
+        if not (
+            self.token_ok(cookie_token(headers.get("cookie", ""), self.cookie)) or self.token_ok(query_token(query))
+        ):
             return 403, "missing or wrong token"
         return None
 
@@ -155,9 +160,17 @@ class GuardMiddleware:
 
 async def _send_plain(send: Callable, status: int, text: str) -> None:
     body = json.dumps({"error": text}).encode()
-    await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                            *SECURITY_HEADERS]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                *SECURITY_HEADERS,
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": body})
 
 
@@ -176,9 +189,19 @@ def login_location(path: str, query: str) -> str:
 async def _send_login_redirect(send: Callable, path: str, query: str, token: str, name: str) -> None:
     location = login_location(path, query)
     cookie = f"{name}={token}; HttpOnly; SameSite=Strict; Path=/"
-    await send({"type": "http.response.start", "status": 303,
-                "headers": [(b"location", location.encode()), (b"set-cookie", cookie.encode()),
-                            (b"cache-control", b"no-store"), (b"content-length", b"0"), *SECURITY_HEADERS]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 303,
+            "headers": [
+                (b"location", location.encode()),
+                (b"set-cookie", cookie.encode()),
+                (b"cache-control", b"no-store"),
+                (b"content-length", b"0"),
+                *SECURITY_HEADERS,
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": b""})
 
 

@@ -17,6 +17,7 @@ unless told otherwise and prints the one URL that carries the token.
 >>> c.get("/api/queue", params={"spec": "all"}).json()["ids"]
 ['v_1']
 """
+
 from __future__ import annotations
 
 import errno
@@ -68,8 +69,16 @@ def _error(e: Exception, conflicts: Callable[[], list[dict[str, Any]]] | None = 
         rows = conflicts() if conflicts is not None else []
         if not rows and e.field:
             rows = [{"field": e.field, "base": None, "current": e.theirs, "yours": e.yours, "changed_by": e.changed_by}]
-        return _json({"error": str(e), "stale": True, "base_version": e.base_version,
-                      "current_version": e.current_version, "conflicts": rows}, 409)
+        return _json(
+            {
+                "error": str(e),
+                "stale": True,
+                "base_version": e.base_version,
+                "current_version": e.current_version,
+                "conflicts": rows,
+            },
+            409,
+        )
     if isinstance(e, an.EditRefused):
         return _json({"error": str(e)}, 422)
     if getattr(e, "http_status", None):  # e.g. the team server's AccessDenied: 403
@@ -104,11 +113,13 @@ def preview_workers() -> int:
     return max(1, min(4, usable_cores() // 2))
 
 
-def _endpoint(fn: Callable[..., Any], svc: ReviewService | None = None,
-              limiter: Any = None) -> Callable[[Request], Any]:
+def _endpoint(
+    fn: Callable[..., Any], svc: ReviewService | None = None, limiter: Any = None
+) -> Callable[[Request], Any]:
     """Wrap a handler: JSON out, the project's errors as JSON with a status, and its time.
     ``limiter`` (an ``anyio.CapacityLimiter``): the handler runs in threads of its own
     bounded pool (previews), not in the pool the other API calls use."""
+
     async def run(request: Request) -> Response:
         body: dict[str, Any] = {}
         if request.method == "POST":
@@ -132,11 +143,18 @@ def _endpoint(fn: Callable[..., Any], svc: ReviewService | None = None,
         except (TypeError, ValueError, KeyError) as e:  # a malformed field from the page
             return _json({"error": f"bad request: {e}"}, 400)
         return out if isinstance(out, Response) else _json(out, timing=time.perf_counter() - t0)
+
     return run
 
 
-_WANTED = {"start": "start_frame", "end": "end_frame", "command": "command", "action": "action", "status": "status",
-           "comment": "comment"}
+_WANTED = {
+    "start": "start_frame",
+    "end": "end_frame",
+    "command": "command",
+    "action": "action",
+    "status": "status",
+    "comment": "comment",
+}
 
 
 def _conflicts(svc: ReviewService, request: Request, body: dict[str, Any]) -> Callable[[], list[dict[str, Any]]]:
@@ -146,6 +164,7 @@ def _conflicts(svc: ReviewService, request: Request, body: dict[str, Any]) -> Ca
             return svc.stale_details(request.path_params["clip_id"], int(body["base_version"]), wanted)
         except (V2CError, KeyError, TypeError, ValueError):
             return []
+
     return rows
 
 
@@ -200,23 +219,35 @@ def _routes(svc: ReviewService) -> list[Any]:
         return svc.implied_action(_str_or_none(body.get("command"), "command") or "")
 
     def edit(request: Request, body: dict) -> Any:
-        return svc.edit(request.path_params["clip_id"], base_version=_base(body),
-                        reason=_str_or_none(body.get("reason"), "reason"),
-                        start=_int_or_none(body.get("start"), "start"), end=_int_or_none(body.get("end"), "end"),
-                        command=_str_or_none(body.get("command"), "command"),
-                        action=_str_or_none(body.get("action"), "action"))
+        return svc.edit(
+            request.path_params["clip_id"],
+            base_version=_base(body),
+            reason=_str_or_none(body.get("reason"), "reason"),
+            start=_int_or_none(body.get("start"), "start"),
+            end=_int_or_none(body.get("end"), "end"),
+            command=_str_or_none(body.get("command"), "command"),
+            action=_str_or_none(body.get("action"), "action"),
+        )
 
     def review(request: Request, body: dict) -> Any:
-        return svc.review(request.path_params["clip_id"], status=_str_or_none(body.get("status"), "status") or "",
-                          base_version=_base(body), comment=_str_or_none(body.get("comment"), "comment"))
+        return svc.review(
+            request.path_params["clip_id"],
+            status=_str_or_none(body.get("status"), "status") or "",
+            base_version=_base(body),
+            comment=_str_or_none(body.get("comment"), "comment"),
+        )
 
     def comment(request: Request, body: dict) -> Any:
-        return svc.comment(request.path_params["clip_id"], comment=_str_or_none(body.get("comment"), "comment") or "",
-                           base_version=_base(body))
+        return svc.comment(
+            request.path_params["clip_id"],
+            comment=_str_or_none(body.get("comment"), "comment") or "",
+            base_version=_base(body),
+        )
 
     def undo(request: Request, body: dict) -> Any:
-        return svc.undo_last(request.path_params["clip_id"], base_version=_base(body),
-                             reason=_str_or_none(body.get("reason"), "reason"))
+        return svc.undo_last(
+            request.path_params["clip_id"], base_version=_base(body), reason=_str_or_none(body.get("reason"), "reason")
+        )
 
     def prefetch(request: Request, body: dict) -> Any:
         ids = body.get("clip_ids") or []
@@ -252,8 +283,14 @@ def _routes(svc: ReviewService) -> list[Any]:
     ]
 
 
-def create_app(svc: ReviewService, *, token: str = "", hosts: set[str] | None = None, cookie: str = COOKIE,
-               guard: Callable[[Any], Any] | None = None) -> Any:
+def create_app(
+    svc: ReviewService,
+    *,
+    token: str = "",
+    hosts: set[str] | None = None,
+    cookie: str = COOKIE,
+    guard: Callable[[Any], Any] | None = None,
+) -> Any:
     """The ASGI app: the routes behind the guard (token ``token``, Host one of ``hosts``).
 
     ``guard`` replaces the one-person token guard: it gets the bare routes app and returns
@@ -297,8 +334,10 @@ def listen_address(host: str, *, allow_wildcard: bool = False) -> ListenAddress:
     if not name:
         if allow_wildcard:
             return ListenAddress(host, "0.0.0.0", False, True)
-        raise ConfigError(f"host {host!r} is a wildcard address (every interface): give the one address to listen "
-                          "on (127.0.0.1, or this machine's LAN address)")
+        raise ConfigError(
+            f"host {host!r} is a wildcard address (every interface): give the one address to listen "
+            "on (127.0.0.1, or this machine's LAN address)"
+        )
     try:
         infos = socket.getaddrinfo(name, None, 0, socket.SOCK_STREAM)
     except (OSError, UnicodeError) as e:
@@ -312,9 +351,11 @@ def listen_address(host: str, *, allow_wildcard: bool = False) -> ListenAddress:
         if ip.is_unspecified:
             if allow_wildcard:
                 return ListenAddress(host, raw, False, True)
-            raise ConfigError(f"host {host!r} is a wildcard address ({raw}, every interface): the page checks the one "
-                              "name it is reached by, so give that address (127.0.0.1, or this machine's LAN "
-                              "address)")
+            raise ConfigError(
+                f"host {host!r} is a wildcard address ({raw}, every interface): the page checks the one "
+                "name it is reached by, so give that address (127.0.0.1, or this machine's LAN "
+                "address)"
+            )
     return ListenAddress(host, addrs[0][0], all(ip.is_loopback for _, ip in addrs))
 
 
@@ -335,8 +376,14 @@ def bind(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
     return s
 
 
-def serve(svc: ReviewService, *, host: str = "127.0.0.1", port: int = 0, token: str | None = None,
-          on_ready: Callable[[str], None] | None = None) -> None:
+def serve(
+    svc: ReviewService,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 0,
+    token: str | None = None,
+    on_ready: Callable[[str], None] | None = None,
+) -> None:
     """Run the server until interrupted; ``on_ready`` gets the URL (with the token) once it listens."""
     where = listen_address(host)  # a wildcard is refused here (the Host check needs the page's one name)
     sock = bind(where.address, port)
@@ -349,16 +396,29 @@ def serve(svc: ReviewService, *, host: str = "127.0.0.1", port: int = 0, token: 
     run_server(app, sock, svc, url, on_ready)
 
 
-def run_server(app: Any, sock: socket.socket, svc: Any, url: str, on_ready: Callable[[str], None] | None = None,
-               **uvicorn_options: Any) -> None:
+def run_server(
+    app: Any,
+    sock: socket.socket,
+    svc: Any,
+    url: str,
+    on_ready: Callable[[str], None] | None = None,
+    **uvicorn_options: Any,
+) -> None:
     """Serve ``app`` on the bound ``sock`` until stopped (the review page's and the team
     server's one uvicorn set-up): ``svc`` is warmed up first and closed at the end, ``url``
     goes to ``on_ready`` (default: printed). ``uvicorn_options``: TLS, proxy headers ..."""
     import uvicorn
 
     svc.warm_up()
-    config = uvicorn.Config(app, log_level=os.environ.get("V2C_REVIEW_LOG", "warning"), access_log=False,
-                            server_header=False, date_header=False, lifespan="off", **uvicorn_options)
+    config = uvicorn.Config(
+        app,
+        log_level=os.environ.get("V2C_REVIEW_LOG", "warning"),
+        access_log=False,
+        server_header=False,
+        date_header=False,
+        lifespan="off",
+        **uvicorn_options,
+    )
     server = uvicorn.Server(config)
     (on_ready or (lambda u: print(u, flush=True)))(url)
     try:

@@ -17,6 +17,7 @@ version the page read (optimistic concurrency) and the reviewer as the actor.
 >>> [e["field"] for e in svc.history("v_1")["events"] if e["operation"] == "update"]
 ['end_frame']
 """
+
 from __future__ import annotations
 
 import os
@@ -38,8 +39,20 @@ from .queues import QUEUES, QueueSpec, facet_counts, parse_queue, queue_counts, 
 from .state import FlagCache, State, StateCache
 from . import worklists
 
-CLIP_FIELDS = ("clip_id", "video_id", "start_frame", "end_frame", "command", "action", "verb", "split", "person",
-               "camera", "activity", "clip_status")
+CLIP_FIELDS = (
+    "clip_id",
+    "video_id",
+    "start_frame",
+    "end_frame",
+    "command",
+    "action",
+    "verb",
+    "split",
+    "person",
+    "camera",
+    "activity",
+    "clip_status",
+)
 #: Fields a stale-edit message shows (the others follow from them: verb, pos_tags, clip_status ...).
 SHOWN_FIELDS = ("start_frame", "end_frame", "command", "action", "status", "comment")
 #: The commands whose batches the page's undo may take back: what a person did on this page
@@ -57,8 +70,14 @@ class ReviewService:
     implied action is loaded once, in the background, on first need.
     """
 
-    def __init__(self, dataset: Dataset | str | os.PathLike, *, actor: str | None = None,
-                 context: int = DEFAULT_CONTEXT, default_queue: str = "unreviewed"):
+    def __init__(
+        self,
+        dataset: Dataset | str | os.PathLike,
+        *,
+        actor: str | None = None,
+        context: int = DEFAULT_CONTEXT,
+        default_queue: str = "unreviewed",
+    ):
         self.ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
         coalesce_snapshot_writes(self.ds.root)  # an edit is acknowledged once logged; files follow within 0.5 s
         self.actor = an.resolve_actor(actor)
@@ -81,8 +100,13 @@ class ReviewService:
     def session(self) -> dict[str, Any]:
         """What the page needs once: dataset name, reviewer, actions, the default queue."""
         actions = sorted(r["name"] for r in self.ds.read("actions").to_pylist()) if self.ds.has("actions") else []
-        return {"dataset": self.ds.meta.get("name", str(self.ds.root)), "actor": self.actor, "actions": actions,
-                "default_queue": self.default_queue, "context": self.context}
+        return {
+            "dataset": self.ds.meta.get("name", str(self.ds.root)),
+            "actor": self.actor,
+            "actions": actions,
+            "default_queue": self.default_queue,
+            "context": self.context,
+        }
 
     def queue(self, spec: str | None) -> dict[str, Any]:
         """The clip ids of a queue in review order, with counts per status, facet and queue.
@@ -97,10 +121,16 @@ class ReviewService:
         sets = self._sets(q, st)
         gaps = worklists.unannotated(self.ds, st.rows, q) if q.unannotated else None
         extra, extra_counts = worklists.menu(self.ds, st, q, sets["changed"], gaps)
-        out = {"spec": q.text(), "menu": q.menu, "ids": select(st.rows, q, **sets),
-               "facets": facet_counts(st.rows, q, **sets),
-               "queue_counts": {**queue_counts(st.rows, q, **sets), **extra_counts},
-               "queues": [list(x) for x in QUEUES] + extra, "tags": sorted(an.tags(self.ds)), "version": st.version}
+        out = {
+            "spec": q.text(),
+            "menu": q.menu,
+            "ids": select(st.rows, q, **sets),
+            "facets": facet_counts(st.rows, q, **sets),
+            "queue_counts": {**queue_counts(st.rows, q, **sets), **extra_counts},
+            "queues": [list(x) for x in QUEUES] + extra,
+            "tags": sorted(an.tags(self.ds)),
+            "version": st.version,
+        }
         if gaps is not None:
             out.update({k: v for k, v in gaps.items() if k != "count"})
         elif q.disagreement:
@@ -137,14 +167,25 @@ class ReviewService:
         if row is None:
             raise DatasetError(f"{self.ds.root}: no clip {clip_id!r}")
         rv = st.reviews.get(clip_id) or {}
-        neighbours = [{"clip_id": r["clip_id"], "start_frame": r["start_frame"], "end_frame": r["end_frame"],
-                       "command": r["command"], "status": r["status"]} for r in st.by_video[row["video_id"]]]
+        neighbours = [
+            {
+                "clip_id": r["clip_id"],
+                "start_frame": r["start_frame"],
+                "end_frame": r["end_frame"],
+                "command": r["command"],
+                "status": r["status"],
+            }
+            for r in st.by_video[row["video_id"]]
+        ]
         return {
             "version": st.version,
             "clip": {k: row.get(k) for k in CLIP_FIELDS},
             # a comment alone is no review: the reviewer is shown for a status someone set
-            "review": {"status": row["status"], "comment": rv.get("comment"),
-                       "reviewer": rv.get("reviewer") if row["status"] != "unreviewed" else None},
+            "review": {
+                "status": row["status"],
+                "comment": rv.get("comment"),
+                "reviewer": rv.get("reviewer") if row["status"] != "unreviewed" else None,
+            },
             "neighbours": neighbours,
             "video": {"frames": self._video_frames(row["video_id"])},
             "flags": self.validate_flags(st).get(clip_id, []),
@@ -189,8 +230,12 @@ class ReviewService:
         ``undoable`` and ``why`` not); ``last_batch`` is its id only when it is undoable here."""
         events = [e.to_json() for e in an.history(self.ds, clip_id)]
         undo = self._undo_target(clip_id, events)
-        return {"clip_id": clip_id, "events": events, "undo": undo,
-                "last_batch": undo["batch"] if undo and undo["undoable"] else None}
+        return {
+            "clip_id": clip_id,
+            "events": events,
+            "undo": undo,
+            "last_batch": undo["batch"] if undo and undo["undoable"] else None,
+        }
 
     def _undo_target(self, clip_id: str, events: list[dict[str, Any]]) -> dict[str, Any] | None:
         """The newest batch of ``clip_id`` and whether the page may undo it (see :data:`PAGE_UNDOABLE`)."""
@@ -198,18 +243,28 @@ class ReviewService:
             return None
         last = events[-1]
         batch, command = last["batch_id"], last.get("command") or last["operation"]
-        out = {"batch": batch, "command": command, "version": last["version"], "clips": None, "undoable": False,
-               "why": None}
+        out = {
+            "batch": batch,
+            "command": command,
+            "version": last["version"],
+            "clips": None,
+            "undoable": False,
+            "why": None,
+        }
         if command not in PAGE_UNDOABLE:
-            out["why"] = (f"the newest change of this clip is {command}'s batch {batch} (version {last['version']}), "
-                          f"not an edit made here: undo it for the whole dataset with v2c-data revert --batch {batch}")
+            out["why"] = (
+                f"the newest change of this clip is {command}'s batch {batch} (version {last['version']}), "
+                f"not an edit made here: undo it for the whole dataset with v2c-data revert --batch {batch}"
+            )
             return out
         clips = self._batch_clips(batch)
         out["clips"] = len(clips)
         others = len(clips - {clip_id})
         if others:
-            out["why"] = (f"batch {batch} ({command}) also changed {others} other clip(s): undo it with "
-                          f"v2c-data revert --batch {batch}")
+            out["why"] = (
+                f"batch {batch} ({command}) also changed {others} other clip(s): undo it with "
+                f"v2c-data revert --batch {batch}"
+            )
             return out
         out["undoable"] = True
         return out
@@ -253,31 +308,50 @@ class ReviewService:
             note = None
             classes = set(self.session()["actions"])
             if action is not None and classes and action not in classes:  # an edit to it is refused
-                note = (f"{action} is not an action class of this dataset: saving this command needs one of its "
-                        "classes as the action (O), or tag-actions --override to add the class")
+                note = (
+                    f"{action} is not an action class of this dataset: saving this command needs one of its "
+                    "classes as the action (O), or tag-actions --override to add the class"
+                )
         else:
             v = r.phrase("drop")
             action, note = (GARBAGE if v is None else v), "dataset not tagged yet: default rules"
         return {"command": text, "action": action, "verb": r.verb, "flags": list(r.flags), "error": note}
 
     # -- writes (all through the annotation API) ---------------------------------------------
-    def edit(self, clip_id: str, *, base_version: int, reason: str | None, start: int | None = None,
-             end: int | None = None, command: str | None = None, action: str | None = None,
-             marks_fixed: bool = False) -> dict[str, Any]:
+    def edit(
+        self,
+        clip_id: str,
+        *,
+        base_version: int,
+        reason: str | None,
+        start: int | None = None,
+        end: int | None = None,
+        command: str | None = None,
+        action: str | None = None,
+        marks_fixed: bool = False,
+    ) -> dict[str, Any]:
         """Change a clip's range, command or action as one batch; refused edits raise and change nothing.
         No ``reason`` (None) logs :data:`DEFAULT_REASON`; ``marks_fixed``: the clip becomes ``fixed``
         in the same batch (an edit made at review)."""
-        kw = {k: v for k, v in (("start", start), ("end", end), ("command", command), ("action", action)) if v is not None}
+        kw = {
+            k: v for k, v in (("start", start), ("end", end), ("command", command), ("action", action)) if v is not None
+        }
         if not kw:
             raise ConfigError("nothing to change: give start, end, command or action")
-        res = an.edit_clip(self.ds, clip_id, base_version=int(base_version), actor=self.actor,
-                           reason=DEFAULT_REASON if reason is None else reason, marks_fixed=marks_fixed, **kw)
+        res = an.edit_clip(
+            self.ds,
+            clip_id,
+            base_version=int(base_version),
+            actor=self.actor,
+            reason=DEFAULT_REASON if reason is None else reason,
+            marks_fixed=marks_fixed,
+            **kw,
+        )
         return self._written(clip_id, res)
 
     def review(self, clip_id: str, *, status: str, base_version: int, comment: str | None = None) -> dict[str, Any]:
         """Accept or reject (or any review status) with an optional comment (logged as the reason)."""
-        res = an.set_review(self.ds, clip_id, status, comment=comment, base_version=int(base_version),
-                            actor=self.actor)
+        res = an.set_review(self.ds, clip_id, status, comment=comment, base_version=int(base_version), actor=self.actor)
         return self._written(clip_id, res)
 
     def comment(self, clip_id: str, *, comment: str, base_version: int) -> dict[str, Any]:
@@ -305,8 +379,14 @@ class ReviewService:
         before = self.state().by_id.get(clip_id) or {}
         res = an.undo_batch(self.ds, batch, actor=self.actor, reason=reason or "review page: undo")
         if clip_id not in self.state().by_id:  # the undone batch created the clip (on the page, or a split)
-            return {"version": res.version, "batch_id": res.batch_id, "undone": batch, "deleted": clip_id,
-                    "video_id": before.get("video_id"), "start_frame": before.get("start_frame")}
+            return {
+                "version": res.version,
+                "batch_id": res.batch_id,
+                "undone": batch,
+                "deleted": clip_id,
+                "video_id": before.get("video_id"),
+                "start_frame": before.get("start_frame"),
+            }
         out = self._written(clip_id, res)
         out["undone"] = batch
         return out
@@ -327,8 +407,13 @@ class ReviewService:
 
     def _written(self, clip_id: str, res: Any) -> dict[str, Any]:
         view = self.clip_view(clip_id)
-        return {"version": view["version"], "batch_id": getattr(res, "batch_id", None),
-                "events": getattr(res, "events", None), "clip": view["clip"], "view": view}
+        return {
+            "version": view["version"],
+            "batch_id": getattr(res, "batch_id", None),
+            "events": getattr(res, "events", None),
+            "clip": view["clip"],
+            "view": view,
+        }
 
     def close(self) -> None:
         self._prefetch.shutdown(wait=False, cancel_futures=True)

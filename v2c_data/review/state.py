@@ -19,6 +19,7 @@ labelled with the version it is of.
 >>> st.by_id["v_2"]["start_frame"], st.by_id["v_1"]["status"], st.version - v0, cache.rebuilds
 (10, 'accepted', 2, 1)
 """
+
 from __future__ import annotations
 
 import threading
@@ -137,8 +138,7 @@ class FlagCache:
             if res is not None and not wait:
                 if running is None and time.monotonic() >= self._next_at:  # one at a time, rested
                     self._running = version
-                    threading.Thread(target=self._compute, args=(version,), daemon=True,
-                                     name="v2c-validate").start()
+                    threading.Thread(target=self._compute, args=(version,), daemon=True, name="v2c-validate").start()
                 return res
             if res is None and not wait:
                 while self._result is None and self._running is not None:

@@ -15,6 +15,7 @@ Both are offered in the queue menu with their counts: ``unannotated`` always, on
 >>> gap_id({"video_id": "P03_cam01_P03_coffee", "start": 165})
 'gap:P03_cam01_P03_coffee:165'
 """
+
 from __future__ import annotations
 
 from collections import Counter
@@ -71,8 +72,12 @@ def unannotated(ds: Any, rows: Sequence[Mapping[str, Any]], q: QueueSpec) -> dic
         if not fails:
             out.append(g)
             counts["status"][g["kind"]] += 1
-    return {"ids": [gap_id(g) for g in out], "gaps": {gap_id(g): g for g in out},
-            "facets": {f: sorted(c.items()) for f, c in counts.items()}, "count": len(out)}
+    return {
+        "ids": [gap_id(g) for g in out],
+        "gaps": {gap_id(g): g for g in out},
+        "facets": {f: sorted(c.items()) for f, c in counts.items()},
+        "count": len(out),
+    }
 
 
 def _ranked(path: Path) -> list[str]:
@@ -99,12 +104,15 @@ def disagreement(ds: Any, st: Any, q: QueueSpec, sets: Mapping[str, Any]) -> dic
     sets a clip queue is matched with.
     """
     ranked = disagreement_rows(ds, str(q.disagreement), st.by_id)
-    return {"ids": [str(r["clip_id"]) for r in ranked if matches(r, q, **sets)],
-            "facets": facet_counts(ranked, q, **sets)}
+    return {
+        "ids": [str(r["clip_id"]) for r in ranked if matches(r, q, **sets)],
+        "facets": facet_counts(ranked, q, **sets),
+    }
 
 
-def menu(ds: Any, st: Any, q: QueueSpec, changed: set[str] | None,
-         gaps: Mapping[str, Any] | None = None) -> tuple[list[list[str]], dict[str, int]]:
+def menu(
+    ds: Any, st: Any, q: QueueSpec, changed: set[str] | None, gaps: Mapping[str, Any] | None = None
+) -> tuple[list[list[str]], dict[str, int]]:
     """The extra queue-menu entries (``unannotated``, a ``disagreement:RUN`` per compared run)
     and their counts, with ``q``'s other terms kept as the clip queues' counts keep them.
     ``st``: the page's state; ``gaps``: :func:`unannotated` of ``q`` when the caller has it."""

@@ -10,6 +10,7 @@ computed by the same actors, device and precision as every other frame.
 >>> row["video"], row["end"], row["frames"].shape, row["error"]
 (3, True, (0, 1, 1, 3), '')
 """
+
 from __future__ import annotations
 
 from typing import Any, Iterator
@@ -23,17 +24,32 @@ PAD_VIDEO = -1
 
 
 def _frames_row(m: Frames) -> dict[str, Any]:
-    return {"video": m.video, "start": m.start, "frames": m.frames, "end": False, "decoded": 0, "delivered": 0,
-            "error": ""}
+    return {
+        "video": m.video,
+        "start": m.start,
+        "frames": m.frames,
+        "end": False,
+        "decoded": 0,
+        "delivered": 0,
+        "error": "",
+    }
 
 
 def _end_row(m: VideoEnd) -> dict[str, Any]:
-    return {"video": m.video, "start": m.delivered, "frames": np.zeros((0, 1, 1, 3), np.uint8), "end": True,
-            "decoded": m.decoded, "delivered": m.delivered, "error": m.error or ""}
+    return {
+        "video": m.video,
+        "start": m.delivered,
+        "frames": np.zeros((0, 1, 1, 3), np.uint8),
+        "end": True,
+        "decoded": m.decoded,
+        "delivered": m.delivered,
+        "error": m.error or "",
+    }
 
 
-def decode_rows(row: dict[str, Any], *, chunk: int, input_size: tuple[int, int],
-                 mean_bgr: tuple[int, int, int]) -> Iterator[dict[str, Any]]:
+def decode_rows(
+    row: dict[str, Any], *, chunk: int, input_size: tuple[int, int], mean_bgr: tuple[int, int, int]
+) -> Iterator[dict[str, Any]]:
     """The decode step as a Ray Data flat_map: one planned video in, its frame chunks out."""
     video = int(row["video"])
     if video == PAD_VIDEO:

@@ -19,6 +19,7 @@ by Ray (tasks retry on worker death); a killed CNN actor is restarted and its ca
 retried (Ray Data's actor pools use ``max_restarts=-1``, ``max_task_retries=-1``).
 Exceptions raised by our own code are not retried: a bug stops the run.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -69,9 +70,20 @@ class _CnnActor:
 class RayExtraction:
     """Runs a planned extraction on Ray and feeds the results to ``assembler`` (see the module docs)."""
 
-    def __init__(self, plan: ExtractPlan, assembler: ClipAssembler, model: ModelSource, *, device: torch.device,
-                 precision: str, batch_size: int, mean_bgr: tuple[int, int, int], decode_workers: int | None = None,
-                 cnn_workers: int | None = None, threads: int | None = None):
+    def __init__(
+        self,
+        plan: ExtractPlan,
+        assembler: ClipAssembler,
+        model: ModelSource,
+        *,
+        device: torch.device,
+        precision: str,
+        batch_size: int,
+        mean_bgr: tuple[int, int, int],
+        decode_workers: int | None = None,
+        cnn_workers: int | None = None,
+        threads: int | None = None,
+    ):
         self.plan, self.asm, self.model = plan, assembler, model
         self.device, self.precision, self.batch_size, self.mean_bgr = device, precision, batch_size, mean_bgr
         self.decode_workers, self.cnn_workers = decode_workers, cnn_workers
@@ -110,15 +122,26 @@ class RayExtraction:
             items.append({"video": PAD_VIDEO, "path": "", "unique": np.zeros(0, np.int64)})
         backbone_input = self._input_size()
         ds = ray.data.from_items(items, override_num_blocks=len(items))  # one block, one decode task per video
-        ds = ds.flat_map(decode_rows, fn_kwargs={"chunk": self.batch_size, "input_size": backbone_input,
-                                                  "mean_bgr": self.mean_bgr},
-                         num_cpus=1, compute=ray.data.TaskPoolStrategy(size=n_dec))
+        ds = ds.flat_map(
+            decode_rows,
+            fn_kwargs={"chunk": self.batch_size, "input_size": backbone_input, "mean_bgr": self.mean_bgr},
+            num_cpus=1,
+            compute=ray.data.TaskPoolStrategy(size=n_dec),
+        )
         return ds.map_batches(
-            _CnnActor, batch_size=1, batch_format="numpy",
-            fn_constructor_kwargs={"model": self.model, "device": self.device.type, "precision": self.precision,
-                                   "threads": self.threads},
+            _CnnActor,
+            batch_size=1,
+            batch_format="numpy",
+            fn_constructor_kwargs={
+                "model": self.model,
+                "device": self.device.type,
+                "precision": self.precision,
+                "threads": self.threads,
+            },
             compute=ray.data.ActorPoolStrategy(size=n_cnn, max_tasks_in_flight_per_actor=IN_FLIGHT_PER_ACTOR),
-            num_cpus=1, num_gpus=1 if gpu else 0)
+            num_cpus=1,
+            num_gpus=1 if gpu else 0,
+        )
 
     def _input_size(self) -> tuple[int, int]:
         if self.model.backbone is not None:

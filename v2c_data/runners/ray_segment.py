@@ -11,6 +11,7 @@ failed and retried by the next run, as locally. An exception of one of
 :data:`v2c_data.video.segment.VIDEO_IO_ERRORS` (passed as ``expected``) fails that video; any other is a bug and
 stops the run.
 """
+
 from __future__ import annotations
 
 import time
@@ -27,10 +28,18 @@ def _run_one(worker: Callable[[Any], dict[str, Any]], job: Any) -> dict[str, Any
     return worker(job)
 
 
-def run_ray_segment(worker: Callable[[Any], dict[str, Any]], jobs: Sequence[Any], *,
-                    on_done: Callable[[int, dict[str, Any]], None], on_fail: Callable[[int, str], None],
-                    address: str | None = None, workers: int | None = None, timeout: float | None = None,
-                    poll: float = 0.2, expected: tuple[type[BaseException], ...] = (OSError,)) -> None:
+def run_ray_segment(
+    worker: Callable[[Any], dict[str, Any]],
+    jobs: Sequence[Any],
+    *,
+    on_done: Callable[[int, dict[str, Any]], None],
+    on_fail: Callable[[int, str], None],
+    address: str | None = None,
+    workers: int | None = None,
+    timeout: float | None = None,
+    poll: float = 0.2,
+    expected: tuple[type[BaseException], ...] = (OSError,),
+) -> None:
     """Run ``worker(job)`` for every job as Ray tasks; call back here as each ends.
 
     ``workers`` tasks run at once (default: the cluster's CPUs); ``on_done(i, result)`` or
@@ -62,8 +71,14 @@ def run_ray_segment(worker: Callable[[Any], dict[str, Any]], jobs: Sequence[Any]
         release_ray()
 
 
-def _collect(ray: Any, ref: Any, i: int, on_done: Callable[[int, dict[str, Any]], None],
-             on_fail: Callable[[int, str], None], expected: tuple[type[BaseException], ...]) -> None:
+def _collect(
+    ray: Any,
+    ref: Any,
+    i: int,
+    on_done: Callable[[int, dict[str, Any]], None],
+    on_fail: Callable[[int, str], None],
+    expected: tuple[type[BaseException], ...],
+) -> None:
     try:
         res = ray.get(ref)
     except ray.exceptions.RayTaskError as e:
@@ -78,8 +93,9 @@ def _collect(ray: Any, ref: Any, i: int, on_done: Callable[[int, dict[str, Any]]
     on_done(i, res)
 
 
-def _cancel_overdue(ray: Any, running: dict[Any, tuple[int, float]], timeout: float,
-                    on_fail: Callable[[int, str], None]) -> None:
+def _cancel_overdue(
+    ray: Any, running: dict[Any, tuple[int, float]], timeout: float, on_fail: Callable[[int, str], None]
+) -> None:
     now = time.monotonic()
     for ref, (i, started) in list(running.items()):
         if now - started > timeout:

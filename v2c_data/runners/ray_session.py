@@ -9,6 +9,7 @@ notebook, a test) keeps its Ray instance: it is used and left running.
 >>> RAY_EXTRA
 'ray[data]==2.61.0'
 """
+
 from __future__ import annotations
 
 import logging
@@ -31,8 +32,11 @@ def require_ray() -> Any:
         import ray
         import ray.data  # noqa: F401
     except ImportError as e:
-        raise MissingExtra(f"runner 'ray' needs the ray extra ({e}): {install_hint('ray')} ({RAY_EXTRA}), "
-                           f"or use the local runner", module="ray", extra="ray") from None
+        raise MissingExtra(
+            f"runner 'ray' needs the ray extra ({e}): {install_hint('ray')} ({RAY_EXTRA}), or use the local runner",
+            module="ray",
+            extra="ray",
+        ) from None
     return ray
 
 
@@ -45,8 +49,13 @@ def ensure_ray(address: str | None = None) -> Any:
         # its object store); a CLI user needs only errors from it.
         os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
         try:
-            ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING,
-                     configure_logging=True, log_to_driver=False)
+            ray.init(
+                address=address,
+                include_dashboard=False,
+                logging_level=logging.WARNING,
+                configure_logging=True,
+                log_to_driver=False,
+            )
         except (ConnectionError, ValueError, RuntimeError) as e:
             where = f"at {address}" if address else "for this machine"
             raise ConfigError(f"cannot join or start a Ray cluster {where}: {e}") from None

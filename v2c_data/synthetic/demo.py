@@ -13,6 +13,7 @@ ResNet50 FLOPs of 224×224) and a small V2CNet. :meth:`DemoPlan.scaled_down` say
 scaled down; before any work the demo times the CNN for a moment and prints how long it
 expects to take (:func:`estimate_seconds`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -65,12 +66,14 @@ class DemoPlan:
 
     def scaled_down(self) -> list[str]:
         """What is smaller than the paper / IIT-V2C, one phrase each."""
-        return [f"{self.clips} clips of {self.n_videos} synthetic videos (IIT-V2C: 11,000 of 419)",
-                f"{self.frames} frames per clip (paper: 30)",
-                f"CNN input {self.input_size}x{self.input_size} (ResNet50: 224x224)",
-                f"V2CNet with {self.hidden} hidden units, TCN {'/'.join(map(str, self.tcn_channels))} "
-                "(paper: 512, 2048/1024/512)",
-                f"{self.epochs} epochs (paper: 300)"]
+        return [
+            f"{self.clips} clips of {self.n_videos} synthetic videos (IIT-V2C: 11,000 of 419)",
+            f"{self.frames} frames per clip (paper: 30)",
+            f"CNN input {self.input_size}x{self.input_size} (ResNet50: 224x224)",
+            f"V2CNet with {self.hidden} hidden units, TCN {'/'.join(map(str, self.tcn_channels))} "
+            "(paper: 512, 2048/1024/512)",
+            f"{self.epochs} epochs (paper: 300)",
+        ]
 
 
 @dataclass
@@ -78,7 +81,7 @@ class DemoResult:
     root: Path
     dataset: Path
     steps: list[tuple[str, str]] = field(default_factory=list)  # (step, what it produced)
-    seconds: dict[str, float] = field(default_factory=dict)     # step -> seconds it took
+    seconds: dict[str, float] = field(default_factory=dict)  # step -> seconds it took
     metrics: dict[str, Any] = field(default_factory=dict)
     baseline: dict[str, Any] = field(default_factory=dict)  # most frequent training command
     precision: dict[str, Any] = field(default_factory=dict)  # feature precision choice (and why)
@@ -126,9 +129,17 @@ def _cnn_fps(backbone: Any, precision: str, size: int, batch: int = 8, repeats: 
         return batch / best
 
 
-def run_demo(out: str | os.PathLike, *, plan: DemoPlan | None = None, seed: int = 0, weights: str = "none",
-             device: str = "auto", precision: str = "auto", log: Callable[[str], None] = print,
-             hardware: Any = None) -> DemoResult:
+def run_demo(
+    out: str | os.PathLike,
+    *,
+    plan: DemoPlan | None = None,
+    seed: int = 0,
+    weights: str = "none",
+    device: str = "auto",
+    precision: str = "auto",
+    log: Callable[[str], None] = print,
+    hardware: Any = None,
+) -> DemoResult:
     """Run the demo pipeline into ``out`` (``out/raw`` videos, ``out/dataset`` the dataset).
 
     ``plan``: the sizes (default :class:`DemoPlan`); ``precision``: the CNN's (auto picks
@@ -166,15 +177,25 @@ def run_demo(out: str | os.PathLike, *, plan: DemoPlan | None = None, seed: int 
         fps = _cnn_fps(backbone, choice.precision, plan.input_size)
         fp32 = fps if choice.precision == "fp32" else _cnn_fps(backbone, "fp32", plan.input_size)
         res.expected_s = estimate_seconds(plan, fps, fp32)
-        log(f"expected: about {res.expected_s / 60:.1f} min (ResNet50 here: {fps:.0f} frames/s at "
-            f"{plan.input_size}x{plan.input_size} in {choice.precision}, {plan.cnn_frames} frames)")
+        log(
+            f"expected: about {res.expected_s / 60:.1f} min (ResNet50 here: {fps:.0f} frames/s at "
+            f"{plan.input_size}x{plan.input_size} in {choice.precision}, {plan.cnn_frames} frames)"
+        )
     name = default_feature_name("resnet50", wchoice.label, plan.frames, choice.precision) + f"-{plan.input_size}px"
     _pipeline(res, plan, backbone, name, seed, device, choice.precision, log)
     return res
 
 
-def _pipeline(res: DemoResult, plan: DemoPlan, backbone: Any, name: str, seed: int, device: str, precision: str,
-              log: Callable[[str], None]) -> None:
+def _pipeline(
+    res: DemoResult,
+    plan: DemoPlan,
+    backbone: Any,
+    name: str,
+    seed: int,
+    device: str,
+    precision: str,
+    log: Callable[[str], None],
+) -> None:
     from ..features.extract import extract_features
     from ..model.evaluate import evaluate_run, most_frequent_baseline
     from ..model.predict import predict
@@ -192,32 +213,53 @@ def _pipeline(res: DemoResult, plan: DemoPlan, backbone: Any, name: str, seed: i
 
     data = make_synthetic(res.root / "raw", n_videos=plan.n_videos, clips_per_video=plan.clips_per_video, seed=seed)
     step("synthetic data", f"{len(data.videos)} videos, {len(data.clips)} clips under {res.root / 'raw'}")
-    seg = segment(ds, res.root / "raw", annotations=data.annotation_files, fmt="iit-v2c", write_clips=True,
-                  jobs="auto")
+    seg = segment(ds, res.root / "raw", annotations=data.annotation_files, fmt="iit-v2c", write_clips=True, jobs="auto")
     step("import + segment", f"{seg.clips} clips of {seg.videos_total} videos, clip files in {ds / 'clips'}")
     rep = validate_dataset(ds)
     step("validate", f"{rep.count('error')} error(s), {rep.count('warning')} warning(s)")
     tag = tag_actions(ds)
-    step("tag-actions", f"{len(tag.actions)} action classes via {tag.tagger.get('tagger', '?')} "
-                        f"({tag.tagger.get('model', '')}) -> {ds / 'actions.parquet'}")
+    step(
+        "tag-actions",
+        f"{len(tag.actions)} action classes via {tag.tagger.get('tagger', '?')} "
+        f"({tag.tagger.get('model', '')}) -> {ds / 'actions.parquet'}",
+    )
     split_dataset(ds, keep_released=True)
     step("split", "released split kept (train.txt / test.txt)")
     write_report(ds, formats=("md",))
     step("report", f"{ds / 'reports' / 'report.md'} with PNG figures")
-    feats = extract_features(ds, backbone, frames=plan.frames, device=device, precision=precision, name=name,
-                             warn=lambda m: None)
-    step("extract-features", f"{feats.name}: {feats.computed} clips, {feats.frames_computed} frames in "
-                             f"{feats.seconds:.0f} s ({feats.frames_per_s:.0f} frames/s, {precision}) -> {feats.directory}")
-    cfg = TrainConfig(features=feats.name, run="demo", epochs=plan.epochs, batch_size=16, lr=1e-3, hidden=plan.hidden,
-                      tcn_channels=plan.tcn_channels, fc=64, val="none", normalize=True,
-                      checkpoint_every=max(plan.epochs, 1), device=device,
-                      amp="off" if precision == "fp32" else ("on" if precision == "bf16" else "auto"))
+    feats = extract_features(
+        ds, backbone, frames=plan.frames, device=device, precision=precision, name=name, warn=lambda m: None
+    )
+    step(
+        "extract-features",
+        f"{feats.name}: {feats.computed} clips, {feats.frames_computed} frames in "
+        f"{feats.seconds:.0f} s ({feats.frames_per_s:.0f} frames/s, {precision}) -> {feats.directory}",
+    )
+    cfg = TrainConfig(
+        features=feats.name,
+        run="demo",
+        epochs=plan.epochs,
+        batch_size=16,
+        lr=1e-3,
+        hidden=plan.hidden,
+        tcn_channels=plan.tcn_channels,
+        fc=64,
+        val="none",
+        normalize=True,
+        checkpoint_every=max(plan.epochs, 1),
+        device=device,
+        amp="off" if precision == "fp32" else ("on" if precision == "bf16" else "auto"),
+    )
     train_baseline(ds, cfg)
     step("train-baseline", f"{plan.epochs} epochs -> {ds / 'runs' / 'demo'}")
     ev = evaluate_run(ds, "demo", split="test", device=device)
     res.metrics = {k: v for k, v in ev.metrics.items() if k in HEADLINE}
-    clips = Dataset.open(ds).read("clips").select(["clip_id", "video_id", "start_frame", "end_frame", "command",
-                                                   "split"]).to_pylist()
+    clips = (
+        Dataset.open(ds)
+        .read("clips")
+        .select(["clip_id", "video_id", "start_frame", "end_frame", "command", "split"])
+        .to_pylist()
+    )
     train = [c["command"] for c in clips if c["split"] == "train"]
     refs = {c["clip_id"]: [c["command"]] for c in clips if c["split"] == "test"}
     base = most_frequent_baseline(train, refs)
@@ -225,8 +267,12 @@ def _pipeline(res: DemoResult, plan: DemoPlan, backbone: Any, name: str, seed: i
     step("evaluate", f"{ev.out_dir} (metrics.json, predictions.parquet, per-class table)")
     c = next(c for c in clips if c["split"] == "test")
     video = data.videos[c["video_id"]]
-    p = predict(ds / "runs" / "demo", video=video, start=c["start_frame"], end=c["end_frame"], device=device,
-                backbone=backbone)
+    p = predict(
+        ds / "runs" / "demo", video=video, start=c["start_frame"], end=c["end_frame"], device=device, backbone=backbone
+    )
     res.prediction = {"clip": c["clip_id"], "command": p.command, "reference": c["command"]}
-    step("predict", f"{Path(video).name} frames [{c['start_frame']}, {c['end_frame']}) -> \"{p.command}\" "
-                    f"(annotated: \"{c['command']}\")")
+    step(
+        "predict",
+        f'{Path(video).name} frames [{c["start_frame"]}, {c["end_frame"]}) -> "{p.command}" '
+        f'(annotated: "{c["command"]}")',
+    )

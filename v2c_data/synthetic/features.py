@@ -19,6 +19,7 @@ with random commands in the style of IIT-V2C and simple action labels, without v
 >>> len(store), store.get(store.clip_ids[0])[0].shape
 (25, (8, 16))
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -48,8 +49,15 @@ def word_vector(word: str, dim: int) -> np.ndarray:
     return (v / np.linalg.norm(v)).astype(np.float32)
 
 
-def command_features(command: str, frames: int, dim: int, real_frames: int, rng: np.random.Generator,
-                     noise: float = 0.3, scale: float = 3.0) -> np.ndarray:
+def command_features(
+    command: str,
+    frames: int,
+    dim: int,
+    real_frames: int,
+    rng: np.random.Generator,
+    noise: float = 0.3,
+    scale: float = 3.0,
+) -> np.ndarray:
     """``(frames, dim)`` float32 features of one clip showing ``command``.
 
     The first ``real_frames`` rows show the words in order (``scale`` × the word
@@ -66,10 +74,19 @@ def command_features(command: str, frames: int, dim: int, real_frames: int, rng:
     return out
 
 
-def write_synthetic_features(dataset: Dataset | str | os.PathLike, name: str = "synthetic", *, frames: int = 30,
-                             dim: int = 64, seed: int = 0, noise: float = 0.3, short_fraction: float = 0.4,
-                             dtype: str = "float32", clip_ids: Iterable[str] | None = None,
-                             shard_size: int = 512) -> FeatureStore:
+def write_synthetic_features(
+    dataset: Dataset | str | os.PathLike,
+    name: str = "synthetic",
+    *,
+    frames: int = 30,
+    dim: int = 64,
+    seed: int = 0,
+    noise: float = 0.3,
+    short_fraction: float = 0.4,
+    dtype: str = "float32",
+    clip_ids: Iterable[str] | None = None,
+    shard_size: int = 512,
+) -> FeatureStore:
     """Write features of every clip of ``dataset`` (or of ``clip_ids``) to ``features/<name>``.
 
     ``short_fraction`` of the clips get fewer real frames than ``frames`` (then padded).
@@ -123,9 +140,18 @@ def tag_actions_simply(ds: Dataset) -> pa.Table:
             sel = clips["action"] == n
             tr = int((sel & (clips["split"] == "train")).sum())
             te = int((sel & (clips["split"] == "test")).sum())
-            rows.append({"action_id": ids[n], "name": n, "verb": None if n == GARBAGE else n,
-                         "kind": GARBAGE if n == GARBAGE else "verb", "count_train": tr, "count_test": te,
-                         "count_other": int(sel.sum()) - tr - te, "count_total": int(sel.sum())})
+            rows.append(
+                {
+                    "action_id": ids[n],
+                    "name": n,
+                    "verb": None if n == GARBAGE else n,
+                    "kind": GARBAGE if n == GARBAGE else "verb",
+                    "count_train": tr,
+                    "count_test": te,
+                    "count_other": int(sel.sum()) - tr - te,
+                    "count_total": int(sel.sum()),
+                }
+            )
         return ds.write("actions", pa.Table.from_pylist(rows))
 
 
@@ -140,8 +166,15 @@ def synthetic_command(rng: np.random.Generator, long_fraction: float = 0.25) -> 
     return cmd
 
 
-def make_command_dataset(root: str | os.PathLike, n_train: int = 200, n_test: int = 60, seed: int = 0,
-                         tag: bool = True, videos: int = 20, long_fraction: float = 0.25) -> Dataset:
+def make_command_dataset(
+    root: str | os.PathLike,
+    n_train: int = 200,
+    n_test: int = 60,
+    seed: int = 0,
+    tag: bool = True,
+    videos: int = 20,
+    long_fraction: float = 0.25,
+) -> Dataset:
     """A dataset of ``n_train`` + ``n_test`` clips with random IIT-V2C-style commands (no videos).
 
     Writes ``root/annotations/train.txt`` / ``test.txt`` and imports them with
@@ -167,4 +200,3 @@ def make_command_dataset(root: str | os.PathLike, n_train: int = 200, n_test: in
     if tag:
         tag_actions_simply(ds)
     return ds
-

@@ -14,6 +14,7 @@ are IIT-V2C ``train.txt`` / ``test.txt``.
 >>> [(c.start, c.end) for c in s.clips]
 [(0, 20), (20, 50)]
 """
+
 from __future__ import annotations
 
 import os
@@ -28,8 +29,14 @@ from .videos import FPS, HEIGHT, WIDTH, SynthClip, SyntheticData
 BITS = 12
 CELL_W = WIDTH // BITS  # 26 px wide cells: far larger than any codec block
 BAR_H = 40
-COMMANDS = ("righthand carry spatula", "lefthand take cup", "bothhand pour milk to bowl", "righthand stir egg",
-            "lefthand open bowl", "garbage")
+COMMANDS = (
+    "righthand carry spatula",
+    "lefthand take cup",
+    "bothhand pour milk to bowl",
+    "righthand stir egg",
+    "lefthand open bowl",
+    "garbage",
+)
 
 
 def index_frame(i: int) -> np.ndarray:
@@ -39,7 +46,7 @@ def index_frame(i: int) -> np.ndarray:
     img = np.full((HEIGHT, WIDTH, 3), 90, np.uint8)
     for b in range(BITS):
         on = (i >> (BITS - 1 - b)) & 1
-        img[:BAR_H, b * CELL_W:(b + 1) * CELL_W] = 255 if on else 0
+        img[:BAR_H, b * CELL_W : (b + 1) * CELL_W] = 255 if on else 0
     cv2.putText(img, str(i), (20, 190), cv2.FONT_HERSHEY_SIMPLEX, 3.2, (255, 255, 255), 8)
     return img
 
@@ -60,8 +67,9 @@ def decode_index(img: np.ndarray, *, rgb: bool = False) -> int:
     return value
 
 
-def make_indexed(out: str | os.PathLike, n_videos: int = 1, clips: Sequence[int] = (20, 30, 25),
-                 tail: int = 10, split_every: int = 3) -> SyntheticData:
+def make_indexed(
+    out: str | os.PathLike, n_videos: int = 1, clips: Sequence[int] = (20, 30, 25), tail: int = 10, split_every: int = 3
+) -> SyntheticData:
     """Write ``n_videos`` flat-layout MJPG videos of index frames and IIT-V2C annotation files.
 
     ``clips`` are the clip lengths of each video (shared boundaries from frame 0); ``tail``

@@ -14,6 +14,7 @@ boundaries (and a few gaps), and the annotation files are IIT-V2C ``train.txt`` 
 >>> len(s.clips), sorted(p.name for p in s.annotation_files)
 (3, ['test.txt', 'train.txt'])
 """
+
 from __future__ import annotations
 
 import math
@@ -28,16 +29,30 @@ import numpy as np
 AGENTS = ("righthand", "lefthand", "bothhand")
 VERBS = ("carry", "take", "place", "pour", "open", "close", "stir", "cut")
 OBJECTS = {  # BGR colours
-    "cup": (40, 40, 220), "spatula": (40, 200, 40), "egg": (60, 220, 230), "milk": (235, 235, 235),
-    "knife": (220, 80, 30), "bowl": (180, 40, 180), "pan": (30, 30, 30), "bread": (60, 140, 200),
+    "cup": (40, 40, 220),
+    "spatula": (40, 200, 40),
+    "egg": (60, 220, 230),
+    "milk": (235, 235, 235),
+    "knife": (220, 80, 30),
+    "bowl": (180, 40, 180),
+    "pan": (30, 30, 30),
+    "bread": (60, 140, 200),
 }
 ACTIVITIES = ("coffee", "cereals", "friedegg", "juice", "milk", "pancake", "salat", "sandwich", "scrambledegg", "tea")
 CAMERAS = ("cam01", "cam02", "webcam01", "webcam02", "stereo01")
 # Colour cues survive the global pooling of a CNN (positions mostly do not), so the verb
 # also paints the object's rim and the agent its hand marker: even random-weight features
 # then tell commands apart.
-VERB_RIMS = {"carry": (0, 255, 255), "take": (255, 0, 255), "place": (255, 255, 0), "pour": (0, 128, 255),
-             "open": (128, 0, 255), "close": (255, 128, 0), "stir": (0, 255, 128), "cut": (128, 255, 0)}
+VERB_RIMS = {
+    "carry": (0, 255, 255),
+    "take": (255, 0, 255),
+    "place": (255, 255, 0),
+    "pour": (0, 128, 255),
+    "open": (128, 0, 255),
+    "close": (255, 128, 0),
+    "stir": (0, 255, 128),
+    "cut": (128, 255, 0),
+}
 HAND_COLOURS = {"righthand": (90, 150, 240), "lefthand": (240, 150, 90)}
 WIDTH, HEIGHT, FPS = 320, 240, 15
 
@@ -147,9 +162,18 @@ def breakfast_path(root: Path, video_id: str, stereo_channel: str = "ch0") -> Pa
     return root / person / cam / f"{person}_{activity}.avi"
 
 
-def make_synthetic(out: str | os.PathLike, *, n_videos: int = 4, clips_per_video: int = 8, seed: int = 0,
-                   min_len: int = 8, max_len: int = 70, layouts: tuple[str, ...] = ("breakfast", "flat"),
-                   test_ratio: float = 0.3, gap_prob: float = 0.1) -> SyntheticData:
+def make_synthetic(
+    out: str | os.PathLike,
+    *,
+    n_videos: int = 4,
+    clips_per_video: int = 8,
+    seed: int = 0,
+    min_len: int = 8,
+    max_len: int = 70,
+    layouts: tuple[str, ...] = ("breakfast", "flat"),
+    test_ratio: float = 0.3,
+    gap_prob: float = 0.1,
+) -> SyntheticData:
     """Write ``n_videos`` synthetic videos and IIT-V2C annotation files under ``out``.
 
     Deterministic for a given seed. Clip lengths are drawn in ``[min_len, max_len]`` frames

@@ -8,6 +8,7 @@ write as on a team dataset (one of its admins). The review page itself
 (:mod:`v2c_data.review`) knows nothing of teams beyond reading its permissions from
 ``/api/session``.
 """
+
 from .errors import AccessDenied, TeamError
 
 __all__ = ["AccessDenied", "TeamError"]

@@ -24,6 +24,7 @@ The request then runs as that user (:func:`.service.as_user`): the audit log's a
 logged-in name. Responses carry the review server's security headers (CSP without inline
 script, no framing, no sniffing; referrers only to this origin) and, over HTTPS, HSTS.
 """
+
 from __future__ import annotations
 
 import html
@@ -89,18 +90,28 @@ def login_page(message: str | None = None) -> bytes:
         '<!doctype html><html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1"><title>v2c-data: log in</title>'
         '<link rel="icon" href="data:,"><link rel="stylesheet" href="/static/style.css"></head>'
-        '<body class="login"><main id="login-box"><h1>v2c-data review</h1>' + note +
-        '<form method="post" action="/login">'
+        '<body class="login"><main id="login-box"><h1>v2c-data review</h1>'
+        + note
+        + '<form method="post" action="/login">'
         '<label>user name <input name="username" autocomplete="username" required autofocus></label>'
         '<label>password <input name="password" type="password" autocomplete="current-password" required></label>'
-        '<button type="submit">Log in</button></form></main></body></html>').encode()
+        '<button type="submit">Log in</button></form></main></body></html>'
+    ).encode()
 
 
 class TeamApp:
     """ASGI middleware: the checks of the module docs in front of the review routes ``app``."""
 
-    def __init__(self, app: ASGIApp, *, svc: TeamService, store: SessionStore, throttle: LoginThrottle,
-                 hosts: set[str], cookie: str = COOKIE):
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        svc: TeamService,
+        store: SessionStore,
+        throttle: LoginThrottle,
+        hosts: set[str],
+        cookie: str = COOKIE,
+    ):
         self.app, self.svc, self.store, self.throttle = app, svc, store, throttle
         self.hosts = {h.lower() for h in hosts}
         self.cookie = cookie
@@ -144,11 +155,13 @@ class TeamApp:
                 return
         if req.path == "/logout" and req.method == "POST":
             await run_in_threadpool(self.store.end, self._session_cookie(req))
-            await send_json(send, req, 200, {"logged_out": True, "login": "/login"},
-                            cookie=self._cookie_header(req, "", max_age=0))
+            await send_json(
+                send, req, 200, {"logged_out": True, "login": "/login"}, cookie=self._cookie_header(req, "", max_age=0)
+            )
             return
-        reason = await run_in_threadpool(check_request, self.svc.db, session, req.method, req.path, self.svc.video_of,
-                                          self.svc.next_of)
+        reason = await run_in_threadpool(
+            check_request, self.svc.db, session, req.method, req.path, self.svc.video_of, self.svc.next_of
+        )
         if reason is not None:
             await send_json(send, req, 403, {"error": reason, "forbidden": True})
             return
@@ -166,8 +179,14 @@ class TeamApp:
         keep its session alive; it ends when the session does."""
         video = (parse_qs(req.scope.get("query_string", b"").decode("latin-1")).get("video") or [None])[0]
         cookie = self._session_cookie(req)
-        await stream(self.feed, send, receive, video=video, headers=_security(req),
-                     alive=lambda: self.store.lookup(cookie, touch=False) is not None)
+        await stream(
+            self.feed,
+            send,
+            receive,
+            video=video,
+            headers=_security(req),
+            alive=lambda: self.store.lookup(cookie, touch=False) is not None,
+        )
 
     def _cookie_header(self, req: Request, value: str, *, max_age: int | None = None) -> str:
         parts = [f"{req.cookie_name(self.cookie)}={value}", "HttpOnly", "SameSite=Strict", "Path=/"]
@@ -202,8 +221,13 @@ class TeamApp:
             await run_in_threadpool(self.store.end, self._session_cookie(req))  # a session this browser had
             await send_redirect(send, req, "/", cookie=self._cookie_header(req, outcome))
         elif outcome > 0:
-            await send_html(send, req, 429, login_page(f"Too many failed logins. Try again in {int(outcome) + 1} s."),
-                            extra=[(b"retry-after", str(int(outcome) + 1).encode())])
+            await send_html(
+                send,
+                req,
+                429,
+                login_page(f"Too many failed logins. Try again in {int(outcome) + 1} s."),
+                extra=[(b"retry-after", str(int(outcome) + 1).encode())],
+            )
         else:
             await send_html(send, req, 401, login_page(FAILED))
 
@@ -248,13 +272,23 @@ def _with_headers(send: Callable, req: Request) -> Callable:
             message = dict(message)
             message["headers"] = list(message.get("headers", [])) + _security(req)
         await send(message)
+
     return wrapped
 
 
 async def _send(send: Callable, req: Request, status: int, body: bytes, headers: list[tuple[bytes, bytes]]) -> None:
-    await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-length", str(len(body)).encode()), (b"cache-control", b"no-store"),
-                            *headers, *_security(req)]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-length", str(len(body)).encode()),
+                (b"cache-control", b"no-store"),
+                *headers,
+                *_security(req),
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": body})
 
 
@@ -264,8 +298,9 @@ async def send_json(send: Callable, req: Request, status: int, data: Any, *, coo
     await _send(send, req, status, json.dumps(data).encode(), headers)
 
 
-async def send_html(send: Callable, req: Request, status: int, body: bytes, *,
-                    extra: list[tuple[bytes, bytes]] | None = None) -> None:
+async def send_html(
+    send: Callable, req: Request, status: int, body: bytes, *, extra: list[tuple[bytes, bytes]] | None = None
+) -> None:
     """An HTML answer."""
     await _send(send, req, status, body, [(b"content-type", b"text/html; charset=utf-8"), *(extra or [])])
 

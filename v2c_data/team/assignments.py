@@ -16,6 +16,7 @@ change only what is assigned to them (:mod:`.roles`).
 >>> sorted(assigned_clips(db, ana.id, {"v_1": "v", "v_3": "v", "w_1": "w"}))
 ['v_1', 'w_1']
 """
+
 from __future__ import annotations
 
 import time
@@ -32,9 +33,12 @@ def assign(db: TeamDB, name: str, *, clips: Iterable[str] = (), videos: Iterable
     rows = [("clip", c, u.id, now, by) for c in dict.fromkeys(clips)]
     rows += [("video", v, u.id, now, by) for v in dict.fromkeys(videos)]
     with db.write() as c:
-        c.executemany("INSERT INTO assignments (kind, target, user_id, assigned_at, assigned_by) VALUES (?, ?, ?, ?, ?) "
-                      "ON CONFLICT (kind, target) DO UPDATE SET user_id = excluded.user_id, "
-                      "assigned_at = excluded.assigned_at, assigned_by = excluded.assigned_by", rows)
+        c.executemany(
+            "INSERT INTO assignments (kind, target, user_id, assigned_at, assigned_by) VALUES (?, ?, ?, ?, ?) "
+            "ON CONFLICT (kind, target) DO UPDATE SET user_id = excluded.user_id, "
+            "assigned_at = excluded.assigned_at, assigned_by = excluded.assigned_by",
+            rows,
+        )
     return len(rows)
 
 
@@ -56,8 +60,11 @@ def _targets(db: TeamDB, user_id: int) -> tuple[set[str], set[str]]:
 def is_assigned(db: TeamDB, user_id: int, *, clip_id: str | None, video_id: str | None) -> bool:
     """Whether the clip (or its video) is assigned to the user."""
     with db.read() as c:
-        row = c.execute("SELECT 1 FROM assignments WHERE user_id = ? AND ((kind = 'clip' AND target = ?) OR "
-                        "(kind = 'video' AND target = ?))", (user_id, clip_id, video_id)).fetchone()
+        row = c.execute(
+            "SELECT 1 FROM assignments WHERE user_id = ? AND ((kind = 'clip' AND target = ?) OR "
+            "(kind = 'video' AND target = ?))",
+            (user_id, clip_id, video_id),
+        ).fetchone()
     return row is not None
 
 
@@ -70,8 +77,10 @@ def assigned_clips(db: TeamDB, user_id: int, video_of: Mapping[str, str]) -> set
 def assignment_counts(db: TeamDB) -> dict[str, dict[str, int]]:
     """``user name -> {"clips": n, "videos": m}`` assigned now."""
     with db.read() as c:
-        rows = c.execute("SELECT u.name, a.kind, COUNT(*) FROM assignments a JOIN users u ON u.id = a.user_id "
-                         "GROUP BY u.name, a.kind").fetchall()
+        rows = c.execute(
+            "SELECT u.name, a.kind, COUNT(*) FROM assignments a JOIN users u ON u.id = a.user_id "
+            "GROUP BY u.name, a.kind"
+        ).fetchall()
     out: dict[str, dict[str, int]] = {}
     for name, kind, n in rows:
         out.setdefault(name, {"clips": 0, "videos": 0})[f"{kind}s"] = int(n)

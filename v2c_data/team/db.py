@@ -12,6 +12,7 @@ The schema's version is ``PRAGMA user_version``; a newer file than this code is 
 ...     c.execute("PRAGMA journal_mode").fetchone()[0]
 'wal'
 """
+
 from __future__ import annotations
 
 import os
@@ -87,8 +88,10 @@ class TeamDB:
         version = c.execute("PRAGMA user_version").fetchone()[0]
         if version > SCHEMA_VERSION:
             c.close()
-            raise TeamError(f"{self.path}: team database schema {version} is newer than this tool's "
-                            f"({SCHEMA_VERSION}); upgrade v2c-data")
+            raise TeamError(
+                f"{self.path}: team database schema {version} is newer than this tool's "
+                f"({SCHEMA_VERSION}); upgrade v2c-data"
+            )
         c.execute("PRAGMA journal_mode = WAL")
         c.execute("PRAGMA synchronous = FULL")  # an acknowledged user change survives a power cut
         if version < SCHEMA_VERSION:

@@ -1,4 +1,5 @@
 """The team server's errors, in library terms (the CLI prints them; the server answers with a status)."""
+
 from __future__ import annotations
 
 from ..errors import V2CError

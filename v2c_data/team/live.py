@@ -11,6 +11,7 @@ poller reads the dataset, not the server's own requests.
 >>> changes([])
 []
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -22,7 +23,7 @@ from starlette.concurrency import run_in_threadpool
 from .. import annotate as an
 from ..ids import split_clip_id
 
-INTERVAL = 0.25   # seconds between looks at the dataset's version
+INTERVAL = 0.25  # seconds between looks at the dataset's version
 KEEPALIVE = 15.0  # seconds: a comment line keeps proxies from closing a quiet stream
 
 
@@ -30,8 +31,18 @@ def changes(events: list[Any], video_of: Callable[[str], str | None] = lambda c:
     """One message per batch of ``events`` (in order): version, batch, actor, clips, videos, fields."""
     out: dict[str, dict[str, Any]] = {}
     for e in events:
-        m = out.setdefault(e.batch_id, {"version": e.version, "batch_id": e.batch_id, "actor": e.actor,
-                                        "command": e.command, "clips": [], "videos": [], "fields": []})
+        m = out.setdefault(
+            e.batch_id,
+            {
+                "version": e.version,
+                "batch_id": e.batch_id,
+                "actor": e.actor,
+                "command": e.command,
+                "clips": [],
+                "videos": [],
+                "fields": [],
+            },
+        )
         m["version"] = max(m["version"], e.version)
         vid = video_of(e.clip_id) or (split_clip_id(e.clip_id) or (None,))[0]
         for key, value in (("clips", e.clip_id), ("videos", vid), ("fields", e.field)):
@@ -76,19 +87,34 @@ class LiveFeed:
 
     def _since(self, version: int) -> list[dict[str, Any]]:
         st = self.svc.state()
-        return changes(an.history(self.svc.ds, since=version),
-                       lambda c: (st.by_id.get(c) or {}).get("video_id"))
+        return changes(an.history(self.svc.ds, since=version), lambda c: (st.by_id.get(c) or {}).get("video_id"))
 
 
-async def stream(feed: LiveFeed, send: Callable, receive: Callable, *, video: str | None,
-                 alive: Callable[[], Any], headers: list[tuple[bytes, bytes]]) -> None:
+async def stream(
+    feed: LiveFeed,
+    send: Callable,
+    receive: Callable,
+    *,
+    video: str | None,
+    alive: Callable[[], Any],
+    headers: list[tuple[bytes, bytes]],
+) -> None:
     """Answer one ``/api/events`` request: a ``text/event-stream`` until the page goes away or
     ``alive()`` (checked every few seconds, in a thread) says the session has ended."""
     q = feed.subscribe()
     gone = asyncio.ensure_future(_disconnected(receive))
-    await send({"type": "http.response.start", "status": 200,
-                "headers": [(b"content-type", b"text/event-stream; charset=utf-8"), (b"cache-control", b"no-store"),
-                            (b"x-accel-buffering", b"no"), *headers]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 200,
+            "headers": [
+                (b"content-type", b"text/event-stream; charset=utf-8"),
+                (b"cache-control", b"no-store"),
+                (b"x-accel-buffering", b"no"),
+                *headers,
+            ],
+        }
+    )
     try:
         hello = {"version": feed.version if feed.version is not None else an.current_version(feed.svc.ds)}
         await _event(send, "hello", hello, retry=1000)

@@ -19,6 +19,7 @@ authentication (whoever may write the dataset directory may also write ``team.sq
 >>> local_actor(root, "ada")
 'ada'
 """
+
 from __future__ import annotations
 
 import os
@@ -49,9 +50,11 @@ def local_actor(dataset: str | os.PathLike, actor: str | None) -> str | None:
         return user.name
     admins = sorted(u.name for u in users.values() if u.role == "admin")
     who = f"{name!r} is a team {user.role}" if user is not None else f"{name!r} is not one of its users"
-    raise TeamError(f"{Path(dataset)} is a team dataset ({DB_FILE}): local changes are made as one of its admins "
-                    f"({', '.join(admins) or 'none yet'}), and {who}; the team works through the team server "
-                    "(v2c-data serve), where the log names the logged-in user")
+    raise TeamError(
+        f"{Path(dataset)} is a team dataset ({DB_FILE}): local changes are made as one of its admins "
+        f"({', '.join(admins) or 'none yet'}), and {who}; the team works through the team server "
+        "(v2c-data serve), where the log names the logged-in user"
+    )
 
 
 __all__ = ["local_actor", "is_team_dataset"]

@@ -15,6 +15,7 @@ Traceback (most recent call last):
 ...
 v2c_data.team.errors.TeamError: user name 'bob\\u202e' contains a control or format character (U+202E at position 4)
 """
+
 from __future__ import annotations
 
 import unicodedata
@@ -31,8 +32,9 @@ def check_username(name: object) -> str:
     for i, ch in enumerate(name):
         cat = unicodedata.category(ch)
         if cat[0] == "C" or cat in ("Zl", "Zp") or (cat == "Zs" and ch != " "):
-            raise TeamError(f"user name {name!r} contains a control or format character "
-                            f"(U+{ord(ch):04X} at position {i + 1})")
+            raise TeamError(
+                f"user name {name!r} contains a control or format character (U+{ord(ch):04X} at position {i + 1})"
+            )
     out = unicodedata.normalize("NFC", name).strip()
     if not out:
         raise TeamError("user name is empty")

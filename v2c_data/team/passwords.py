@@ -14,6 +14,7 @@ warning when it is set) switches to one pass over 1 MiB. Nothing else weakens th
 >>> verify(h, digest, "correct horse battery"), verify(h, digest, "wrong")
 (True, False)
 """
+
 from __future__ import annotations
 
 import os

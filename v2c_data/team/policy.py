@@ -18,6 +18,7 @@ permission here: one line).
 >>> scope_of("POST", "/api/video/P03_cam01_P03_tea/create"), rule_for("POST", "/api/clip/v_1/merge-next")
 (('create', None, 'P03_cam01_P03_tea'), ('merge', 'v_1'))
 """
+
 from __future__ import annotations
 
 import re
@@ -67,9 +68,14 @@ def rule_for(method: str, path: str) -> tuple[str, str | None]:
     return perm, clip
 
 
-def check_request(db: TeamDB, session: Session, method: str, path: str,
-                  video_of: Callable[[str], str | None],
-                  next_of: Callable[[str], str | None] = lambda clip: None) -> str | None:
+def check_request(
+    db: TeamDB,
+    session: Session,
+    method: str,
+    path: str,
+    video_of: Callable[[str], str | None],
+    next_of: Callable[[str], str | None] = lambda clip: None,
+) -> str | None:
     """None when the session's user may make this request, else the reason for a 403.
 
     ``video_of`` maps a clip id to its video id (None for an unknown clip); ``next_of`` to
@@ -89,8 +95,10 @@ def check_request(db: TeamDB, session: Session, method: str, path: str,
             return f"{what} is not assigned to {session.user.name}; ask an admin to assign it"
         nxt = next_of(clip) if perm == "merge" and clip is not None else None
         if nxt is not None and not is_assigned(db, session.user.id, clip_id=nxt, video_id=video_of(nxt)):
-            return (f"clip {nxt}, which a merge of {clip} with the next clip changes too, is not assigned to "
-                    f"{session.user.name}; ask an admin to assign it")
+            return (
+                f"clip {nxt}, which a merge of {clip} with the next clip changes too, is not assigned to "
+                f"{session.user.name}; ask an admin to assign it"
+            )
     return None
 
 

@@ -22,6 +22,7 @@ For every user of ``team.sqlite``:
 >>> p["annotated"], p["annotated_accepted"], p["reviewed"]
 (1, 1, 0)
 """
+
 from __future__ import annotations
 
 import os
@@ -71,9 +72,12 @@ def team_progress(dataset: Dataset | str | os.PathLike) -> dict[str, dict[str, A
         status = [(reviews.get(c) or {}).get("status") for c in mine]
         by_me = [r for c, r in reviews.items() if c in video_of and r.get("reviewer") == u.name]
         out[u.name] = {
-            "role": u.role, "assigned": len(assigned_clips(db, u.id, video_of)),
-            "annotated": len(mine), "annotated_accepted": status.count("accepted"),
-            "annotated_rejected": status.count("rejected"), "reviewed": len(reviewed[u.name]),
+            "role": u.role,
+            "assigned": len(assigned_clips(db, u.id, video_of)),
+            "annotated": len(mine),
+            "annotated_accepted": status.count("accepted"),
+            "annotated_rejected": status.count("rejected"),
+            "reviewed": len(reviewed[u.name]),
             "accepted": sum(r.get("status") == "accepted" for r in by_me),
             "rejected": sum(r.get("status") == "rejected" for r in by_me),
             "median_seconds_per_clip": _median_gap(list(batches[u.name].values())),

@@ -4,6 +4,7 @@ Apart from the team server (:mod:`.service`): it reads the dataset through the r
 service's queues and writes ``team.sqlite``, and needs no server stack, so ``assign`` runs in
 the base install.
 """
+
 from __future__ import annotations
 
 import os
@@ -16,8 +17,15 @@ from .db import TeamDB
 from .errors import TeamError
 
 
-def assign_queue(dataset: Dataset | str | os.PathLike, db: TeamDB, name: str, *, spec: str | None = None,
-                 videos: list[str] | None = None, by: str | None = None) -> dict[str, int]:
+def assign_queue(
+    dataset: Dataset | str | os.PathLike,
+    db: TeamDB,
+    name: str,
+    *,
+    spec: str | None = None,
+    videos: list[str] | None = None,
+    by: str | None = None,
+) -> dict[str, int]:
     """Assign the clips of queue ``spec`` (review's queue specs) and whole ``videos`` to user ``name``.
 
     A queue of gaps (``unannotated``) assigns the videos the gaps are in: creating a clip in a
@@ -39,7 +47,9 @@ def assign_queue(dataset: Dataset | str | os.PathLike, db: TeamDB, name: str, *,
         svc.close()
     unknown = [v for v in videos if v not in known]
     if unknown:
-        raise TeamError(f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else ""))
+        raise TeamError(
+            f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else "")
+        )
     assign(db, name, clips=ids, videos=videos, by=an.resolve_actor(by))
     return {"clips": len(ids), "videos": len(set(videos))}
 

@@ -11,14 +11,14 @@
 >>> sorted(PERMISSIONS["reviewer"])
 ['comment', 'edit', 'review', 'undo', 'view']
 """
+
 from __future__ import annotations
 
 from .errors import TeamError
 
 ROLES = ("annotator", "reviewer", "admin")
 #: Every permission a request can need (the page gets the user's subset from /api/session).
-ALL = ("view", "edit", "create", "split", "merge", "delete", "review", "comment", "undo", "undo_any", "users",
-       "assign")
+ALL = ("view", "edit", "create", "split", "merge", "delete", "review", "comment", "undo", "undo_any", "users", "assign")
 PERMISSIONS: dict[str, frozenset[str]] = {
     "annotator": frozenset({"view", "edit", "create", "split", "merge", "delete", "undo"}),
     "reviewer": frozenset({"view", "edit", "review", "comment", "undo"}),

@@ -7,6 +7,7 @@ trusts those headers only from the proxies named in ``forwarded_allow_ips`` (def
 so no local client can pose as another address to the login throttle). The names the page is reached by behind a proxy are given as
 ``public_urls`` (the Host check needs them).
 """
+
 from __future__ import annotations
 
 import os
@@ -24,7 +25,6 @@ from .service import TeamService
 from .sessions import DEFAULT_IDLE, SessionStore
 from .throttle import LoginThrottle
 from .users import list_users
-
 
 
 @dataclass
@@ -60,15 +60,22 @@ def _checked(opts: ServeOptions) -> ListenAddress:
     ``[::]`` …, allowed only with the public URLs the page is reached by); TLS files checked."""
     where = listen_address(opts.host, allow_wildcard=True)
     if where.wildcard and not opts.public_urls:
-        raise ConfigError(f"host {opts.host!r} is a wildcard address (every interface): give the public URL(s) the "
-                          "page is reached by (--public-url; the Host check needs the names), or listen on one "
-                          "address (127.0.0.1, or this machine's LAN address)")
-    if (not opts.tls_cert and not opts.forwarded_allow_ips
-            and any(urlsplit(u).scheme == "https" for u in opts.public_urls)):
+        raise ConfigError(
+            f"host {opts.host!r} is a wildcard address (every interface): give the public URL(s) the "
+            "page is reached by (--public-url; the Host check needs the names), or listen on one "
+            "address (127.0.0.1, or this machine's LAN address)"
+        )
+    if (
+        not opts.tls_cert
+        and not opts.forwarded_allow_ips
+        and any(urlsplit(u).scheme == "https" for u in opts.public_urls)
+    ):
         # behind a TLS proxy the page's https Origin must meet the scheme the proxy forwards
-        raise ConfigError("an https public URL without --tls-cert means a proxy terminates TLS: name it with "
-                          "--forwarded-allow-ips (e.g. 127.0.0.1 for a proxy on this machine) so its "
-                          "X-Forwarded-Proto/-For are trusted, and only its")
+        raise ConfigError(
+            "an https public URL without --tls-cert means a proxy terminates TLS: name it with "
+            "--forwarded-allow-ips (e.g. 127.0.0.1 for a proxy on this machine) so its "
+            "X-Forwarded-Proto/-For are trusted, and only its"
+        )
     if bool(opts.tls_cert) != bool(opts.tls_key):
         raise ConfigError("TLS needs both a certificate and its key (PEM files)")
     for p in (opts.tls_cert, opts.tls_key):
@@ -81,8 +88,9 @@ def build_app(svc: TeamService, *, hosts: set[str], idle: float = DEFAULT_IDLE, 
     """The team server's ASGI app over ``svc`` (Host one of ``hosts``; sessions end after ``idle`` s)."""
     store = SessionStore(svc.db, idle=idle)
     throttle = LoginThrottle(svc.db)
-    return create_app(svc, guard=lambda routes: TeamApp(routes, svc=svc, store=store, throttle=throttle,
-                                                        hosts=hosts, cookie=cookie))
+    return create_app(
+        svc, guard=lambda routes: TeamApp(routes, svc=svc, store=store, throttle=throttle, hosts=hosts, cookie=cookie)
+    )
 
 
 def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str], None] | None = None) -> None:
@@ -95,15 +103,26 @@ def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str]
     sock = bind(where.address, opts.port)
     port = sock.getsockname()[1]
     hosts = public_hosts(opts.public_urls) | (
-        allowed_hosts("127.0.0.1", port) if where.wildcard
-        else allowed_hosts(where.address, port) | allowed_hosts(where.host.strip("[]"), port))
+        allowed_hosts("127.0.0.1", port)
+        if where.wildcard
+        else allowed_hosts(where.address, port) | allowed_hosts(where.host.strip("[]"), port)
+    )
     app = build_app(svc, hosts=hosts, idle=opts.idle, cookie=f"{COOKIE}_{port}")
     scheme = "https" if opts.tls_cert else "http"
     shown = "127.0.0.1" if where.wildcard else (f"[{where.address}]" if ":" in where.address else where.address)
     url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{shown}:{port}/login"
-    run_server(app, sock, svc, url, on_ready, proxy_headers=bool(opts.forwarded_allow_ips),
-               forwarded_allow_ips=opts.forwarded_allow_ips or "",
-               ssl_certfile=opts.tls_cert, ssl_keyfile=opts.tls_key, timeout_graceful_shutdown=5)
+    run_server(
+        app,
+        sock,
+        svc,
+        url,
+        on_ready,
+        proxy_headers=bool(opts.forwarded_allow_ips),
+        forwarded_allow_ips=opts.forwarded_allow_ips or "",
+        ssl_certfile=opts.tls_cert,
+        ssl_keyfile=opts.tls_key,
+        timeout_graceful_shutdown=5,
+    )
 
 
 __all__ = ["ServeOptions", "serve_team", "build_app", "public_hosts"]

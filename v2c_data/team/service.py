@@ -23,6 +23,7 @@ and CSRF token, lets people undo only their own batches (admins anyone's), marks
 >>> sorted({(e["actor"], e["field"]) for e in h if e["batch_id"] == h[-1]["batch_id"]})[:3]
 [('rita', 'end_frame'), ('rita', 'reviewer'), ('rita', 'status')]
 """
+
 from __future__ import annotations
 
 import contextvars
@@ -49,8 +50,15 @@ TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to revi
 TEAM_QUEUES = tuple(q for q, _ in TEAM_QUEUE_MENU)
 
 #: The page's writes on a clip, as (permission, route under /api/clip/ID/): what ``refused`` covers.
-PAGE_ACTIONS = (("edit", "edit"), ("review", "review"), ("comment", "comment"), ("split", "split"),
-                ("merge", "merge-next"), ("delete", "delete"), ("undo", "undo"))
+PAGE_ACTIONS = (
+    ("edit", "edit"),
+    ("review", "review"),
+    ("comment", "comment"),
+    ("split", "split"),
+    ("merge", "merge-next"),
+    ("delete", "delete"),
+    ("undo", "undo"),
+)
 
 _CURRENT: contextvars.ContextVar[Session | None] = contextvars.ContextVar("v2c_team_session", default=None)
 
@@ -76,12 +84,17 @@ def current() -> Session:
 class TeamService(ReviewService):
     """A :class:`ReviewService` shared by a team; see the module docs."""
 
-    def __init__(self, dataset: Dataset | str | os.PathLike, db: TeamDB, *, default_queue: str = "unreviewed",
-                 **kw: Any):
+    def __init__(
+        self, dataset: Dataset | str | os.PathLike, db: TeamDB, *, default_queue: str = "unreviewed", **kw: Any
+    ):
         parts = [p.strip() for p in default_queue.split(",") if p.strip()]
         ours = [p for p in parts if p in TEAM_QUEUES]
-        super().__init__(dataset, actor="team-server",
-                         default_queue=",".join(p for p in parts if p not in TEAM_QUEUES) or "all", **kw)
+        super().__init__(
+            dataset,
+            actor="team-server",
+            default_queue=",".join(p for p in parts if p not in TEAM_QUEUES) or "all",
+            **kw,
+        )
         if ours:
             self.default_queue = ",".join(ours + [p for p in self.default_queue.split(",") if p != "all"])
         self.db = db
@@ -102,8 +115,14 @@ class TeamService(ReviewService):
         s = current()
         out = super().session()
         role = s.user.role
-        out.update(user=s.user.name, role=role, permissions=sorted(PERMISSIONS[role]), csrf=s.csrf, team=True,
-                   refusals={p: refusal(role, p) for p in ALL if not allowed(role, p)})
+        out.update(
+            user=s.user.name,
+            role=role,
+            permissions=sorted(PERMISSIONS[role]),
+            csrf=s.csrf,
+            team=True,
+            refusals={p: refusal(role, p) for p in ALL if not allowed(role, p)},
+        )
         return out
 
     def clip_view(self, clip_id: str) -> dict[str, Any]:
@@ -118,7 +137,9 @@ class TeamService(ReviewService):
         a gap of ``video_id``) the user would be refused, asked of
         :func:`~v2c_data.team.policy.check_request`, the check every request passes."""
         s = current()
-        paths = {perm: f"/api/clip/{quote(clip_id, safe='')}/{route}" for perm, route in PAGE_ACTIONS} if clip_id else {}
+        paths = (
+            {perm: f"/api/clip/{quote(clip_id, safe='')}/{route}" for perm, route in PAGE_ACTIONS} if clip_id else {}
+        )
         paths["create"] = f"/api/video/{quote(video_id, safe='')}/create"
         out = {}
         for perm, path in paths.items():
@@ -145,8 +166,10 @@ class TeamService(ReviewService):
         rest = ",".join(p for p in parts if p not in TEAM_QUEUES) or ("all" if ours else "")
         out = super().queue(rest if ours else spec)
         st = self.state()
-        sets = {"mine": assigned_clips(self.db, current().user.id, {r["clip_id"]: r["video_id"] for r in st.rows}),
-                "annotated": self.annotated_ids(st.version)}
+        sets = {
+            "mine": assigned_clips(self.db, current().user.id, {r["clip_id"]: r["video_id"] for r in st.rows}),
+            "annotated": self.annotated_ids(st.version),
+        }
         out["queues"] = out["queues"] + [list(q) for q in TEAM_QUEUE_MENU]
         out["queue_counts"] = {**out["queue_counts"], **{k: len(v) for k, v in sets.items()}}
         if ours:
@@ -185,8 +208,10 @@ class TeamService(ReviewService):
             h = self.history(clip_id)
             who = {e["actor"] for e in h["events"] if e["batch_id"] == h["last_batch"]}
             if h["last_batch"] is not None and who != {s.user.name}:
-                raise AccessDenied(f"the last change of clip {clip_id} was made by {', '.join(sorted(who))}; "
-                                   "you can undo only your own changes")
+                raise AccessDenied(
+                    f"the last change of clip {clip_id} was made by {', '.join(sorted(who))}; "
+                    "you can undo only your own changes"
+                )
         return super().undo_last(clip_id, base_version=base_version, reason=reason)
 
 

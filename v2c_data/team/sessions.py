@@ -19,6 +19,7 @@ write). A session ends at logout, after ``idle`` seconds without a request, afte
 >>> store.end(cookie); store.lookup(cookie) is None
 True
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -30,9 +31,9 @@ from dataclasses import dataclass
 from .db import TeamDB
 from .users import User
 
-DEFAULT_IDLE = 30 * 60          # seconds without a request before a session ends
+DEFAULT_IDLE = 30 * 60  # seconds without a request before a session ends
 DEFAULT_MAX_AGE = 12 * 60 * 60  # a working day: log in again after that
-TOUCH_EVERY = 15.0              # seconds: last_seen is written at most this often per session
+TOUCH_EVERY = 15.0  # seconds: last_seen is written at most this often per session
 
 
 @dataclass(frozen=True)
@@ -71,10 +72,14 @@ class SessionStore:
         """A new session for ``user``: the cookie value to set, and the session."""
         sid, csrf, now = secrets.token_urlsafe(32), secrets.token_urlsafe(32), time.time()
         with self.db.write() as c:
-            c.execute("DELETE FROM sessions WHERE last_seen < ? OR created_at < ?",
-                      (now - self.idle, now - self.max_age))  # expired ones go as new ones come
-            c.execute("INSERT INTO sessions (id_hash, user_id, csrf, created_at, last_seen, address) "
-                      "VALUES (?, ?, ?, ?, ?, ?)", (_id_hash(sid), user.id, csrf, now, now, address))
+            c.execute(
+                "DELETE FROM sessions WHERE last_seen < ? OR created_at < ?", (now - self.idle, now - self.max_age)
+            )  # expired ones go as new ones come
+            c.execute(
+                "INSERT INTO sessions (id_hash, user_id, csrf, created_at, last_seen, address) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                (_id_hash(sid), user.id, csrf, now, now, address),
+            )
         return f"{sid}.{self._sign(sid)}", Session(_id_hash(sid), user, csrf, now)
 
     def lookup(self, cookie: str | None, *, touch: bool = True) -> Session | None:
@@ -84,8 +89,11 @@ class SessionStore:
             return None
         h, now = _id_hash(sid), time.time()
         with self.db.read() as c:
-            row = c.execute("SELECT s.csrf, s.created_at, s.last_seen, u.id, u.name, u.role, u.created_at AS uc "
-                            "FROM sessions s JOIN users u ON u.id = s.user_id WHERE s.id_hash = ?", (h,)).fetchone()
+            row = c.execute(
+                "SELECT s.csrf, s.created_at, s.last_seen, u.id, u.name, u.role, u.created_at AS uc "
+                "FROM sessions s JOIN users u ON u.id = s.user_id WHERE s.id_hash = ?",
+                (h,),
+            ).fetchone()
         if row is None:
             return None
         if row["last_seen"] < now - self.idle or row["created_at"] < now - self.max_age:

@@ -13,6 +13,7 @@ such a user exists, so the refusal says nothing about which names are real.
 >>> t.failed("ana", "10.0.0.7"); t.wait("ANA", "10.0.0.9") > 0, t.wait("bob", "10.0.0.7")
 (True, 0.0)
 """
+
 from __future__ import annotations
 
 import time
@@ -30,8 +31,7 @@ def _key(name: object) -> str:
 class LoginThrottle:
     """Counts failed logins and says how long a name or an address must wait."""
 
-    def __init__(self, db: TeamDB, *, per_user: int = PER_USER, per_address: int = PER_ADDRESS,
-                 window: float = WINDOW):
+    def __init__(self, db: TeamDB, *, per_user: int = PER_USER, per_address: int = PER_ADDRESS, window: float = WINDOW):
         self.db, self.per_user, self.per_address, self.window = db, int(per_user), int(per_address), float(window)
 
     def wait(self, name: object, address: str | None) -> float:
@@ -40,8 +40,13 @@ class LoginThrottle:
         out = 0.0
         with self.db.read() as c:
             for kind, key, limit in (("user", _key(name), self.per_user), ("address", address or "", self.per_address)):
-                times = [r[0] for r in c.execute("SELECT at FROM login_failures WHERE kind = ? AND key = ? AND at > ? "
-                                                 "ORDER BY at DESC LIMIT ?", (kind, key, now - self.window, limit))]
+                times = [
+                    r[0]
+                    for r in c.execute(
+                        "SELECT at FROM login_failures WHERE kind = ? AND key = ? AND at > ? ORDER BY at DESC LIMIT ?",
+                        (kind, key, now - self.window, limit),
+                    )
+                ]
                 if len(times) >= limit:
                     out = max(out, times[-1] + self.window - now)
         return round(max(out, 0.0), 1)
@@ -51,8 +56,10 @@ class LoginThrottle:
         now = time.time()
         with self.db.write() as c:
             c.execute("DELETE FROM login_failures WHERE at < ?", (now - self.window,))
-            c.executemany("INSERT INTO login_failures (kind, key, at) VALUES (?, ?, ?)",
-                          [("user", _key(name), now), ("address", address or "", now)])
+            c.executemany(
+                "INSERT INTO login_failures (kind, key, at) VALUES (?, ?, ?)",
+                [("user", _key(name), now), ("address", address or "", now)],
+            )
 
     def succeeded(self, name: object) -> None:
         """A good login clears the failures counted against that name (not those of the address)."""

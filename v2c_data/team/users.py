@@ -14,6 +14,7 @@ next request (the server reads the role on every request).
 >>> [u.name for u in list_users(db)]
 ['ana']
 """
+
 from __future__ import annotations
 
 import time
@@ -53,8 +54,11 @@ def add_user(db: TeamDB, name: str, role: str, password: str) -> User:
     with db.write() as c:
         if c.execute("SELECT 1 FROM users WHERE name_key = ?", (name_key(name),)).fetchone():
             raise TeamError(f"user {name!r} already exists")
-        cur = c.execute("INSERT INTO users (name, name_key, role, password_hash, created_at, password_changed_at) "
-                        "VALUES (?, ?, ?, ?, ?, ?)", (name, name_key(name), role, digest, now, now))
+        cur = c.execute(
+            "INSERT INTO users (name, name_key, role, password_hash, created_at, password_changed_at) "
+            "VALUES (?, ?, ?, ?, ?, ?)",
+            (name, name_key(name), role, digest, now, now),
+        )
         return User(int(cur.lastrowid), name, role, now)
 
 
@@ -94,8 +98,9 @@ def reset_password(db: TeamDB, name: str, password: str) -> User:
     u, password = get_user(db, name), check_password(password)
     digest = hasher().hash(password)
     with db.write() as c:
-        c.execute("UPDATE users SET password_hash = ?, password_changed_at = ? WHERE id = ?",
-                  (digest, time.time(), u.id))
+        c.execute(
+            "UPDATE users SET password_hash = ?, password_changed_at = ? WHERE id = ?", (digest, time.time(), u.id)
+        )
         c.execute("DELETE FROM sessions WHERE user_id = ?", (u.id,))
     return u
 
@@ -130,5 +135,4 @@ def authenticate(db: TeamDB, name: str, password: str) -> User | None:
     return _user(row)
 
 
-__all__ = ["User", "add_user", "get_user", "list_users", "remove_user", "set_role", "reset_password",
-           "authenticate"]
+__all__ = ["User", "add_user", "get_user", "list_users", "remove_user", "set_role", "reset_password", "authenticate"]

@@ -28,6 +28,7 @@ clip boundary, that GOP's decoded frames; nothing grows with the video's length.
 >>> r["a"].frames, r["a"].mode
 (7, 'copy')
 """
+
 from __future__ import annotations
 
 import os
@@ -41,14 +42,22 @@ from ..errors import VideoError
 #: How a clip file was written (the manifest's clip_write_mode).
 WRITE_MODES = ("copy", "smart", "encode")
 #: Source codec -> the encoder a smart cut re-encodes its partial GOPs with (first available).
-ENCODERS: dict[str, tuple[str, ...]] = {"mpeg4": ("mpeg4",), "h264": ("libx264", "libopenh264"), "ffv1": ("ffv1",),
-                                        "mjpeg": ("mjpeg",)}
+ENCODERS: dict[str, tuple[str, ...]] = {
+    "mpeg4": ("mpeg4",),
+    "h264": ("libx264", "libopenh264"),
+    "ffv1": ("ffv1",),
+    "mjpeg": ("mjpeg",),
+}
 #: Codecs whose every frame stands alone and carries no stream header: copying never needs one.
 INTRA_ONLY = ("mjpeg", "png", "rawvideo", "huffyuv", "utvideo")
 #: Encoder options for the re-encoded ends: near-lossless, no B-frames (so DTS = PTS there).
-ENCODER_OPTIONS = {"mpeg4": {"qmin": "1", "qmax": "2", "bf": "0"},
-                   "libx264": {"crf": "10", "preset": "veryfast", "bf": "0", "tune": "fastdecode"},
-                   "libopenh264": {"b": "20M"}, "ffv1": {}, "mjpeg": {"qmin": "1", "qmax": "2"}}
+ENCODER_OPTIONS = {
+    "mpeg4": {"qmin": "1", "qmax": "2", "bf": "0"},
+    "libx264": {"crf": "10", "preset": "veryfast", "bf": "0", "tune": "fastdecode"},
+    "libopenh264": {"b": "20M"},
+    "ffv1": {},
+    "mjpeg": {"qmin": "1", "qmax": "2"},
+}
 CONTAINERS = (".avi", ".mp4", ".mov", ".mkv")
 
 
@@ -152,9 +161,9 @@ class _Gop:
     """A keyframe and the packets after it in decode order, up to the next keyframe."""
 
     packets: list[Any]
-    first: int                      # display index of its first shown frame
+    first: int  # display index of its first shown frame
     pts: list[int] = field(default_factory=list)  # shown frames' pts, display order
-    closed: bool = True             # no packet is shown before the keyframe
+    closed: bool = True  # no packet is shown before the keyframe
     frames: list[Any] | None = None  # decoded, when a clip needs part of it
 
     @property
@@ -162,8 +171,9 @@ class _Gop:
         return len(self.pts)
 
 
-def cut_clips(source: str | os.PathLike, requests: Sequence[CutRequest],
-              stop: int | None = None) -> dict[str, CutResult]:
+def cut_clips(
+    source: str | os.PathLike, requests: Sequence[CutRequest], stop: int | None = None
+) -> dict[str, CutResult]:
     """Cut every request's frames ``[start, end)`` (at most ``stop`` frames of the source).
 
     Each clip goes to a temporary name beside its ``path`` and is renamed into place
@@ -265,8 +275,9 @@ class _Cutter:
             dec.flush_buffers()  # the next GOP decodes from its own keyframe
             frames.sort(key=lambda f: f.pts)
             if [f.pts for f in frames] != g.pts:
-                raise CutUnsupported(f"{self.source}: GOP at frame {g.first} decodes {len(frames)} frames, "
-                                     f"its packets show {g.shown}")
+                raise CutUnsupported(
+                    f"{self.source}: GOP at frame {g.first} decodes {len(frames)} frames, its packets show {g.shown}"
+                )
             g.frames = frames
         return g.frames
 
@@ -303,7 +314,7 @@ def _has_idr(data: bytes) -> bool:
     """
     pos = 0
     while pos + 4 < len(data):
-        n = int.from_bytes(data[pos:pos + 4], "big")
+        n = int.from_bytes(data[pos : pos + 4], "big")
         if data[pos + 4] & 0x1F == 5:
             return True
         pos += 4 + n
@@ -357,7 +368,7 @@ class _ClipOut:
         self.copied_last = True
 
     def encode(self, g: _Gop, lo: int, hi: int, cutter: _Cutter) -> None:
-        frames = cutter.decode(g)[lo - g.first:hi - g.first]
+        frames = cutter.decode(g)[lo - g.first : hi - g.first]
         if self.offset is None:
             self.offset = frames[0].pts
         key = g.packets[0]
@@ -385,8 +396,9 @@ class _ClipOut:
         if self.last_dts is not None and dts <= self.last_dts:
             dts = self.last_dts + 1
         if dts > pts:
-            raise CutUnsupported(f"{self.cutter.source}: clip {self.req.clip_id}: no room for the re-encoded "
-                                 "frames' decode timestamps")
+            raise CutUnsupported(
+                f"{self.cutter.source}: clip {self.req.clip_id}: no room for the re-encoded frames' decode timestamps"
+            )
         data = self.headers.for_encoded(bytes(pkt))
         q = _clone(pkt, pts, dts, data)
         q.duration = pkt.duration or self.cutter.frame_ticks
@@ -437,8 +449,10 @@ def _open_encoder(st: Any, frame: Any) -> Any:
     enc.open()
     src = bytes(st.codec_context.extradata or b"")
     if st.codec_context.name not in ("mpeg4", "h264") and bytes(enc.extradata or b"") != src:
-        raise CutUnsupported(f"the {name} encoder's configuration differs from the source's: "
-                             "its frames would not decode in the copied stream")
+        raise CutUnsupported(
+            f"the {name} encoder's configuration differs from the source's: "
+            "its frames would not decode in the copied stream"
+        )
     return enc
 
 
@@ -481,8 +495,8 @@ def _avcc_param_sets(extradata: bytes) -> bytes:
         n = extradata[pos] & count_mask
         pos += 1
         for _ in range(n):
-            ln = int.from_bytes(extradata[pos:pos + 2], "big")
-            out.append(len(extradata[pos + 2:pos + 2 + ln]).to_bytes(4, "big") + extradata[pos + 2:pos + 2 + ln])
+            ln = int.from_bytes(extradata[pos : pos + 2], "big")
+            out.append(len(extradata[pos + 2 : pos + 2 + ln]).to_bytes(4, "big") + extradata[pos + 2 : pos + 2 + ln])
             pos += 2 + ln
     return b"".join(out)
 
@@ -502,12 +516,20 @@ def _annexb_to_avcc(data: bytes) -> bytes:
     out = []
     for k, s in enumerate(starts):
         e = starts[k + 1] if k + 1 < len(starts) else len(data)
-        nal = data[s + 3:e]
+        nal = data[s + 3 : e]
         if k + 1 < len(starts):
             nal = nal.rstrip(b"\x00")  # the zero byte of a 4-byte start code (NAL units never end in 0)
         out.append(len(nal).to_bytes(4, "big") + nal)
     return b"".join(out)
 
 
-__all__ = ["WRITE_MODES", "CutRequest", "CutResult", "CutUnsupported", "clip_file_frames", "clip_suffix", "cut_clips",
-           "cut_support"]
+__all__ = [
+    "WRITE_MODES",
+    "CutRequest",
+    "CutResult",
+    "CutUnsupported",
+    "clip_file_frames",
+    "clip_suffix",
+    "cut_clips",
+    "cut_support",
+]

@@ -11,6 +11,7 @@
 >>> resolve_video_path(root, "P38_stereo01_P38_juice").relative_to(root).as_posix()
 'P38/stereo/P38_juice_ch0.avi'
 """
+
 from __future__ import annotations
 
 import os
@@ -24,7 +25,9 @@ BREAKFAST_DIR = "BreakfastII_15fps_qvga_sync"
 FLAT_DIR = "avi_video"
 
 
-def candidate_paths(root: Path, video_id: str, layout: str = "auto", stereo_channel: str = "ch0") -> list[tuple[str, Path]]:
+def candidate_paths(
+    root: Path, video_id: str, layout: str = "auto", stereo_channel: str = "ch0"
+) -> list[tuple[str, Path]]:
     """All ``(layout, path)`` places a video may be, in the order they are tried."""
     if id_problem(video_id, "video id"):  # never build a path from an unsafe id
         return []
@@ -44,15 +47,17 @@ def candidate_paths(root: Path, video_id: str, layout: str = "auto", stereo_chan
     return out
 
 
-def resolve_video_path(root: str | os.PathLike, video_id: str, layout: str = "auto",
-                       stereo_channel: str = "ch0") -> Path | None:
+def resolve_video_path(
+    root: str | os.PathLike, video_id: str, layout: str = "auto", stereo_channel: str = "ch0"
+) -> Path | None:
     """The first existing file for ``video_id`` under ``root``, or None."""
     found = resolve_video(root, video_id, layout, stereo_channel)
     return found[1] if found else None
 
 
-def resolve_video(root: str | os.PathLike, video_id: str, layout: str = "auto",
-                  stereo_channel: str = "ch0") -> tuple[str, Path] | None:
+def resolve_video(
+    root: str | os.PathLike, video_id: str, layout: str = "auto", stereo_channel: str = "ch0"
+) -> tuple[str, Path] | None:
     """``(layout, path)`` of the first existing file for ``video_id``, or None."""
     root = Path(root)
     for lay, p in candidate_paths(root, video_id, layout, stereo_channel):

@@ -1,4 +1,5 @@
 """Probe a video file's container metadata (fast: no full decode)."""
+
 from __future__ import annotations
 
 import os
@@ -36,8 +37,13 @@ def probe_video(path: str | os.PathLike) -> dict[str, Any]:
         if not cap.isOpened():
             return {**row, "status": "unreadable", "reason": "OpenCV cannot open it as a video"}
         props = props_of(cap)
-        row.update(codec=props.codec or None, fps=props.fps or None, width=props.width or None,
-                   height=props.height or None, frames_reported=props.frames_reported)
+        row.update(
+            codec=props.codec or None,
+            fps=props.fps or None,
+            width=props.width or None,
+            height=props.height or None,
+            frames_reported=props.frames_reported,
+        )
         if not cap.grab():
             return {**row, "status": "unreadable", "reason": "no frame could be decoded"}
     finally:

@@ -3,6 +3,7 @@
 Frames nobody asked for are only ``grab()``-ed (decoded, never converted), so serving the
 sampled frames of many clips costs one pass over the file and no per-clip seeking.
 """
+
 from __future__ import annotations
 
 import os
@@ -45,8 +46,9 @@ def props_of(cap: cv2.VideoCapture) -> VideoProps:
     )
 
 
-def iter_frames(path: str | os.PathLike, wanted: np.ndarray | None = None,
-                stop: int | None = None) -> Iterator[tuple[int, np.ndarray | None]]:
+def iter_frames(
+    path: str | os.PathLike, wanted: np.ndarray | None = None, stop: int | None = None
+) -> Iterator[tuple[int, np.ndarray | None]]:
     """Decode ``path`` once, yielding ``(frame_index, frame)``.
 
     ``frame`` is the BGR image when ``wanted`` is None or contains the index, else None

@@ -20,6 +20,7 @@ when the dataset has none yet); a file outside that root is stored with its abso
 >>> r.added, r.unchanged, add_videos(d / "ds", [s.flat_root]).unchanged
 (1, 0, 1)
 """
+
 from __future__ import annotations
 
 import os
@@ -97,8 +98,9 @@ def _stored(f: Path, root: Path | None) -> str:
     return str(a)
 
 
-def add_videos(dataset: Dataset | str | os.PathLike, paths: Sequence[str | os.PathLike], *,
-               progress: ProgressFn | None = None) -> AddVideosResult:
+def add_videos(
+    dataset: Dataset | str | os.PathLike, paths: Sequence[str | os.PathLike], *, progress: ProgressFn | None = None
+) -> AddVideosResult:
     """Register the videos under ``paths`` (files or folders) in ``dataset`` (created if missing).
 
     See the module docs. ``progress`` receives one event per video indexed.
@@ -109,16 +111,20 @@ def add_videos(dataset: Dataset | str | os.PathLike, paths: Sequence[str | os.Pa
     with ds.lock():
         known = {r["video_id"]: r for r in ds.read("videos").to_pylist()}
         root_s = ds.meta.get("video_root")
-        root = Path(root_s) if root_s else (Path(os.path.commonpath([str(f.resolve().parent) for f in files]))
-                                            if files else None)
+        root = (
+            Path(root_s)
+            if root_s
+            else (Path(os.path.commonpath([str(f.resolve().parent) for f in files])) if files else None)
+        )
         ids = _checked_ids(files, known, root)
         todo = [(v, f) for v, f in sorted(ids.items()) if v not in known]
         res.unchanged = len(ids) - len(todo)
         rep = reporter("add-videos", progress, unit="videos")
         rep.start(len(todo))
         for vid, f in todo:
-            job = VideoJob(vid, str(f.resolve()), _stored(f, root), ADDED_LAYOUT, str(ds.root.resolve()), (),
-                           SegmentOptions())
+            job = VideoJob(
+                vid, str(f.resolve()), _stored(f, root), ADDED_LAYOUT, str(ds.root.resolve()), (), SegmentOptions()
+            )
             row = process_video(job)["video"]
             res.videos.append(row)
             rep.advance(item=vid)

@@ -14,6 +14,7 @@ not yet done and a finished run does nothing the second time.
 >>> r.videos_done, r.failed_videos
 (1, [])
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -62,8 +63,15 @@ RUNNERS = ("local", "ray")
 VIDEO_IO_ERRORS = (VideoError, DatasetError, cv2.error, OSError)
 STATE_VERSION = 1
 #: the clip fields segment derives (from the clip's frames and its video)
-SEGMENT_FIELDS = ("end_frame", "end_frame_original", "clip_path", "clip_frames", "clip_status", "clip_reason",
-                  "clip_write_mode")
+SEGMENT_FIELDS = (
+    "end_frame",
+    "end_frame_original",
+    "clip_path",
+    "clip_frames",
+    "clip_status",
+    "clip_reason",
+    "clip_write_mode",
+)
 #: passes over the videos: a video whose clips were edited while it was cut is done again
 MAX_ROUNDS = 3
 
@@ -98,23 +106,26 @@ class VideoJob:
     options: SegmentOptions
 
     def key(self, size: int | None, mtime_ns: int | None) -> str:
-        h = hashlib.sha256(json.dumps([STATE_VERSION, self.rel_path, size, mtime_ns, asdict(self.options),
-                                       [asdict(c) for c in self.clips]]).encode())
+        h = hashlib.sha256(
+            json.dumps(
+                [STATE_VERSION, self.rel_path, size, mtime_ns, asdict(self.options), [asdict(c) for c in self.clips]]
+            ).encode()
+        )
         return h.hexdigest()
 
 
 @dataclass
 class SegmentResult:
     videos_total: int = 0
-    videos_done: int = 0      # processed in this run
-    videos_skipped: int = 0   # already done by an earlier run
+    videos_done: int = 0  # processed in this run
+    videos_skipped: int = 0  # already done by an earlier run
     clips: int = 0
     frames_decoded: int = 0
     seconds: float = 0.0
     failed_videos: list[tuple[str, str]] = field(default_factory=list)  # (video id, reason)
-    flagged_clips: dict[str, int] = field(default_factory=dict)         # clip_status -> count
+    flagged_clips: dict[str, int] = field(default_factory=dict)  # clip_status -> count
     wrote_manifests: bool = False
-    jobs: int = 1             # worker processes used (jobs="auto" resolved)
+    jobs: int = 1  # worker processes used (jobs="auto" resolved)
     notices: list[str] = field(default_factory=list)  # said once per run (e.g. clips encoded, not copied)
     clip_files: dict[str, int] = field(default_factory=dict)  # clip_write_mode -> clip files
 
@@ -149,7 +160,9 @@ def process_video(job: VideoJob) -> dict[str, Any]:
     if decodable == 0:
         video.update(status="unreadable", reason="no frame could be decoded")
     elif probe.get("frames_reported") and decodable < probe["frames_reported"]:
-        video.update(status="truncated", reason=f"reports {probe['frames_reported']} frames but only {decodable} decode")
+        video.update(
+            status="truncated", reason=f"reports {probe['frames_reported']} frames but only {decodable} decode"
+        )
     if video.get("fps"):
         video["duration_s"] = decodable / video["fps"]
     res = _finish(job, video, written, decodable, t0)
@@ -158,23 +171,35 @@ def process_video(job: VideoJob) -> dict[str, Any]:
     return res
 
 
-def _finish(job: VideoJob, video: dict[str, Any], written: dict[str, tuple[int, str, str]], decoded: int,
-            t0: float) -> dict[str, Any]:
+def _finish(
+    job: VideoJob, video: dict[str, Any], written: dict[str, tuple[int, str, str]], decoded: int, t0: float
+) -> dict[str, Any]:
     clips: dict[str, dict[str, Any]] = {}
     status = video["status"]
     limit = video.get("frames_decodable")
     for c in job.clips:
-        upd: dict[str, Any] = {"end_frame": c.end, "end_frame_original": None, "clip_path": None, "clip_frames": None,
-                               "clip_write_mode": None}
+        upd: dict[str, Any] = {
+            "end_frame": c.end,
+            "end_frame_original": None,
+            "clip_path": None,
+            "clip_frames": None,
+            "clip_write_mode": None,
+        }
         if status == "missing":
             upd.update(clip_status="video_missing", clip_reason=f"video {job.video_id} not found")
         elif status == "unreadable" or limit is None:
             upd.update(clip_status="video_unreadable", clip_reason=f"video {job.video_id}: {video.get('reason')}")
         elif c.start >= limit:
-            upd.update(clip_status="empty", clip_reason=f"starts at frame {c.start} but the video decodes only {limit} frames")
+            upd.update(
+                clip_status="empty", clip_reason=f"starts at frame {c.start} but the video decodes only {limit} frames"
+            )
         elif c.end > limit:
-            upd.update(clip_status="clamped", end_frame=limit, end_frame_original=c.end,
-                       clip_reason=f"end frame {c.end} clamped to the {limit} decodable frames")
+            upd.update(
+                clip_status="clamped",
+                end_frame=limit,
+                end_frame_original=c.end,
+                clip_reason=f"end frame {c.end} clamped to the {limit} decodable frames",
+            )
         else:
             upd.update(clip_status="ok", clip_reason=None)
         if c.clip_id in written:
@@ -290,8 +315,11 @@ def _decode_pass(job: VideoJob, probe: dict[str, Any]) -> tuple[int, dict[str, t
                     nxt += 1
                     if c.end > n:
                         final = root / _clip_rel_path(job, c.clip_id)
-                        writer.put("open", c.clip_id, (final, fourcc, probe.get("fps") or 15.0,
-                                                       (frame.shape[1], frame.shape[0])))
+                        writer.put(
+                            "open",
+                            c.clip_id,
+                            (final, fourcc, probe.get("fps") or 15.0, (frame.shape[1], frame.shape[0])),
+                        )
                         active[c.clip_id] = c
                 for cid in list(active):
                     writer.put("write", cid, frame)
@@ -341,8 +369,15 @@ def _copy_pass(job: VideoJob, probe: dict[str, Any]) -> tuple[int, dict[str, tup
     past = [r for r in reqs if r.clip_id in res and r.start + res[r.clip_id].frames > decodable]
     if past:  # packets beyond what OpenCV decodes (a truncated file): cut those clips again, to there
         res.update(cut_clips(job.path, past, stop=decodable))
-    return decodable, {r.clip_id: (res[r.clip_id].frames, res[r.clip_id].mode, _clip_rel_path(job, r.clip_id))
-                       for r in reqs if r.clip_id in res}, None
+    return (
+        decodable,
+        {
+            r.clip_id: (res[r.clip_id].frames, res[r.clip_id].mode, _clip_rel_path(job, r.clip_id))
+            for r in reqs
+            if r.clip_id in res
+        },
+        None,
+    )
 
 
 def _with_options(job: VideoJob, **changes: Any) -> VideoJob:
@@ -425,14 +460,26 @@ def resolve_jobs(jobs: int | str, videos: int) -> int:
     return max(1, min(usable_cores(), videos))
 
 
-def segment(dataset: Dataset | str | os.PathLike, videos: str | os.PathLike, *, layout: str = "auto",
-            stereo_channel: str = "ch0", write_clips: bool = False, codec: str = COPY,
-            sample_frames: int | None = None, mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR,
-            jobs: int | str = 1, video_timeout: float | None = None,
-            annotations: Sequence[str | os.PathLike] | None = None, fmt: str | None = None,
-            progress: ProgressFn | None = None,
-            worker: Callable[[VideoJob], dict[str, Any]] = process_video, runner: str = "local",
-            ray_address: str | None = None, decode_workers: int | None = None) -> SegmentResult:
+def segment(
+    dataset: Dataset | str | os.PathLike,
+    videos: str | os.PathLike,
+    *,
+    layout: str = "auto",
+    stereo_channel: str = "ch0",
+    write_clips: bool = False,
+    codec: str = COPY,
+    sample_frames: int | None = None,
+    mean_bgr: tuple[int, int, int] = IMAGENET_MEAN_BGR,
+    jobs: int | str = 1,
+    video_timeout: float | None = None,
+    annotations: Sequence[str | os.PathLike] | None = None,
+    fmt: str | None = None,
+    progress: ProgressFn | None = None,
+    worker: Callable[[VideoJob], dict[str, Any]] = process_video,
+    runner: str = "local",
+    ray_address: str | None = None,
+    decode_workers: int | None = None,
+) -> SegmentResult:
     """Index the videos of ``dataset``'s clips under ``videos`` and check/cut every clip.
 
     Writes ``videos.parquet`` and updates ``clips.parquet`` (clip_status, clamped
@@ -482,16 +529,29 @@ def segment(dataset: Dataset | str | os.PathLike, videos: str | os.PathLike, *, 
     return run.result
 
 
-def _run_videos(run: "_SegmentRun", worker: Callable[[VideoJob], dict[str, Any]], jobs: int,
-                video_timeout: float | None, runner: str, ray_address: str | None,
-                decode_workers: int | None) -> None:
+def _run_videos(
+    run: "_SegmentRun",
+    worker: Callable[[VideoJob], dict[str, Any]],
+    jobs: int,
+    video_timeout: float | None,
+    runner: str,
+    ray_address: str | None,
+    decode_workers: int | None,
+) -> None:
     """Process ``run.todo`` in this process, in worker processes or as Ray tasks."""
     if runner == "ray":
         from ..runners.ray_segment import run_ray_segment  # Ray is optional: imported only for --runner ray
 
-        run_ray_segment(worker, [j for j, _ in run.todo], on_done=run.done, on_fail=run.failed,
-                        address=ray_address, workers=decode_workers, timeout=video_timeout,
-                        expected=VIDEO_IO_ERRORS)
+        run_ray_segment(
+            worker,
+            [j for j, _ in run.todo],
+            on_done=run.done,
+            on_fail=run.failed,
+            address=ray_address,
+            workers=decode_workers,
+            timeout=video_timeout,
+            expected=VIDEO_IO_ERRORS,
+        )
     elif jobs == 1 and video_timeout is None:
         for i, (job, _) in enumerate(run.todo):
             try:
@@ -501,12 +561,27 @@ def _run_videos(run: "_SegmentRun", worker: Callable[[VideoJob], dict[str, Any]]
                 continue
             run.done(i, res)
     else:
-        run_supervised(worker, [j for j, _ in run.todo], jobs, timeout=video_timeout,
-                       on_done=run.done, on_fail=run.failed, expected=VIDEO_IO_ERRORS)
+        run_supervised(
+            worker,
+            [j for j, _ in run.todo],
+            jobs,
+            timeout=video_timeout,
+            on_done=run.done,
+            on_fail=run.failed,
+            expected=VIDEO_IO_ERRORS,
+        )
 
 
-def _options(layout: str, stereo_channel: str, codec: str, write_clips: bool, sample_frames: int | None,
-             mean_bgr: tuple[int, int, int], jobs: int | str, runner: str) -> SegmentOptions:
+def _options(
+    layout: str,
+    stereo_channel: str,
+    codec: str,
+    write_clips: bool,
+    sample_frames: int | None,
+    mean_bgr: tuple[int, int, int],
+    jobs: int | str,
+    runner: str,
+) -> SegmentOptions:
     if layout not in LAYOUTS:
         raise ConfigError(f"layout must be one of {', '.join(LAYOUTS)}")
     if stereo_channel not in ("ch0", "ch1"):
@@ -551,9 +626,14 @@ class _SegmentRun:
         if first:
             self.result.videos_skipped = len(skipped)
             self.commit(skipped)  # results of an earlier run not committed yet (it was killed)
-            self.report.start(len(self.todo), message=(f"{len(jobs) - len(self.todo)} video(s) already done; "
-                                                       f"{len(self.todo)} to go" if len(self.todo) != len(jobs)
-                                                       else None))
+            self.report.start(
+                len(self.todo),
+                message=(
+                    f"{len(jobs) - len(self.todo)} video(s) already done; {len(self.todo)} to go"
+                    if len(self.todo) != len(jobs)
+                    else None
+                ),
+            )
 
     def commit(self, states: list[dict[str, Any]]) -> None:
         """Commit the clip updates of ``states`` against the run's base version (one batch).
@@ -561,14 +641,24 @@ class _SegmentRun:
         Three-way: a clip whose frames another writer moved since the base keeps theirs (the
         video is redone next round); a field another writer changed is left to them.
         """
-        changes = [Change(cid, DERIVE, k, self.base[cid].get(k), v) for st in states
-                   for cid, upd in st["clips"].items() if cid in self.base
-                   for k, v in upd.items() if self.base[cid].get(k) != v]
+        changes = [
+            Change(cid, DERIVE, k, self.base[cid].get(k), v)
+            for st in states
+            for cid, upd in st["clips"].items()
+            if cid in self.base
+            for k, v in upd.items()
+            if self.base[cid].get(k) != v
+        ]
         if not changes:
             return
         with self.ds.lock():
-            merged = merge_changes(live(self.root, "clips"), changes, self.base_version, derived=SEGMENT_FIELDS,
-                                   inputs=("start_frame", "end_frame", "video_id"))
+            merged = merge_changes(
+                live(self.root, "clips"),
+                changes,
+                self.base_version,
+                derived=SEGMENT_FIELDS,
+                inputs=("start_frame", "end_frame", "video_id"),
+            )
             self.ds.commit(merged.changes, command="segment", actor=default_actor(), base_version=self.base_version)
 
     def done(self, i: int, res: dict[str, Any]) -> None:
@@ -586,8 +676,13 @@ class _SegmentRun:
     def failed(self, i: int, reason: str) -> None:
         """Video ``todo[i]`` could not be processed (crash, timeout, I/O error): retried next run."""
         job, _ = self.todo[i]
-        video = {"video_id": job.video_id, "path": job.rel_path, "layout": job.layout,
-                 "status": "unreadable", "reason": reason}
+        video = {
+            "video_id": job.video_id,
+            "path": job.rel_path,
+            "layout": job.layout,
+            "status": "unreadable",
+            "reason": reason,
+        }
         res = _finish(job, video, {}, 0, time.monotonic())
         res["transient"] = True
         self.done(i, res)
@@ -595,16 +690,22 @@ class _SegmentRun:
     def summarise(self) -> None:
         fallback = [(vid, st["cut_fallback"]) for vid, st in sorted(self.states.items()) if st.get("cut_fallback")]
         if fallback:
-            self.result.notices.append(Notice(
-                f"{len(fallback)} video(s) could not be cut by copying packets, so their clips were decoded and "
-                f"encoded as {FALLBACK_CODEC} (clip_write_mode 'encode'); first: {fallback[0][1]}", code="cut-encoded"))
+            self.result.notices.append(
+                Notice(
+                    f"{len(fallback)} video(s) could not be cut by copying packets, so their clips were decoded and "
+                    f"encoded as {FALLBACK_CODEC} (clip_write_mode 'encode'); first: {fallback[0][1]}",
+                    code="cut-encoded",
+                )
+            )
         for vid, st in sorted(self.states.items()):
             v = st["video"]
             if v["status"] in ("missing", "unreadable"):
                 self.result.failed_videos.append((vid, v.get("reason") or v["status"]))
             for upd in st["clips"].values():
                 if upd["clip_status"] != "ok":
-                    self.result.flagged_clips[upd["clip_status"]] = self.result.flagged_clips.get(upd["clip_status"], 0) + 1
+                    self.result.flagged_clips[upd["clip_status"]] = (
+                        self.result.flagged_clips.get(upd["clip_status"], 0) + 1
+                    )
                 mode = upd.get("clip_write_mode")
                 if mode:
                     self.result.clip_files[mode] = self.result.clip_files.get(mode, 0) + 1
@@ -641,10 +742,19 @@ def _make_jobs(ds: Dataset, clips: pa.Table, root: Path, opts: SegmentOptions) -
     added = _added_videos(ds, root)
     for vid in sorted(per_video):
         found = added.get(vid) or resolve_video(root, vid, opts.layout, opts.stereo_channel)
-        lay, path = (found if found else (None, None))
+        lay, path = found if found else (None, None)
         rel = (path.relative_to(root).as_posix() if root in path.parents else str(path)) if path else None
-        out.append(VideoJob(vid, str(path) if path else None, rel,
-                            lay, str(ds.root.resolve()), tuple(sorted(per_video[vid], key=lambda c: c.clip_id)), opts))
+        out.append(
+            VideoJob(
+                vid,
+                str(path) if path else None,
+                rel,
+                lay,
+                str(ds.root.resolve()),
+                tuple(sorted(per_video[vid], key=lambda c: c.clip_id)),
+                opts,
+            )
+        )
     return out
 
 
@@ -681,8 +791,13 @@ def _write_manifests(ds: Dataset, jobs: list[VideoJob], run: _SegmentRun, root: 
         changed = ds.write_table_if_changed("videos", videos) or changed
         meta_before = json.dumps(ds.meta, sort_keys=True)
         ds.meta["video_root"] = str(root)
-        ds.meta["segment"] = {"layout": opts.layout, "stereo_channel": opts.stereo_channel,
-                              "write_clips": opts.write_clips, "codec": opts.codec, "sample_frames": opts.sample_frames}
+        ds.meta["segment"] = {
+            "layout": opts.layout,
+            "stereo_channel": opts.stereo_channel,
+            "write_clips": opts.write_clips,
+            "codec": opts.codec,
+            "sample_frames": opts.sample_frames,
+        }
         if json.dumps(ds.meta, sort_keys=True) != meta_before:
             ds.save_meta()
             changed = True

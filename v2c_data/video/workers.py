@@ -12,6 +12,7 @@ stops the run as a :class:`WorkerBug` carrying the worker's traceback.
 >>> sorted(out.items())
 [(0, 1), (1, 2), (2, 3)]
 """
+
 from __future__ import annotations
 
 import multiprocessing as mp
@@ -26,8 +27,7 @@ class WorkerBug(RuntimeError):
     """A worker raised an exception that is not one of the expected per-item failures."""
 
 
-def _worker_loop(fn: Callable[[Any], Any], conn: mpc.Connection,
-                 expected: tuple[type[BaseException], ...]) -> None:
+def _worker_loop(fn: Callable[[Any], Any], conn: mpc.Connection, expected: tuple[type[BaseException], ...]) -> None:
     while True:
         try:
             msg = conn.recv()
@@ -73,10 +73,17 @@ class _Worker:
         self.conn.close()
 
 
-def run_supervised(fn: Callable[[Any], Any], items: Sequence[Any], jobs: int, *,
-                   on_done: Callable[[int, Any], None], on_fail: Callable[[int, str], None],
-                   timeout: float | None = None, poll: float = 0.2,
-                   expected: tuple[type[BaseException], ...] = (Exception,)) -> None:
+def run_supervised(
+    fn: Callable[[Any], Any],
+    items: Sequence[Any],
+    jobs: int,
+    *,
+    on_done: Callable[[int, Any], None],
+    on_fail: Callable[[int, str], None],
+    timeout: float | None = None,
+    poll: float = 0.2,
+    expected: tuple[type[BaseException], ...] = (Exception,),
+) -> None:
     """Run ``fn(item)`` for every item in worker processes; call back as each ends.
 
     ``on_done(index, result)`` or ``on_fail(index, reason)`` is called in this process,
