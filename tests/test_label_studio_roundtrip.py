@@ -175,6 +175,9 @@ def test_a_json_min_export_is_named_with_what_it_lacks(tmp_path):
     assert "no 'data' object" not in probs[0][1]
     r = run_cli("import", tmp_path / "ds", "--format", "label-studio", p)
     assert r.returncode != 0 and "JSON_MIN" in r.stderr and "min.json" in r.stderr
+    # JSON_MIN of tasks nobody annotated: the data fields alone
+    p.write_text(json.dumps([{"id": 8, "video": "/data/upload/1/P03_cam01_P03_coffee.mp4", "fps": 15}]))
+    assert "JSON_MIN" in parse_file(p, "label-studio").problems[0][1]
     # a task that merely lacks data (not JSON_MIN) keeps the precise message
     p.write_text(json.dumps([{"id": 1, "predictions": []}]))
     assert "no 'data' object" in parse_file(p, "label-studio").problems[0][1]

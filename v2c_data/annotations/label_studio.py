@@ -153,8 +153,11 @@ JSON_MIN = (
 
 
 def _looks_min(task: dict[str, Any]) -> bool:
-    """A JSON_MIN task: annotation fields at the top, or a region list (``[{"ranges": …}]``) as a value."""
+    """A JSON_MIN task: annotation fields at the top, a region list (``[{"ranges": …}]``) as a value, or
+    (a task nobody annotated) the task's video at the top with no annotations or predictions."""
     if {"annotation_id", "annotator", "lead_time"} & set(task):
+        return True
+    if {"video", "video_id"} & set(task) and not {"annotations", "predictions"} & set(task):
         return True
     return any(
         isinstance(v, list) and v and all(isinstance(x, dict) and "ranges" in x for x in v) for v in task.values()
