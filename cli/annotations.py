@@ -9,6 +9,7 @@ import click
 from rich.markup import escape
 from rich.table import Table
 
+from v2c_data.annotate.imports import import_with_updates
 from v2c_data import Dataset
 from v2c_data.annotations import FORMATS
 from v2c_data.annotations.export import EXPORT_FORMATS, export_dataset
@@ -77,20 +78,11 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
         raise click.UsageError("--actor and --why go with --update (the edits an import makes)")
     if update and (Path(dataset) / "dataset.json").exists():
         actor = local_actor(dataset, actor)
-    r = import_annotations(
-        dataset,
-        files,
-        fmt,
-        split=split,
-        skip_bad=skip_bad,
-        keep_silence=keep_silence,
-        mapping=mapping,
-        video_id=video_id,
-        fps=fps,
-        update=update,
-        actor=actor,
-        reason=reason,
-    )
+    options = dict(split=split, skip_bad=skip_bad, keep_silence=keep_silence, mapping=mapping, video_id=video_id)
+    if update:
+        r = import_with_updates(dataset, files, fmt, actor=actor, reason=reason, fps=fps, **options)
+    else:
+        r = import_annotations(dataset, files, fmt, fps=fps, **options)
     updated = f"{r.updated} updated, " if update else ""
     console.print(
         f"imported [bold]{r.added}[/] new clip(s), {updated}{r.unchanged} unchanged, "

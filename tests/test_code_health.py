@@ -1,9 +1,16 @@
 """House rules the code keeps (issue #11): no function over ~80 lines, no library function with
-more than 8 positional parameters (options after the first few are keyword-only)."""
+more than 8 positional parameters (options after the first few are keyword-only).
+
+A function's length is counted in logical lines (statements, as Python's tokenizer ends them):
+``ruff format`` puts one argument per line where a call does not fit, which changes the count
+of physical lines but not the size of the function."""
 
 from __future__ import annotations
 
 import ast
+import io
+import tokenize
+from bisect import bisect_left, bisect_right
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -14,15 +21,30 @@ MAX_LINES, MAX_POSITIONAL = 80, 8
 PENDING: set[str] = set()  # functions still to split (each entry fails the test once fixed)
 
 
+def logical_line_ends(source: str) -> list[int]:
+    """The physical line on which each logical line of ``source`` ends (sorted)."""
+    toks = tokenize.generate_tokens(io.StringIO(source).readline)
+    return [t.start[0] for t in toks if t.type == tokenize.NEWLINE]
+
+
+def test_length_is_counted_in_logical_lines():
+    wrapped = "def f(\n    a,\n    b,\n):\n    return g(\n        a,\n        b,\n    )\n"
+    node = ast.parse(wrapped).body[0]
+    ends = logical_line_ends(wrapped)
+    assert bisect_right(ends, node.end_lineno) - bisect_left(ends, node.lineno) == 2  # def, return
+
+
 def offenders() -> dict[str, str]:
     out = {}
     files = sorted(ROOT.glob("v2c_data/**/*.py")) + sorted(ROOT.glob("cli/*.py"))
     for path in files:
         rel = path.relative_to(ROOT).as_posix()
-        for node in ast.walk(ast.parse(path.read_text(), rel)):
+        source = path.read_text()
+        ends = logical_line_ends(source)
+        for node in ast.walk(ast.parse(source, rel)):
             if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue
-            lines = node.end_lineno - node.lineno + 1
+            lines = bisect_right(ends, node.end_lineno) - bisect_left(ends, node.lineno)
             args = node.args.posonlyargs + node.args.args
             positional = len(args) - (1 if args and args[0].arg in ("self", "cls") else 0)
             library = rel.startswith("v2c_data/")  # click commands take every option positionally

@@ -15,6 +15,7 @@ from v2c_data import annotate as an
 from v2c_data.actions.tag import action_ids
 from v2c_data.annotations import parse_file
 from v2c_data.annotations.export import export_dataset
+from v2c_data.annotate.imports import import_with_updates
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.errors import AnnotationError
 from v2c_data.synthetic.features import make_command_dataset
@@ -82,7 +83,7 @@ def test_a_label_only_change_is_refused_naming_task_region_and_field_then_applie
     ev = [e for e in an.history(ds, cid) if e.field == "action"]
     assert ev and ev[-1].actor == "alice" and ev[-1].old == old and ev[-1].new == new
     # the same file again: nothing left to change
-    again = import_annotations(ds, [path], "label-studio", update=True)
+    again = import_with_updates(ds, [path], "label-studio")
     assert again.updated == 0 and again.added == 0
 
 
@@ -100,7 +101,7 @@ def test_update_applies_frames_command_and_split_and_checks_them_as_edit_does(ls
         if r["id"] == cid:
             r["value"]["ranges"] = [{"start": row["start_frame"] + 2, "end": row["end_frame"] - 1}]
     path.write_text(json.dumps(tasks))
-    r = import_annotations(ds, [path], "label-studio", update=True, actor="bob", reason="fixed in LS")
+    r = import_with_updates(ds, [path], "label-studio", actor="bob", reason="fixed in LS")
     assert r.updated == 1
     new = _row(ds, cid)
     assert (new["start_frame"], new["end_frame"]) == (row["start_frame"] + 1, row["end_frame"] - 1)
@@ -115,7 +116,7 @@ def test_update_applies_frames_command_and_split_and_checks_them_as_edit_does(ls
     path.write_text(json.dumps(tasks))
     v = an.current_version(ds)
     with pytest.raises(AnnotationError) as e:
-        import_annotations(ds, [path], "label-studio", update=True)
+        import_with_updates(ds, [path], "label-studio")
     assert f"task {ti}" in str(e.value) and f"region {a['id']}" in str(e.value) and "overlap" in str(e.value)
     assert an.current_version(ds) == v
 
@@ -126,7 +127,7 @@ def test_an_unknown_label_is_refused_with_update_and_a_new_region_keeps_a_known_
     r["value"]["timelinelabels"] = ["juggle"]
     path.write_text(json.dumps(tasks))
     with pytest.raises(AnnotationError, match=r"region .*unknown action class 'juggle'"):
-        import_annotations(ds, [path], "label-studio", update=True)
+        import_with_updates(ds, [path], "label-studio")
     # a region drawn in Label Studio with a class of ours: the new clip has that class
     tasks = json.loads(path.read_text())
     res = tasks[0]["predictions"][0]["result"]

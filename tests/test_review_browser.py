@@ -260,6 +260,14 @@ def test_user_text_is_shown_as_text_and_never_runs(browser, server, review_ds):
     kb.type(f"righthand take {PAYLOAD}")
     kb.press("Enter")
     settle(pg)
+    # a command holding markup is refused (commands are words), and the refusal, which quotes
+    # it, is shown as text
+    assert "holds markup" in text(pg, "#error") and PAYLOAD in text(pg, "#error")
+    kb.press("Escape")
+    kb.press("e"), kb.press("Control+a")
+    kb.type("righthand take bowl")
+    kb.press("Enter")
+    settle(pg)
     kb.press("Escape")
     kb.press("c")
     kb.type(PAYLOAD)
@@ -267,7 +275,7 @@ def test_user_text_is_shown_as_text_and_never_runs(browser, server, review_ds):
     settle(pg)
     pg.reload()
     ready(pg)
-    assert PAYLOAD in text(pg, "#s-command") and PAYLOAD in text(pg, "#history")
+    assert text(pg, "#s-command") == "righthand take bowl" and PAYLOAD in text(pg, "#history")  # the reason
     assert PAYLOAD in text(pg, "#review-info") and pg.input_value("#comment") == PAYLOAD
     assert pg.evaluate(
         "() => window.__pwned === undefined && document.querySelectorAll('img, main script').length === 0"

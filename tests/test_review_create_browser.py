@@ -329,8 +329,11 @@ def test_drag_on_the_timeline_creates_a_clip_on_the_gap(browser, server, create_
     pg.keyboard.press("Enter")
     settle(pg)
     pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
-    assert clips_of(create_ds, NEW) == [(10, 30, f"{NEW}_1")]
-    assert [e.command for e in an.history(create_ds, f"{NEW}_1")][:1] == ["add"]  # one batch of the annotate API
+    [(start, end, made)] = clips_of(create_ds, NEW)
+    assert (start, end) == (10, 30) and made.startswith(f"{NEW}_")
+    # one batch of the annotate API; and a fresh id (ids are never reused: the earlier tests'
+    # clips of NEW, deleted since, keep theirs, so the history of this id starts with its add)
+    assert [e.command for e in an.history(create_ds, made)][:1] == ["add"]
     # on the gap after it, a drag from frame 60 back over the new clip is clamped to the gap, and says so
     pg.keyboard.press("G")
     pg.wait_for_function(
@@ -340,7 +343,7 @@ def test_drag_on_the_timeline_creates_a_clip_on_the_gap(browser, server, create_
     pg.wait_for_function("() => document.activeElement.id === 'command'")
     assert pg.get_attribute("body", "data-mark") == "30-61"
     msg = pg.text_content("#t-save")
-    assert "clamped to the gap 30–89" in msg and f"{NEW}_1" in msg, msg
+    assert "clamped to the gap 30–89" in msg and made in msg, msg
     pg.screenshot(path=str(tmp_path / "drag-clamped.png"))
     pg.keyboard.type("lefthand open lid")
     pg.keyboard.press("Enter")

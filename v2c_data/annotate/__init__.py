@@ -50,8 +50,10 @@ from .review import REVIEW_STATUSES, accept, reject, review_queue, review_progre
 from .bulk import commit_clips
 from .actor import resolve_actor
 from .agree import Agreement, AgreementReport, agreement, cohen_kappa, temporal_iou
+from .imports import import_with_updates
 
 __all__ = [
+    "import_with_updates",
     "StaleEditError",
     "EditRefused",
     "Event",

@@ -20,7 +20,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 
 from . import parse_file, read_mapping
@@ -32,6 +32,12 @@ from ..ids import split_clip_id
 from ..journal.live import live
 from ..records import ClipRecord
 from ..schemas import get_schema
+
+
+#: ``import --update``'s hook: given the dataset (locked), ``{clip id: {field: the file's value}}``
+#: and where in the file each clip is, it checks every change (raising before anything is
+#: written) and returns what commits them, called after the import's own commit.
+Updater = Callable[[Dataset, dict[str, dict[str, Any]], dict[str, tuple[Location, str]]], Callable[[], None]]
 
 
 @dataclass
@@ -61,17 +67,16 @@ def import_annotations(
     video_id: str | None = None,
     *,
     fps: float | None = None,
-    update: bool = False,
-    actor: str | None = None,
-    reason: str | None = None,
+    updater: Updater | None = None,
 ) -> ImportResult:
     """Import annotation ``files`` of format ``fmt`` into ``dataset`` (created if missing).
 
     ``fps``: the videos' frame rate, for formats that count time (ELAN, VIA, Label Studio).
     A file that gives an existing clip other frames, command, action class (a Label Studio
-    label) or split is refused, naming the clip, where in the file and what differs; with
-    ``update`` those changes are applied as audited edits by ``actor`` with ``reason`` (one
-    batch, checked as ``edit`` checks them, all before anything is written).
+    label) or split is refused, naming the clip, where in the file and what differs; with an
+    ``updater`` those changes go to it instead (``import --update``:
+    :func:`v2c_data.annotate.import_with_updates` applies them as audited edits, checked before
+    anything is written).
     Files that give no clip at all (every record bad, even with ``skip_bad``, or none in
     them) raise :class:`~v2c_data.errors.AnnotationError`: an import never "succeeds" empty.
     """
@@ -81,27 +86,8 @@ def import_annotations(
         ds = Dataset.open(dataset) if (Path(dataset) / "dataset.json").exists() else None
     mapping_d = read_mapping(mapping) if mapping else None
     result = ImportResult(files=[str(f) for f in files])
-    new_records: list[ClipRecord] = []
-    generated: set[int] = set()  # positions in new_records of records whose id the parser made up
-    where_of: dict[int, str] = {}  # position -> task/region/tier (a tool's file: no useful line)
-    action_of: dict[int, str] = {}  # position -> the action class the tool's file gives
-    rejects: list[dict[str, Any]] = []
-    for f in files:
-        parsed = parse_file(
-            Path(f), fmt, split=split, keep_silence=keep_silence, mapping=mapping_d, video_id=video_id, fps=fps
-        )
-        n = len(new_records)
-        generated |= {n + i for i, r in enumerate(parsed.records) if r.clip_id in parsed.generated_ids}
-        for i, r in enumerate(parsed.records):
-            if r.clip_id in parsed.where:
-                where_of[n + i] = parsed.where[r.clip_id]
-            if r.clip_id in parsed.actions:
-                action_of[n + i] = parsed.actions[r.clip_id]
-        new_records.extend(parsed.records)
-        result.problems.extend(parsed.problems)
-        for loc, msg in parsed.problems:
-            rejects.append({"file": loc.file, "line": loc.line, "reason": msg, "text": parsed.rejected_text.get(loc)})
-
+    opts = dict(split=split, keep_silence=keep_silence, mapping=mapping_d, video_id=video_id, fps=fps)
+    new_records, generated, where_of, action_of, rejects = _parse_all(files, fmt, result, opts)
     if not new_records:  # records or tasks found but no clip made (all bad, or nothing to import): said, exit 1
         raise AnnotationError(
             result.problems
@@ -150,7 +136,7 @@ def import_annotations(
             continue
         loc = Location(rec.source_file, None if i in where_of else rec.source_line)
         at = f"{where_of[i]}: " if i in where_of else ""
-        if update and cid in by_id:
+        if updater is not None and cid in by_id:
             updates[cid] = {k: new for k, _, new in diff}
             update_where[cid] = (loc, at)
             continue
@@ -168,25 +154,55 @@ def import_annotations(
     result.rejected = len(rejects)
     result.total_clips = len(merged)
     with ds.lock():
-        changes = _planned_updates(ds, updates, update_where, actor) if updates else []
+        commit_updates = updater(ds, updates, update_where) if updates and updater is not None else None
         if batch or not ds.has("clips"):
             new = get_schema("clips").table_from_rows([r.to_row() for r in merged])
             ds.commit_table("clips", new, command="import", base=base, base_version=base_version)
-        if changes:
-            from ..annotate.actor import resolve_actor
-            from ..annotate.text import checked_text
-
-            why = checked_text(reason or f"import --update from {', '.join(Path(f).name for f in files)}", "reason")
-            ds.commit(changes, command="import", actor=resolve_actor(actor), reason=why)
+        if commit_updates is not None:
+            commit_updates()
         result.updated = len(updates)
-        for src in (q for f in files for q in _source_files(Path(f))):
-            ds.add_source(src, kind=f"annotations:{fmt}")
-        ds.save_meta()
-        if rejects:
-            result.rejects_path = ds.root / "rejects.jsonl"
-            text = "".join(json.dumps(r, sort_keys=True) + "\n" for r in rejects)
-            atomic_write_bytes(result.rejects_path, text.encode())
+        _record_sources(ds, files, fmt, result, rejects)
     return result
+
+
+def _record_sources(
+    ds: Dataset, files: Sequence[str | os.PathLike], fmt: str, result: ImportResult, rejects: list[dict[str, Any]]
+) -> None:
+    """The files as the dataset's sources, and the rejects (``skip_bad``) in ``rejects.jsonl``."""
+    for src in (q for f in files for q in _source_files(Path(f))):
+        ds.add_source(src, kind=f"annotations:{fmt}")
+    ds.save_meta()
+    if rejects:
+        result.rejects_path = ds.root / "rejects.jsonl"
+        text = "".join(json.dumps(r, sort_keys=True) + "\n" for r in rejects)
+        atomic_write_bytes(result.rejects_path, text.encode())
+
+
+def _parse_all(
+    files: Sequence[str | os.PathLike], fmt: str, result: ImportResult, opts: dict[str, Any]
+) -> tuple[list[ClipRecord], set[int], dict[int, str], dict[int, str], list[dict[str, Any]]]:
+    """Every file's records, with (by position) those whose id the parser made up, where in a
+    tool's file each is (task/region/tier: no useful line), the action class the file gives;
+    and the rejects. Problems go to ``result``."""
+    records: list[ClipRecord] = []
+    generated: set[int] = set()
+    where_of: dict[int, str] = {}
+    action_of: dict[int, str] = {}
+    rejects: list[dict[str, Any]] = []
+    for f in files:
+        parsed = parse_file(Path(f), fmt, **opts)
+        n = len(records)
+        generated |= {n + i for i, r in enumerate(parsed.records) if r.clip_id in parsed.generated_ids}
+        for i, r in enumerate(parsed.records):
+            if r.clip_id in parsed.where:
+                where_of[n + i] = parsed.where[r.clip_id]
+            if r.clip_id in parsed.actions:
+                action_of[n + i] = parsed.actions[r.clip_id]
+        records.extend(parsed.records)
+        result.problems.extend(parsed.problems)
+        for loc, msg in parsed.problems:
+            rejects.append({"file": loc.file, "line": loc.line, "reason": msg, "text": parsed.rejected_text.get(loc)})
+    return records, generated, where_of, action_of, rejects
 
 
 def _differences(old: ClipRecord, rec: ClipRecord, action: str | None, *, tool: bool) -> list[tuple[str, Any, Any]]:
@@ -206,37 +222,6 @@ def _differences(old: ClipRecord, rec: ClipRecord, action: str | None, *, tool: 
     if action is not None and action != old.action:
         out.append(("action", old.action, action))
     return out
-
-
-def _planned_updates(
-    ds: Dataset, updates: dict[str, dict[str, Any]], where: dict[str, tuple[Location, str]], actor: str | None
-) -> list[Any]:
-    """The edits ``update`` makes, all checked first: a refusal is a problem naming the file's place."""
-    # imported here: the edit operations build on this package (records, rules)
-    from ..annotate.actor import resolve_actor
-    from ..annotate.errors import EditRefused
-    from ..annotate.ops import plan_updates
-
-    problems = []
-    for cid, want in updates.items():
-        for k in ("video_id", "released_split"):
-            if k in want:
-                loc, at = where[cid]
-                problems.append(
-                    (
-                        loc,
-                        f"{at}clip {cid}: the file gives it another {k} ({want[k]!r}); an import does "
-                        "not move a clip to another video or change what was released (add a clip "
-                        "of that video instead, or edit the split)",
-                    )
-                )
-    if problems:
-        raise AnnotationError(problems)
-    try:
-        return plan_updates(ds, live(ds.root), updates, resolve_actor(actor))
-    except EditRefused as e:
-        loc, at = where.get(e.clip_id or "", (Location(str(ds.root)), ""))
-        raise AnnotationError([(loc, f"{at}{e}")]) from None
 
 
 def _content_key(rec: ClipRecord) -> tuple[Any, ...]:

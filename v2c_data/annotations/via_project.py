@@ -149,6 +149,34 @@ def _decode(data: bytes) -> Any:
         ) from e
 
 
+def _resolve_files(
+    rows: list[tuple[str, str, dict[str, Any], list[Any]]], files: dict, ours: dict, fps: float | None
+) -> tuple[dict[str, tuple[str | None, str, float, int]], dict[str, set[str]]]:
+    """For each file of the segments: ``(video id, how it was found, fps, frame offset)``; and
+    the files each video id was read from (more than one: the videos need naming)."""
+    clip_videos: dict[str, set[str]] = {}
+    for _, fid, values, _ in rows:
+        ck = split_clip_id(values["clip_id"]) if isinstance(values.get("clip_id"), str) else None
+        clip_videos.setdefault(fid, set()).update([ck[0]] if ck else [])
+    resolved: dict[str, tuple[str | None, str, float, int]] = {}
+    for fid in clip_videos:
+        f = files.get(fid) if isinstance(files.get(fid), dict) else {}
+        fname = str(f.get("fname") or fid)
+        mine = ours.get(fid) if isinstance(ours.get(fid), dict) else {}
+        named = {fname: mine} if isinstance(mine.get("video_id"), str) else {}
+        vid, how = video_of_file(fname, clip_videos[fid], named)
+        rate = fps or mine.get("fps") or DEFAULT_FPS
+        if fps_problem(rate):
+            rate = DEFAULT_FPS
+        off = mine.get("frame_offset") if isinstance(mine.get("frame_offset"), int) else 0
+        resolved[fid] = (vid, f"file {fname!r} ({how})", rate, off)
+    by_video: dict[str, set[str]] = {}
+    for fid, (vid, *_rest) in resolved.items():
+        if vid:
+            by_video.setdefault(vid, set()).add(fid)
+    return resolved, by_video
+
+
 def parse_via_project(path: str | os.PathLike, split: str | None = None, fps: float | None = None) -> ParseResult:
     """Parse a VIA 3 project JSON (see the module docs)."""
     path = Path(path)
@@ -185,26 +213,7 @@ def parse_via_project(path: str | os.PathLike, split: str | None = None, fps: fl
             res.problems.append((Location(name), f"{where}: its view {m.get('vid')!r} shows no single file"))
             continue
         rows.append((str(mid), str(fids[0]), {names.get(str(k), str(k)): v for k, v in av.items()}, z))
-    clip_videos: dict[str, set[str]] = {}
-    for _, fid, values, _ in rows:
-        ck = split_clip_id(values["clip_id"]) if isinstance(values.get("clip_id"), str) else None
-        clip_videos.setdefault(fid, set()).update([ck[0]] if ck else [])
-    resolved: dict[str, tuple[str | None, str, float, int]] = {}
-    for fid in clip_videos:
-        f = files.get(fid) if isinstance(files.get(fid), dict) else {}
-        fname = str(f.get("fname") or fid)
-        mine = ours.get(fid) if isinstance(ours.get(fid), dict) else {}
-        named = {fname: mine} if isinstance(mine.get("video_id"), str) else {}
-        vid, how = video_of_file(fname, clip_videos[fid], named)
-        rate = fps or mine.get("fps") or DEFAULT_FPS
-        if fps_problem(rate):
-            rate = DEFAULT_FPS
-        off = mine.get("frame_offset") if isinstance(mine.get("frame_offset"), int) else 0
-        resolved[fid] = (vid, f"file {fname!r} ({how})", rate, off)
-    by_video: dict[str, set[str]] = {}
-    for fid, (vid, *_rest) in resolved.items():
-        if vid:
-            by_video.setdefault(vid, set()).add(fid)
+    resolved, by_video = _resolve_files(rows, files, ours, fps)
     segs = []
     for mid, fid, values, z in rows:
         vid, how, rate, off = resolved[fid]
