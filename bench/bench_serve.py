@@ -334,7 +334,7 @@ def single(ds: Path, work: dict[str, list[str]], n: int) -> None:
     ts = []
     for cid in work[name][:200]:
         t0 = time.perf_counter()
-        check_request(db, store.lookup(cookie), "POST", f"/api/clip/{cid}/edit", lambda c: c.rsplit("_", 1)[0])
+        check_request(db, store.lookup(cookie), "clip.edit", {"clip_id": cid}, lambda c: c.rsplit("_", 1)[0])
         ts.append((time.perf_counter() - t0) * 1000)
     print(f"RESULT serve_team_layer_p50_ms {statistics.median(ts):.2f} ms")
     print(f"RESULT serve_team_layer_p95_ms {pct(ts, 0.95):.2f} ms")

@@ -60,7 +60,7 @@ def start_team(
     server = uvicorn.Server(
         uvicorn.Config(
             app,
-            lifespan="off",
+            lifespan="on",  # as serve runs it: the service starts (and warms up) before the first request
             log_level="warning",
             access_log=False,
             proxy_headers=bool(forwarded),

@@ -18,7 +18,8 @@ from starlette.testclient import TestClient
 
 from v2c_data import annotate as an
 from v2c_data.errors import ConfigError
-from v2c_data.review.server import MAX_BODY, bind, create_app, listen_address, preview_workers
+from v2c_data.review.routes import MAX_BODY, preview_workers
+from v2c_data.review.server import bind, create_app, listen_address
 from v2c_data.review.service import ReviewService
 
 from conftest import run_cli

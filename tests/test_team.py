@@ -189,8 +189,8 @@ def test_roles_and_assignment_are_enforced_by_the_server(server, team_ds):
     assert r.status_code == 200 and r.json()["view"]["review"]["status"] == "fixed"  # a reviewer's edit
     r = post(rita, sr, "/api/clip/w_1/undo", {"base_version": _version(team_ds), "reason": "no"})  # bob's batch
     assert r.status_code == 403 and "made by bob" in r.json()["error"]
-    r = post(rita, sr, "/api/some-new-route", {})
-    assert r.status_code == 403 and "admins only" in r.json()["error"]
+    r = post(rita, sr, "/api/some-new-route", {})  # no such route: the router's 404, after the login check
+    assert r.status_code == 404
     ada, sd = login(server.base, "ada")
     r = post(ada, sd, "/api/clip/w_1/undo", {"base_version": _version(team_ds), "reason": "not needed"})
     assert r.status_code == 200, r.text
@@ -524,7 +524,7 @@ def test_serve_options_are_checked_before_anything_listens(team_ds, tmp_path):
 
 
 def test_creating_on_a_gap_needs_the_video_assigned(server, team_ds):
-    """The page's new-clip routes (create on a gap, split, merge, delete) are in WRITE_ROUTES:
+    """The page's new-clip routes (create on a gap, split, merge, delete) are in the permission table:
     an annotator makes them on an assigned video or clip only, a reviewer not at all."""
     ann, sa = login(server.base, "ann")
     bob, sb = login(server.base, "bob")

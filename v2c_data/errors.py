@@ -20,6 +20,12 @@ class DatasetError(V2CError):
     """The dataset directory is missing, locked, or not a v2c-data dataset."""
 
 
+class ClipNotFound(DatasetError):
+    """No clip of that id in the dataset now (a server answers 404)."""
+
+    http_status = 404
+
+
 class SchemaError(V2CError):
     """A manifest does not match its schema (wrong columns, types, foreign or newer version)."""
 
@@ -69,12 +75,16 @@ class AnnotationError(V2CError):
 class StaleEditError(V2CError):
     """The clip changed since the version the edit was based on (no last-writer-wins).
 
+    A server answers it with HTTP 409 (``http_status``); the page shows the conflicting fields.
+
     ``yours`` is the value the edit wanted, ``theirs`` the value another writer committed
     in ``current_version`` (after ``base_version``, which the edit read).
 
     >>> str(StaleEditError("v_1", "end_frame", base_version=3, current_version=5, yours=12, theirs=14))
     'clip v_1 changed since version 3 (now version 5): end_frame is 14 there, your edit has 12; reload and retry'
     """
+
+    http_status = 409
 
     def __init__(
         self,

@@ -147,13 +147,15 @@ def create_in_gap(
     base_version: int,
     actor: str | None = None,
     reason: str = "created on a gap",
+    action: str | None = None,
 ) -> Any:
     """Add a clip ``[start, end)`` of ``video_id`` only where no clip is: one batch (``add_clip``).
 
     The check and the append hold the dataset lock together. A clip overlapping the range
     that was created or changed after ``base_version`` (another page created on the same
     gap meanwhile) raises :class:`~v2c_data.annotate.StaleEditError`, so two people never
-    make overlapping clips; one that was there already raises ``EditRefused``.
+    make overlapping clips; one that was there already raises ``EditRefused``. ``action``:
+    the clip's action class when the command's verb implies none (as an edit's override).
     """
     ds = Dataset.coerce(dataset)
     with ds.lock():
@@ -183,6 +185,7 @@ def create_in_gap(
             start=start,
             end=end,
             command=command,
+            action=action,
             base_version=int(base_version),
             actor=actor,
             reason=reason,

@@ -25,7 +25,7 @@ from starlette.routing import Route
 from .. import annotate as an
 from ..constants import AGENT_WORDS, simple_verb
 from ..dataset import Dataset
-from ..errors import ConfigError
+from ..errors import ClipNotFound, ConfigError
 from ..gaps import clip_gaps, create_in_gap
 from ..propose.disagree import FILE
 from .previews import ensure_preview
@@ -88,15 +88,24 @@ def gap_preview(svc: ReviewService, video_id: str, start: int, end: int, frame: 
 
 
 def create(
-    svc: ReviewService, video_id: str, *, start: int, end: int, command: str, base_version: int
+    svc: ReviewService,
+    video_id: str,
+    *,
+    start: int,
+    end: int,
+    command: str,
+    base_version: int,
+    action: str | None = None,
 ) -> dict[str, Any]:
-    """Create a clip on a gap (refused as stale when another page created there since ``base_version``)."""
+    """Create a clip on a gap (refused as stale when another page created there since ``base_version``);
+    ``action`` overrides the class the command's verb implies, as on an edit."""
     res = create_in_gap(
         svc.ds,
         video_id=video_id,
         start=start,
         end=end,
         command=command,
+        action=action or None,
         base_version=base_version,
         actor=svc.actor,
         reason="created on the review page",
@@ -133,7 +142,7 @@ def merge_next(svc: ReviewService, clip_id: str, *, base_version: int) -> dict[s
     st = svc.state()
     row = st.by_id.get(clip_id)
     if row is None:
-        raise ConfigError(f"no clip {clip_id!r}")
+        raise ClipNotFound(f"no clip {clip_id!r}")
     nxt = next_clip(st, clip_id)
     if nxt is None:
         raise ConfigError(f"clip {clip_id} is the last clip of video {row['video_id']}: nothing to merge with")
@@ -224,6 +233,7 @@ def routes(
             end=need_int(body, "end"),
             command=as_str(body.get("command"), "command") or "",
             base_version=base(body),
+            action=as_str(body.get("action"), "action"),
         )
 
     def r_split(request: Any, body: dict) -> Any:
@@ -236,14 +246,14 @@ def routes(
         return delete(svc, request.path_params["clip_id"], base_version=base(body))
 
     return [
-        Route("/api/vocabulary", endpoint(r_vocab)),
-        Route("/api/video/{video_id}/locate", endpoint(r_locate)),
-        Route("/api/clip/{clip_id}/model", endpoint(r_model)),
-        Route("/api/video/{video_id}/gap-preview", endpoint(r_gap_preview)),
-        Route("/api/video/{video_id}/create", endpoint(r_create, svc), methods=["POST"]),
-        Route("/api/clip/{clip_id}/split", endpoint(r_split, svc), methods=["POST"]),
-        Route("/api/clip/{clip_id}/merge-next", endpoint(r_merge, svc), methods=["POST"]),
-        Route("/api/clip/{clip_id}/delete", endpoint(r_delete, svc), methods=["POST"]),
+        Route("/api/vocabulary", endpoint(r_vocab), name="vocabulary"),
+        Route("/api/video/{video_id}/locate", endpoint(r_locate), name="video.locate"),
+        Route("/api/clip/{clip_id}/model", endpoint(r_model), name="clip.model"),
+        Route("/api/video/{video_id}/gap-preview", endpoint(r_gap_preview), name="video.gap-preview"),
+        Route("/api/video/{video_id}/create", endpoint(r_create, svc), methods=["POST"], name="video.create"),
+        Route("/api/clip/{clip_id}/split", endpoint(r_split, svc), methods=["POST"], name="clip.split"),
+        Route("/api/clip/{clip_id}/merge-next", endpoint(r_merge, svc), methods=["POST"], name="clip.merge-next"),
+        Route("/api/clip/{clip_id}/delete", endpoint(r_delete, svc), methods=["POST"], name="clip.delete"),
     ]
 
 

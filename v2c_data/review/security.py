@@ -20,21 +20,23 @@ The server is meant for one person on one machine, so the rules are strict and s
   styles (no inline script, so injected markup cannot run even if it reached the DOM),
   ``nosniff``, no referrer, no framing.
 
->>> g = Guard(token="t0k", hosts=allowed_hosts("127.0.0.1", 8000))
->>> g.check("GET", "/api/x", {"host": "127.0.0.1:8000", "cookie": "v2c_review=t0k"}, "")
->>> g.check("GET", "/api/x", {"host": "127.0.0.1:8000"}, "")
-(403, 'missing or wrong token')
->>> g.check("GET", "/", {"host": "evil.example:8000", "cookie": "v2c_review=t0k"}, "")
+These are the local page's rules (:class:`~v2c_data.review.app.TokenAuth`); the team server
+keeps the Host, Origin and header rules and puts logins in place of the token
+(:class:`~v2c_data.team.auth.SessionAuth`). Both run in the one app of :mod:`.app`.
+
+>>> hosts = allowed_hosts("127.0.0.1", 8000)
+>>> transport_refusal("GET", {"host": "evil.example:8000"}, hosts=hosts)
 (403, 'foreign Host header')
+>>> token_ok(cookie_token("v2c_review=t0k"), "t0k"), token_ok(None, "t0k")
+(True, False)
 """
 
 from __future__ import annotations
 
 import hmac
-import json
 import secrets
 from http.cookies import SimpleCookie
-from typing import Awaitable, Callable, Mapping
+from typing import Mapping
 from urllib.parse import parse_qs, urlencode, urlsplit
 
 COOKIE = "v2c_review"
@@ -67,42 +69,61 @@ def allowed_hosts(host: str, port: int) -> set[str]:
     return out | names if port == 80 else out  # browsers leave out the default port
 
 
-class Guard:
-    """Decides whether one request may pass; see the module docs for the rules."""
+def transport_refusal(
+    method: str, headers: Mapping[str, str], *, hosts: set[str], https: bool = False
+) -> tuple[int, str] | None:
+    """The Host, Origin and same-site rules every request of both servers passes (the module
+    docs): None, or ``(status, reason)``. ``hosts`` are the Host values allowed (lower case).
 
-    def __init__(self, *, token: str, hosts: set[str], cookie: str = COOKIE):
-        self.token = token
-        self.hosts = {h.lower() for h in hosts}
-        self.cookie = cookie
-
-    def token_ok(self, candidate: str | None) -> bool:
-        return bool(candidate) and hmac.compare_digest(candidate.encode(), self.token.encode())
-
-    def check(self, method: str, path: str, headers: Mapping[str, str], query: str) -> tuple[int, str] | None:
-        """None when the request may pass, else ``(status, reason)``."""
-        host = headers.get("host", "").lower()
-        if host not in self.hosts:
-            return 403, "foreign Host header"
-        origin = headers.get("origin")
-        if origin is not None and not self._same_origin(origin):
-            return 403, "foreign Origin"
-        if method not in SAFE_METHODS:
-            site = headers.get("sec-fetch-site")
-            if site is not None and site != "same-origin":
-                return 403, "cross-site request"
-            if origin is None and site != "same-origin":
-                return 403, "state-changing request without Origin"
-            if not headers.get("content-type", "").lower().startswith("application/json"):
-                return 415, "state-changing requests take application/json"
-        if not (
-            self.token_ok(cookie_token(headers.get("cookie", ""), self.cookie)) or self.token_ok(query_token(query))
-        ):
-            return 403, "missing or wrong token"
-        return None
-
-    def _same_origin(self, origin: str) -> bool:
+    >>> h = {"127.0.0.1:8000"}
+    >>> transport_refusal("GET", {"host": "127.0.0.1:8000"}, hosts=h) is None
+    True
+    >>> transport_refusal("POST", {"host": "127.0.0.1:8000", "origin": "http://127.0.0.1:8000"}, hosts=h) is None
+    True
+    >>> transport_refusal("POST", {"host": "127.0.0.1:8000"}, hosts=h)
+    (403, 'state-changing request without Origin')
+    """
+    host = headers.get("host", "").lower()
+    if host not in hosts:
+        return 403, "foreign Host header"
+    origin = headers.get("origin")
+    if origin is not None:
         u = urlsplit(origin)
-        return u.scheme == "http" and (u.netloc or "").lower() in self.hosts
+        if u.scheme != ("https" if https else "http") or (u.netloc or "").lower() != host:
+            return 403, "foreign Origin"
+    if method not in SAFE_METHODS:
+        site = headers.get("sec-fetch-site")
+        if site is not None and site != "same-origin":
+            return 403, "cross-site request"
+        if origin is None and site != "same-origin":
+            return 403, "state-changing request without Origin"
+    return None
+
+
+def security_headers(*, https: bool = False, referrer: bytes = b"no-referrer") -> list[tuple[bytes, bytes]]:
+    """The headers every answer carries: :data:`SECURITY_HEADERS` with ``referrer`` as the
+    Referrer-Policy, and HSTS over HTTPS."""
+    out = [(k, v) for k, v in SECURITY_HEADERS if k != b"referrer-policy"] + [(b"referrer-policy", referrer)]
+    return out + ([(b"strict-transport-security", b"max-age=31536000")] if https else [])
+
+
+def cookie_header(name: str, value: str, *, https: bool = False, max_age: int | None = None) -> str:
+    """A ``Set-Cookie`` value: ``HttpOnly; SameSite=Strict; Path=/``, ``Secure`` over HTTPS.
+
+    >>> cookie_header("v2c_review", "t0k")
+    'v2c_review=t0k; HttpOnly; SameSite=Strict; Path=/'
+    """
+    parts = [f"{name}={value}", "HttpOnly", "SameSite=Strict", "Path=/"]
+    if https:
+        parts.append("Secure")
+    if max_age is not None:
+        parts.append(f"Max-Age={max_age}")
+    return "; ".join(parts)
+
+
+def token_ok(candidate: str | None, token: str) -> bool:
+    """``candidate`` is ``token`` (compared in constant time); an empty one never is."""
+    return bool(candidate) and bool(token) and hmac.compare_digest(candidate.encode(), token.encode())
 
 
 def cookie_token(cookie_header: str, name: str = COOKIE) -> str | None:
@@ -120,60 +141,6 @@ def query_token(query: str) -> str | None:
     return vals[0] if vals else None
 
 
-ASGIApp = Callable[[dict, Callable[[], Awaitable[dict]], Callable[[dict], Awaitable[None]]], Awaitable[None]]
-
-
-class GuardMiddleware:
-    """ASGI middleware applying :class:`Guard` to every HTTP request and adding security headers.
-
-    A GET with a valid ``?token=`` sets the cookie and redirects to ``/`` without the token
-    (:func:`login_location`).
-    """
-
-    def __init__(self, app: ASGIApp, guard: Guard):
-        self.app = app
-        self.guard = guard
-
-    async def __call__(self, scope: dict, receive: Callable, send: Callable) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
-        query = scope.get("query_string", b"").decode("latin-1")
-        refused = self.guard.check(scope["method"], scope["path"], headers, query)
-        if refused is not None:
-            await _send_plain(send, refused[0], refused[1])
-            return
-        qt = query_token(query)
-        if scope["method"] == "GET" and qt is not None and self.guard.token_ok(qt):
-            await _send_login_redirect(send, scope["path"], query, qt, self.guard.cookie)
-            return
-
-        async def send_with_headers(message: dict) -> None:
-            if message["type"] == "http.response.start":
-                message = dict(message)
-                message["headers"] = list(message.get("headers", [])) + SECURITY_HEADERS
-            await send(message)
-
-        await self.app(scope, receive, send_with_headers)
-
-
-async def _send_plain(send: Callable, status: int, text: str) -> None:
-    body = json.dumps({"error": text}).encode()
-    await send(
-        {
-            "type": "http.response.start",
-            "status": status,
-            "headers": [
-                (b"content-type", b"application/json"),
-                (b"content-length", str(len(body)).encode()),
-                *SECURITY_HEADERS,
-            ],
-        }
-    )
-    await send({"type": "http.response.body", "body": body})
-
-
 def login_location(path: str, query: str) -> str:
     """Where the token login redirects: always this server's page ``/`` (the browser keeps the
     page's own ``#hash``), never the request's path: ``//evil.example/?token=T`` must not
@@ -186,23 +153,16 @@ def login_location(path: str, query: str) -> str:
     return "/" + (("?" + urlencode(rest, doseq=True)) if rest else "")
 
 
-async def _send_login_redirect(send: Callable, path: str, query: str, token: str, name: str) -> None:
-    location = login_location(path, query)
-    cookie = f"{name}={token}; HttpOnly; SameSite=Strict; Path=/"
-    await send(
-        {
-            "type": "http.response.start",
-            "status": 303,
-            "headers": [
-                (b"location", location.encode()),
-                (b"set-cookie", cookie.encode()),
-                (b"cache-control", b"no-store"),
-                (b"content-length", b"0"),
-                *SECURITY_HEADERS,
-            ],
-        }
-    )
-    await send({"type": "http.response.body", "body": b""})
-
-
-__all__ = ["Guard", "GuardMiddleware", "new_token", "allowed_hosts", "COOKIE", "CSP"]
+__all__ = [
+    "transport_refusal",
+    "security_headers",
+    "cookie_header",
+    "token_ok",
+    "cookie_token",
+    "query_token",
+    "login_location",
+    "new_token",
+    "allowed_hosts",
+    "COOKIE",
+    "CSP",
+]

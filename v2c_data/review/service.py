@@ -32,8 +32,10 @@ from ..actions.tag import CACHE_FILE, GARBAGE, actions_for_commands
 from ..actions.taggers import Tagger, get_tagger
 from ..actions.verbs import extract_verbs, normalize_command
 from ..dataset import Dataset
-from ..journal.commit import coalesce_snapshot_writes
-from ..errors import ConfigError, DatasetError, V2CError
+from ..journal.commit import coalesce_snapshot_writes, flush_coalesced
+from ..errors import ClipNotFound, ConfigError, V2CError
+from . import permissions
+from .principal import current_principal
 from .previews import DEFAULT_CONTEXT, Preview, ensure_preview, video_rows
 from .queues import QUEUES, QueueSpec, facet_counts, parse_queue, queue_counts, select
 from .state import FlagCache, State, StateCache
@@ -79,8 +81,7 @@ class ReviewService:
         default_queue: str = "unreviewed",
     ):
         self.ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
-        coalesce_snapshot_writes(self.ds.root)  # an edit is acknowledged once logged; files follow within 0.5 s
-        self.actor = an.resolve_actor(actor)
+        self._actor = an.resolve_actor(actor)
         self.context = int(context)
         self.default_queue = parse_queue(default_queue).text()
         self._states = StateCache(self.ds)
@@ -91,6 +92,21 @@ class ReviewService:
         self._tagger_lock = threading.Lock()
         self._prefetch = ThreadPoolExecutor(max_workers=1, thread_name_prefix="v2c-preview")
         self._batch_cache: dict[str, set[str]] = {}
+
+    @property
+    def actor(self) -> str:
+        """The audit log's actor for a write now: the principal of the request being served
+        (what the app's authentication found, :mod:`.principal`), else this service's own."""
+        p = current_principal()
+        return p.actor if p is not None else self._actor
+
+    def start(self) -> None:
+        """What a running server needs, started by the app's lifespan (never by the constructor,
+        so a CLI helper that builds a service starts nothing): snapshot files written behind
+        the log (an edit is acknowledged once logged; the files follow within 0.5 s), and the
+        warm-up (:meth:`warm_up`), waited for, so the first page does not pay for it."""
+        coalesce_snapshot_writes(self.ds.root)
+        self.warm_up(wait=True)
 
     # -- reads -----------------------------------------------------------------------------
     def state(self) -> State:
@@ -106,6 +122,7 @@ class ReviewService:
             "actions": actions,
             "default_queue": self.default_queue,
             "context": self.context,
+            "routes": permissions.table(),  # the one permission table: the page's keys read it
         }
 
     def queue(self, spec: str | None) -> dict[str, Any]:
@@ -165,7 +182,7 @@ class ReviewService:
         st = self.state()
         row = st.by_id.get(clip_id)
         if row is None:
-            raise DatasetError(f"{self.ds.root}: no clip {clip_id!r}")
+            raise ClipNotFound(f"{self.ds.root}: no clip {clip_id!r}")
         rv = st.reviews.get(clip_id) or {}
         neighbours = [
             {
@@ -206,7 +223,7 @@ class ReviewService:
         """The clip's preview with context (made now when it is not cached)."""
         row = self.state().by_id.get(clip_id)
         if row is None:
-            raise DatasetError(f"{self.ds.root}: no clip {clip_id!r}")
+            raise ClipNotFound(f"{self.ds.root}: no clip {clip_id!r}")
         return ensure_preview(self.ds, clip_id, context=self.context, clip=row)
 
     def prefetch(self, clip_ids: Sequence[str]) -> int:
@@ -288,11 +305,19 @@ class ReviewService:
                     self._tagger_error = str(e)
             return self._tagger
 
-    def warm_up(self) -> None:
-        """Load the tagger, and make the first ``validate`` check, in the background, so the first
-        keystroke and the first clip do not wait for them (or wait for that one check, not their own)."""
-        threading.Thread(target=self.tagger, name="v2c-tagger", daemon=True).start()
-        threading.Thread(target=self.validate_flags, name="v2c-validate", daemon=True).start()
+    def warm_up(self, *, wait: bool = False) -> None:
+        """Read the clips, load the tagger and make the first ``validate`` check, in the
+        background (``wait``: until done), so the first keystroke and the first clip do not
+        wait for them."""
+        threads = [
+            threading.Thread(target=self.state, name="v2c-state", daemon=True),
+            threading.Thread(target=self.tagger, name="v2c-tagger", daemon=True),
+            threading.Thread(target=self.validate_flags, name="v2c-validate", daemon=True),
+        ]
+        for t in threads:
+            t.start()
+        for t in threads if wait else ():
+            t.join()
 
     def implied_action(self, command: str) -> dict[str, Any]:
         """The action ``command`` implies under the dataset's tagging rules (the tag-actions code)."""
@@ -416,7 +441,9 @@ class ReviewService:
         }
 
     def close(self) -> None:
+        """Stop the preview worker and write the snapshot files a coalescing server has pending."""
         self._prefetch.shutdown(wait=False, cancel_futures=True)
+        flush_coalesced()
 
 
 def _stale_undo(clip_id: str, base: int, newest: int) -> V2CError:

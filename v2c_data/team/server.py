@@ -1,4 +1,4 @@
-"""Run the team server: the review page behind :class:`~v2c_data.team.app.TeamApp`, on uvicorn.
+"""Run the team server: the one web app (:mod:`v2c_data.review.app`) with logins (:mod:`.auth`), on uvicorn.
 
 Unlike the one-person ``review`` server it may listen beyond loopback. TLS either comes
 from uvicorn itself (``tls_cert`` / ``tls_key``: PEM files) or from a reverse proxy in
@@ -18,8 +18,9 @@ from urllib.parse import urlsplit
 
 from ..errors import ConfigError
 from ..review.security import allowed_hosts
-from ..review.server import ListenAddress, bind, create_app, listen_address, run_server
-from .app import COOKIE, TeamApp
+from ..review.app import create_app
+from ..review.server import ListenAddress, bind, listen_address, run_server
+from .auth import COOKIE, SessionAuth
 from .passwords import TEST_ENV, weak_for_tests
 from .service import TeamService
 from .sessions import DEFAULT_IDLE, SessionStore
@@ -84,13 +85,18 @@ def _checked(opts: ServeOptions) -> ListenAddress:
     return where
 
 
-def build_app(svc: TeamService, *, hosts: set[str], idle: float = DEFAULT_IDLE, cookie: str = COOKIE) -> Any:
-    """The team server's ASGI app over ``svc`` (Host one of ``hosts``; sessions end after ``idle`` s)."""
-    store = SessionStore(svc.db, idle=idle)
-    throttle = LoginThrottle(svc.db)
-    return create_app(
-        svc, guard=lambda routes: TeamApp(routes, svc=svc, store=store, throttle=throttle, hosts=hosts, cookie=cookie)
-    )
+def build_app(
+    svc: TeamService,
+    *,
+    hosts: set[str],
+    idle: float = DEFAULT_IDLE,
+    cookie: str = COOKIE,
+    on_ready: Callable[[], None] | None = None,
+) -> Any:
+    """The team server's ASGI app over ``svc`` (Host one of ``hosts``; sessions end after ``idle`` s;
+    ``on_ready`` is called once the app has started)."""
+    auth = SessionAuth(svc, SessionStore(svc.db, idle=idle), LoginThrottle(svc.db), cookie=cookie)
+    return create_app(svc, auth, hosts=hosts, on_ready=on_ready)
 
 
 def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str], None] | None = None) -> None:
@@ -107,16 +113,14 @@ def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str]
         if where.wildcard
         else allowed_hosts(where.address, port) | allowed_hosts(where.host.strip("[]"), port)
     )
-    app = build_app(svc, hosts=hosts, idle=opts.idle, cookie=f"{COOKIE}_{port}")
     scheme = "https" if opts.tls_cert else "http"
     shown = "127.0.0.1" if where.wildcard else (f"[{where.address}]" if ":" in where.address else where.address)
     url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{shown}:{port}/login"
+    say = on_ready or (lambda u: print(u, flush=True))
+    app = build_app(svc, hosts=hosts, idle=opts.idle, cookie=f"{COOKIE}_{port}", on_ready=lambda: say(url))
     run_server(
         app,
         sock,
-        svc,
-        url,
-        on_ready,
         proxy_headers=bool(opts.forwarded_allow_ips),
         forwarded_allow_ips=opts.forwarded_allow_ips or "",
         ssl_certfile=opts.tls_cert,

@@ -26,15 +26,15 @@ and CSRF token, lets people undo only their own batches (admins anyone's), marks
 
 from __future__ import annotations
 
-import contextvars
 import os
 from contextlib import contextmanager
 from typing import Any, Iterator
-from urllib.parse import quote
 
 from .. import annotate as an
 from ..dataset import Dataset
 from ..review.restructure import next_clip
+from ..review.permissions import PAGE_WRITES, ROUTES
+from ..review.principal import Principal, acting, current_principal
 from ..review.service import ReviewService
 from .assignments import assigned_clips
 from .db import TeamDB
@@ -49,36 +49,21 @@ from .queue_assign import assign_queue  # noqa: F401 (kept importable from here)
 TEAM_QUEUE_MENU = (("mine", "assigned to me"), ("annotated", "annotated, to review"))
 TEAM_QUEUES = tuple(q for q, _ in TEAM_QUEUE_MENU)
 
-#: The page's writes on a clip, as (permission, route under /api/clip/ID/): what ``refused`` covers.
-PAGE_ACTIONS = (
-    ("edit", "edit"),
-    ("review", "review"),
-    ("comment", "comment"),
-    ("split", "split"),
-    ("merge", "merge-next"),
-    ("delete", "delete"),
-    ("undo", "undo"),
-)
-
-_CURRENT: contextvars.ContextVar[Session | None] = contextvars.ContextVar("v2c_team_session", default=None)
-
 
 @contextmanager
 def as_user(session: Session) -> Iterator[Session]:
-    """Serve what happens inside as ``session``'s user (the middleware wraps every request in it)."""
-    token = _CURRENT.set(session)
-    try:
+    """Serve what happens inside as ``session``'s user (the app's session authentication runs
+    every request's handler so; a notebook or a test can too)."""
+    with acting(Principal(session.user.name, session)):
         yield session
-    finally:
-        _CURRENT.reset(token)
 
 
 def current() -> Session:
     """The session of the request being served; :class:`AccessDenied` outside of one."""
-    s = _CURRENT.get()
-    if s is None:
+    p = current_principal()
+    if p is None or p.session is None:
         raise AccessDenied("not logged in")
-    return s
+    return p.session
 
 
 class TeamService(ReviewService):
@@ -100,14 +85,10 @@ class TeamService(ReviewService):
         self.db = db
         self._annotated: tuple[int, set[str]] | None = None
 
-    @property  # type: ignore[override]
+    @property
     def actor(self) -> str:
-        """The logged-in user's name (what the audit log records as the actor)."""
+        """The logged-in user's name (what the audit log records as the actor); a team has no default."""
         return current().user.name
-
-    @actor.setter
-    def actor(self, value: str) -> None:  # ReviewService.__init__ sets a default; a team has none
-        pass
 
     def session(self) -> dict[str, Any]:
         """The review page's session, plus the user, their role, permissions (and, for the ones
@@ -137,15 +118,15 @@ class TeamService(ReviewService):
         a gap of ``video_id``) the user would be refused, asked of
         :func:`~v2c_data.team.policy.check_request`, the check every request passes."""
         s = current()
-        paths = (
-            {perm: f"/api/clip/{quote(clip_id, safe='')}/{route}" for perm, route in PAGE_ACTIONS} if clip_id else {}
-        )
-        paths["create"] = f"/api/video/{quote(video_id, safe='')}/create"
         out = {}
-        for perm, path in paths.items():
-            why = check_request(self.db, s, "POST", path, self.video_of, self.next_of)
+        for name in PAGE_WRITES:
+            rule = ROUTES[name]
+            if rule.scope == "clip" and clip_id is None:
+                continue
+            params = {"clip_id": clip_id} if rule.scope == "clip" else {"video_id": video_id}
+            why = check_request(self.db, s, name, params, self.video_of, self.next_of)
             if why is not None:
-                out[perm] = why
+                out[rule.permission] = why
         return out
 
     def video_of(self, clip_id: str) -> str | None:
