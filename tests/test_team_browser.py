@@ -227,3 +227,62 @@ def test_admin_sees_the_team_progress(browser, server, team_ds):
     assert ada.evaluate("() => window.__pwned === undefined && document.querySelectorAll('img').length === 0")
     ada.click("#team-close")
     assert not ada.is_visible("#team-overlay") and ada.errors == []
+
+
+GAP_VIDEO = "P03_cam01_P03_coffee"  # clips 0-165, then a 12-frame gap (make_indexed's tail)
+
+
+def at_gap(browser, base: str, name: str, frame: int):
+    """A fresh context logged in as ``name``, showing the gap of GAP_VIDEO at ``frame``."""
+    pg = new_page(browser)
+    submit_login(pg, base, name, PASSWORD)
+    pg.wait_for_url(base + "/")
+    pg.wait_for_selector("body[data-ready='1']", timeout=30000)
+    pg.goto(base + f"/#video={GAP_VIDEO}&frame={frame}")
+    pg.reload()
+    pg.wait_for_selector("body[data-ready='1']", timeout=30000)
+    pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.gap === true && window.__v2c.preview")
+    return pg
+
+
+def show_frame(pg, f: int) -> None:
+    pg.evaluate("(f) => seekIndex(nearestIndex(f))", f)
+    pg.wait_for_function(
+        "(n) => document.getElementById('frame-no').dataset.frame === n && !document.getElementById('video').seeking",
+        arg=str(f),
+        timeout=10000,
+    )
+
+
+def test_a_page_on_a_gap_updates_live_and_enter_leaves_the_field(browser, server, team_ds):
+    """Issue 31 item 5: a page showing a gap follows its video (another person's clip made there
+    replaces the gap on screen), and after Enter in the command field the next key is a key."""
+    rev = at_gap(browser, server.base, "rita", 170)
+    ann = at_gap(browser, server.base, EVIL, 166)
+    show_frame(ann, 166)
+    ann.keyboard.press("[")
+    show_frame(ann, 174)
+    ann.keyboard.press("]")
+    ann.keyboard.press("N")
+    ann.wait_for_function("() => document.activeElement.id === 'command'")
+    ann.keyboard.type("righthand take cup")
+    ann.keyboard.press("Enter")
+    settle(ann)
+    ann.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id !== null")
+    made = ann.evaluate("window.__v2c.view.clip.clip_id")
+    assert ann.evaluate("document.activeElement.id") != "command"
+    made_rows = [c for c in an.read_clips(team_ds).to_pylist() if c["clip_id"] == made]
+    assert made_rows and (made_rows[0]["start_frame"], made_rows[0]["end_frame"]) == (166, 175)
+    # the reviewer's page was on that gap: it now shows the clip, without a reload
+    rev.wait_for_function("(id) => window.__v2c.view && window.__v2c.view.clip.clip_id === id", arg=made, timeout=5000)
+    assert text(rev, "#s-clip") == made and text(rev, "#s-command") == "righthand take cup"
+    rev.screenshot(path=str(SHOTS / "gap-live.png"))
+    # an edit's Enter leaves the field too: the next J is the queue's key, not a letter typed
+    ann.keyboard.press("e")
+    ann.keyboard.press("Control+a")
+    ann.keyboard.type("righthand take mug")
+    ann.keyboard.press("Enter")
+    settle(ann)
+    assert ann.evaluate("document.activeElement.id") != "command"
+    assert text(ann, "#s-command") == "righthand take mug"
+    assert ann.errors == [] and rev.errors == []

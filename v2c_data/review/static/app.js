@@ -888,10 +888,16 @@ function onKey(e) {
 
 function wireFields() {
   $("command").addEventListener("input", () => { impliedLater(); complete(); });
-  $("command").addEventListener("keydown", (e) => {
-    if (e.key === "Enter") { e.preventDefault(); if (S.view && S.view.gap) createClip(); else saveCommand(); }
-  });
-  $("action-override").addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); saveCommand(); } });
+  // Enter in the command or the override saves (or, on a gap, creates) and leaves the field,
+  // so the next G / J / K is a key again, not a letter typed into it.
+  const saveOrCreate = (e) => {
+    if (e.key !== "Enter") return;
+    e.preventDefault();
+    e.target.blur();
+    if (S.view && S.view.gap) createClip(); else saveCommand();
+  };
+  $("command").addEventListener("keydown", saveOrCreate);
+  $("action-override").addEventListener("keydown", saveOrCreate);
   $("comment").addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); saveComment(); } });
   $("why").addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); e.target.blur(); } });
   $("edit").addEventListener("submit", (e) => e.preventDefault());
@@ -941,7 +947,13 @@ function onLiveChange(m) {
   $("live").hidden = false;
   if (!S.view) return;
   const cur = S.view.clip.clip_id;
-  const editing = [$("command"), $("comment"), $("why")].includes(document.activeElement);
+  const editing = [$("command"), $("comment"), $("why"), $("action-override")].includes(document.activeElement);
+  if (S.view.gap) {  // a gap: look again at the frame on screen (a clip made there now covers it)
+    if (editing || S.mark.start !== null || S.mark.end !== null) return;  // mid-creation: the create says if it is stale
+    const at = S.shown != null ? S.shown : S.view.clip.start_frame;
+    openAt(S.view.clip.video_id, at).then(refreshCounts).catch((e) => showError(e.message));
+    return;
+  }
   if (pendingWrites > 0 || editing || S.nudge) {
     if (m.clips.includes(cur)) { LIVE.deferred = cur; $("live").textContent += ": shown once you leave the field"; }
     return;
@@ -1088,6 +1100,7 @@ async function openAt(videoId, frame) {
              review: { status: "gap", reviewer: null, comment: null } };
   S.mark = { start: null, end: null };
   $("stale").hidden = true; showError("");
+  follow(videoId);  // live updates on a gap too: another person's clip made here replaces the gap
   renderClip();
   $("s-clip").textContent = `gap ${g.start}–${g.end - 1} (${g.frames} frames, no clip)`;
   loadHistory();
@@ -1226,6 +1239,8 @@ function createClip() {
   const m = S.mark, v = S.view;
   if (!v || !v.gap || m.start === null || m.end === null) { setSave("mark the new clip first ([ and ], then N)"); return null; }
   const body = { start: m.start, end: m.end, command: $("command").value, base_version: v.version };
+  const override = $("action-override").value;
+  if (override) body.action = override;  // a verb that implies no class: the class chosen, as an edit takes it
   $("command").blur();
   return structural(`/api/video/${encodeURIComponent(v.clip.video_id)}/create`, body,
                     (r) => `created ${r.clip.clip_id} → version ${r.version}`,
