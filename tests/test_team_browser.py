@@ -258,6 +258,7 @@ def test_a_page_on_a_gap_updates_live_and_enter_leaves_the_field(browser, server
     """Issue 31 item 5: a page showing a gap follows its video (another person's clip made there
     replaces the gap on screen), and after Enter in the command field the next key is a key."""
     rev = at_gap(browser, server.base, "rita", 170)
+    assert not rev.is_visible("#comment")  # a gap has no clip to comment on: no field that would fail
     ann = at_gap(browser, server.base, EVIL, 166)
     show_frame(ann, 166)
     ann.keyboard.press("[")
@@ -277,6 +278,12 @@ def test_a_page_on_a_gap_updates_live_and_enter_leaves_the_field(browser, server
     rev.wait_for_function("(id) => window.__v2c.view && window.__v2c.view.clip.clip_id === id", arg=made, timeout=5000)
     assert text(rev, "#s-clip") == made and text(rev, "#s-command") == "righthand take cup"
     rev.screenshot(path=str(SHOTS / "gap-live.png"))
+    # the clip's last batch is the annotator's: the reviewer's Undo says so instead of failing
+    rev.wait_for_function("(who) => document.body.dataset.undoBy === who", arg=EVIL, timeout=5000)
+    assert rev.is_disabled("#btn-undo") and "you can undo only your own" in rev.get_attribute("#btn-undo", "title")
+    # an address typed into the open page goes there (hashchange)
+    rev.evaluate("(c) => { location.hash = `#q=all&clip=${c}`; }", CLIP)
+    rev.wait_for_function("(c) => document.getElementById('s-clip').textContent === c", arg=CLIP, timeout=10000)
     # an edit's Enter leaves the field too: the next J is the queue's key, not a letter typed
     ann.keyboard.press("e")
     ann.keyboard.press("Control+a")

@@ -146,6 +146,8 @@ def ensure_preview(
             and meta.get("source_mtime_ns") == stat.st_mtime_ns
             and webm.is_file()
         ):
+            with contextlib.suppress(OSError):
+                os.utime(webm)  # last use: eviction (:func:`evict_previews`) drops the least recently used
             return _preview_from(clip_id, webm, meta, cached=True)
         t0 = time.perf_counter()
         meta = _build(src, first, stop, webm)
@@ -162,7 +164,59 @@ def ensure_preview(
         atomic_write_bytes(sidecar, (json.dumps(meta) + "\n").encode())
         p = _preview_from(clip_id, webm, meta, cached=False)
         p.build_s = time.perf_counter() - t0
-        return p
+    evict_previews(ds.root, keep={webm})
+    return p
+
+
+def preview_budget() -> int:
+    """Bytes the previews of a dataset may take on disk: ``$V2C_PREVIEW_BUDGET_MB`` (default
+    2048 MB); past it the least recently used are deleted (they are made again on demand)."""
+    raw = os.environ.get("V2C_PREVIEW_BUDGET_MB", "2048")
+    try:
+        mb = float(raw)
+    except ValueError:
+        raise DatasetError(f"V2C_PREVIEW_BUDGET_MB={raw!r}: give the budget in megabytes (a number)") from None
+    return max(0, int(mb * 1024 * 1024))
+
+
+def evict_previews(ds_root: Path, *, budget: int | None = None, keep: set[Path] = frozenset()) -> list[Path]:
+    """Delete the least recently used previews (WebM and sidecar) of ``ds_root`` until they
+    take at most 80% of ``budget`` bytes (default :func:`preview_budget`), once they are over
+    it; ``keep`` (the preview just made) stays. Returns the WebM files deleted.
+
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> for i in range(3):
+    ...     f = d / PREVIEW_DIR / "v" / f"{i:07d}-0000010-video.webm"
+    ...     f.parent.mkdir(parents=True, exist_ok=True)
+    ...     _ = f.write_bytes(b"x" * 1000)
+    ...     os.utime(f, (i, i))
+    >>> [p.name[:7] for p in evict_previews(d, budget=2500)]
+    ['0000000', '0000001']
+    """
+    budget = preview_budget() if budget is None else budget
+    root = Path(ds_root) / PREVIEW_DIR
+    files = []
+    for f in root.glob("*/*.webm"):
+        with contextlib.suppress(OSError):
+            st = f.stat()
+            files.append((st.st_mtime, st.st_size, f))
+    total = sum(size for _, size, _ in files)
+    if total <= budget:
+        return []
+    gone = []
+    for _, size, f in sorted(files):
+        if total <= budget * 0.8:
+            break
+        if f in keep:
+            continue
+        with _key_lock(str(f)):  # not while the same preview is being made or read
+            with contextlib.suppress(OSError):
+                f.unlink()
+                f.with_suffix(".json").unlink(missing_ok=True)
+                total -= size
+                gone.append(f)
+    return gone
 
 
 def playable_copy(dataset: Dataset | str | os.PathLike, video_id: str, webm: Path) -> dict[str, Any]:
@@ -380,5 +434,7 @@ __all__ = [
     "preview_paths",
     "video_rows",
     "PREVIEW_DIR",
+    "evict_previews",
+    "preview_budget",
     "DEFAULT_CONTEXT",
 ]

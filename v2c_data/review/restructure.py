@@ -80,7 +80,22 @@ def locate(svc: ReviewService, video_id: str, frame: int) -> dict[str, Any]:
 
 
 def gap_preview(svc: ReviewService, video_id: str, start: int, end: int, frame: int) -> Any:
-    """A preview of (a window of at most :data:`GAP_WINDOW` frames of) a gap, cut on demand like a clip's."""
+    """A preview of (a window of at most :data:`GAP_WINDOW` frames of) a gap, cut on demand like a clip's.
+
+    ``start``-``end`` must lie in one gap of the video as it is now (``locate`` gives it):
+    frames clips cover have their clips' previews, and a range that is no gap is refused
+    before any work (it would cost seconds and megabytes for anyone asking)."""
+    st = svc.state()
+    clips = st.by_video.get(video_id, [])
+    frames = svc._video_frames(video_id)
+    if not clips and frames is None:
+        raise ConfigError(f"no video {video_id!r} in this dataset (add-videos registers one)")
+    gaps = clip_gaps([(r["start_frame"], r["end_frame"]) for r in clips], frames, video_id)
+    if not (start < end and any(g.start <= start and end <= g.end for g in gaps)):
+        raise ConfigError(
+            f"frames {start}-{end} of video {video_id} are not a gap (clips cover some of them): "
+            "only a gap has a gap preview; open the clip there instead"
+        )
     lo = max(start, min(frame, end) - GAP_WINDOW // 2)
     hi = min(end, lo + GAP_WINDOW)
     row = {"clip_id": f"{video_id}.gap", "video_id": video_id, "start_frame": lo, "end_frame": hi, "clip_path": None}
@@ -196,8 +211,11 @@ def routes(
     base: Callable[[dict], int],
     as_int: Callable[[Any, str], int | None],
     as_str: Callable[[Any, str], str | None],
+    *,
+    previews: Any = None,
 ) -> list[Any]:
-    """The routes of these operations (``endpoint``, ``base`` … are the server's request helpers)."""
+    """The routes of these operations (``endpoint``, ``base`` … are the server's request helpers;
+    ``previews``: the gate gap previews are made through, as clips' are)."""
 
     def need_int(body: dict, key: str) -> int:
         v = as_int(body.get(key), key)
@@ -249,7 +267,7 @@ def routes(
         Route("/api/vocabulary", endpoint(r_vocab), name="vocabulary"),
         Route("/api/video/{video_id}/locate", endpoint(r_locate), name="video.locate"),
         Route("/api/clip/{clip_id}/model", endpoint(r_model), name="clip.model"),
-        Route("/api/video/{video_id}/gap-preview", endpoint(r_gap_preview), name="video.gap-preview"),
+        Route("/api/video/{video_id}/gap-preview", endpoint(r_gap_preview, gate=previews), name="video.gap-preview"),
         Route("/api/video/{video_id}/create", endpoint(r_create, svc), methods=["POST"], name="video.create"),
         Route("/api/clip/{clip_id}/split", endpoint(r_split, svc), methods=["POST"], name="clip.split"),
         Route("/api/clip/{clip_id}/merge-next", endpoint(r_merge, svc), methods=["POST"], name="clip.merge-next"),

@@ -11,7 +11,9 @@ The app around them (host checks, authentication, the permission check) is :mod:
 from __future__ import annotations
 
 import json
+import threading
 import time
+from collections import Counter
 from contextlib import nullcontext
 from importlib import resources
 from pathlib import Path
@@ -96,12 +98,37 @@ def preview_workers() -> int:
     return max(1, min(4, usable_cores() // 2))
 
 
-def endpoint(fn: Callable[..., Any], svc: ReviewService | None = None, limiter: Any = None) -> Callable[[Request], Any]:
+class PreviewGate:
+    """Previews (a clip's, a gap's) are made in threads of their own bounded pool, never in the
+    pool the other API calls use, and each person has at most ``per_user`` of them in the
+    making at once: one more is answered 429 at once (a page asks for one at a time; a
+    script asking for many waits its turn instead of filling the disk and the cores)."""
+
+    def __init__(self, workers: int, per_user: int = 2):
+        self.limiter = anyio.CapacityLimiter(workers)
+        self.per_user = per_user
+        self._busy: Counter[str] = Counter()
+        self._lock = threading.Lock()
+
+    def take(self, who: str) -> bool:
+        with self._lock:
+            if self._busy[who] >= self.per_user:
+                return False
+            self._busy[who] += 1
+            return True
+
+    def release(self, who: str) -> None:
+        with self._lock:
+            self._busy[who] -= 1
+
+
+def endpoint(
+    fn: Callable[..., Any], svc: ReviewService | None = None, gate: PreviewGate | None = None
+) -> Callable[[Request], Any]:
     """Wrap a handler ``fn(request, body)``: JSON in and out, the project's errors as JSON with
     their status (:func:`error_response`), its time, and run as the request's principal.
-    ``svc`` (writes): a stale edit's answer lists the conflicting fields. ``limiter`` (an
-    ``anyio.CapacityLimiter``): the handler runs in threads of its own bounded pool
-    (previews), not in the pool the other API calls use."""
+    ``svc`` (writes): a stale edit's answer lists the conflicting fields. ``gate``
+    (previews): the handler runs in the gate's pool, within the person's share."""
 
     async def run(request: Request) -> Response:
         body: dict[str, Any] = {}
@@ -117,11 +144,17 @@ def endpoint(fn: Callable[..., Any], svc: ReviewService | None = None, limiter: 
                 return json_response({"error": "request body must be a JSON object"}, 400)
         t0 = time.perf_counter()
         principal = request.scope.get(PRINCIPAL_KEY)
+        who = principal.actor if isinstance(principal, Principal) else ""
+        if gate is not None and not gate.take(who):
+            return json_response(
+                {"error": f"{gate.per_user} previews are being made for you already; ask again when they are done"},
+                429,
+            )
         # no principal: an app built without authentication (some tests): the service's own actor
         with acting(principal) if isinstance(principal, Principal) else nullcontext():
             try:
-                if limiter is not None:
-                    out = await anyio.to_thread.run_sync(fn, request, body, limiter=limiter)
+                if gate is not None:
+                    out = await anyio.to_thread.run_sync(fn, request, body, limiter=gate.limiter)
                 else:
                     out = await run_in_threadpool(fn, request, body)
             except V2CError as e:
@@ -129,6 +162,9 @@ def endpoint(fn: Callable[..., Any], svc: ReviewService | None = None, limiter: 
                 return await run_in_threadpool(error_response, e, conflicts)
             except (TypeError, ValueError, KeyError) as e:  # a malformed field from the page
                 return json_response({"error": f"bad request: {e}"}, 400)
+            finally:
+                if gate is not None:
+                    gate.release(who)
         return out if isinstance(out, Response) else json_response(out, timing=time.perf_counter() - t0)
 
     return run
@@ -251,14 +287,14 @@ def page_routes(svc: ReviewService) -> list[Any]:
             return json_response({"error": "no such preview"}, 404)
         return FileResponse(p, media_type="video/webm", headers={"cache-control": "private, max-age=3600"})
 
-    previews = anyio.CapacityLimiter(preview_workers())  # previews wait for each other, never the API
+    previews = PreviewGate(preview_workers())  # previews wait for each other, never the API
     R = Route
     return [
         R("/", endpoint(index), name="page"),
         R("/api/session", endpoint(session), name="session"),
         R("/api/queue", endpoint(queue), name="queue"),
         R("/api/clip/{clip_id}", endpoint(clip), name="clip"),
-        R("/api/preview/{clip_id}", endpoint(preview, limiter=previews), name="clip.preview"),
+        R("/api/preview/{clip_id}", endpoint(preview, gate=previews), name="clip.preview"),
         R("/api/clip/{clip_id}/history", endpoint(history), name="clip.history"),
         R("/api/clip/{clip_id}/edit", endpoint(edit, svc), methods=["POST"], name="clip.edit"),
         R("/api/clip/{clip_id}/review", endpoint(review, svc), methods=["POST"], name="clip.review"),
@@ -267,7 +303,7 @@ def page_routes(svc: ReviewService) -> list[Any]:
         R("/api/implied-action", endpoint(implied), methods=["POST"], name="implied-action"),
         R("/api/prefetch", endpoint(prefetch), methods=["POST"], name="prefetch"),
         R("/media/{path:path}", endpoint(media), name="media"),
-        *restructure_routes(svc, endpoint, _base, _int_or_none, _str_or_none),
+        *restructure_routes(svc, endpoint, _base, _int_or_none, _str_or_none, previews=previews),
         Mount("/static", app=StaticFiles(directory=static_dir()), name="static"),
     ]
 

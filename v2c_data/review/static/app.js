@@ -582,7 +582,7 @@ function review(status) {
 }
 
 function saveComment() {
-  if (!S.view) return null;
+  if (!S.view || S.view.gap) return null;  // a gap has no clip to comment on
   const comment = $("comment").value;
   return enqueueWrite(S.view.clip.clip_id, (r) => `comment saved → version ${r.version}`,
                       { path: "comment", body: () => ({ comment }) });
@@ -682,8 +682,14 @@ async function loadHistory() {
     ol.append(li);
   }
   const u = $("btn-undo");
-  u.disabled = !h.last_batch;
-  u.title = h.last_batch ? `undo batch ${h.last_batch} (${h.undo.command}) of this clip` : (h.undo ? h.undo.why : "nothing to undo");
+  // the team server lets people undo only their own batches (admins: anyone's): say so here
+  const lastBy = [...new Set(h.events.filter((e) => e.batch_id === h.last_batch).map((e) => e.actor))].sort();
+  const theirs = Boolean(h.last_batch && S.session.team && !can("undo_any")
+                         && !(lastBy.length === 1 && lastBy[0] === S.session.user));
+  u.disabled = !h.last_batch || theirs;
+  u.title = theirs ? `the last change of this clip was made by ${lastBy.join(", ")}; you can undo only your own changes`
+    : h.last_batch ? `undo batch ${h.last_batch} (${h.undo.command}) of this clip` : (h.undo ? h.undo.why : "nothing to undo");
+  document.body.dataset.undoBy = lastBy.join(",");
   S.undo = h.undo;
 }
 
@@ -878,7 +884,7 @@ function onKey(e) {
     case "e": case "E": case "Enter": $("command").focus(); $("command").select(); return done();
     case "o": case "O": $("action-override").focus(); return done();
     case "w": case "W": $("why").focus(); return done();
-    case "c": case "C": $("comment").focus(); return done();
+    case "c": case "C": if (!S.view.gap) $("comment").focus(); return done();
     case "u": case "U": if (!S.view.gap) undoLast(); return done();
     case "f": case "F": $("queue-status").focus(); return done();
     case "?": $("overlay").hidden = false; return done();
@@ -1061,8 +1067,20 @@ async function showTeam() {
   } catch (e) { showError(`team progress: ${e.message}`); }
 }
 
+// An address typed into the open page (#clip=ID, #video=V&frame=F, #q=SPEC) goes there; the
+// page's own position updates use replaceState, which fires no hashchange.
+async function goToHash() {
+  const h = new URLSearchParams(location.hash.slice(1));
+  let first = null;
+  if (h.has("q") && h.get("q") !== S.queue.spec) first = await loadQueue(h.get("q"), h.get("clip"));
+  if (h.has("video")) await openAt(h.get("video"), Number(h.get("frame") || 0));
+  else if (h.has("clip") && (!S.view || S.view.clip.clip_id !== h.get("clip"))) await openClip(h.get("clip"));
+  else if (first !== null) await openItem(first);
+}
+
 async function main() {
   wireFields();
+  window.addEventListener("hashchange", () => { goToHash().catch((e) => showError(e.message)); });
   watchFrames();
   document.addEventListener("keydown", onKey);
   try {
