@@ -191,8 +191,10 @@ def evict_previews(ds_root: Path, *, budget: int | None = None, keep: set[Path] 
     ...     f.parent.mkdir(parents=True, exist_ok=True)
     ...     _ = f.write_bytes(b"x" * 1000)
     ...     os.utime(f, (i, i))
-    >>> [p.name[:7] for p in evict_previews(d, budget=2500)]
-    ['0000000', '0000001']
+    >>> [p.name[:7] for p in evict_previews(d, budget=2500)]  # 3000 bytes: down to 80% (2000)
+    ['0000000']
+    >>> [p.name[:7] for p in evict_previews(d, budget=1500)]  # 2000 bytes: down to 1200
+    ['0000001']
     """
     budget = preview_budget() if budget is None else budget
     root = Path(ds_root) / PREVIEW_DIR
