@@ -161,7 +161,7 @@ def _review_proposals(k: Keys, truth: list) -> None:
                 k.press("Enter")
                 k.press("Escape")  # out of the command field, back to the player's keys
             _settle(pg)
-        if pg.evaluate("neighbour(1)") is None:
+        if pg.evaluate("v2c.neighbour(1)") is None:
             break
         k.press("Tab")
         _view(pg, f"v.clip.clip_id !== {cid!r} && v.clip.clip_id !== null")
@@ -183,7 +183,7 @@ def _session(browser, ds: Path, truth: list, proposals: bool) -> dict[str, float
         t0 = time.perf_counter()
         if proposals:
             _review_proposals(k, truth)
-            pg.evaluate("() => openAt('long_take', 0)")  # back to the start (a person scrolls there)
+            pg.evaluate("() => v2c.openAt('long_take', 0)")  # back to the start (a person scrolls there)
             k.n += 1
             _view(pg, "true")
         _create_rest(k, truth)

@@ -449,7 +449,7 @@ def test_detail_timeline_shows_the_same_gaps_and_overlaps_as_the_clips(browser, 
         f"() => window.__v2c.preview !== null && window.__v2c.view.clip.clip_id === '{cid}'", timeout=20000
     )
     got = pg.evaluate("""() => { const S = window.__v2c, a = S.preview.frames[0], b = S.preview.frames.at(-1) + 1;
-        const runs = (x, y) => coverage(S.view.neighbours, x, y);
+        const runs = (x, y) => v2c.coverage(S.view.neighbours, x, y);
         return { a, b, detail: runs(a, b), whole: runs(0, S.view.video.frames), clips: S.view.neighbours }; }""")
     a, b = got["a"], got["b"]
     first = next(c for c in got["clips"] if c["clip_id"].endswith("_1"))

@@ -59,7 +59,7 @@ def page_at(browser, server, hash_: str):  # noqa: F811
 
 
 def goto_frame(pg, f: int) -> None:
-    pg.evaluate("(f) => seekIndex(nearestIndex(f))", f)
+    pg.evaluate("(f) => v2c.seekIndex(v2c.nearestIndex(f))", f)
     wait_frame(pg, f)
 
 
@@ -100,7 +100,7 @@ def test_hash_create_split_merge_delete_undo(browser, server, create_ds):  # noq
     pg.keyboard.press("G")  # the next gap: the rest of the video after the new clip
     pg.wait_for_function("() => window.__v2c.view.gap === true && window.__v2c.view.clip.start_frame === 30")
     check_frame(pg, 30)
-    pg.evaluate("(id) => openClip(id)", f"{NEW}_1")
+    pg.evaluate("(id) => v2c.openClip(id)", f"{NEW}_1")
     pg.wait_for_function("(id) => window.__v2c.view.clip.clip_id === id && window.__v2c.preview", arg=f"{NEW}_1")
     goto_frame(pg, 20)
     pg.keyboard.press("S")
@@ -288,11 +288,11 @@ def test_a_gap_has_no_clip_buttons_and_the_implied_line_follows_the_typing(brows
     assert rec and rec[-1][0] == "righthand take cup"
     stale = [r for r in rec if r[0].strip() and ("empty command" in r[2] or r[1] == "—")]
     assert not stale, stale[:3]  # never the empty field's answer while the field holds text
-    want = pg.evaluate("() => api('POST', '/api/implied-action', {command: 'righthand take cup'})")
+    want = pg.evaluate("() => v2c.api('POST', '/api/implied-action', {command: 'righthand take cup'})")
     assert pg.text_content("#implied") == want["action"] == "take"
     pg.screenshot(path=str(tmp_path / "gap-typing.png"))
     pg.keyboard.press("Escape")
-    pg.evaluate("() => openClip('P04_cam01_P04_coffee_1')")
+    pg.evaluate("() => v2c.openClip('P04_cam01_P04_coffee_1')")
     pg.wait_for_function("() => window.__v2c.view && window.__v2c.view.clip.clip_id === 'P04_cam01_P04_coffee_1'")
     assert pg.is_visible("#btn-accept") and pg.is_enabled("#btn-accept") and pg.is_visible("#btn-undo")
     assert not pg.errors

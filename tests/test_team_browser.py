@@ -128,7 +128,7 @@ def test_annotator_and_reviewer_in_two_browsers(browser, server, team_ds):
     assert "annotators may not do this: only reviewers and admins accept" in text(ann, "#t-save")
     status = ann.evaluate(
         """async () => {
-        try { await api("POST", "/api/clip/%s/review", {status: "accepted", base_version: 1e6}); return 200; }
+        try { await v2c.api("POST", "/api/clip/%s/review", {status: "accepted", base_version: 1e6}); return 200; }
         catch (e) { return e.status; } }"""
         % CLIP
     )
@@ -173,8 +173,10 @@ def test_unassigned_clip_throttled_form_and_a_comment_with_markup(browser, serve
     refused = una.evaluate("() => document.body.dataset.refused").split(",")
     assert {"edit", "split", "merge", "delete", "review"} <= set(refused)  # the clip view said so
     assert not una.is_visible("#btn-undo") and not una.is_visible("#btn-accept")  # nothing of hers to undo here
-    # a reviewer's comment with markup reaches the annotator's open page as text; una is
-    # still in the command field, so the page waits until she leaves it
+    # a reviewer's comment with markup reaches the annotator's open page as text; una is back
+    # in the command field (Enter left it), so the page waits until she leaves it
+    assert una.evaluate("() => document.activeElement.id") != "command"
+    una.keyboard.press("e")
     rev.keyboard.press("c")
     rev.keyboard.type(PAYLOAD)
     rev.keyboard.press("Enter")
@@ -246,7 +248,7 @@ def at_gap(browser, base: str, name: str, frame: int):
 
 
 def show_frame(pg, f: int) -> None:
-    pg.evaluate("(f) => seekIndex(nearestIndex(f))", f)
+    pg.evaluate("(f) => v2c.seekIndex(v2c.nearestIndex(f))", f)
     pg.wait_for_function(
         "(n) => document.getElementById('frame-no').dataset.frame === n && !document.getElementById('video').seeking",
         arg=str(f),
