@@ -85,6 +85,7 @@ export function startCreate(note = "") {
   if (m.start === null) m.start = g.start_frame;
   if (m.end === null) m.end = g.end_frame;
   document.body.dataset.mark = `${m.start}-${m.end}`;
+  renderSelected();  // the transport line shows the edge the gap gave, as the status line does
   drawTimelines();
   $("command").value = "";
   $("command").focus();

@@ -20,35 +20,43 @@ export function whyNot(perm) {
 }
 
 // Keys of actions the user may not take here say why instead of sending a write the server refuses.
-export const KEY_PERMS = { a: "review", r: "review", c: "comment", n: "create", s: "split", m: "merge", delete: "delete",
-                    u: "undo" };
-export const KEY_ROW_PERMS = { "A / R": "review", "C": "comment", "[ / ] on a gap": "create", "N": "create", "S": "split",
-                        "M": "merge", "Delete": "delete" };
+// Keys (and the help rows, and the controls marked data-route) name the route they call; its
+// permission is the server's one permission table (/api/session's routes), never a copy here.
+export const KEY_ROUTES = { a: "clip.review", r: "clip.review", c: "clip.comment", n: "video.create", s: "clip.split",
+                            m: "clip.merge-next", delete: "clip.delete", u: "clip.undo" };
+export const KEY_ROW_ROUTES = { "A / R": "clip.review", "C": "clip.comment", "[ / ] on a gap": "video.create",
+                                "N": "video.create", "S": "clip.split", "M": "clip.merge-next", "Delete": "clip.delete" };
+
+export function permOf(route) {
+  const r = S.session && S.session.routes && S.session.routes[route];
+  return r ? r.permission : null;
+}
 
 export function refusedKey(k, alt) {
   if (!S.session || !S.session.team || !S.view) return false;
   const boundary = k === "[" || k === "]" || (alt && (k === "ArrowLeft" || k === "ArrowRight"));
-  const perm = boundary ? (S.view.gap ? (alt ? null : "create") : "edit") : KEY_PERMS[k.toLowerCase()];
+  const route = boundary ? (S.view.gap ? (alt ? null : "video.create") : "clip.edit") : KEY_ROUTES[k.toLowerCase()];
+  const perm = route ? permOf(route) : null;
   if (!perm || canHere(perm)) return false;
   setSave(`not done: ${whyNot(perm)}`);
   document.body.dataset.refusedKey = `${k}:${perm}`;
   return true;
 }
 
-// The clip's own refusals hide the controls marked data-perm (the role's are hidden for good).
+// The clip's own refusals hide the controls marked data-route (the role's are hidden for good).
 export function applyClipRole() {
   if (!S.session || !S.session.team) return;
-  for (const el of document.querySelectorAll("[data-perm]")) el.hidden = !canHere(el.dataset.perm);
+  for (const el of document.querySelectorAll("[data-route]")) el.hidden = !canHere(permOf(el.dataset.route));
   document.body.dataset.refused = Object.keys((S.view && S.view.refused) || {}).sort().join(",");
 }
 
 export function applyRole(sess) {
   $("actor").textContent = `${sess.user} (${sess.role})`;
   document.body.dataset.role = sess.role;
-  for (const el of document.querySelectorAll("[data-perm]")) el.hidden = !can(el.dataset.perm);
+  for (const el of document.querySelectorAll("[data-route]")) el.hidden = !can(permOf(el.dataset.route));
   for (const tr of $("keys").rows) {
-    const perm = KEY_ROW_PERMS[tr.cells[0].textContent];
-    if (perm && !can(perm)) tr.hidden = true;
+    const route = KEY_ROW_ROUTES[tr.cells[0].textContent];
+    if (route && !can(permOf(route))) tr.hidden = true;
   }
   for (const id of ["command", "comment", "why"]) $(id).addEventListener("blur", () => setTimeout(catchUpLive, 0));
   if (can("assign")) {
