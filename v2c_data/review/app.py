@@ -18,7 +18,8 @@ order:
 
 Every answer carries the security headers (:func:`.security.security_headers`). The
 service's background work (coalesced snapshot writes, the warm-up) starts in the app's
-lifespan and the service closes when it ends.
+lifespan; when it ends the strategy's work stops (the team's live streams end, so the pages
+reconnect) and the service closes.
 
 >>> from v2c_data.examples import example_dataset
 >>> from starlette.testclient import TestClient
@@ -86,6 +87,10 @@ class Auth(Protocol):
         """None when ``principal`` may use the route named ``route``, else the reason for a 403."""
         ...
 
+    async def shutdown(self) -> None:
+        """Stop the strategy's background work (the team's live feed) as the app stops."""
+        ...
+
 
 class TokenAuth:
     """The local page's authentication: one random token per run, carried once in the printed
@@ -127,6 +132,9 @@ class TokenAuth:
 
     async def authorize(self, route: str, params: dict[str, str], principal: Principal) -> str | None:
         return None if route in ROUTES else f"route {route!r} has no entry in the permission table"
+
+    async def shutdown(self) -> None:
+        return None
 
 
 def route_of(routes: list[BaseRoute], scope: dict) -> tuple[str | None, dict[str, str]]:
@@ -223,6 +231,7 @@ def create_app(
         try:
             yield
         finally:
+            await auth.shutdown()
             await run_in_threadpool(svc.close)
 
     router = Starlette(routes=[*page_routes(svc), *auth.routes(svc)], lifespan=lifespan)

@@ -110,6 +110,9 @@ class SessionAuth:
             check_request, svc.db, principal.session, route, params, svc.video_of, svc.next_of
         )
 
+    async def shutdown(self) -> None:
+        await self.feed.close()
+
     # -- cookies ---------------------------------------------------------------------------
     def cookie_name(self, request: Request) -> str:
         return f"__Host-{self.cookie}" if _https(request) else self.cookie

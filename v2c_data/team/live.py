@@ -71,6 +71,17 @@ class LiveFeed:
     def unsubscribe(self, q: asyncio.Queue) -> None:
         self._queues.discard(q)
 
+    async def close(self) -> None:
+        """End every stream still open and stop the poller: the app's lifespan calls this as the
+        server stops (a page reconnects by itself, EventSource's ``retry``)."""
+        for q in list(self._queues):
+            if q.full():
+                q.get_nowait()
+            q.put_nowait(None)
+        self._queues.clear()
+        if self._task is not None and not self._task.done():
+            self._task.cancel()
+
     async def _poll(self) -> None:
         self.version = await run_in_threadpool(an.current_version, self.svc.ds)
         while self._queues:
@@ -131,6 +142,8 @@ async def stream(
                     await send({"type": "http.response.body", "body": b": keep-alive\n\n", "more_body": True})
                     quiet = 0.0
                 continue
+            if m is None:  # the server is stopping (:meth:`LiveFeed.close`): the page reconnects
+                break
             if video is None or video in m["videos"]:
                 await _event(send, "change", m)
         if not gone.done():
