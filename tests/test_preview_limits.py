@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import time
 
+import anyio
+
 from starlette.testclient import TestClient
 
 from review_helpers import make_review_dataset
@@ -54,8 +56,21 @@ def test_previews_past_the_budget_evict_the_least_recently_used(tmp_path, monkey
 
 
 def test_each_person_has_a_bounded_share_of_the_preview_pool():
-    gate = PreviewGate(workers=2, per_user=2)
-    assert gate.take("ann") and gate.take("ann") and not gate.take("ann")
-    assert gate.take("bob")  # another person is not held up by ann's
-    gate.release("ann")
-    assert gate.take("ann")
+    """Two of ann's previews in the making: her third waits, bob's goes ahead at once."""
+    gate = PreviewGate(workers=4, per_user=2)
+    order: list[str] = []
+
+    async def build(who: str, seconds: float) -> None:
+        async with gate.share(who):
+            order.append(f"{who} starts")
+            await anyio.sleep(seconds)
+
+    async def main() -> None:
+        async with anyio.create_task_group() as tg:
+            for _ in range(3):
+                tg.start_soon(build, "ann", 0.2)
+            await anyio.sleep(0.05)
+            tg.start_soon(build, "bob", 0.0)
+
+    anyio.run(main)
+    assert order[:3] == ["ann starts", "ann starts", "bob starts"] and order[3] == "ann starts"

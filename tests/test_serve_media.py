@@ -112,7 +112,7 @@ def test_a_page_on_another_origin_plays_and_seeks_the_media(exported, tmp_path):
         assert r.status_code == 206 and len(r.content) == 100 and r.headers["content-range"].startswith("bytes 0-99/")
         assert r.headers["access-control-allow-origin"] == f"http://127.0.0.1:{page_port}"
         assert "access-control-allow-origin" not in httpx.get(url, headers={"origin": "http://evil.example"}).headers
-        assert httpx.get(url, headers={"host": "evil.example"}).status_code == 400
+        assert httpx.get(url, headers={"host": "evil.example"}).status_code == 403
         assert httpx.get(f"{prefix}/../../etc/passwd").status_code == 404
         # the page: plays, seeks to frame 37, and the canvas readback shows frame 37
         frame = 37
@@ -153,3 +153,17 @@ def _page_at(page_root: Path, port: int, src: str, frame: int, fps: float):
         srv.shutdown()
         srv.server_close()
     return port, title, data
+
+
+def test_an_ipv6_media_server_still_checks_the_host(tmp_path):
+    """``serve-media --host ::1`` used to let every Host through (the check could not parse IPv6)."""
+    from starlette.testclient import TestClient
+
+    from v2c_data.review.media_server import media_app
+    from v2c_data.review.server import listen_address
+
+    (tmp_path / "a.webm").write_bytes(b"x" * 10)
+    app = media_app(tmp_path, ["http://localhost:8080"], hosts=listen_address("::1").host_headers(8081))
+    c = TestClient(app, base_url="http://[::1]:8081")
+    assert c.get("/a.webm").status_code == 200
+    assert c.get("/a.webm", headers={"host": "evil.example:8081"}).status_code == 403

@@ -25,11 +25,11 @@ from typing import Callable, Iterable, Sequence
 from starlette.applications import Starlette
 from starlette.middleware import Middleware
 from starlette.middleware.cors import CORSMiddleware
-from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.routing import Mount
 from starlette.staticfiles import StaticFiles
 
 from ..errors import ConfigError
+from .security import HostGuard
 
 #: Label Studio's own address when started with ``label-studio start`` (its default port)
 DEFAULT_ORIGINS = ("http://localhost:8080", "http://127.0.0.1:8080")
@@ -52,14 +52,15 @@ def check_origin(origin: str) -> str:
 
 def media_app(root: str | os.PathLike, origins: Sequence[str], *, hosts: Iterable[str]) -> Starlette:
     """The app: files under ``root`` (GET/HEAD, Range answered), CORS for ``origins``, Host checked
-    against ``hosts`` (a DNS-rebinding page cannot read the files through another name)."""
+    against ``hosts`` (the Host header values, port included: a DNS-rebinding page cannot
+    read the files through another name)."""
     root = Path(root)
     if not root.is_dir():
         raise ConfigError(f"{root}: no such folder (give the --out folder of an export)")
     return Starlette(
         routes=[Mount("/", StaticFiles(directory=root), name="media")],
         middleware=[
-            Middleware(TrustedHostMiddleware, allowed_hosts=sorted(hosts)),
+            Middleware(HostGuard, hosts=set(hosts)),
             Middleware(
                 CORSMiddleware,
                 allow_origins=[check_origin(o) for o in origins],
@@ -87,9 +88,7 @@ def serve_media(
     where = listen_address(host)  # a wildcard (every interface) is refused, as for review
     sock = bind(where.address, port)
     real_port = sock.getsockname()[1]
-    names = {"127.0.0.1", "localhost", where.address, where.host.strip("[]")}
-    shown = f"[{where.address}]" if ":" in where.address else where.address
-    app = media_app(root, origins, hosts=names if ":" not in where.address else {"*"})
+    app = media_app(root, origins, hosts=where.host_headers(real_port))  # the review page's Host rule, IPv6 too
     server = uvicorn.Server(
         uvicorn.Config(
             app,
@@ -99,7 +98,7 @@ def serve_media(
             lifespan="off",
         )
     )
-    (on_ready or (lambda u: print(u, flush=True)))(f"http://{shown}:{real_port}")
+    (on_ready or (lambda u: print(u, flush=True)))(f"http://{where.shown}:{real_port}")
     try:
         server.run(sockets=[sock])
     finally:

@@ -11,9 +11,7 @@ The app around them (host checks, authentication, the permission check) is :mod:
 from __future__ import annotations
 
 import json
-import threading
 import time
-from collections import Counter
 from contextlib import nullcontext
 from importlib import resources
 from pathlib import Path
@@ -101,25 +99,19 @@ def preview_workers() -> int:
 class PreviewGate:
     """Previews (a clip's, a gap's) are made in threads of their own bounded pool, never in the
     pool the other API calls use, and each person has at most ``per_user`` of them in the
-    making at once: one more is answered 429 at once (a page asks for one at a time; a
-    script asking for many waits its turn instead of filling the disk and the cores)."""
+    making at once: more wait their turn (a page asks for one at a time; a script asking for
+    many cannot take the whole pool from the others)."""
 
     def __init__(self, workers: int, per_user: int = 2):
         self.limiter = anyio.CapacityLimiter(workers)
         self.per_user = per_user
-        self._busy: Counter[str] = Counter()
-        self._lock = threading.Lock()
+        self._shares: dict[str, anyio.Semaphore] = {}  # used from the event loop only
 
-    def take(self, who: str) -> bool:
-        with self._lock:
-            if self._busy[who] >= self.per_user:
-                return False
-            self._busy[who] += 1
-            return True
-
-    def release(self, who: str) -> None:
-        with self._lock:
-            self._busy[who] -= 1
+    def share(self, who: str) -> anyio.Semaphore:
+        """``who``'s share of the pool (made on first use)."""
+        if who not in self._shares:
+            self._shares[who] = anyio.Semaphore(self.per_user)
+        return self._shares[who]
 
 
 def endpoint(
@@ -145,16 +137,12 @@ def endpoint(
         t0 = time.perf_counter()
         principal = request.scope.get(PRINCIPAL_KEY)
         who = principal.actor if isinstance(principal, Principal) else ""
-        if gate is not None and not gate.take(who):
-            return json_response(
-                {"error": f"{gate.per_user} previews are being made for you already; ask again when they are done"},
-                429,
-            )
         # no principal: an app built without authentication (some tests): the service's own actor
         with acting(principal) if isinstance(principal, Principal) else nullcontext():
             try:
                 if gate is not None:
-                    out = await anyio.to_thread.run_sync(fn, request, body, limiter=gate.limiter)
+                    async with gate.share(who):
+                        out = await anyio.to_thread.run_sync(fn, request, body, limiter=gate.limiter)
                 else:
                     out = await run_in_threadpool(fn, request, body)
             except V2CError as e:
@@ -162,9 +150,6 @@ def endpoint(
                 return await run_in_threadpool(error_response, e, conflicts)
             except (TypeError, ValueError, KeyError) as e:  # a malformed field from the page
                 return json_response({"error": f"bad request: {e}"}, 400)
-            finally:
-                if gate is not None:
-                    gate.release(who)
         return out if isinstance(out, Response) else json_response(out, timing=time.perf_counter() - t0)
 
     return run

@@ -86,6 +86,14 @@ def transport_refusal(
     host = headers.get("host", "").lower()
     if host not in hosts:
         return 403, "foreign Host header"
+    return origin_refusal(method, headers, host=host, https=https)
+
+
+def origin_refusal(
+    method: str, headers: Mapping[str, str], *, host: str, https: bool = False
+) -> tuple[int, str] | None:
+    """The Origin and same-site half of :func:`transport_refusal` (``host``: the request's,
+    already checked)."""
     origin = headers.get("origin")
     if origin is not None:
         u = urlsplit(origin)
@@ -98,6 +106,35 @@ def transport_refusal(
         if origin is None and site != "same-origin":
             return 403, "state-changing request without Origin"
     return None
+
+
+class HostGuard:
+    """ASGI middleware: a request whose Host header is not one of ``hosts`` (with the port,
+    as :func:`allowed_hosts` gives them; IPv6 in brackets) gets 403, nothing else is checked.
+    For ``serve-media``, whose files another tool's page (a foreign Origin) loads."""
+
+    def __init__(self, app: object, hosts: set[str]):
+        self.app = app
+        self.hosts = {h.lower() for h in hosts}
+
+    async def __call__(self, scope: dict, receive: object, send: object) -> None:
+        if scope["type"] == "http":
+            host = next((v.decode("latin-1").lower() for k, v in scope["headers"] if k == b"host"), "")
+            if host not in self.hosts:
+                body = b'{"error": "foreign Host header"}'
+                await send(  # type: ignore[operator]
+                    {
+                        "type": "http.response.start",
+                        "status": 403,
+                        "headers": [
+                            (b"content-type", b"application/json"),
+                            (b"content-length", str(len(body)).encode()),
+                        ],
+                    }
+                )
+                await send({"type": "http.response.body", "body": body})  # type: ignore[operator]
+                return
+        await self.app(scope, receive, send)  # type: ignore[operator]
 
 
 def security_headers(*, https: bool = False, referrer: bytes = b"no-referrer") -> list[tuple[bytes, bytes]]:
@@ -155,6 +192,8 @@ def login_location(path: str, query: str) -> str:
 
 __all__ = [
     "transport_refusal",
+    "origin_refusal",
+    "HostGuard",
     "security_headers",
     "cookie_header",
     "token_ok",

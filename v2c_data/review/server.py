@@ -35,6 +35,25 @@ class ListenAddress:
     loopback: bool
     wildcard: bool = False  # every interface (only with ``allow_wildcard``)
 
+    @property
+    def shown(self) -> str:
+        """The address as a URL's host: IPv6 in brackets, a wildcard as 127.0.0.1 (this machine).
+
+        >>> listen_address("::1").shown, listen_address("0", allow_wildcard=True).shown
+        ('[::1]', '127.0.0.1')
+        """
+        if self.wildcard:
+            return "127.0.0.1"
+        return f"[{self.address}]" if ":" in self.address else self.address
+
+    def host_headers(self, port: int) -> set[str]:
+        """The Host header values a server listening here on ``port`` answers to: the loopback
+        names, and the address and name it was given (a wildcard: loopback only; its public
+        names come from ``serve --public-url``)."""
+        if self.wildcard:
+            return allowed_hosts("127.0.0.1", port)
+        return allowed_hosts(self.address, port) | allowed_hosts(self.host.strip().strip("[]"), port)
+
 
 def listen_address(host: str, *, allow_wildcard: bool = False) -> ListenAddress:
     """Resolve ``host`` first, then decide: loopback is fine, a wildcard (every interface,
@@ -112,11 +131,9 @@ def serve(
     sock = bind(where.address, port)
     real_port = sock.getsockname()[1]
     token = token or new_token()
-    hosts = allowed_hosts(where.address, real_port) | allowed_hosts(where.host.strip("[]"), real_port)
-    shown = f"[{where.address}]" if ":" in where.address else where.address
-    url = f"http://{shown}:{real_port}/?token={token}"
+    url = f"http://{where.shown}:{real_port}/?token={token}"
     auth = TokenAuth(token, actor=svc.actor, cookie=f"{COOKIE}_{real_port}")
-    app = create_app(svc, auth, hosts=hosts, on_ready=lambda: (on_ready or _print_url)(url))
+    app = create_app(svc, auth, hosts=where.host_headers(real_port), on_ready=lambda: (on_ready or _print_url)(url))
     run_server(app, sock)
 
 

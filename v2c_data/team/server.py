@@ -17,7 +17,6 @@ from typing import Any, Callable
 from urllib.parse import urlsplit
 
 from ..errors import ConfigError
-from ..review.security import allowed_hosts
 from ..review.app import create_app
 from ..review.server import ListenAddress, bind, listen_address, run_server
 from .auth import COOKIE, SessionAuth
@@ -108,14 +107,9 @@ def serve_team(svc: TeamService, opts: ServeOptions, *, on_ready: Callable[[str]
         print(f"warning: {TEST_ENV}=1: passwords are hashed with test-only weak parameters", file=sys.stderr)
     sock = bind(where.address, opts.port)
     port = sock.getsockname()[1]
-    hosts = public_hosts(opts.public_urls) | (
-        allowed_hosts("127.0.0.1", port)
-        if where.wildcard
-        else allowed_hosts(where.address, port) | allowed_hosts(where.host.strip("[]"), port)
-    )
+    hosts = public_hosts(opts.public_urls) | where.host_headers(port)
     scheme = "https" if opts.tls_cert else "http"
-    shown = "127.0.0.1" if where.wildcard else (f"[{where.address}]" if ":" in where.address else where.address)
-    url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{shown}:{port}/login"
+    url = opts.public_urls[0].rstrip("/") + "/login" if opts.public_urls else f"{scheme}://{where.shown}:{port}/login"
     say = on_ready or (lambda u: print(u, flush=True))
     app = build_app(svc, hosts=hosts, idle=opts.idle, cookie=f"{COOKIE}_{port}", on_ready=lambda: say(url))
     run_server(
