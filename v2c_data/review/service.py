@@ -32,6 +32,7 @@ from ..actions.tag import CACHE_FILE, GARBAGE, actions_for_commands
 from ..actions.taggers import Tagger, get_tagger
 from ..actions.verbs import extract_verbs, normalize_command
 from ..dataset import Dataset
+from ..fsutil import pop_process_lock_wait, push_process_lock_wait
 from ..journal.commit import coalesce_snapshot_writes, flush_coalesced
 from ..errors import ClipNotFound, ConfigError, V2CError
 from . import permissions
@@ -60,6 +61,10 @@ SHOWN_FIELDS = ("start_frame", "end_frame", "command", "action", "status", "comm
 #: The commands whose batches the page's undo may take back: what a person did on this page
 #: or with the edit commands, one clip at a time. Pipeline batches (import, segment,
 #: tag-actions, split, relabel, revert …) change many clips: ``v2c-data revert`` undoes them.
+#: How long a running server's write waits for the dataset lock (a stage commits video by video,
+#: a fair queue of the server's own writes ahead): long enough never to refuse a person's edit
+#: for a lock, short of a request that never answers
+SERVER_LOCK_WAIT_S = 120.0
 #: The reason logged for an edit that gives none.
 DEFAULT_REASON = "review page: edit"
 PAGE_UNDOABLE = ("edit", "accept", "reject", "review", "add", "delete", "split-clip", "merge-clips")
@@ -92,6 +97,7 @@ class ReviewService:
         self._tagger_lock = threading.Lock()
         self._prefetch = ThreadPoolExecutor(max_workers=1, thread_name_prefix="v2c-preview")
         self._batch_cache: dict[str, set[str]] = {}
+        self._started = False
 
     @property
     def actor(self) -> str:
@@ -106,6 +112,8 @@ class ReviewService:
         the log (an edit is acknowledged once logged; the files follow within 0.5 s), and the
         warm-up (:meth:`warm_up`), waited for, so the first page does not pay for it."""
         coalesce_snapshot_writes(self.ds.root)
+        push_process_lock_wait(SERVER_LOCK_WAIT_S)  # a person's write waits behind a stage's commits
+        self._started = True
         self.warm_up(wait=True)
 
     # -- reads -----------------------------------------------------------------------------
@@ -444,6 +452,9 @@ class ReviewService:
         """Stop the preview worker and write the snapshot files a coalescing server has pending."""
         self._prefetch.shutdown(wait=False, cancel_futures=True)
         flush_coalesced()
+        if self._started:
+            pop_process_lock_wait(SERVER_LOCK_WAIT_S)
+            self._started = False
 
 
 def _stale_undo(clip_id: str, base: int, newest: int) -> V2CError:
