@@ -1,12 +1,10 @@
-"""A team never waits for a lock it cannot get (issue 32): a server's writes queue behind
-another writer's commits instead of being refused, and the threads of one process take
-the lock in turn (a gate), not by polling it."""
+"""A person's write is never refused for a lock (issue 32): a running server's writes wait
+behind another writer's commits (up to 120 s) where a command gives up after 10 s."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 import time
 
 from starlette.testclient import TestClient
@@ -66,29 +64,3 @@ def test_a_server_write_waits_for_another_writer_instead_of_being_refused(monkey
     finally:
         holder.wait()
     assert fsutil.lock_wait_seconds() == 1.0  # the server's longer wait ended with it
-
-
-def test_the_threads_of_a_process_take_the_lock_in_turn(tmp_path, monkeypatch):
-    """Sixteen threads each taking the lock twenty times, holding it a little: none refused,
-    none waits much longer than the queue ahead of it."""
-    monkeypatch.setenv("V2C_LOCK_WAIT", "10")
-    waits: list[float] = []
-    errors: list[str] = []
-
-    def worker() -> None:
-        for _ in range(20):
-            t0 = time.monotonic()
-            try:
-                with fsutil.dataset_lock(tmp_path, wait=True):
-                    waits.append(time.monotonic() - t0)
-                    time.sleep(0.002)
-            except Exception as e:  # noqa: BLE001
-                errors.append(str(e))
-
-    threads = [threading.Thread(target=worker) for _ in range(16)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert errors == [] and len(waits) == 320
-    assert max(waits) < 2.0  # the 15 ahead hold it ~2 ms each; polling let one starve for seconds

@@ -57,9 +57,6 @@ def _close_locks_in_child() -> None:
             os.close(fd)
     _HELD_LOCKS.clear()
     _HELD_PATHS.clear()
-    global _GATES_GUARD  # a gate another thread of the parent held stays held in the child: new ones
-    _GATES.clear()
-    _GATES_GUARD = threading.Lock()
 
 
 os.register_at_fork(after_in_child=_close_locks_in_child)
@@ -119,7 +116,7 @@ _PROCESS_WAIT: list[float] = []  # the running servers' own, longer waits (push_
 
 def lock_wait_seconds() -> float:
     """The lock wait: ``$V2C_LOCK_WAIT`` seconds, else this process's own
-    (:func:`set_process_lock_wait`), else :data:`LOCK_WAIT_S`."""
+    (the longest :func:`push_process_lock_wait` of a server running here), else :data:`LOCK_WAIT_S`."""
     try:
         return float(os.environ["V2C_LOCK_WAIT"])
     except (KeyError, ValueError):
@@ -137,19 +134,6 @@ def pop_process_lock_wait(seconds: float) -> None:
     """Undo one :func:`push_process_lock_wait` of ``seconds``."""
     with contextlib.suppress(ValueError):
         _PROCESS_WAIT.remove(float(seconds))
-
-
-#: one gate per dataset per process: the threads of a process (a server's requests) queue on
-#: it, blocking, and only its holder asks the kernel's flock; polling flock from every thread
-#: left the lock idle while waiters slept, and let a waiter starve past the wait
-_GATES: dict[str, threading.Lock] = {}
-_GATES_GUARD = threading.Lock()
-
-
-def _gate(directory: str | os.PathLike) -> threading.Lock:
-    key = os.path.realpath(directory)
-    with _GATES_GUARD:
-        return _GATES.setdefault(key, threading.Lock())
 
 
 def _acquire(fd: int, directory: str | os.PathLike, wait: bool, deadline: float) -> None:
@@ -181,18 +165,7 @@ def dataset_lock(directory: str | os.PathLike, wait: bool = False) -> Iterator[N
     path = Path(directory) / ".v2c.lock"
     key = _held_key(directory)
     deadline = time.monotonic() + (lock_wait_seconds() if wait else 0.0)
-    gate = _gate(directory)
-    got = gate.acquire(timeout=max(0.0, deadline - time.monotonic())) if wait else gate.acquire(blocking=False)
-    if not got:
-        held = f" (waited {lock_wait_seconds():g} s)" if wait else ""
-        raise DatasetError(
-            f"{directory}: another v2c-data command is writing this dataset{held}; wait for it to finish"
-        ) from None
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    except BaseException:
-        gate.release()
-        raise
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         _acquire(fd, directory, wait, deadline)
         os.ftruncate(fd, 0)
@@ -206,4 +179,3 @@ def dataset_lock(directory: str | os.PathLike, wait: bool = False) -> Iterator[N
         with contextlib.suppress(OSError):
             fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
-        gate.release()
