@@ -28,7 +28,7 @@ from typing import Any, Sequence
 from .. import annotate as an
 from ..annotate.review import uncertain_commands
 from ..actions.cache import TagCache
-from ..actions.tag import CACHE_FILE, GARBAGE, actions_for_commands
+from ..actions.tag import CACHE_FILE, GARBAGE, REVIEW_FILE, actions_for_commands
 from ..actions.taggers import Tagger, get_tagger
 from ..actions.verbs import extract_verbs, normalize_command
 from ..dataset import Dataset
@@ -91,7 +91,8 @@ class ReviewService:
         self.default_queue = parse_queue(default_queue).text()
         self._states = StateCache(self.ds)
         self._flags = FlagCache(self.ds)
-        self._uncertain: tuple[int, set[str]] | None = None
+        self._uncertain: tuple[int, frozenset[str]] | None = None
+        self._uncertain_commands: tuple[tuple[int, int] | None, frozenset[str]] | None = None
         self._tagger: Tagger | None = None
         self._tagger_error: str | None = None
         self._tagger_lock = threading.Lock()
@@ -176,9 +177,22 @@ class ReviewService:
         """Clips whose command tag-actions flagged for review (the same list ``review-queue --uncertain`` uses)."""
         st = st or self.state()
         if self._uncertain is None or self._uncertain[0] != st.version:  # once per version, not per request
-            commands = set(uncertain_commands(self.ds))
+            commands = self.uncertain_command_set()
             self._uncertain = (st.version, frozenset(r["clip_id"] for r in st.rows if r["command"] in commands))
         return self._uncertain[1]
+
+    def uncertain_command_set(self) -> frozenset[str]:
+        """The commands tag-actions flagged (its review file, read again only when it changes):
+        what one clip's view needs, without a pass over every clip after each edit."""
+        p = self.ds.root / REVIEW_FILE
+        try:
+            st = p.stat()
+            key: tuple[int, int] | None = (st.st_mtime_ns, st.st_size)
+        except OSError:
+            key = None
+        if self._uncertain_commands is None or self._uncertain_commands[0] != key:
+            self._uncertain_commands = (key, frozenset(uncertain_commands(self.ds)) if key else frozenset())
+        return self._uncertain_commands[1]
 
     def validate_flags(self, st: State | None = None) -> dict[str, list[str]]:
         """``clip id -> problems`` that ``validate`` reports (the newest finished check, see :class:`FlagCache`)."""
@@ -214,7 +228,7 @@ class ReviewService:
             "neighbours": neighbours,
             "video": {"frames": self._video_frames(row["video_id"])},
             "flags": self.validate_flags(st).get(clip_id, []),
-            "uncertain": clip_id in self.uncertain_ids(st),
+            "uncertain": row["command"] in self.uncertain_command_set(),
         }
 
     def refused_here(self, video_id: str, clip_id: str | None = None) -> dict[str, str]:
