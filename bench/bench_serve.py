@@ -32,7 +32,11 @@ waits for it, so the lost / duplicated figures hold for the log and ``clips.parq
 segment's own commits. ``serve_segment_s`` is its wall time, ``serve_segment_overlap`` the
 share of the load it ran through (1.0: the whole load).
 
-Run: ``python bench/bench_serve.py [--clips 11000] [--users 20] [--seconds 60] [--kill] [--segment cut]``
+With ``--think SECONDS`` every user waits an exponential think time of that mean before each
+request, as people work (the issue's paced targets); without it the users never pause (a
+closed loop: the saturation run).
+
+Run: ``python bench/bench_serve.py [--clips 11000] [--users 20] [--seconds 60] [--think 3] [--kill] [--segment cut]``
 (the issue's size is the default, with ``--kill``).
 """
 from __future__ import annotations
@@ -40,6 +44,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import random
 import signal
 import statistics
 import subprocess
@@ -140,15 +145,23 @@ def start(ds: Path, port: int) -> tuple[subprocess.Popen, str]:
 class User(threading.Thread):
     """One person: logs in, then works through their own clips until told to stop."""
 
-    def __init__(self, base: str, name: str, role: str, clips: list[str], stop: threading.Event, log: dict):
+    def __init__(self, base: str, name: str, role: str, clips: list[str], stop: threading.Event, log: dict,
+                 think: float = 0.0):
         super().__init__(daemon=True)
         self.base, self.name, self.role, self.clips, self.stop, self.log = base, name, role, clips, stop, log
+        self.think = think  # mean seconds between a user's requests (exponential); 0: none (saturation)
+        self.rng = random.Random(name)
         self.c = httpx.Client(base_url=base, headers={"origin": base}, timeout=30)
         r = self.c.post("/login", data={"username": name, "password": PASSWORD})
         assert r.status_code == 303, r.text
         self.csrf = self.c.get("/api/session").json()["csrf"]
 
+    def _pause(self) -> None:
+        if self.think > 0:
+            self.stop.wait(self.rng.expovariate(1.0 / self.think))
+
     def _timed(self, kind: str, fn) -> httpx.Response | None:
+        self._pause()
         t0 = time.perf_counter()
         try:
             r = fn()
@@ -250,14 +263,15 @@ def team(ds: Path, ids: list[str], n: int) -> tuple[list[tuple[str, str]], dict[
 
 
 def load(ds: Path, names, work, seconds: float, kill: bool,
-         segment_run: Callable[[], subprocess.Popen | None] = lambda: None) -> tuple[dict, dict, float]:
+         segment_run: Callable[[], subprocess.Popen | None] = lambda: None,
+         think: float = 0.0) -> tuple[dict, dict, float]:
     """Run the users against a fresh server for ``seconds`` (``segment_run`` starts segment with
     them); returns the log, event arrivals and the time."""
     port = free_port()
     proc, base = start(ds, port)
     log: dict = {"lat": {}, "acks": [], "errors": [], "refused": []}
     stop = threading.Event()
-    users = [User(base, n, r, work[n], stop, log) for n, r in names]
+    users = [User(base, n, r, work[n], stop, log, think) for n, r in names]
     watcher = httpx.Client(base_url=base, headers={"origin": base})
     watcher.post("/login", data={"username": "watcher", "password": PASSWORD})
     arrivals: dict = {}
@@ -348,6 +362,9 @@ def main() -> None:
     ap.add_argument("--kill", action="store_true", help="SIGKILL the server half-way and start it again")
     ap.add_argument("--single", type=int, default=20, metavar="N",
                     help="first, the baseline: one client alone, N open+edit pairs (0: skip)")
+    ap.add_argument("--think", type=float, default=0.0, metavar="SECONDS",
+                    help="mean think time between a user's requests (exponential), as people work; "
+                         "0 (default): none, the saturation run")
     ap.add_argument("--segment", choices=("cut", "index", "none"), default="cut",
                     help="segment during the load: cut (--write-clips), index (no clip files), none")
     a = ap.parse_args()
@@ -359,12 +376,14 @@ def main() -> None:
         names, work = team(ds, ids, a.users)
         if a.single:
             single(ds, work, a.single)
-        log, arrivals, elapsed = load(ds, names, work, a.seconds, a.kill, lambda: start_segment(ds, videos, a.segment))
+        log, arrivals, elapsed = load(ds, names, work, a.seconds, a.kill, lambda: start_segment(ds, videos, a.segment),
+                                      think=a.think)
         lost, dup = verify(ds, log["acks"])
         cut = sum(bool(r.get("clip_path")) for r in Dataset.open(ds).read("clips").to_pylist())
     delays = [(arrivals[b] - t) * 1000 for t, kind, _, _, b in log["acks"] if b in arrivals]
     n_req = sum(len(v) for v in log["lat"].values())
-    print(f"{a.users} users, {a.clips} clips, {elapsed:.1f} s, {n_req} requests, {len(log['errors'])} "
+    paced = f"think time mean {a.think:g} s" if a.think else "no think time (saturation)"
+    print(f"{a.users} users ({paced}), {a.clips} clips, {elapsed:.1f} s, {n_req} requests, {len(log['errors'])} "
           f"connection errors, {len(log['refused'])} refused writes, {len(delays)}/{len(log['acks'])} "
           f"writes seen on the event stream")
     timeouts = log.get("timeouts", [])

@@ -337,3 +337,44 @@ def test_background_checks_rest_between_runs(tmp_path):
         assert time.monotonic() < deadline, "the newer version was never checked"
         time.sleep(0.05)
     assert cache.checks == 2
+
+
+def test_background_checks_look_again_only_at_the_videos_edits_touched(tmp_path):
+    """After the first (full) check, a check re-validates only the videos the log's events
+    since touched and keeps the others' problems (issue 32: a full check of 11,000 clips after
+    each edit slowed every request); its flags equal a full validate's."""
+    from conftest import write_iit
+    from v2c_data.annotations.importer import import_annotations
+    from v2c_data.annotations.validate import validate_dataset
+    from v2c_data.journal.events import Change
+    from v2c_data.review.state import FlagCache
+
+    records = [
+        (f"v{i // 10}_{i % 10 + 1}", (i % 10) * 10, (i % 10) * 10 + 10, "righthand carry spatula") for i in range(60)
+    ]
+    import_annotations(tmp_path / "ds", [write_iit(tmp_path / "train.txt", records)], "iit-v2c")
+    ds = Dataset.open(tmp_path / "ds")
+
+    def markup(cid: str) -> None:  # a problem only validate reports (the edit API refuses it)
+        old = next(r["command"] for r in ds.read("clips").to_pylist() if r["clip_id"] == cid)
+        ds.commit([Change(cid, "update", "command", old, "righthand take <b>cup</b>")], command="edit", actor="t")
+
+    def full() -> dict[str, list[str]]:
+        out: dict[str, list[str]] = {}
+        for p in validate_dataset(ds).problems:
+            if p.clip_id:
+                out.setdefault(p.clip_id, []).append(f"{p.level} {p.code}: {p.message}")
+        return out
+
+    markup("v0_3")
+    cache = FlagCache(ds)
+    cache.REST = 0.0
+    first = cache.get(an.current_version(ds), wait=True)[1]
+    assert cache.full_checks == 1 and set(first) == {"v0_3"}
+    markup("v4_7")  # another video
+    got = cache.get(an.current_version(ds), wait=True)
+    assert got[0] == an.current_version(ds) and got[1] == full() and set(got[1]) == {"v0_3", "v4_7"}
+    assert cache.checks == 2 and cache.full_checks == 1  # the second looked at video v4 only
+    an.edit_clip(ds, "v0_3", command="righthand take cup", base_version=an.current_version(ds), reason="fixed")
+    assert cache.get(an.current_version(ds), wait=True)[1] == full() and set(full()) == {"v4_7"}
+    assert cache.full_checks == 1

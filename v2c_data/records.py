@@ -16,6 +16,8 @@ True
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
@@ -62,7 +64,7 @@ class ClipRecord:
     @classmethod
     def columns(cls) -> tuple[str, ...]:
         """The field names, in the column order of ``schemas/clips.json``."""
-        return tuple(f.name for f in fields(cls))
+        return _columns(cls)
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> "ClipRecord":
@@ -120,3 +122,9 @@ class ClipRecord:
 
 # The columns clips.parquet never leaves empty.
 _REQUIRED = frozenset(c.name for c in get_schema("clips").columns if not c.nullable)
+
+
+@functools.lru_cache(maxsize=None)
+def _columns(cls: type) -> tuple[str, ...]:
+    # computed once per class: from_row / to_row ask for every record (11,000 in a validate)
+    return tuple(f.name for f in fields(cls))

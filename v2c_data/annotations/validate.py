@@ -11,7 +11,10 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
+
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from ..constants import ANNOTATABLE, STALE_CLIP
 from ..dataset import Dataset
@@ -45,13 +48,22 @@ class ValidationReport:
         return self.count("error") == 0 and (not strict or self.count("warning") == 0)
 
 
-def validate_dataset(dataset: Dataset | str | os.PathLike) -> ValidationReport:
-    """Run all checks; a bad manifest is reported as a problem, a missing dataset raises DatasetError."""
+def validate_dataset(
+    dataset: Dataset | str | os.PathLike, *, only_videos: Iterable[str] | None = None
+) -> ValidationReport:
+    """Run all checks; a bad manifest is reported as a problem, a missing dataset raises DatasetError.
+
+    ``only_videos``: check the clips of these videos only (every check a clip's problems come
+    from looks at its own video: the review page re-checks the videos an edit touched).
+    """
     rep = ValidationReport()
     ds = Dataset.coerce(dataset)
     add = rep.problems.append
     try:
-        clips = ds.read("clips").to_pylist()
+        table = ds.read("clips")
+        if only_videos is not None:
+            table = table.filter(pc.is_in(table["video_id"], pa.array(sorted(set(only_videos)), pa.string())))
+        clips = table.to_pylist()
     except SchemaError as e:
         add(Problem("error", "schema", str(e)))
         return rep
@@ -77,7 +89,7 @@ def validate_dataset(dataset: Dataset | str | os.PathLike) -> ValidationReport:
     for c in records:
         if c.clip_path is not None:
             _check_clip_file(ds, c, add)
-    for vid, v in sorted(videos.items()):
+    for vid, v in sorted(videos.items()) if only_videos is None else ():
         if vid not in per_video and v["status"] in ANNOTATABLE:
             add(Problem("warning", "unannotated", f"video {vid} has no clips yet: none of its frames is annotated"))
     rep.problems.extend(Problem(lv, code, msg, cid) for lv, code, msg, cid in stale_problems(ds, clips))

@@ -30,6 +30,7 @@ from typing import Any
 from .. import annotate as an
 from ..annotations.validate import validate_dataset
 from ..dataset import Dataset
+from ..ids import split_clip_id
 
 #: More events than this since the last look: reading the dataset again is as cheap.
 MAX_INCREMENTAL = 2000
@@ -108,7 +109,8 @@ class StateCache:
 
 
 class FlagCache:
-    """``clip id -> validate problems``, recomputed in the background when the version moves:
+    """``clip id -> validate problems``, recomputed in the background when the version moves
+    (for the videos the log's events since the last check touched, the rest kept):
     one check at a time (a run of commits, e.g. ``segment``'s one per video, does not start a
     check per version; the first request after a check ends starts the next, of the newest).
     A check of 11,000 clips takes ~0.5 s of the one Python thread that also answers the page,
@@ -117,6 +119,8 @@ class FlagCache:
 
     #: rest between background checks, in multiples of the last check's duration
     REST = 2.0
+    #: seconds after which a check is a full one again (clip files on disk are not in the log)
+    FULL_EVERY = 60.0
 
     def __init__(self, ds: Dataset):
         self.ds = ds
@@ -126,6 +130,10 @@ class FlagCache:
         self._lock = threading.Lock()
         self._done = threading.Condition(self._lock)
         self.checks = 0  # how many checks ran (for the tests)
+        self.full_checks = 0  # of them, over every clip (the others: the videos edits touched)
+        self._full_at = 0.0
+        self._video_of: dict[str, str] = {}
+        self._signature: tuple[Any, ...] = ()
 
     def get(self, version: int, *, wait: bool = False) -> tuple[int, dict[str, list[str]]]:
         """The newest finished result, and its version; the first call (or ``wait``) computes it now.
@@ -153,15 +161,57 @@ class FlagCache:
         out: dict[str, list[str]] = {}
         t0 = time.monotonic()
         try:
-            for p in validate_dataset(self.ds).problems:
+            plan = self._plan()
+            touched = plan[0] if plan is not None else None
+            for p in validate_dataset(self.ds, only_videos=touched).problems:
                 if p.clip_id:
                     out.setdefault(p.clip_id, []).append(f"{p.level} {p.code}: {p.message}")
+            if plan is not None:  # the other videos' clips keep the last check's problems
+                touched_set, previous, video_of = plan
+                out.update({c: ps for c, ps in previous.items() if video_of.get(c) not in touched_set and c not in out})
         except BaseException:
             self._finished(version, None)  # the waiters try themselves
             raise
         t1 = time.monotonic()
         self._next_at = t1 + self.REST * (t1 - t0)
+        if touched is None:
+            self.full_checks += 1
+            self._full_at = t1
+        self._video_of = self._clip_videos()
+        self._signature = self._inputs()
         return self._finished(version, out)
+
+    def _plan(self) -> tuple[set[str], dict[str, list[str]], dict[str, str]] | None:
+        """``(videos to check again, the last result, clip -> video then)`` when only the videos
+        the log's events since the last check touched need checking; None: check everything
+        (the first check, a changed videos / actions manifest or features, or a full check
+        more than :data:`FULL_EVERY` s ago: what the log does not record)."""
+        res = self._result
+        if res is None or self._signature != self._inputs() or time.monotonic() - self._full_at > self.FULL_EVERY:
+            return None
+        video_of = self._video_of
+        now = self._clip_videos()
+        touched: set[str] = set()
+        for e in an.history(self.ds, since=res[0]):
+            for vid in (video_of.get(e.clip_id), now.get(e.clip_id), (split_clip_id(e.clip_id) or (None,))[0]):
+                if vid is not None:
+                    touched.add(vid)
+        return touched, res[1], video_of
+
+    def _clip_videos(self) -> dict[str, str]:
+        t = self.ds.read("clips").select(["clip_id", "video_id"])
+        return dict(zip(t.column("clip_id").to_pylist(), t.column("video_id").to_pylist()))
+
+    def _inputs(self) -> tuple[Any, ...]:
+        """What the checks read besides the logged clips: a change there means a full check."""
+        out = []
+        for name in ("videos.parquet", "actions.parquet", "features"):
+            try:
+                st = (self.ds.root / name).stat()
+                out.append((name, st.st_mtime_ns, st.st_size))
+            except OSError:
+                out.append((name, None, None))
+        return tuple(out)
 
     def _finished(self, version: int, out: dict[str, list[str]] | None) -> tuple[int, dict[str, list[str]]] | None:
         with self._lock:
