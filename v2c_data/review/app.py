@@ -62,8 +62,6 @@ from .security import (
     transport_refusal,
 )
 
-Answer = Response
-
 
 class Auth(Protocol):
     """How the app finds who a request acts for, and what they may do (step 3-5 of the module docs)."""
@@ -75,7 +73,7 @@ class Auth(Protocol):
         """The strategy's own routes (named, and in the permission table)."""
         ...
 
-    async def authenticate(self, request: Request) -> Principal | Answer:
+    async def authenticate(self, request: Request) -> Principal | Response:
         """The request's principal, or the answer to give instead (401, 403, a redirect)."""
         ...
 
@@ -84,7 +82,8 @@ class Auth(Protocol):
         ...
 
     async def authorize(self, route: str, params: dict[str, str], principal: Principal) -> str | None:
-        """None when ``principal`` may use the route named ``route``, else the reason for a 403."""
+        """None when ``principal`` may use the route named ``route`` (one in the table: the front
+        door refuses the others), else the reason for a 403."""
         ...
 
     async def shutdown(self) -> None:
@@ -108,7 +107,7 @@ class TokenAuth:
     def routes(self, svc: Any) -> list[BaseRoute]:
         return []
 
-    async def authenticate(self, request: Request) -> Principal | Answer:
+    async def authenticate(self, request: Request) -> Principal | Response:
         query = request.scope.get("query_string", b"").decode("latin-1")
         qt = query_token(query)
         if request.method == "GET" and token_ok(qt, self.token):
@@ -131,7 +130,7 @@ class TokenAuth:
         return None
 
     async def authorize(self, route: str, params: dict[str, str], principal: Principal) -> str | None:
-        return None if route in ROUTES else f"route {route!r} has no entry in the permission table"
+        return None  # the token's holder may use every route in the table
 
     async def shutdown(self) -> None:
         return None
@@ -180,7 +179,7 @@ class FrontDoor:
             return
         await self.app(scope, receive, send_with_headers)
 
-    async def _check(self, scope: dict, https: bool) -> Answer | None:
+    async def _check(self, scope: dict, https: bool) -> Response | None:
         """None when the request goes on to its route (with its principal in the scope), else the answer."""
         method = scope["method"]
         headers = Headers(scope=scope)
@@ -188,7 +187,11 @@ class FrontDoor:
         if refused is not None:
             return json_response({"error": refused[1]}, refused[0])
         name, params = route_of(self.app.routes, scope)
-        if name is not None and ROUTES.get(name, (None,))[0] == PUBLIC:
+        if name is not None and name not in ROUTES:  # whatever the authentication: closed to everyone
+            return json_response(
+                {"error": f"route {name!r} has no entry in the permission table", "forbidden": True}, 403
+            )
+        if name is not None and ROUTES[name].permission == PUBLIC:
             return None
         request = Request(scope)
         principal = await self.auth.authenticate(request)

@@ -161,14 +161,16 @@ class FlagCache:
         out: dict[str, list[str]] = {}
         t0 = time.monotonic()
         try:
-            plan = self._plan()
+            # read before the check: a change made while it runs is in the next check's events
+            video_of, signature = self._clip_videos(), self._inputs()
+            plan = self._plan(video_of, signature)
             touched = plan[0] if plan is not None else None
             for p in validate_dataset(self.ds, only_videos=touched).problems:
                 if p.clip_id:
                     out.setdefault(p.clip_id, []).append(f"{p.level} {p.code}: {p.message}")
             if plan is not None:  # the other videos' clips keep the last check's problems
-                touched_set, previous, video_of = plan
-                out.update({c: ps for c, ps in previous.items() if video_of.get(c) not in touched_set and c not in out})
+                touched_set, previous, before = plan
+                out.update({c: ps for c, ps in previous.items() if before.get(c) not in touched_set and c not in out})
         except BaseException:
             self._finished(version, None)  # the waiters try themselves
             raise
@@ -177,20 +179,21 @@ class FlagCache:
         if touched is None:
             self.full_checks += 1
             self._full_at = t1
-        self._video_of = self._clip_videos()
-        self._signature = self._inputs()
+        self._video_of, self._signature = video_of, signature
         return self._finished(version, out)
 
-    def _plan(self) -> tuple[set[str], dict[str, list[str]], dict[str, str]] | None:
+    def _plan(
+        self, now: dict[str, str], signature: tuple[Any, ...]
+    ) -> tuple[set[str], dict[str, list[str]], dict[str, str]] | None:
         """``(videos to check again, the last result, clip -> video then)`` when only the videos
-        the log's events since the last check touched need checking; None: check everything
-        (the first check, a changed videos / actions manifest or features, or a full check
-        more than :data:`FULL_EVERY` s ago: what the log does not record)."""
+        the log's events since the last check touched need checking (``now``: clip -> video
+        now; ``signature``: :meth:`_inputs` now); None: check everything (the first check, a
+        changed videos / actions manifest or features, or a full check more than
+        :data:`FULL_EVERY` s ago: what the log does not record)."""
         res = self._result
-        if res is None or self._signature != self._inputs() or time.monotonic() - self._full_at > self.FULL_EVERY:
+        if res is None or self._signature != signature or time.monotonic() - self._full_at > self.FULL_EVERY:
             return None
         video_of = self._video_of
-        now = self._clip_videos()
         touched: set[str] = set()
         for e in an.history(self.ds, since=res[0]):
             for vid in (video_of.get(e.clip_id), now.get(e.clip_id), (split_clip_id(e.clip_id) or (None,))[0]):
