@@ -95,11 +95,12 @@ def clip_suffix(source: str | os.PathLike) -> str:
     return s if s in CONTAINERS else ".mkv"
 
 
-def cut_support(source: str | os.PathLike) -> str | None:
+def cut_support(source: str | os.PathLike, *, copy_only: bool = False) -> str | None:
     """Why ``source`` cannot be cut by packet copy (None when it can be tried).
 
     Checks what can be known without reading the file through: one video stream, a codec
     whose headers this module keeps consistent, and an encoder for its partial GOPs.
+    ``copy_only``: the cut will copy whole GOPs only (no encoder needed, any codec).
     """
     import av
 
@@ -109,7 +110,7 @@ def cut_support(source: str | os.PathLike) -> str | None:
                 return "no video stream"
             st = ct.streams.video[0]
             name = st.codec_context.name
-            if name in INTRA_ONLY:
+            if name in INTRA_ONLY or (copy_only and name != "h264"):
                 return None
             if name not in ENCODERS:
                 return f"codec {name}: no smart-cut support"
@@ -172,9 +173,13 @@ class _Gop:
 
 
 def cut_clips(
-    source: str | os.PathLike, requests: Sequence[CutRequest], stop: int | None = None
+    source: str | os.PathLike, requests: Sequence[CutRequest], stop: int | None = None, *, copy_only: bool = False
 ) -> dict[str, CutResult]:
     """Cut every request's frames ``[start, end)`` (at most ``stop`` frames of the source).
+
+    ``copy_only``: copy whole GOPs only, of any codec (a clip that starts or ends inside a
+    GOP raises :class:`CutUnsupported`): for spans that start at keyframes, such as the
+    episodes of a LeRobot video file.
 
     Each clip goes to a temporary name beside its ``path`` and is renamed into place
     when complete; a clip with no frames in the source writes no file and is absent from
@@ -183,11 +188,12 @@ def cut_clips(
     """
     import av
 
-    why = cut_support(source)
+    why = cut_support(source, copy_only=copy_only)
     if why:
         raise CutUnsupported(f"{source}: {why}")
     todo = sorted(requests, key=lambda r: (r.start, r.end, r.clip_id))
     cutter = _Cutter(source, todo, stop)
+    cutter.copy_only = copy_only
     try:
         with av.open(str(source)) as ct:
             cutter.run(ct)
@@ -215,6 +221,7 @@ class _Cutter:
         self.open: dict[str, _ClipOut] = {}
         self.results: dict[str, CutResult] = {}
         self.shown = 0  # frames shown so far (display index of the next GOP's first frame)
+        self.copy_only = False
 
     def run(self, ct: Any) -> None:
         st = ct.streams.video[0]
@@ -255,6 +262,8 @@ class _Cutter:
                 covered = lo == g.first and hi == g.first + g.shown
                 if covered and (g.closed or out.copied_last):
                     out.copy_gop(g)
+                elif self.copy_only:
+                    raise CutUnsupported(f"{self.source}: frames {lo}-{hi} are part of a GOP (copy only)")
                 else:
                     out.encode(g, lo, hi, self)
             if out.req.end <= end or (self.stop is not None and end >= self.stop):
@@ -346,7 +355,10 @@ class _ClipOut:
         req.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = req.path.with_name(f".{req.path.stem}.incomplete{req.path.suffix}")
         self.ct = av.open(str(self.tmp), "w")
-        self.st = self.ct.add_stream_from_template(cutter.st)
+        try:
+            self.st = self.ct.add_stream_from_template(cutter.st)
+        except av.codec.codec.UnknownCodecError:  # decoded by another library's name (AV1: libdav1d)
+            self.st = self.ct.add_stream_from_template(cutter.st, opaque=True)
         self.offset: int | None = None  # source pts of the clip's first frame
         self.last_dts: int | None = None
         self.enc: Any = None

@@ -1,0 +1,282 @@
+"""``export --format lerobot``: a LeRobotDataset v3.0 of the dataset's clips.
+
+One episode per video with clips (sorted by split, then video id), one camera key
+(``--camera``, default ``observation.images.camera``; a dataset imported from LeRobot keeps
+its own). Each episode's video is one MP4 file (``videos/KEY/chunk-000/file-007.mp4`` for
+episode 7, ``from_timestamp`` 0), its packets copied from the source where the codec allows
+(:func:`v2c_data.video.mp4.write_mp4`). Frames: ``timestamp = frame_index / fps``.
+
+**Commands are the tasks of their frames**: every frame of a clip has ``task_index`` of the
+clip's command in ``meta/tasks.parquet``; a frame in no clip has the empty task ``""``.
+LeRobot 0.4.4 reads ``subtask_index`` / ``meta/subtasks.parquet`` too; a dataset imported
+from LeRobot with subtasks gets its commands back there (:mod:`v2c_data.lerobot.update`).
+``meta/v2c.json`` records which video each episode is and which column carries the
+commands, and ``meta/v2c_clips.parquet`` each clip (id, frames, command, verb, action), so an
+import of the export keeps the clip ids. ``info.json``'s ``splits`` gives each split's
+episode range when every video's clips share one split.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..annotations.lerobot import INFO, TASKS
+from ..dataset import Dataset
+from ..errors import ConfigError, VideoError
+from ..features.plan import video_paths
+from ..progress import ProgressFn, reporter
+from ..records import ClipRecord
+from ..video.mp4 import write_mp4
+from .meta import EPISODES_FILE, VIDEO_PATH, chunk_file, feature_stats, info_json, write_json, write_rows, write_texts
+
+DEFAULT_CAMERA = "observation.images.camera"
+V2C_META = "meta/v2c.json"
+V2C_CLIPS = "meta/v2c_clips.parquet"
+#: Frames sampled per episode for its image stats (evenly spaced, as LeRobot samples them).
+IMAGE_SAMPLES = 20
+#: Rows per data file: LeRobot's 100 MB a file, at the ~40 bytes a row of these five columns.
+ROWS_PER_DATA_FILE = 2_000_000
+
+
+def frame_texts(clips: Sequence[ClipRecord], frames: int) -> list[str]:
+    """The command of each of a video's ``frames`` frames ("" where no clip is).
+
+    >>> from v2c_data.records import ClipRecord
+    >>> c = ClipRecord.from_annotation(clip_id="v_1", video_id="v", start=1, end=3, command="wait",
+    ...                                split=None, fmt="csv", file="f", line=1)
+    >>> frame_texts([c], 4)
+    ['', 'wait', 'wait', '']
+    """
+    out = [""] * frames
+    for c in clips:
+        for i in range(max(0, c.start_frame), min(frames, c.end_frame)):
+            out[i] = c.command
+    return out
+
+
+def export_lerobot(
+    ds: Dataset,
+    rows: list[ClipRecord],
+    out: Path,
+    *,
+    camera: str | None = None,
+    update: bool = False,
+    progress: ProgressFn | None = None,
+) -> list[Path]:
+    """Write ``rows`` (the clips to export) as a LeRobotDataset v3.0 in ``out`` (module docs);
+    ``update``: rewrite only the language of the LeRobot dataset in ``out``
+    (:func:`v2c_data.lerobot.update.update_lerobot`). Returns the files written.
+    """
+    if update:
+        from .update import update_lerobot
+
+        return update_lerobot(ds, rows, out)
+    if (out / INFO).exists():
+        raise ConfigError(
+            f"{out} already holds a LeRobot dataset: pass --update to rewrite its commands, or export to an empty folder"
+        )
+    key = camera or (ds.meta.get("lerobot") or {}).get("camera") or DEFAULT_CAMERA
+    by_video: dict[str, list[ClipRecord]] = {}
+    for r in rows:
+        by_video.setdefault(r.video_id, []).append(r)
+    if not by_video:
+        raise ConfigError(f"{ds.root}: no clips to export")
+    videos = {v["video_id"]: v for v in ds.read("videos").to_pylist()} if ds.has("videos") else {}
+    order = sorted(by_video, key=lambda v: (_one_split(by_video[v]) or "\uffff", v))
+    fps = _common_fps(order, videos)
+    sources = video_paths(ds, order, None, "auto", "ch0")
+    missing = [f"{v}: {why}" for v, (p, why) in sources.items() if p is None]
+    if missing:
+        raise VideoError(f"{len(missing)} video(s) cannot be read for a LeRobot export: " + "; ".join(missing[:5]))
+    rep = reporter("export lerobot", progress, unit="videos")
+    rep.start(len(order))
+    episodes, written, info = [], [], None
+    for e, vid in enumerate(order):
+        chunk, file = chunk_file(e)
+        path = out / VIDEO_PATH.format(video_key=key, chunk_index=chunk, file_index=file)
+        w = write_mp4(sources[vid][0], path, fps=fps)
+        info = info or w.info
+        episodes.append({"video_id": vid, "frames": w.frames, "video_chunk": chunk, "video_file": file, "path": path})
+        written.append(path)
+        rep.advance(item=vid)
+    rep.finish()
+    texts = _texts(episodes, by_video)
+    written += _write_frames_and_meta(out, key, fps, info or {}, episodes, by_video, texts)
+    return written
+
+
+def _one_split(clips: list[ClipRecord]) -> str | None:
+    splits = {c.split for c in clips}
+    return splits.pop() if len(splits) == 1 else None
+
+
+def _common_fps(order: list[str], videos: dict[str, dict[str, Any]]) -> int:
+    rates = {}
+    for v in order:
+        fps = (videos.get(v) or {}).get("fps")
+        if not fps:
+            raise ConfigError(f"video {v}: frame rate unknown (run `v2c-data segment` or `add-videos` first)")
+        if abs(fps - round(fps)) > 1e-3:
+            raise ConfigError(f"video {v}: {fps:g} fps; a LeRobot dataset has one whole-number frame rate")
+        rates.setdefault(int(round(fps)), v)
+    if len(rates) > 1:
+        shown = ", ".join(f"{r} fps ({v})" for r, v in rates.items())
+        raise ConfigError(f"the videos have different frame rates ({shown}); a LeRobot dataset has one")
+    return next(iter(rates))
+
+
+def _texts(episodes: list[dict[str, Any]], by_video: dict[str, list[ClipRecord]]) -> list[str]:
+    seen: dict[str, None] = {}
+    for ep in episodes:
+        ep["texts"] = frame_texts(by_video[ep["video_id"]], ep["frames"])
+        for t in ep["texts"]:
+            seen.setdefault(t, None)
+    return list(seen)
+
+
+def _write_frames_and_meta(
+    out: Path,
+    key: str,
+    fps: int,
+    vinfo: dict[str, Any],
+    episodes: list[dict[str, Any]],
+    by_video: dict[str, list[ClipRecord]],
+    texts: list[str],
+) -> list[Path]:
+    index_of = {t: i for i, t in enumerate(texts)}
+    cols: dict[str, list[np.ndarray]] = {c: [] for c in ("timestamp", "frame_index", "episode_index", "index", "task_index")}
+    ep_rows, clip_rows, start, file_rows, file_no = [], [], 0, 0, 0
+    for e, ep in enumerate(episodes):
+        n = ep["frames"]
+        if file_rows and file_rows + n > ROWS_PER_DATA_FILE:
+            file_no, file_rows = file_no + 1, 0
+        frame = np.arange(n, dtype=np.int64)
+        ep_cols = {
+            "timestamp": (frame / fps).astype(np.float32),
+            "frame_index": frame,
+            "episode_index": np.full(n, e, dtype=np.int64),
+            "index": frame + start,
+            "task_index": np.array([index_of[t] for t in ep["texts"]], dtype=np.int64),
+        }
+        for c, a in ep_cols.items():
+            cols[c].append(a)
+        ep_cols["image"] = ep["image"] = _image_sample(ep["path"], n)
+        dchunk, dfile = chunk_file(file_no)
+        ep_rows.append(
+            {
+                "episode_index": e,
+                "tasks": list(dict.fromkeys(ep["texts"])),
+                "length": n,
+                "data/chunk_index": dchunk,
+                "data/file_index": dfile,
+                "dataset_from_index": start,
+                "dataset_to_index": start + n,
+                f"videos/{key}/chunk_index": ep["video_chunk"],
+                f"videos/{key}/file_index": ep["video_file"],
+                f"videos/{key}/from_timestamp": 0.0,
+                f"videos/{key}/to_timestamp": n / fps,
+                "meta/episodes/chunk_index": 0,
+                "meta/episodes/file_index": 0,
+                **_stats_columns(key, ep_cols),
+            }
+        )
+        ep["data_file"] = file_no
+        for c in by_video[ep["video_id"]]:
+            clip_rows.append(
+                {
+                    "clip_id": c.clip_id,
+                    "video_id": c.video_id,
+                    "episode_index": e,
+                    "start_frame": c.start_frame,
+                    "end_frame": min(c.end_frame, n),
+                    "command": c.command,
+                    "split": c.split,
+                    "verb": c.verb,
+                    "action": c.action,
+                }
+            )
+        start, file_rows = start + n, file_rows + n
+    written = _write_data(out, episodes, cols)
+    features = {key: {"dtype": "video", "shape": [vinfo.get("video.height"), vinfo.get("video.width"), 3],
+                      "names": ["height", "width", "channels"], "info": vinfo}}  # fmt: skip
+    splits = _splits(episodes, by_video)
+    write_json(out / INFO, info_json(fps, features, len(episodes), start, len(texts), splits))
+    write_texts(out / TASKS, texts, "task_index")
+    write_rows(out / EPISODES_FILE, ep_rows)
+    write_json(out / "meta/stats.json", _dataset_stats(key, cols, episodes))
+    write_rows(out / V2C_CLIPS, clip_rows)
+    meta = {"language": "task_index", "camera": key, "episodes": {ep["video_id"]: e for e, ep in enumerate(episodes)}}
+    write_json(out / V2C_META, meta)
+    return written + [out / p for p in (INFO, TASKS, EPISODES_FILE, "meta/stats.json", V2C_CLIPS, V2C_META)]
+
+
+def _write_data(out: Path, episodes: list[dict[str, Any]], cols: dict[str, list[np.ndarray]]) -> list[Path]:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from ..fsutil import atomic_write_with
+    from .meta import DATA_PATH
+
+    written = []
+    for file_no in sorted({ep["data_file"] for ep in episodes}):
+        picks = [i for i, ep in enumerate(episodes) if ep["data_file"] == file_no]
+        table = pa.table({c: np.concatenate([parts[i] for i in picks]) for c, parts in cols.items()})
+        chunk, file = chunk_file(file_no)
+        path = out / DATA_PATH.format(chunk_index=chunk, file_index=file)
+        atomic_write_with(path, lambda p, t=table: pq.write_table(t, p, compression="snappy"), suffix=".parquet")
+        written.append(path)
+    return written
+
+
+def _image_sample(path: Path, frames: int) -> np.ndarray:
+    """Up to :data:`IMAGE_SAMPLES` frames of ``path``, evenly spaced, as (N, 3, H, W) in [0, 1]."""
+    import av
+
+    want = set(np.linspace(0, frames - 1, min(IMAGE_SAMPLES, frames)).round().astype(int).tolist())
+    got = []
+    with av.open(str(path)) as ct:
+        for i, f in enumerate(ct.decode(video=0)):
+            if i in want:
+                got.append(f.to_ndarray(format="rgb24").transpose(2, 0, 1))
+            if len(got) == len(want):
+                break
+    return np.stack(got).astype(np.float32) / 255.0
+
+
+def _stats_columns(key: str, ep_cols: dict[str, np.ndarray]) -> dict[str, Any]:
+    out = {}
+    for c, a in ep_cols.items():
+        name = key if c == "image" else c
+        for stat, v in feature_stats(a, image=c == "image").items():
+            out[f"stats/{name}/{stat}"] = v
+    return out
+
+
+def _dataset_stats(key: str, cols: dict[str, list[np.ndarray]], episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    stats = {c: feature_stats(np.concatenate(parts)) for c, parts in cols.items()}
+    stats[key] = feature_stats(np.concatenate([ep.pop("image") for ep in episodes]), image=True)
+    return stats
+
+
+def _splits(episodes: list[dict[str, Any]], by_video: dict[str, list[ClipRecord]]) -> dict[str, str]:
+    names = [_one_split(by_video[ep["video_id"]]) for ep in episodes]
+    if any(n is None for n in names):
+        return {"train": f"0:{len(episodes)}"}
+    out: dict[str, str] = {}
+    for n in dict.fromkeys(names):
+        idx = [i for i, m in enumerate(names) if m == n]
+        out[str(n)] = f"{idx[0]}:{idx[-1] + 1}"
+    return out
+
+
+def read_v2c_meta(root: Path) -> dict[str, Any] | None:
+    """``meta/v2c.json`` of a LeRobot folder this tool exported, or None."""
+    p = root / V2C_META
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+__all__ = ["export_lerobot", "frame_texts", "read_v2c_meta", "DEFAULT_CAMERA"]

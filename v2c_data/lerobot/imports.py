@@ -1,0 +1,102 @@
+"""``import --format lerobot DIR``: a LeRobotDataset v3.0 as videos and clips.
+
+Each episode becomes a video ``episode_NNNNNN``: its stretch of the camera's MP4 file
+(LeRobot keeps many episodes in one file, each from its ``from_timestamp``) is copied by
+packets into ``DATASET/media/lerobot/<camera>/episode_NNNNNN.mp4`` (an episode starts at a
+keyframe, so nothing is re-encoded; see :func:`v2c_data.video.mp4.write_mp4`) and registered
+as ``add-videos`` registers a file. The clips are :mod:`v2c_data.annotations.lerobot`'s
+(runs of one task or subtask). The LeRobot folder is only read; ``dataset.json`` records it
+(``lerobot``: source, camera, the language column, episode -> video) for
+``export --format lerobot --update``. An interrupted import copies again only the episodes
+whose file is missing or short.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..annotations.importer import ImportResult, import_annotations
+from ..annotations.lerobot import FORMAT_NAME, episode_video_id, read_source
+from ..dataset import Dataset
+from ..errors import ConfigError, VideoError
+from ..progress import ProgressFn, reporter
+from ..video.mp4 import on_grid, write_mp4
+from ..video.register import add_videos
+
+MEDIA_DIR = "media/lerobot"
+
+
+@dataclass
+class LeRobotImport:
+    """What :func:`import_lerobot` did: the clips' import, and the episodes' videos."""
+
+    clips: ImportResult
+    videos_copied: int
+    videos_kept: int
+    camera: str
+
+
+def pick_camera(keys: list[str], camera: str | None, root: Path) -> str:
+    if not keys:
+        raise ConfigError(f"{root}: this LeRobot dataset has no video feature: nothing to annotate on")
+    if camera is None:
+        if len(keys) > 1:
+            raise ConfigError(f"{root}: cameras {', '.join(keys)}; pick one with --camera")
+        return keys[0]
+    if camera not in keys:
+        raise ConfigError(f"{root}: no camera {camera!r}; it has {', '.join(keys)}")
+    return camera
+
+
+def import_lerobot(
+    dataset: Dataset | str | os.PathLike,
+    source: str | os.PathLike,
+    *,
+    camera: str | None = None,
+    split: str | None = None,
+    skip_bad: bool = False,
+    progress: ProgressFn | None = None,
+) -> LeRobotImport:
+    """Import the LeRobot v3 folder ``source`` into ``dataset`` (module docs).
+
+    >>> # see tests/test_lerobot.py: a dataset written by LeRobot itself is imported there
+    """
+    root = Path(source)
+    src = read_source(root)
+    key = pick_camera(src.video_keys, camera, root)
+    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset, create=True)
+    media = ds.root / MEDIA_DIR / key
+    rep = reporter("import lerobot", progress, unit="episodes")
+    rep.start(len(src.episodes))
+    copied = kept = 0
+    files = []
+    for ep in src.episodes:
+        e, n = ep["episode_index"], ep["length"]
+        out = media / f"{episode_video_id(e)}.mp4"
+        if out.is_file() and on_grid(out, src.fps, n):
+            kept += 1
+        else:
+            first = round(ep[f"videos/{key}/from_timestamp"] * src.fps)
+            w = write_mp4(src.video_file(ep, key), out, fps=src.fps, start=first, end=first + n)
+            if w.frames != n:
+                out.unlink(missing_ok=True)
+                raise VideoError(f"{root}: episode {e} has {n} frames but its video holds {w.frames}")
+            copied += 1
+        files.append(out)
+        rep.advance(item=episode_video_id(e))
+    rep.finish()
+    add_videos(ds, files)
+    clips = import_annotations(ds, [root], FORMAT_NAME, split=split, skip_bad=skip_bad)
+    ds.meta["lerobot"] = {
+        "source": str(root.resolve()),
+        "camera": key,
+        "language": src.language,
+        "episodes": {episode_video_id(ep["episode_index"]): ep["episode_index"] for ep in src.episodes},
+    }
+    ds.save_meta()
+    return LeRobotImport(clips, copied, kept, key)
+
+
+__all__ = ["import_lerobot", "LeRobotImport", "MEDIA_DIR"]
