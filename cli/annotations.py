@@ -21,6 +21,7 @@ from v2c_data.annotations.validate import validate_dataset
 from v2c_data.team.local import local_actor
 
 from .common import console, dataset_arg, err_console, kv_table
+from .progress import json_option, progress_renderer
 
 
 @click.command("import")
@@ -49,6 +50,14 @@ from .common import console, dataset_arg, err_console, kv_table
     "split) as audited edits, checked as `edit` checks them; without it such a difference is an error.",
 )
 @click.option(
+    "--camera",
+    default=None,
+    metavar="KEY",
+    help="lerobot: the camera whose video the clips are annotated on (a video feature such as "
+    "observation.images.front; needed when the dataset has several).",
+)
+@json_option()
+@click.option(
     "--actor",
     default=None,
     help="With --update: who makes the edits (default: $V2C_ACTOR, else the "
@@ -60,24 +69,34 @@ from .common import console, dataset_arg, err_console, kv_table
     default=None,
     help="With --update: the reason recorded in the log (default: 'import --update from FILES').",
 )
-def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, video_id, fps, update, actor, reason):
+def import_cmd(
+    dataset, files, fmt, split, skip_bad, keep_silence, mapping, video_id, fps, update, camera, as_json, actor, reason
+):
     """Import annotation FILES into DATASET (created when missing).
 
     By default one malformed record rejects the whole import and nothing is written.
     Importing the same files again changes nothing. Times (ELAN, VIA) go to the nearest
-    frame boundary at --fps; hf takes the directory an hf export wrote.
+    frame boundary at --fps; hf takes the directory an hf export wrote; lerobot takes a
+    LeRobotDataset v3.0 folder (its episodes' videos are copied by packets into
+    DATASET/media/lerobot/, each run of one task or subtask becomes a clip; the folder is only read).
 
     \b
     Example:
       v2c-data import mydata --format iit-v2c train.txt test.txt
       v2c-data import mydata --format label-studio project-export.json
       v2c-data import mydata --format hf exported/hf
+      v2c-data import mydata --format lerobot ~/lerobot/my_robot_data --camera observation.images.front
       v2c-data import mydata --format label-studio export.json --update --why "labels fixed in Label Studio"
     """
     if (actor or reason) and not update:
         raise click.UsageError("--actor and --why go with --update (the edits an import makes)")
     if update and (Path(dataset) / "dataset.json").exists():
         actor = local_actor(dataset, actor)
+    if camera and fmt != "lerobot":
+        raise click.UsageError("--camera goes with --format lerobot")
+    if fmt == "lerobot" and not update:
+        _import_lerobot(dataset, files, camera, split, skip_bad, as_json)
+        return
     options = dict(split=split, skip_bad=skip_bad, keep_silence=keep_silence, mapping=mapping, video_id=video_id)
     if update:
         r = import_with_updates(dataset, files, fmt, actor=actor, reason=reason, fps=fps, **options)
@@ -99,6 +118,23 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
         for loc, msg in r.problems[:10]:
             err_console.print(f"[yellow]skipped[/] {escape(str(loc))}: {escape(msg)}", highlight=False)
         err_console.print(f"bad records written to {r.rejects_path}")
+
+
+def _import_lerobot(dataset, files, camera, split, skip_bad, as_json) -> None:
+    from v2c_data.lerobot import import_lerobot
+
+    if len(files) != 1:
+        raise click.UsageError("--format lerobot takes one LeRobot dataset folder")
+    with progress_renderer(as_json) as show:
+        r = import_lerobot(dataset, files[0], camera=camera, split=split, skip_bad=skip_bad, progress=show)
+    c = r.clips
+    console.print(
+        f"imported [bold]{c.added}[/] new clip(s), {c.unchanged} unchanged, {c.rejected} rejected from camera "
+        f"{escape(r.camera)}; episodes' videos: {r.videos_copied} copied, {r.videos_kept} already here; "
+        f"dataset has {c.total_clips} clip(s)"
+    )
+    for loc, msg in c.problems[:10]:
+        err_console.print(f"[yellow]skipped[/] {escape(str(loc))}: {escape(msg)}", highlight=False)
 
 
 @click.command("export")
@@ -126,13 +162,29 @@ def import_cmd(dataset, files, fmt, split, skip_bad, keep_silence, mapping, vide
     "(the review page's encoder; frame offsets in OUT/media/<video>.json and the task's "
     "frame_offset) and point the export at them.",
 )
-def export_cmd(dataset, fmt, out, features, version, media_url, playable):
+@click.option(
+    "--camera",
+    default=None,
+    metavar="KEY",
+    help="lerobot: the video feature's name (default: the one imported from, else observation.images.camera).",
+)
+@click.option(
+    "--update",
+    is_flag=True,
+    help="lerobot: rewrite only the commands (per-frame task or subtask, the task list, their stats) of the "
+    "LeRobot dataset in --out, the one imported from or exported to; videos and other frame data untouched.",
+)
+@json_option()
+def export_cmd(dataset, fmt, out, features, version, media_url, playable, camera, update, as_json):
     """Export the clips of DATASET.
 
     iit-v2c writes one <split>.txt per split in the original record order (an unchanged
     IIT-V2C import comes back byte for byte); coco-captions writes the reference JSON of
     caption metrics; label-studio, elan and via write files those tools open; hf writes a
-    Hugging Face dataset (load_from_disk / load_dataset("parquet")) with a dataset card.
+    Hugging Face dataset (load_from_disk / load_dataset("parquet")) with a dataset card;
+    lerobot writes a LeRobotDataset v3.0 (one episode per video, each clip's command the task
+    of its frames, videos copied into MP4), or with --update rewrites only the commands of the
+    LeRobot dataset they were imported from.
 
     \b
     Example:
@@ -141,14 +193,24 @@ def export_cmd(dataset, fmt, out, features, version, media_url, playable):
       v2c-data export mydata --format label-studio --out review/ --playable --media-url http://host:8081
       v2c-data export mydata --format hf --features resnet50 --out exported/
       v2c-data export mydata --format iit-v2c --out v1/ --version v1-fixed
+      v2c-data export mydata --format lerobot --out my_lerobot/
+      v2c-data export mydata --format lerobot --update --out ~/lerobot/my_robot_data
     """
     if version is not None:
         from v2c_data.annotate.versions import at_version
 
         dataset = at_version(dataset, version)
-    options = {"features": features, "media_url": media_url, "playable": playable}
-    for p in export_dataset(dataset, fmt, out, **{k: v for k, v in options.items() if v}):
+    if (camera or update) and fmt != "lerobot":
+        raise click.UsageError("--camera and --update go with --format lerobot")
+    options = {"features": features, "media_url": media_url, "playable": playable, "camera": camera, "update": update}
+    with progress_renderer(as_json) as show:
+        if fmt == "lerobot":
+            options["progress"] = show
+        written = export_dataset(dataset, fmt, out, **{k: v for k, v in options.items() if v})
+    for p in written:
         console.print(f"wrote {p}")
+    if update and not written:
+        console.print("nothing to update: the LeRobot dataset already has these commands")
     left_out = left_out_note(proposed_count(Dataset.coerce(dataset)))
     if left_out:
         err_console.print(f"[yellow]not exported:[/] {escape(left_out)}", highlight=False)

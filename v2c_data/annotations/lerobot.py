@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import Location
+from ..errors import Location, V2CError
 from .common import AnnotationFormat, ParseOptions, ParseResult
 from .segments import Segment, segments_to_records
 
@@ -62,7 +62,7 @@ class LeRobotSource:
         return sorted((self.root / "data").glob("*/*.parquet"))
 
 
-class NotLeRobot(ValueError):
+class NotLeRobot(V2CError, ValueError):
     """The folder is no LeRobot v3 dataset (the message says why)."""
 
 

@@ -111,6 +111,12 @@ def _export_hf(ds: Any, rows: list[Any], out: Path, **options: Any) -> list[Path
     return export_hf(ds, out, **options)
 
 
+def _export_lerobot(ds: Any, rows: list[Any], out: Path, **options: Any) -> list[Path]:
+    from ..lerobot import export_lerobot
+
+    return export_lerobot(ds, rows, out, **options)
+
+
 def _parse_hf(path: Path, o: ParseOptions) -> ParseResult:
     from ..hf import parse_hf
 
@@ -125,10 +131,15 @@ EXPORTERS: dict[str, Callable[..., list[Path]]] = {
     "elan": _export_elan,
     "via": _export_via,
     "hf": _export_hf,
+    "lerobot": _export_lerobot,
 }
 NOT_EXPORTED: dict[str, tuple[str, ...]] = {
     "label-studio": label_studio.NOT_EXPORTED,
     "elan": elan.NOT_EXPORTED,
     "via": via.NOT_EXPORTED,
     "hf": ("pos_tags, source_file/source_line, clip_status (dataset-internal columns)",),
+    "lerobot": (
+        "verb, action and split as frame features (they are in meta/v2c_clips.parquet; LeRobot reads the "
+        "command as each frame's task)",
+    ),
 }

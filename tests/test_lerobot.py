@@ -1,0 +1,277 @@
+"""LeRobot v3 in and out: a dataset LeRobot wrote imported, edited on the page, updated in place;
+our exports loaded by LeRobot itself (in its own virtualenv, bench/lerobot/make_venv.sh).
+
+``tests/fixtures/lerobot-written`` was written by LeRobot 0.4.4's own API
+(``bench/lerobot/write_with_lerobot.py``: ``LeRobotDataset.create``, ``add_frame``,
+``save_episode``; AV1 video, three episodes, one of them with two tasks). The tests that run
+LeRobot need ``$V2C_LEROBOT_PYTHON`` (CI makes the virtualenv and sets it, and sets
+``V2C_REQUIRE_LEROBOT=1`` so that they cannot be skipped there).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import sys
+from fractions import Fraction
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+from click.testing import CliRunner
+from starlette.testclient import TestClient
+
+from v2c_data import Dataset
+from v2c_data.annotations import parse_file
+from v2c_data.annotations.importer import import_annotations
+from v2c_data.cli.main import cli
+from v2c_data.errors import ConfigError
+from v2c_data.lerobot import export_lerobot, import_lerobot
+from v2c_data.annotations.export import _ordered_rows
+from v2c_data.review.server import create_app
+from v2c_data.review.service import ReviewService
+from v2c_data.synthetic.indexed import decode_index, index_frame
+from v2c_data.video.mp4 import frame_times, write_mp4
+from v2c_data.video.register import add_videos
+
+HERE = Path(__file__).parent
+WRITTEN = HERE / "fixtures" / "lerobot-written"
+BENCH = HERE.parent / "bench" / "lerobot"
+sys.path.insert(0, str(BENCH))
+from lerobot_check import expectations, lerobot_python, run_check  # noqa: E402
+
+HOST = "127.0.0.1:8124"
+
+
+def sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def files_of(root: Path, sub: str) -> dict[str, str]:
+    return {str(p.relative_to(root)): sha(p) for p in sorted((root / sub).rglob("*")) if p.is_file()}
+
+
+def write_x264(path: Path, n: int, fps: int = 15) -> None:
+    """An H.264 MP4 with B-frames (frames reordered: PTS order is not decode order)."""
+    import av
+
+    with av.open(str(path), "w") as ct:
+        st = ct.add_stream("libx264", rate=fps, options={"bf": "2", "g": "12", "crf": "18"})
+        st.width, st.height, st.pix_fmt = 320, 240, "yuv420p"
+        for i in range(n):
+            f = av.VideoFrame.from_ndarray(cv2.cvtColor(index_frame(i), cv2.COLOR_BGR2RGB), format="rgb24")
+            f.pts, f.time_base = i, Fraction(1, fps)
+            ct.mux(st.encode(f))
+        ct.mux(st.encode(None))
+
+
+def dataset_of_two_codecs(tmp: Path) -> Path:
+    """XVID in AVI and H.264 (B-frames) in MP4, 15 fps, clips with gaps between some of them."""
+    vids = tmp / "videos"
+    vids.mkdir(parents=True)
+    w = cv2.VideoWriter(str(vids / "P03_cam01_P03_tea.avi"), cv2.VideoWriter_fourcc(*"XVID"), 15, (320, 240))
+    for i in range(70):
+        w.write(index_frame(i))
+    w.release()
+    write_x264(vids / "P04_cam01_P04_tea.mp4", 60)
+    (tmp / "clips.csv").write_text(
+        "clip_id,video_id,start_frame,end_frame,command,split\n"
+        "P03_cam01_P03_tea_1,P03_cam01_P03_tea,0,20,righthand carry spatula,train\n"
+        "P03_cam01_P03_tea_2,P03_cam01_P03_tea,20,45,lefthand reach cup,train\n"
+        "P03_cam01_P03_tea_3,P03_cam01_P03_tea,50,66,righthand pour milk,train\n"
+        "P04_cam01_P04_tea_1,P04_cam01_P04_tea,3,31,righthand carry spatula,test\n"
+        "P04_cam01_P04_tea_2,P04_cam01_P04_tea,31,60,bothhand stir tea,test\n"
+    )
+    ds = tmp / "ds"
+    add_videos(ds, [vids])
+    import_annotations(ds, [tmp / "clips.csv"], "csv")
+    return ds
+
+
+def test_mp4_copies_packets_and_keeps_the_frame_grid(tmp_path):
+    write_x264(tmp_path / "b.mp4", 50)
+    w = write_mp4(tmp_path / "b.mp4", tmp_path / "o.mp4", fps=15)
+    assert (w.frames, w.mode, w.info["video.codec"]) == (50, "copy", "h264")
+    assert frame_times(tmp_path / "o.mp4") == pytest.approx([k / 15 for k in range(50)], abs=1e-6)
+    part = write_mp4(tmp_path / "b.mp4", tmp_path / "p.mp4", fps=15, start=12, end=36)  # starts at a keyframe
+    cap = cv2.VideoCapture(str(tmp_path / "p.mp4"))
+    got = []
+    while (f := cap.read())[0]:
+        got.append(decode_index(f[1]))
+    assert (part.frames, got) == (24, list(range(12, 36)))
+
+
+def test_lerobot_written_dataset_imports_as_videos_and_clips(tmp_path):
+    r = import_lerobot(tmp_path / "ds", WRITTEN)
+    assert (r.camera, r.videos_copied, r.clips.added) == ("observation.images.front", 3, 4)
+    ds = Dataset.open(tmp_path / "ds")
+    clips = {(c["video_id"], c["start_frame"], c["end_frame"], c["command"]) for c in ds.read("clips").to_pylist()}
+    assert clips == {
+        ("episode_000000", 0, 40, "pick up the red cup"),
+        ("episode_000001", 0, 25, "open the drawer"),
+        ("episode_000001", 25, 55, "close the drawer"),
+        ("episode_000002", 0, 30, "wipe the table"),
+    }
+    videos = {v["video_id"]: v for v in ds.read("videos").to_pylist()}
+    assert {v: (x["frames_decodable"], x["fps"]) for v, x in videos.items()} == {
+        "episode_000000": (40, 10.0),
+        "episode_000001": (55, 10.0),
+        "episode_000002": (30, 10.0),
+    }
+    # the copies are the episodes' own packets: LeRobot's file, cut at episode 1's from_timestamp (4.0 s)
+    import av
+
+    def packets(p: Path, lo: float, hi: float) -> list[bytes]:
+        with av.open(str(p)) as ct:
+            st = ct.streams.video[0]
+            return [bytes(k) for k in ct.demux(st) if k.size and lo - 1e-6 <= float(k.pts * st.time_base) < hi - 1e-6]
+
+    src = WRITTEN / "videos/observation.images.front/chunk-000/file-000.mp4"
+    ours = tmp_path / "ds/media/lerobot/observation.images.front/episode_000001.mp4"
+    assert packets(ours, 0, 99) == packets(src, 4.0, 9.5)
+    again = import_lerobot(tmp_path / "ds", WRITTEN)  # nothing redone
+    assert (again.videos_copied, again.videos_kept, again.clips.added) == (0, 3, 0)
+    with pytest.raises(ConfigError, match="no camera 'top'"):
+        import_lerobot(tmp_path / "ds2", WRITTEN, camera="top")
+
+
+def test_not_a_lerobot_folder_is_a_located_problem(tmp_path):
+    (tmp_path / "meta").mkdir()
+    (tmp_path / "meta/info.json").write_text(json.dumps({"codebase_version": "v2.1", "fps": 10}))
+    r = parse_file(tmp_path, "lerobot")
+    assert not r.records and "v2.1" in r.problems[0][1] and "convert" in r.problems[0][1]
+    res = CliRunner().invoke(cli, ["import", str(tmp_path / "ds"), "--format", "lerobot", str(tmp_path)])
+    assert res.exit_code != 0 and "v2.1" in res.output
+
+
+def test_export_writes_episodes_tasks_and_copied_videos(tmp_path):
+    ds = dataset_of_two_codecs(tmp_path)
+    out = tmp_path / "lr"
+    res = CliRunner().invoke(cli, ["export", str(ds), "--format", "lerobot", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    info = json.loads((out / "meta/info.json").read_text())
+    assert (info["codebase_version"], info["fps"], info["total_episodes"], info["total_frames"]) == ("v3.0", 15, 2, 130)
+    assert info["splits"] == {"test": "0:1", "train": "1:2"}  # by split, then video id
+    key = info["features"]["observation.images.camera"]
+    assert key["info"]["video.codec"] == "h264" and key["shape"] == [240, 320, 3]
+    tasks = pd.read_parquet(out / "meta/tasks.parquet")
+    data = pq.read_table(out / "data/chunk-000/file-000.parquet").to_pandas()
+    text = [tasks.iloc[i].name for i in data["task_index"]]
+    ep1 = data["episode_index"] == 1  # the XVID video (train)
+    frames = data.loc[ep1, "frame_index"].tolist()
+    assert frames == list(range(70)) and data["index"].tolist() == list(range(130))
+    want = ["righthand carry spatula"] * 20 + ["lefthand reach cup"] * 25 + [""] * 5 + ["righthand pour milk"] * 16
+    assert [t for t, e in zip(text, ep1) if e] == want + [""] * 4
+    assert data["timestamp"].tolist() == pytest.approx([i / 15 for i in range(60)] + [i / 15 for i in range(70)])
+    eps = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    assert eps[1]["tasks"] == ["righthand carry spatula", "lefthand reach cup", "", "righthand pour milk"]
+    assert eps[1]["stats/task_index/count"] == [70] and len(eps[1]["stats/observation.images.camera/mean"]) == 3
+    assert (eps[1]["dataset_from_index"], eps[1]["dataset_to_index"]) == (60, 130)
+    # both videos were copied (no re-encode): every decoded frame is the source's frame
+    for e, n in ((0, 60), (1, 70)):
+        cap = cv2.VideoCapture(str(out / f"videos/observation.images.camera/chunk-000/file-00{e}.mp4"))
+        got = []
+        while (f := cap.read())[0]:
+            got.append(decode_index(f[1]))
+        assert got == list(range(n))
+    clips = pq.read_table(out / "meta/v2c_clips.parquet").to_pylist()
+    assert {c["clip_id"] for c in clips} == {c["clip_id"] for c in Dataset.open(ds).read("clips").to_pylist()}
+    again = CliRunner().invoke(cli, ["export", str(ds), "--format", "lerobot", "--out", str(out)])
+    assert again.exit_code != 0 and "--update" in again.output
+
+
+def _edit_on_the_page(ds: Path) -> None:
+    """Three commands and one boundary, through the review app's own routes."""
+    page = TestClient(create_app(ReviewService(ds, actor="alice"), token="tok", hosts={HOST}), base_url=f"http://{HOST}")
+    page.get("/?token=tok")
+    hdr = {"origin": f"http://{HOST}"}
+
+    def edit(cid: str, **change) -> None:
+        base = page.get(f"/api/clip/{cid}").json()["version"]
+        r = page.post(f"/api/clip/{cid}/edit", json={"base_version": base, "reason": "fix", **change}, headers=hdr)
+        assert r.status_code == 200, r.text
+
+    edit("episode_000000_1", command="pick up the blue cup")
+    edit("episode_000001_1", command="pull the drawer open")
+    edit("episode_000002_1", command="wipe the table clean")
+    edit("episode_000001_2", start=30)  # frames 25-29 of episode 1 now in no clip
+
+
+def test_round_trip_edit_on_the_page_and_update_in_place(tmp_path):
+    lr = tmp_path / "lr"
+    shutil.copytree(WRITTEN, lr)
+    before_videos, before = files_of(lr, "videos"), pq.read_table(lr / "data/chunk-000/file-000.parquet")
+    ds = tmp_path / "ds"
+    res = CliRunner().invoke(cli, ["import", str(ds), "--format", "lerobot", str(lr)])
+    assert res.exit_code == 0, res.output
+    _edit_on_the_page(ds)
+    res = CliRunner().invoke(cli, ["export", str(ds), "--format", "lerobot", "--update", "--out", str(lr)])
+    assert res.exit_code == 0, res.output
+    assert files_of(lr, "videos") == before_videos  # videos byte-identical
+    after = pq.read_table(lr / "data/chunk-000/file-000.parquet")
+    assert after.schema == before.schema and after.schema.metadata == before.schema.metadata
+    for col in before.column_names:
+        if col != "task_index":
+            assert after.column(col).equals(before.column(col)), col
+    tasks = pd.read_parquet(lr / "meta/tasks.parquet")
+    old_t, new_t = before.column("task_index").to_pylist(), after.column("task_index").to_pylist()
+    ep, fi = before.column("episode_index").to_pylist(), before.column("frame_index").to_pylist()
+    changed = {(e, f) for e, f, a, b in zip(ep, fi, old_t, new_t) if a != b}
+    assert changed == {(0, f) for f in range(40)} | {(1, f) for f in range(30)} | {(2, f) for f in range(30)}
+    text = {(e, f): tasks.iloc[t].name for e, f, t in zip(ep, fi, new_t)}
+    assert (text[(0, 5)], text[(1, 24)], text[(1, 27)], text[(1, 30)], text[(2, 0)]) == (
+        "pick up the blue cup",
+        "pull the drawer open",
+        "",
+        "close the drawer",
+        "wipe the table clean",
+    )
+    assert tasks.loc["close the drawer", "task_index"] == 1  # existing texts keep their index
+    eps = pq.read_table(lr / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    assert eps[1]["tasks"] == ["pull the drawer open", "", "close the drawer"]
+    assert json.loads((lr / "meta/info.json").read_text())["total_tasks"] == len(tasks)
+    again = CliRunner().invoke(cli, ["export", str(ds), "--format", "lerobot", "--update", "--out", str(lr)])
+    assert again.exit_code == 0 and "nothing to update" in again.output
+    with pytest.raises(ConfigError, match="nothing says which episode"):
+        export_lerobot(Dataset.open(dataset_of_two_codecs(tmp_path / "other")), [], lr, update=True)
+
+
+def _lerobot() -> str:
+    py = lerobot_python()
+    if py is None:
+        if os.environ.get("V2C_REQUIRE_LEROBOT") == "1":
+            pytest.fail("V2C_REQUIRE_LEROBOT=1 but no LeRobot virtualenv: run bench/lerobot/make_venv.sh")
+        pytest.skip("no LeRobot virtualenv (bench/lerobot/make_venv.sh; $V2C_LEROBOT_PYTHON)")
+    return py
+
+
+@pytest.mark.lerobot
+@pytest.mark.parametrize("backend", ["pyav", None])
+def test_lerobot_loads_our_export(tmp_path, backend):
+    py = _lerobot()
+    ds = dataset_of_two_codecs(tmp_path)
+    out = tmp_path / "lr"
+    export_lerobot(Dataset.open(ds), _ordered_rows(Dataset.open(ds)), out)
+    r = run_check(py, out, expectations(Dataset.open(ds), out, tmp_path / "chk", backend=backend), tmp_path / "chk")
+    assert r["problems"] == [] and (r["frames"], r["episodes"], r["fps"]) == (130, 2, 15)
+    assert r["probes"] == 10 and r["mean_abs_diff_max"] < 1.0
+
+
+@pytest.mark.lerobot
+def test_lerobot_written_then_edited_and_updated_still_loads_in_lerobot(tmp_path):
+    py = _lerobot()
+    lr = tmp_path / "lr"
+    import subprocess
+
+    subprocess.run([py, str(BENCH / "write_with_lerobot.py"), str(lr)], check=True, capture_output=True)
+    ds = tmp_path / "ds"
+    import_lerobot(ds, lr)
+    _edit_on_the_page(ds)
+    export_lerobot(Dataset.open(ds), _ordered_rows(Dataset.open(ds)), lr, update=True)
+    r = run_check(py, lr, expectations(Dataset.open(ds), lr, tmp_path / "chk"), tmp_path / "chk")
+    assert r["problems"] == [] and (r["frames"], r["episodes"]) == (125, 3)
