@@ -70,7 +70,7 @@ LAYERS = {
     4: "annotations video actions split features runners",
     5: "annotate",
     6: "review query card report info doctor model torch synthetic examples cli hf annotations.export "
-    "annotations.tools team gaps propose",
+    "annotations.tools team gaps propose lerobot",
 }
 #: Third-party modules that may be imported inside a function: optional extras, and heavy
 #: libraries kept out of CLI start-up (a module importing one of them may be imported lazily too).

@@ -23,6 +23,7 @@ FILE_NAMES = {
     "elan": "x.eaf",
     "via": "clips.csv",
     "hf": "dataset_dict.json",
+    "lerobot": "info.json",
 }
 
 # Text close to each format, so the fuzzer reaches deep into the parsers, plus raw bytes.

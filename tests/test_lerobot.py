@@ -19,7 +19,6 @@ from fractions import Fraction
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
@@ -31,7 +30,7 @@ from v2c_data.annotations import parse_file
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.cli.main import cli
 from v2c_data.errors import ConfigError
-from v2c_data.lerobot import export_lerobot, import_lerobot
+from v2c_data.lerobot import export_lerobot, import_lerobot, update_lerobot
 from v2c_data.annotations.export import _ordered_rows
 from v2c_data.review.server import create_app
 from v2c_data.review.service import ReviewService
@@ -187,7 +186,9 @@ def test_export_writes_episodes_tasks_and_copied_videos(tmp_path):
 
 def _edit_on_the_page(ds: Path) -> None:
     """Three commands and one boundary, through the review app's own routes."""
-    page = TestClient(create_app(ReviewService(ds, actor="alice"), token="tok", hosts={HOST}), base_url=f"http://{HOST}")
+    page = TestClient(
+        create_app(ReviewService(ds, actor="alice"), token="tok", hosts={HOST}), base_url=f"http://{HOST}"
+    )
     page.get("/?token=tok")
     hdr = {"origin": f"http://{HOST}"}
 
@@ -238,7 +239,7 @@ def test_round_trip_edit_on_the_page_and_update_in_place(tmp_path):
     again = CliRunner().invoke(cli, ["export", str(ds), "--format", "lerobot", "--update", "--out", str(lr)])
     assert again.exit_code == 0 and "nothing to update" in again.output
     with pytest.raises(ConfigError, match="nothing says which episode"):
-        export_lerobot(Dataset.open(dataset_of_two_codecs(tmp_path / "other")), [], lr, update=True)
+        update_lerobot(Dataset.open(dataset_of_two_codecs(tmp_path / "other")), [], lr)
 
 
 def _lerobot() -> str:
@@ -272,6 +273,6 @@ def test_lerobot_written_then_edited_and_updated_still_loads_in_lerobot(tmp_path
     ds = tmp_path / "ds"
     import_lerobot(ds, lr)
     _edit_on_the_page(ds)
-    export_lerobot(Dataset.open(ds), _ordered_rows(Dataset.open(ds)), lr, update=True)
+    update_lerobot(Dataset.open(ds), _ordered_rows(Dataset.open(ds)), lr)
     r = run_check(py, lr, expectations(Dataset.open(ds), lr, tmp_path / "chk"), tmp_path / "chk")
     assert r["problems"] == [] and (r["frames"], r["episodes"]) == (125, 3)

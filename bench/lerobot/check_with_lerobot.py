@@ -58,7 +58,9 @@ def main(root: Path, expect_path: Path, result_path: Path) -> int:
         others = [float(np.abs(g - q).mean()) for j, q in enumerate(refs) if j != i and q.shape == r.shape]
         diffs.append(own)
         if own > exp.get("max_mean_abs_diff", 3.0) or (others and own >= min(others)):
-            problems.append(f"index {probes[i]['index']}: frame differs from ours (mean |diff| {own:.2f}, nearest other {min(others) if others else None})")
+            problems.append(
+                f"index {probes[i]['index']}: frame differs from ours (mean |diff| {own:.2f}, nearest other {min(others) if others else None})"
+            )
     result = {
         "problems": problems,
         "frames": len(ds),

@@ -87,7 +87,9 @@ def run_check(python: str, root: Path, expect: dict, work: Path, timeout: float 
     p = subprocess.run([python, str(SCRIPT), str(root), str(e), str(r)], capture_output=True, text=True,
                        timeout=timeout, env=env)  # fmt: skip
     if not r.exists():
-        raise RuntimeError(f"the LeRobot check did not run (exit {p.returncode}):\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}")
+        raise RuntimeError(
+            f"the LeRobot check did not run (exit {p.returncode}):\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}"
+        )
     return json.loads(r.read_text())
 
 
@@ -96,4 +98,9 @@ if __name__ == "__main__":  # python bench/lerobot/lerobot_check.py DATASET LERO
 
     py = lerobot_python() or sys.exit("no LeRobot virtualenv: run bench/lerobot/make_venv.sh")
     d, root = Dataset.open(sys.argv[1]), Path(sys.argv[2])
-    print(json.dumps(run_check(py, root, expectations(d, root, root.parent / "lerobot-check"), root.parent / "lerobot-check"), indent=1))
+    print(
+        json.dumps(
+            run_check(py, root, expectations(d, root, root.parent / "lerobot-check"), root.parent / "lerobot-check"),
+            indent=1,
+        )
+    )

@@ -112,8 +112,10 @@ def _export_hf(ds: Any, rows: list[Any], out: Path, **options: Any) -> list[Path
 
 
 def _export_lerobot(ds: Any, rows: list[Any], out: Path, **options: Any) -> list[Path]:
-    from ..lerobot import export_lerobot
+    from ..lerobot import export_lerobot, update_lerobot
 
+    if options.pop("update", False):  # the language of the LeRobot dataset in out, only
+        return update_lerobot(ds, rows, out)
     return export_lerobot(ds, rows, out, **options)
 
 

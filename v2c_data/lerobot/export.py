@@ -18,9 +18,8 @@ episode range when every video's clips share one split.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -31,31 +30,27 @@ from ..features.plan import video_paths
 from ..progress import ProgressFn, reporter
 from ..records import ClipRecord
 from ..video.mp4 import write_mp4
-from .meta import EPISODES_FILE, VIDEO_PATH, chunk_file, feature_stats, info_json, write_json, write_rows, write_texts
+from ..fsutil import atomic_write_with
+from .meta import (
+    DATA_PATH,
+    EPISODES_FILE,
+    V2C_CLIPS,
+    V2C_META,
+    VIDEO_PATH,
+    chunk_file,
+    feature_stats,
+    frame_texts,
+    info_json,
+    write_json,
+    write_rows,
+    write_texts,
+)
 
 DEFAULT_CAMERA = "observation.images.camera"
-V2C_META = "meta/v2c.json"
-V2C_CLIPS = "meta/v2c_clips.parquet"
 #: Frames sampled per episode for its image stats (evenly spaced, as LeRobot samples them).
 IMAGE_SAMPLES = 20
 #: Rows per data file: LeRobot's 100 MB a file, at the ~40 bytes a row of these five columns.
 ROWS_PER_DATA_FILE = 2_000_000
-
-
-def frame_texts(clips: Sequence[ClipRecord], frames: int) -> list[str]:
-    """The command of each of a video's ``frames`` frames ("" where no clip is).
-
-    >>> from v2c_data.records import ClipRecord
-    >>> c = ClipRecord.from_annotation(clip_id="v_1", video_id="v", start=1, end=3, command="wait",
-    ...                                split=None, fmt="csv", file="f", line=1)
-    >>> frame_texts([c], 4)
-    ['', 'wait', 'wait', '']
-    """
-    out = [""] * frames
-    for c in clips:
-        for i in range(max(0, c.start_frame), min(frames, c.end_frame)):
-            out[i] = c.command
-    return out
 
 
 def export_lerobot(
@@ -64,17 +59,12 @@ def export_lerobot(
     out: Path,
     *,
     camera: str | None = None,
-    update: bool = False,
     progress: ProgressFn | None = None,
 ) -> list[Path]:
     """Write ``rows`` (the clips to export) as a LeRobotDataset v3.0 in ``out`` (module docs);
-    ``update``: rewrite only the language of the LeRobot dataset in ``out``
-    (:func:`v2c_data.lerobot.update.update_lerobot`). Returns the files written.
+    returns the files written. ``export --format lerobot --update`` is
+    :func:`v2c_data.lerobot.update.update_lerobot` instead.
     """
-    if update:
-        from .update import update_lerobot
-
-        return update_lerobot(ds, rows, out)
     if (out / INFO).exists():
         raise ConfigError(
             f"{out} already holds a LeRobot dataset: pass --update to rewrite its commands, or export to an empty folder"
@@ -148,7 +138,9 @@ def _write_frames_and_meta(
     texts: list[str],
 ) -> list[Path]:
     index_of = {t: i for i, t in enumerate(texts)}
-    cols: dict[str, list[np.ndarray]] = {c: [] for c in ("timestamp", "frame_index", "episode_index", "index", "task_index")}
+    cols: dict[str, list[np.ndarray]] = {
+        c: [] for c in ("timestamp", "frame_index", "episode_index", "index", "task_index")
+    }
     ep_rows, clip_rows, start, file_rows, file_no = [], [], 0, 0, 0
     for e, ep in enumerate(episodes):
         n = ep["frames"]
@@ -218,9 +210,6 @@ def _write_data(out: Path, episodes: list[dict[str, Any]], cols: dict[str, list[
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from ..fsutil import atomic_write_with
-    from .meta import DATA_PATH
-
     written = []
     for file_no in sorted({ep["data_file"] for ep in episodes}):
         picks = [i for i, ep in enumerate(episodes) if ep["data_file"] == file_no]
@@ -273,10 +262,4 @@ def _splits(episodes: list[dict[str, Any]], by_video: dict[str, list[ClipRecord]
     return out
 
 
-def read_v2c_meta(root: Path) -> dict[str, Any] | None:
-    """``meta/v2c.json`` of a LeRobot folder this tool exported, or None."""
-    p = root / V2C_META
-    return json.loads(p.read_text()) if p.is_file() else None
-
-
-__all__ = ["export_lerobot", "frame_texts", "read_v2c_meta", "DEFAULT_CAMERA"]
+__all__ = ["export_lerobot", "DEFAULT_CAMERA"]

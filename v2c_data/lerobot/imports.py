@@ -59,9 +59,9 @@ def import_lerobot(
     skip_bad: bool = False,
     progress: ProgressFn | None = None,
 ) -> LeRobotImport:
-    """Import the LeRobot v3 folder ``source`` into ``dataset`` (module docs).
-
-    >>> # see tests/test_lerobot.py: a dataset written by LeRobot itself is imported there
+    """Import the LeRobot v3 folder ``source`` into ``dataset`` (module docs); ``camera``: the
+    video feature to annotate on (needed when there are several). Raises
+    :class:`~v2c_data.annotations.lerobot.NotLeRobot` for a folder that is no LeRobot v3 dataset.
     """
     root = Path(source)
     src = read_source(root)

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from ..fsutil import atomic_write_bytes, atomic_write_with
+from ..records import ClipRecord
 
 CODEBASE_VERSION = "v3.0"
 CHUNKS_SIZE = 1000
@@ -27,6 +28,8 @@ VIDEO_FILE_MB = 200
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_FILE = "meta/episodes/chunk-000/file-000.parquet"
+V2C_META = "meta/v2c.json"
+V2C_CLIPS = "meta/v2c_clips.parquet"
 QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
 #: The per-frame columns every LeRobot dataset has (LeRobot's DEFAULT_FEATURES).
 FRAME_FEATURES = {
@@ -82,7 +85,9 @@ def write_rows(path: Path, rows: list[dict[str, Any]], schema: Any = None) -> No
     atomic_write_with(path, lambda p: pq.write_table(table, p, compression="snappy"), suffix=".parquet")
 
 
-def info_json(fps: int, features: dict[str, Any], episodes: int, frames: int, tasks: int, splits: dict[str, str]) -> dict:
+def info_json(
+    fps: int, features: dict[str, Any], episodes: int, frames: int, tasks: int, splits: dict[str, str]
+) -> dict:
     """``meta/info.json`` for a dataset of one MP4 file per episode."""
     return {
         "codebase_version": CODEBASE_VERSION,
@@ -101,9 +106,41 @@ def info_json(fps: int, features: dict[str, Any], episodes: int, frames: int, ta
     }
 
 
+def frame_texts(clips: Sequence[ClipRecord], frames: int) -> list[str]:
+    """The command of each of a video's ``frames`` frames ("" where no clip is).
+
+    >>> from v2c_data.records import ClipRecord
+    >>> c = ClipRecord.from_annotation(clip_id="v_1", video_id="v", start=1, end=3, command="wait",
+    ...                                split=None, fmt="csv", file="f", line=1)
+    >>> frame_texts([c], 4)
+    ['', 'wait', 'wait', '']
+    """
+    out = [""] * frames
+    for c in clips:
+        for i in range(max(0, c.start_frame), min(frames, c.end_frame)):
+            out[i] = c.command
+    return out
+
+
+def read_v2c_meta(root: Path) -> dict[str, Any] | None:
+    """``meta/v2c.json`` of a LeRobot folder this tool exported, or None."""
+    p = root / V2C_META
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
 def chunk_file(i: int) -> tuple[int, int]:
     """The (chunk, file) indices of the ``i``-th file of a kind (1,000 files per chunk)."""
     return divmod(i, CHUNKS_SIZE)
 
 
-__all__ = ["feature_stats", "info_json", "write_json", "write_texts", "write_rows", "chunk_file", "FRAME_FEATURES"]
+__all__ = [
+    "frame_texts",
+    "read_v2c_meta",
+    "feature_stats",
+    "info_json",
+    "write_json",
+    "write_texts",
+    "write_rows",
+    "chunk_file",
+    "FRAME_FEATURES",
+]

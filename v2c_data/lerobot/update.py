@@ -23,8 +23,7 @@ from ..dataset import Dataset
 from ..errors import ConfigError
 from ..fsutil import atomic_write_with
 from ..records import ClipRecord
-from .export import frame_texts, read_v2c_meta
-from .meta import feature_stats, write_json, write_texts
+from .meta import feature_stats, frame_texts, read_v2c_meta, write_json, write_texts
 
 
 def episode_map(ds: Dataset, root: Path) -> dict[int, str]:
@@ -134,7 +133,9 @@ def _info_and_stats(src: Any, root: Path, n_texts: int) -> list[Path]:
     if stats_path.is_file():
         stats = json.loads(stats_path.read_text())
         if src.language in stats:
-            values = np.concatenate([pq.read_table(f, columns=[src.language]).column(0).to_numpy() for f in src.data_files()])
+            values = np.concatenate(
+                [pq.read_table(f, columns=[src.language]).column(0).to_numpy() for f in src.data_files()]
+            )
             stats[src.language] = feature_stats(values)
             write_json(stats_path, stats)
             written.append(stats_path)
