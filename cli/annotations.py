@@ -169,13 +169,20 @@ def _import_lerobot(dataset, files, camera, split, skip_bad, as_json) -> None:
     help="lerobot: the video feature's name (default: the one imported from, else observation.images.camera).",
 )
 @click.option(
+    "--cameras",
+    type=click.Choice(("video", "recording")),
+    default=None,
+    help="lerobot: an episode per video (default), or per recording with a camera key per camera where the "
+    "video ids name them (Breakfast: P03_cam01_P03_coffee is camera cam01 of recording P03_coffee).",
+)
+@click.option(
     "--update",
     is_flag=True,
     help="lerobot: rewrite only the commands (per-frame task or subtask, the task list, their stats) of the "
     "LeRobot dataset in --out, the one imported from or exported to; videos and other frame data untouched.",
 )
 @json_option()
-def export_cmd(dataset, fmt, out, features, version, media_url, playable, camera, update, as_json):
+def export_cmd(dataset, fmt, out, features, version, media_url, playable, camera, cameras, update, as_json):
     """Export the clips of DATASET.
 
     iit-v2c writes one <split>.txt per split in the original record order (an unchanged
@@ -200,9 +207,10 @@ def export_cmd(dataset, fmt, out, features, version, media_url, playable, camera
         from v2c_data.annotate.versions import at_version
 
         dataset = at_version(dataset, version)
-    if (camera or update) and fmt != "lerobot":
-        raise click.UsageError("--camera and --update go with --format lerobot")
-    options = {"features": features, "media_url": media_url, "playable": playable, "camera": camera, "update": update}
+    if (camera or cameras or update) and fmt != "lerobot":
+        raise click.UsageError("--camera, --cameras and --update go with --format lerobot")
+    options = {"features": features, "media_url": media_url, "playable": playable, "camera": camera}
+    options.update(cameras=cameras, update=update)
     with progress_renderer(as_json) as show:
         if fmt == "lerobot":
             options["progress"] = show

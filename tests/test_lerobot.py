@@ -184,6 +184,62 @@ def test_export_writes_episodes_tasks_and_copied_videos(tmp_path):
     assert again.exit_code != 0 and "--update" in again.output
 
 
+def dataset_of_two_cameras(tmp: Path, *, drop: str | None = None) -> Path:
+    """Breakfast ids: recordings P03_tea and P04_tea, cameras cam01 and cam02 (MJPG, 15 fps); the
+    clips of P03 on cam01, of P04 on cam02; cam02 of P03 two frames short."""
+    vids = tmp / "videos"
+    vids.mkdir(parents=True)
+    lengths = {"P03_cam01_P03_tea": 50, "P03_cam02_P03_tea": 48, "P04_cam01_P04_tea": 40, "P04_cam02_P04_tea": 40}
+    for vid, n in lengths.items():
+        if vid == drop:
+            continue
+        w = cv2.VideoWriter(str(vids / f"{vid}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 15, (320, 240))
+        for i in range(n):
+            w.write(index_frame(i + (100 if "cam02" in vid else 0)))  # the cameras show other frames
+        w.release()
+    (tmp / "clips.csv").write_text(
+        "clip_id,video_id,start_frame,end_frame,command\n"
+        "P03_cam01_P03_tea_1,P03_cam01_P03_tea,0,30,righthand carry spatula\n"
+        "P03_cam01_P03_tea_2,P03_cam01_P03_tea,30,50,lefthand reach cup\n"
+        "P04_cam02_P04_tea_1,P04_cam02_P04_tea,5,40,bothhand stir tea\n"
+    )
+    ds = tmp / "ds"
+    add_videos(ds, [vids])
+    import_annotations(ds, [tmp / "clips.csv"], "csv")
+    return ds
+
+
+def test_export_by_recording_has_a_camera_key_per_camera(tmp_path):
+    ds = dataset_of_two_cameras(tmp_path)
+    out = tmp_path / "lr"
+    res = CliRunner().invoke(
+        cli, ["export", str(ds), "--format", "lerobot", "--cameras", "recording", "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    info = json.loads((out / "meta/info.json").read_text())
+    assert [k for k, f in info["features"].items() if f["dtype"] == "video"] == [
+        "observation.images.cam01",
+        "observation.images.cam02",
+    ]
+    assert (info["total_episodes"], info["total_frames"]) == (2, 48 + 40)  # P03 cut to the frames both cameras have
+    data = pq.read_table(out / "data/chunk-000/file-000.parquet").to_pandas()
+    tasks = pd.read_parquet(out / "meta/tasks.parquet")
+    text = [tasks.iloc[i].name for i in data["task_index"]]
+    assert text[:48] == ["righthand carry spatula"] * 30 + ["lefthand reach cup"] * 18
+    assert text[48:] == [""] * 5 + ["bothhand stir tea"] * 35  # P04's clips are on cam02
+    for key, first in (("cam01", 0), ("cam02", 100)):
+        cap = cv2.VideoCapture(str(out / f"videos/observation.images.{key}/chunk-000/file-000.mp4"))
+        got = []
+        while (f := cap.read())[0]:
+            got.append(decode_index(f[1]))
+        assert got == list(range(first, first + 48))
+    eps = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").column_names
+    assert "videos/observation.images.cam02/from_timestamp" in eps and "stats/observation.images.cam01/mean" in eps
+    missing = dataset_of_two_cameras(tmp_path / "missing", drop="P04_cam01_P04_tea")
+    with pytest.raises(ConfigError, match="no video of camera cam01"):
+        export_lerobot(Dataset.open(missing), _ordered_rows(Dataset.open(missing)), tmp_path / "x", cameras="recording")
+
+
 def _edit_on_the_page(ds: Path) -> None:
     """Three commands and one boundary, through the review app's own routes."""
     page = TestClient(
@@ -261,6 +317,16 @@ def test_lerobot_loads_our_export(tmp_path, backend):
     r = run_check(py, out, expectations(Dataset.open(ds), out, tmp_path / "chk", backend=backend), tmp_path / "chk")
     assert r["problems"] == [] and (r["frames"], r["episodes"], r["fps"]) == (130, 2, 15)
     assert r["probes"] == 10 and r["mean_abs_diff_max"] < 1.0
+
+
+@pytest.mark.lerobot
+def test_lerobot_loads_our_export_with_a_key_per_camera(tmp_path):
+    py = _lerobot()
+    ds = Dataset.open(dataset_of_two_cameras(tmp_path))
+    out = tmp_path / "lr"
+    export_lerobot(ds, _ordered_rows(ds), out, cameras="recording")
+    r = run_check(py, out, expectations(ds, out, tmp_path / "chk"), tmp_path / "chk")
+    assert r["problems"] == [] and (r["frames"], r["episodes"]) == (88, 2)
 
 
 @pytest.mark.lerobot

@@ -42,13 +42,13 @@ def main(root: Path, expect_path: Path, result_path: Path) -> int:
     bad = [i for i, (a, b) in enumerate(zip(tasks, exp["tasks"])) if a != b]
     if len(tasks) != len(exp["tasks"]) or bad:
         problems.append(f"{len(bad)} frame(s) with another task, first at index {bad[:3]}")
-    key = ds.meta.video_keys[0]
     t2 = time.perf_counter()
     probes = exp["probes"]
     refs = [np.load(p["npy"]).astype(np.float32) for p in probes]
     got, diffs = [], []
     for p in probes:
         item = ds[p["index"]]
+        key = p.get("key") or ds.meta.video_keys[0]
         got.append(item[key].permute(1, 2, 0).numpy().astype(np.float32) * 255.0)
         if item["task"] != exp["tasks"][p["index"]]:
             problems.append(f"index {p['index']}: task {item['task']!r} != {exp['tasks'][p['index']]!r}")

@@ -49,6 +49,9 @@ def expectations(ds: Any, root: Path, work: Path, *, repo_id: str = "v2c/check",
         key=lambda r: r["episode_index"],
     )  # fmt: skip
     videos = episode_map(ds, root)
+    cams = (
+        json.loads((root / "meta/v2c.json").read_text()).get("cameras", {}) if (root / "meta/v2c.json").exists() else {}
+    )
     by_video: dict[str, list] = {}
     for r in _ordered_rows(ds):
         by_video.setdefault(r.video_id, []).append(r)
@@ -62,10 +65,11 @@ def expectations(ds: Any, root: Path, work: Path, *, repo_id: str = "v2c/check",
         tasks += frame_texts(clips, ep["length"])
         want = sorted({f for c in clips for f in (c.start_frame, min(c.end_frame, ep["length"]) - 1)})
         got = dict(iter_frames(paths[vid][0], wanted=np.array(want), stop=max(want) + 1)) if want else {}
+        key = next((k for k, v in cams.get(str(ep["episode_index"]), {}).items() if v == vid), None)
         for f in want:
             npy = work / f"{vid}_{f}.npy"
             np.save(npy, cv2.cvtColor(got[f], cv2.COLOR_BGR2RGB))
-            probes.append({"index": ep["dataset_from_index"] + f, "npy": str(npy)})
+            probes.append({"index": ep["dataset_from_index"] + f, "npy": str(npy), "key": key})
     return {
         "repo_id": repo_id,
         "fps": info["fps"],

@@ -69,7 +69,7 @@ def export_dataset(
     Clips a run proposed that nobody accepted or fixed yet (review status ``proposed``) are left out.
 
     ``options`` go to the tool formats (``hf``: ``features=NAME``, ``license``, ``citation``;
-    ``lerobot``: ``camera=KEY``, ``update=True``, ``progress``, see :mod:`v2c_data.lerobot`;
+    ``lerobot``: ``camera=KEY``, ``cameras=video|recording``, ``update=True``, ``progress``, see :mod:`v2c_data.lerobot`;
     ``label-studio`` and ``elan``: ``media_url=PREFIX`` (the URL the tool loads each video
     from: PREFIX + its path) and ``playable=True`` (VP8 WebM copies in ``out/media/``, see
     :func:`v2c_data.annotations.tools.media_videos`)).
@@ -87,7 +87,7 @@ def export_dataset(
         "label-studio": MEDIA_OPTIONS,
         "elan": MEDIA_OPTIONS,
         "via": MEDIA_OPTIONS,
-        "lerobot": ("camera", "update", "progress"),
+        "lerobot": ("camera", "cameras", "update", "progress"),
     }.get(fmt, ())
     extra = [k for k, v in options.items() if v not in (None, False) and allowed is not None and k not in allowed]
     if extra:

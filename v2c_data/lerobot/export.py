@@ -30,6 +30,7 @@ from ..features.plan import video_paths
 from ..progress import ProgressFn, reporter
 from ..records import ClipRecord
 from ..video.mp4 import write_mp4
+from .episodes import CAMERA_MODES, per_recording, per_video
 from ..fsutil import atomic_write_with
 from .meta import (
     DATA_PATH,
@@ -59,17 +60,23 @@ def export_lerobot(
     out: Path,
     *,
     camera: str | None = None,
+    cameras: str = "video",
     progress: ProgressFn | None = None,
 ) -> list[Path]:
     """Write ``rows`` (the clips to export) as a LeRobotDataset v3.0 in ``out`` (module docs);
-    returns the files written. ``export --format lerobot --update`` is
+    ``cameras``: ``video`` (an episode per video, its camera key ``camera``) or ``recording``
+    (an episode per recording, a key per camera: :mod:`v2c_data.lerobot.episodes`). Returns
+    the files written. ``export --format lerobot --update`` is
     :func:`v2c_data.lerobot.update.update_lerobot` instead.
     """
     if (out / INFO).exists():
         raise ConfigError(
             f"{out} already holds a LeRobot dataset: pass --update to rewrite its commands, or export to an empty folder"
         )
-    key = camera or (ds.meta.get("lerobot") or {}).get("camera") or DEFAULT_CAMERA
+    if cameras not in CAMERA_MODES:
+        raise ConfigError(f"--cameras {cameras}: choose one of {', '.join(CAMERA_MODES)}")
+    if camera and cameras == "recording":
+        raise ConfigError("--camera names the one camera of --cameras video; --cameras recording names them by camera")
     by_video: dict[str, list[ClipRecord]] = {}
     for r in rows:
         by_video.setdefault(r.video_id, []).append(r)
@@ -77,25 +84,39 @@ def export_lerobot(
         raise ConfigError(f"{ds.root}: no clips to export")
     videos = {v["video_id"]: v for v in ds.read("videos").to_pylist()} if ds.has("videos") else {}
     order = sorted(by_video, key=lambda v: (_one_split(by_video[v]) or "\uffff", v))
-    fps = _common_fps(order, videos)
-    sources = video_paths(ds, order, None, "auto", "ch0")
+    if cameras == "recording":
+        plans = per_recording(order, by_video, videos)
+    else:
+        plans = per_video(order, camera or (ds.meta.get("lerobot") or {}).get("camera") or DEFAULT_CAMERA)
+    all_videos = [v for p in plans for v in p.cameras.values()]
+    fps = _common_fps(all_videos, videos)
+    sources = video_paths(ds, all_videos, None, "auto", "ch0")
     missing = [f"{v}: {why}" for v, (p, why) in sources.items() if p is None]
     if missing:
         raise VideoError(f"{len(missing)} video(s) cannot be read for a LeRobot export: " + "; ".join(missing[:5]))
     rep = reporter("export lerobot", progress, unit="videos")
-    rep.start(len(order))
-    episodes, written, info = [], [], None
-    for e, vid in enumerate(order):
+    rep.start(len(all_videos))
+    episodes, written, infos = [], [], {}
+    for e, plan in enumerate(plans):
         chunk, file = chunk_file(e)
-        path = out / VIDEO_PATH.format(video_key=key, chunk_index=chunk, file_index=file)
-        w = write_mp4(sources[vid][0], path, fps=fps)
-        info = info or w.info
-        episodes.append({"video_id": vid, "frames": w.frames, "video_chunk": chunk, "video_file": file, "path": path})
-        written.append(path)
-        rep.advance(item=vid)
+        paths, frames = {}, set()
+        for key, vid in plan.cameras.items():
+            path = out / VIDEO_PATH.format(video_key=key, chunk_index=chunk, file_index=file)
+            w = write_mp4(sources[vid][0], path, fps=fps, end=plan.frames)
+            infos.setdefault(key, w.info)
+            paths[key] = path
+            frames.add(w.frames)
+            written.append(path)
+            rep.advance(item=vid)
+        if len(frames) > 1:
+            raise VideoError(f"episode of {plan.video_id}: its cameras hold {sorted(frames)} frames; they must agree")
+        episodes.append(
+            {"video_id": plan.video_id, "frames": frames.pop(), "video_chunk": chunk, "video_file": file,
+             "paths": paths, "cameras": plan.cameras}
+        )  # fmt: skip
     rep.finish()
     texts = _texts(episodes, by_video)
-    written += _write_frames_and_meta(out, key, fps, info or {}, episodes, by_video, texts)
+    written += _write_frames_and_meta(out, fps, infos, episodes, by_video, texts)
     return written
 
 
@@ -130,9 +151,8 @@ def _texts(episodes: list[dict[str, Any]], by_video: dict[str, list[ClipRecord]]
 
 def _write_frames_and_meta(
     out: Path,
-    key: str,
     fps: int,
-    vinfo: dict[str, Any],
+    infos: dict[str, dict[str, Any]],
     episodes: list[dict[str, Any]],
     by_video: dict[str, list[ClipRecord]],
     texts: list[str],
@@ -156,7 +176,7 @@ def _write_frames_and_meta(
         }
         for c, a in ep_cols.items():
             cols[c].append(a)
-        ep_cols["image"] = ep["image"] = _image_sample(ep["path"], n)
+        ep["images"] = {key: _image_sample(path, n) for key, path in ep["paths"].items()}
         dchunk, dfile = chunk_file(file_no)
         ep_rows.append(
             {
@@ -167,13 +187,19 @@ def _write_frames_and_meta(
                 "data/file_index": dfile,
                 "dataset_from_index": start,
                 "dataset_to_index": start + n,
-                f"videos/{key}/chunk_index": ep["video_chunk"],
-                f"videos/{key}/file_index": ep["video_file"],
-                f"videos/{key}/from_timestamp": 0.0,
-                f"videos/{key}/to_timestamp": n / fps,
+                **{
+                    f"videos/{key}/{k}": v
+                    for key in ep["paths"]
+                    for k, v in (
+                        ("chunk_index", ep["video_chunk"]),
+                        ("file_index", ep["video_file"]),
+                        ("from_timestamp", 0.0),
+                        ("to_timestamp", n / fps),
+                    )
+                },
                 "meta/episodes/chunk_index": 0,
                 "meta/episodes/file_index": 0,
-                **_stats_columns(key, ep_cols),
+                **_stats_columns(ep_cols, ep["images"]),
             }
         )
         ep["data_file"] = file_no
@@ -193,15 +219,19 @@ def _write_frames_and_meta(
             )
         start, file_rows = start + n, file_rows + n
     written = _write_data(out, episodes, cols)
-    features = {key: {"dtype": "video", "shape": [vinfo.get("video.height"), vinfo.get("video.width"), 3],
-                      "names": ["height", "width", "channels"], "info": vinfo}}  # fmt: skip
+    features = {key: {"dtype": "video", "shape": [vi.get("video.height"), vi.get("video.width"), 3],
+                      "names": ["height", "width", "channels"], "info": vi} for key, vi in infos.items()}  # fmt: skip
     splits = _splits(episodes, by_video)
     write_json(out / INFO, info_json(fps, features, len(episodes), start, len(texts), splits))
     write_texts(out / TASKS, texts, "task_index")
     write_rows(out / EPISODES_FILE, ep_rows)
-    write_json(out / "meta/stats.json", _dataset_stats(key, cols, episodes))
+    write_json(out / "meta/stats.json", _dataset_stats(cols, episodes))
     write_rows(out / V2C_CLIPS, clip_rows)
-    meta = {"language": "task_index", "camera": key, "episodes": {ep["video_id"]: e for e, ep in enumerate(episodes)}}
+    meta = {
+        "language": "task_index",
+        "episodes": {ep["video_id"]: e for e, ep in enumerate(episodes)},
+        "cameras": {str(e): ep["cameras"] for e, ep in enumerate(episodes)},
+    }
     write_json(out / V2C_META, meta)
     return written + [out / p for p in (INFO, TASKS, EPISODES_FILE, "meta/stats.json", V2C_CLIPS, V2C_META)]
 
@@ -236,18 +266,20 @@ def _image_sample(path: Path, frames: int) -> np.ndarray:
     return np.stack(got).astype(np.float32) / 255.0
 
 
-def _stats_columns(key: str, ep_cols: dict[str, np.ndarray]) -> dict[str, Any]:
+def _stats_columns(ep_cols: dict[str, np.ndarray], images: dict[str, np.ndarray]) -> dict[str, Any]:
     out = {}
-    for c, a in ep_cols.items():
-        name = key if c == "image" else c
-        for stat, v in feature_stats(a, image=c == "image").items():
+    for name, a, image in [*((c, a, False) for c, a in ep_cols.items()), *((k, a, True) for k, a in images.items())]:
+        for stat, v in feature_stats(a, image=image).items():
             out[f"stats/{name}/{stat}"] = v
     return out
 
 
-def _dataset_stats(key: str, cols: dict[str, list[np.ndarray]], episodes: list[dict[str, Any]]) -> dict[str, Any]:
+def _dataset_stats(cols: dict[str, list[np.ndarray]], episodes: list[dict[str, Any]]) -> dict[str, Any]:
     stats = {c: feature_stats(np.concatenate(parts)) for c, parts in cols.items()}
-    stats[key] = feature_stats(np.concatenate([ep.pop("image") for ep in episodes]), image=True)
+    for key in episodes[0]["images"]:
+        stats[key] = feature_stats(np.concatenate([ep["images"][key] for ep in episodes]), image=True)
+    for ep in episodes:
+        del ep["images"]
     return stats
 
 

@@ -110,6 +110,7 @@ def _reencode(source: Path, out: Path, fps: int, start: int, end: int | None) ->
     import av
 
     tmp = out.with_name(f".{out.stem}.incomplete.mp4")
+    out.parent.mkdir(parents=True, exist_ok=True)
     n = 0
     try:
         with av.open(str(source)) as src, av.open(str(tmp), "w") as dst:
