@@ -88,7 +88,7 @@ def main() -> None:
     ds = Dataset.open(dsp)
     rows = _ordered_rows(ds)
     print(f"{a.videos} videos x {frames} frames (XVID AVI 320x240, 15 fps), {len(rows)} clips")
-    exported_at = ds.version
+    exported_at = ds.current_version()
     t = time.perf_counter()
     export_lerobot(ds, rows, d / "lr")
     t_export = time.perf_counter() - t
@@ -108,7 +108,7 @@ def main() -> None:
     before = _tree_hashes(d / "lr-updated")
     for r, change in zip(rows[:4], ({"command": "righthand open fridge"}, {"command": "lefthand take cup"},
                                      {"command": "bothhand stir tea"}, {"start": rows[3].start_frame + 1})):  # fmt: skip
-        edit_clip(ds, r.clip_id, **change, base_version=None, actor="bench", reason="bench")
+        edit_clip(ds, r.clip_id, **change, base_version=ds.current_version(), actor="bench", reason="bench")
     t = time.perf_counter()
     written = update_lerobot(ds, _ordered_rows(ds), d / "lr-updated")
     t_update = time.perf_counter() - t

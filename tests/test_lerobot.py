@@ -19,6 +19,7 @@ from fractions import Fraction
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
@@ -103,6 +104,16 @@ def test_mp4_copies_packets_and_keeps_the_frame_grid(tmp_path):
     while (f := cap.read())[0]:
         got.append(decode_index(f[1]))
     assert (part.frames, got) == (24, list(range(12, 36)))
+
+
+def test_image_stats_sample_the_frames_they_say(tmp_path):
+    from v2c_data.lerobot.export import _image_sample
+
+    write_x264(tmp_path / "b.mp4", 90)  # B-frames, a keyframe every 12: each sample is a seek
+    write_mp4(tmp_path / "b.mp4", tmp_path / "o.mp4", fps=15)
+    frames = _image_sample(tmp_path / "o.mp4", 90)
+    got = [decode_index((f.transpose(1, 2, 0) * 255).round().astype(np.uint8), rgb=True) for f in frames]
+    assert got == np.linspace(0, 89, 20).round().astype(int).tolist()
 
 
 def test_lerobot_written_dataset_imports_as_videos_and_clips(tmp_path):

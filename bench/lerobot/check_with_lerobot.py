@@ -4,8 +4,8 @@
     python bench/lerobot/check_with_lerobot.py DIR EXPECT.json RESULT.json
 
 EXPECT: ``repo_id``, ``fps``, ``episodes``, ``frames``, ``tasks`` (each frame's task, by
-``index``), ``probes`` (``index`` and ``npy``: the RGB frame v2c-data decoded there, H x W x 3
-uint8), ``backend``. RESULT: ``problems`` (empty when all agree), the figures, versions, times.
+``index``), ``probes`` (``index``, ``key`` (the camera) and ``npy``: the RGB frame v2c-data decoded there,
+H x W x 3 uint8; in frame order), ``backend``. RESULT: ``problems`` (empty when all agree), the figures, versions, times.
 """
 
 from __future__ import annotations
@@ -55,7 +55,11 @@ def main(root: Path, expect_path: Path, result_path: Path) -> int:
     decode_s = time.perf_counter() - t2
     for i, (g, r) in enumerate(zip(got, refs)):
         own = float(np.abs(g - r).mean())
-        others = [float(np.abs(g - q).mean()) for j, q in enumerate(refs) if j != i and q.shape == r.shape]
+        # the probes next to it (the frame before or after, where two clips meet): a frame read at
+        # the wrong time matches one of those better than its own
+        others = [
+            float(np.abs(g - refs[j]).mean()) for j in (i - 1, i + 1) if 0 <= j < len(refs) and refs[j].shape == r.shape
+        ]
         diffs.append(own)
         if own > exp.get("max_mean_abs_diff", 3.0) or (others and own >= min(others)):
             problems.append(

@@ -252,18 +252,35 @@ def _write_data(out: Path, episodes: list[dict[str, Any]], cols: dict[str, list[
 
 
 def _image_sample(path: Path, frames: int) -> np.ndarray:
-    """Up to :data:`IMAGE_SAMPLES` frames of ``path``, evenly spaced, as (N, 3, H, W) in [0, 1]."""
+    """Up to :data:`IMAGE_SAMPLES` frames of ``path``, evenly spaced, as (N, 3, H, W) in [0, 1].
+
+    Each is reached by a seek to the keyframe before it (the file's frames lie on the
+    ``k / fps`` grid), so the cost is a GOP a sample, not the whole video; frames of 300 px
+    and more are subsampled to ~150 px a side, as LeRobot's own stats do."""
     import av
 
-    want = set(np.linspace(0, frames - 1, min(IMAGE_SAMPLES, frames)).round().astype(int).tolist())
+    want = sorted(set(np.linspace(0, frames - 1, min(IMAGE_SAMPLES, frames)).round().astype(int).tolist()))
     got = []
     with av.open(str(path)) as ct:
-        for i, f in enumerate(ct.decode(video=0)):
-            if i in want:
-                got.append(f.to_ndarray(format="rgb24").transpose(2, 0, 1))
-            if len(got) == len(want):
-                break
+        st = ct.streams.video[0]
+        tick = 1 / (float(st.time_base) * float(st.average_rate or st.base_rate))  # time-base units a frame
+        for k in want:
+            target = round(k * tick)
+            ct.seek(target, stream=st, backward=True, any_frame=False)
+            for f in ct.decode(st):
+                if f.pts is not None and f.pts >= target - tick / 2:
+                    got.append(_downsampled(f.to_ndarray(format="rgb24").transpose(2, 0, 1)))
+                    break
     return np.stack(got).astype(np.float32) / 255.0
+
+
+def _downsampled(img: np.ndarray) -> np.ndarray:
+    """A frame (C, H, W) as LeRobot's stats see it: from 300 px on, every k-th pixel, ~150 px a side."""
+    _, h, w = img.shape
+    if max(h, w) < 300:
+        return img
+    k = int(max(h, w) / 150)
+    return img[:, ::k, ::k]
 
 
 def _stats_columns(ep_cols: dict[str, np.ndarray], images: dict[str, np.ndarray]) -> dict[str, Any]:
