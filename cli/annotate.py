@@ -485,20 +485,29 @@ def compact_cmd(dataset, as_json):
 @click.option("--format", "fmt", default=None, help="Format of OTHER when it is a file (default: from its suffix).")
 @click.option("--min-iou", type=float, default=0.5, show_default=True, help="Temporal IoU a matched pair needs.")
 @click.option("--version", "version", default=None, help="Compare DATASET as it was at this version or tag.")
+@click.option(
+    "--label",
+    type=click.Choice(("auto", "action", "command")),
+    default="auto",
+    show_default=True,
+    help="What F1@k, Edit and frame accuracy compare frame by frame (auto: the action class when both have one).",
+)
 @json_opt
-def agree_cmd(dataset, other, fmt, min_iou, version, as_json):
+def agree_cmd(dataset, other, fmt, min_iou, version, label, as_json):
     """Agreement of DATASET with OTHER (another dataset or annotation file) on the same videos.
 
     Clips are matched per video by temporal IoU; reported per video and overall: mean
     IoU, boundary error in frames, Cohen's kappa on actions, exact and BLEU agreement on
-    commands.
+    commands; and the temporal action segmentation metrics of MS-TCN / ASFormer on
+    Breakfast (OTHER the reference): segmental F1 at IoU 10/25/50 %, Edit score, frame
+    accuracy (percent; summed over videos as those papers do).
 
     \b
     Examples:
       v2c-data agree annotator_a/ annotator_b/
       v2c-data agree mydata second_pass/train.txt --min-iou 0.3 --json
     """
-    rep = an.agreement(dataset, other, min_iou=min_iou, fmt=fmt, version=version)
+    rep = an.agreement(dataset, other, min_iou=min_iou, fmt=fmt, version=version, label=label)
     if as_json:
         click.echo(json.dumps(rep.to_json(), sort_keys=True))
         return
@@ -537,8 +546,22 @@ def agree_cmd(dataset, other, fmt, min_iou, version, as_json):
             f(a.bleu4),
         )
     console.print(t)
+    seg = Table(
+        title=f"temporal segmentation, {other} the reference (each frame's {rep.label}; percent)", title_justify="left"
+    )
+    for c in ("video", "F1@10", "F1@25", "F1@50", "Edit", "frame acc"):
+        seg.add_column(c, justify="right" if c != "video" else "left")
+    for vid, a in rows:
+        keys = ("f1@10", "f1@25", "f1@50", "edit", "frame_accuracy")
+        seg.add_row(vid if vid.startswith("[") else escape(vid), *(_pct(a.segmental, k) for k in keys))
+    console.print(seg)
     for n in rep.notes:
         console.print(f"note: {escape(n)}", highlight=False)
+
+
+def _pct(seg: Any, key: str) -> str:
+    v = seg.to_json().get(key) if seg is not None else None
+    return "n/a" if v is None else f"{v:.1f}"
 
 
 def _unannotated(dataset: str, limit: int, as_json: bool) -> None:

@@ -4,6 +4,9 @@ Clips of the same video are matched one to one by temporal IoU (greedily, highes
 first, ties by clip id), and a pair counts when its IoU reaches ``min_iou``. For matched
 pairs: mean IoU, boundary error in frames (start, end, both), Cohen's kappa on the action
 classes, exact agreement and BLEU (coco-caption's) on the commands; per video and overall.
+Beside them the temporal action segmentation metrics published numbers use (F1@10/25/50,
+Edit score, frame accuracy: :mod:`v2c_data.annotate.segmetrics`), on the frame-wise labels
+of both (the action class when both have one, else the command; ``label=``).
 
 >>> temporal_iou((0, 10), (5, 15))
 0.3333333333333333
@@ -24,6 +27,7 @@ from ..actions.tag import actions_for_commands
 from ..annotations import FORMATS, parse_file
 from ..errors import ConfigError
 from .errors import EditRefused
+from .segmetrics import SegmentScores, frame_labels, segment_scores
 from .versions import read_clips
 
 
@@ -88,9 +92,12 @@ class Agreement:
     command_exact: float | None = None
     bleu1: float | None = None
     bleu4: float | None = None
+    segmental: SegmentScores | None = None  # F1@10/25/50, Edit, frame accuracy (percent)
 
     def to_json(self) -> dict[str, Any]:
-        return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+        out = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in asdict(self).items() if k != "segmental"}
+        out.update(self.segmental.to_json() if self.segmental else {})
+        return out
 
 
 @dataclass
@@ -99,10 +106,12 @@ class AgreementReport:
     videos: dict[str, Agreement] = field(default_factory=dict)
     min_iou: float = 0.5
     notes: list[str] = field(default_factory=list)
+    label: str = "command"  # what the segmental metrics compare: action or command
 
     def to_json(self) -> dict[str, Any]:
         return {
             "min_iou": self.min_iou,
+            "label": self.label,
             "overall": self.overall.to_json(),
             "videos": {v: a.to_json() for v, a in sorted(self.videos.items())},
             "notes": self.notes,
@@ -167,12 +176,18 @@ def agreement(
     min_iou: float = 0.5,
     fmt: str | None = None,
     version: int | str | None = None,
+    label: str = "auto",
 ) -> AgreementReport:
     """Agreement of ``dataset`` (at ``version``, default now) with ``other`` (dataset or file).
 
     When ``other`` has no action classes and ``dataset`` was tagged, its commands are
     classed with the dataset's own tag-actions rules, so kappa compares like with like.
+    ``label``: what the segmental metrics compare frame by frame, ``action``, ``command`` or
+    ``auto`` (the action class when both sides have them, else the command). ``other``
+    is the reference of F1 (its segments are the ones missed or found).
     """
+    if label not in ("auto", "action", "command"):
+        raise ConfigError(f"label must be auto, action or command, not {label!r}")
     if not 0.0 <= min_iou <= 1.0:
         raise ConfigError(f"min_iou must be within 0..1, not {min_iou}")
     ds = Dataset.coerce(dataset)
@@ -188,11 +203,34 @@ def agreement(
         per_a[r["video_id"]].append(r)
     for r in b_rows:
         per_b[r["video_id"]].append(r)
+    if label == "auto":
+        both = a_rows and b_rows and all(r.get("action") for r in a_rows + b_rows)
+        label = "action" if both else "command"
+    rep.label = label
+    frames = _video_frames(ds)
     all_pairs: list[tuple[dict, dict, float]] = []
+    overall = SegmentScores()
     for vid in sorted(set(per_a) | set(per_b)):
         ca, cb = per_a.get(vid, []), per_b.get(vid, [])
         pairs = [(ca[i], cb[j], iou) for i, j, iou in match_clips(ca, cb, min_iou)]
         rep.videos[vid] = _measure(pairs, len(ca), len(cb))
+        n = max([frames.get(vid, 0)] + [c["end_frame"] for c in ca + cb])
+        seg = segment_scores(frame_labels(ca, n, lambda c: c.get(label)), frame_labels(cb, n, lambda c: c.get(label)))
+        rep.videos[vid].segmental = seg
+        overall.add(seg)
         all_pairs += pairs
     rep.overall = _measure(all_pairs, len(a_rows), len(b_rows))
+    rep.overall.segmental = overall
     return rep
+
+
+def _video_frames(ds: Dataset) -> dict[str, int]:
+    """Each video's frames (decodable, else reported), where the dataset knows them."""
+    if not ds.has("videos"):
+        return {}
+    out = {}
+    for v in ds.read("videos").select(["video_id", "frames_decodable", "frames_reported"]).to_pylist():
+        n = v["frames_decodable"] or v["frames_reported"]
+        if n:
+            out[v["video_id"]] = int(n)
+    return out
