@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import shutil
 import sys
 import tempfile
 import time
@@ -32,7 +33,9 @@ sys.path.insert(0, str(HERE / "lerobot"))
 
 
 def _tree_hashes(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in root.rglob("*") if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in root.rglob("*") if p.is_file()
+    }
 
 
 def make_dataset(d: Path, videos: int, frames: int, seed: int = 0) -> Path:
@@ -70,13 +73,6 @@ def make_dataset(d: Path, videos: int, frames: int, seed: int = 0) -> Path:
 def main() -> None:
     from machine import print_machine
 
-    from v2c_data import Dataset
-    from v2c_data.annotate.ops import edit_clip
-    from v2c_data.annotations.export import _ordered_rows
-    from v2c_data.features.plan import video_paths
-    from v2c_data.lerobot import export_lerobot, update_lerobot
-    from v2c_data.video.mp4 import _reencode
-
     ap = argparse.ArgumentParser()
     ap.add_argument("--videos", type=int, default=12)
     ap.add_argument("--minutes", type=float, default=3.0)
@@ -84,10 +80,24 @@ def main() -> None:
     print_machine()
     frames = int(a.minutes * 60 * 15)
     d = Path(tempfile.mkdtemp(prefix="v2c-bench-lerobot-"))
-    dsp = make_dataset(d, a.videos, frames)
+    try:
+        run(d, a.videos, frames)
+    finally:
+        shutil.rmtree(d, ignore_errors=True)  # ~1.5 GB of videos at the defaults
+
+
+def run(d: Path, videos: int, frames: int) -> None:
+    from v2c_data import Dataset
+    from v2c_data.annotate.ops import edit_clip
+    from v2c_data.annotations.export import _ordered_rows
+    from v2c_data.features.plan import video_paths
+    from v2c_data.lerobot import export_lerobot, update_lerobot
+    from v2c_data.video.mp4 import _reencode
+
+    dsp = make_dataset(d, videos, frames)
     ds = Dataset.open(dsp)
     rows = _ordered_rows(ds)
-    print(f"{a.videos} videos x {frames} frames (XVID AVI 320x240, 15 fps), {len(rows)} clips")
+    print(f"{videos} videos x {frames} frames (XVID AVI 320x240, 15 fps), {len(rows)} clips")
     exported_at = ds.current_version()
     t = time.perf_counter()
     export_lerobot(ds, rows, d / "lr")
@@ -97,12 +107,10 @@ def main() -> None:
     for i, (p, _) in enumerate(paths.values()):
         _reencode(p, d / "reenc" / f"{i}.mp4", 15, 0, None)
     t_reenc = time.perf_counter() - t
-    total = a.videos * frames
+    total = videos * frames
     print(f"export --format lerobot (packet copy): {t_export:.1f} s ({total / t_export:.0f} frames/s)")
     print(f"re-encode to H.264 MP4 (baseline):     {t_reenc:.1f} s ({total / t_reenc:.0f} frames/s)")
     print(f"RESULT lerobot_export_vs_reencode {t_reenc / t_export:.1f} x")
-
-    import shutil
 
     shutil.copytree(d / "lr", d / "lr-updated")
     before = _tree_hashes(d / "lr-updated")
