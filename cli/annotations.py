@@ -135,6 +135,8 @@ def _import_lerobot(dataset, files, camera, split, skip_bad, as_json) -> None:
     )
     for loc, msg in c.problems[:10]:
         err_console.print(f"[yellow]skipped[/] {escape(str(loc))}: {escape(msg)}", highlight=False)
+    for note in r.notes:
+        err_console.print(f"[yellow]note:[/] {escape(note)}", highlight=False)
 
 
 @click.command("export")
@@ -222,7 +224,7 @@ def export_cmd(dataset, fmt, out, features, version, media_url, playable, camera
     left_out = left_out_note(proposed_count(Dataset.coerce(dataset)))
     if left_out:
         err_console.print(f"[yellow]not exported:[/] {escape(left_out)}", highlight=False)
-    for what in NOT_EXPORTED.get(fmt, ()):
+    for what in NOT_EXPORTED.get(fmt, ()) if not update else ():
         err_console.print(f"[yellow]not in a {fmt} export:[/] {escape(what)}", highlight=False)
 
 

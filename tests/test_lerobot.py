@@ -353,3 +353,18 @@ def test_lerobot_written_then_edited_and_updated_still_loads_in_lerobot(tmp_path
     update_lerobot(Dataset.open(ds), _ordered_rows(Dataset.open(ds)), lr)
     r = run_check(py, lr, expectations(Dataset.open(ds), lr, tmp_path / "chk"), tmp_path / "chk")
     assert r["problems"] == [] and (r["frames"], r["episodes"]) == (125, 3)
+
+
+def test_timestamps_off_the_frame_grid_are_said_on_import(tmp_path):
+    import pyarrow as pa
+
+    lr = tmp_path / "lr"
+    shutil.copytree(WRITTEN, lr)
+    f = lr / "data/chunk-000/file-000.parquet"
+    t = pq.read_table(f)
+    ts = t.column("timestamp").to_numpy().copy()
+    ts[t.column("episode_index").to_numpy() == 2] += 0.005  # episode 2 recorded 5 ms late
+    pq.write_table(t.set_column(t.schema.get_field_index("timestamp"), "timestamp", pa.array(ts, pa.float32())), f)
+    r = import_lerobot(tmp_path / "ds", lr)
+    assert len(r.notes) == 1 and r.notes[0].startswith("episode 2: timestamps up to 5.0 ms off")
+    assert r.clips.added == 4  # still imported: clips count frames

@@ -14,8 +14,9 @@ whose file is missing or short.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from ..annotations.importer import ImportResult, import_annotations
 from ..annotations.lerobot import FORMAT_NAME, episode_video_id, read_source
@@ -36,6 +37,7 @@ class LeRobotImport:
     videos_copied: int
     videos_kept: int
     camera: str
+    notes: list[str] = field(default_factory=list)
 
 
 def pick_camera(keys: list[str], camera: str | None, root: Path) -> str:
@@ -89,6 +91,7 @@ def import_lerobot(
     rep.finish()
     add_videos(ds, files)
     clips = import_annotations(ds, [root], FORMAT_NAME, split=split, skip_bad=skip_bad)
+    notes = off_grid(src)
     ds.meta["lerobot"] = {
         "source": str(root.resolve()),
         "camera": key,
@@ -96,7 +99,27 @@ def import_lerobot(
         "episodes": {episode_video_id(ep["episode_index"]): ep["episode_index"] for ep in src.episodes},
     }
     ds.save_meta()
-    return LeRobotImport(clips, copied, kept, key)
+    return LeRobotImport(clips, copied, kept, key, notes)
+
+
+def off_grid(src: Any, tolerance_s: float = 1e-4) -> list[str]:
+    """Episodes whose frames' ``timestamp`` is not ``frame_index / fps`` (LeRobot's tolerance):
+    their clips are in frames, as everywhere here; the LeRobot data keeps its timestamps."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    bad: dict[int, float] = {}
+    for f in src.data_files():
+        t = pq.read_table(f, columns=["episode_index", "frame_index", "timestamp"])
+        ep, fi, ts = (t.column(c).to_numpy() for c in ("episode_index", "frame_index", "timestamp"))
+        off = np.abs(ts.astype(np.float64) - fi / src.fps)
+        for e in np.unique(ep[off > tolerance_s]):
+            bad[int(e)] = max(bad.get(int(e), 0.0), float(off[ep == e].max()))
+    return [
+        f"episode {e}: timestamps up to {d * 1000:.1f} ms off frame_index / fps; clips count frames, "
+        "the LeRobot data keeps its own timestamps"
+        for e, d in sorted(bad.items())
+    ]
 
 
 __all__ = ["import_lerobot", "LeRobotImport", "MEDIA_DIR"]
