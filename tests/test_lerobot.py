@@ -270,14 +270,19 @@ def _edit_on_the_page(ds: Path) -> None:
     edit("episode_000001_2", start=30)  # frames 25-29 of episode 1 now in no clip
 
 
-def test_round_trip_edit_on_the_page_and_update_in_place(tmp_path):
+def imported_copy(tmp_path: Path) -> tuple[Path, Path]:
+    """A copy of the LeRobot-written fixture, imported: (LeRobot folder, dataset)."""
     lr = tmp_path / "lr"
     shutil.copytree(WRITTEN, lr)
-    before_videos, before = files_of(lr, "videos"), pq.read_table(lr / "data/chunk-000/file-000.parquet")
     ds = tmp_path / "ds"
     res = CliRunner().invoke(cli, ["import", str(ds), "--format", "lerobot", str(lr)])
     assert res.exit_code == 0, res.output
-    _edit_on_the_page(ds)
+    return lr, ds
+
+
+def check_update_in_place(lr: Path, ds: Path) -> None:
+    """After :func:`_edit_on_the_page`'s edits: ``--update``, and only those frames' tasks differ."""
+    before_videos, before = files_of(lr, "videos"), pq.read_table(lr / "data/chunk-000/file-000.parquet")
     res = CliRunner().invoke(cli, ["export", str(ds), "--format", "lerobot", "--update", "--out", str(lr)])
     assert res.exit_code == 0, res.output
     assert files_of(lr, "videos") == before_videos  # videos byte-identical
@@ -305,6 +310,12 @@ def test_round_trip_edit_on_the_page_and_update_in_place(tmp_path):
     assert json.loads((lr / "meta/info.json").read_text())["total_tasks"] == len(tasks)
     again = CliRunner().invoke(cli, ["export", str(ds), "--format", "lerobot", "--update", "--out", str(lr)])
     assert again.exit_code == 0 and "nothing to update" in again.output
+
+
+def test_round_trip_edit_on_the_page_and_update_in_place(tmp_path):
+    lr, ds = imported_copy(tmp_path)
+    _edit_on_the_page(ds)
+    check_update_in_place(lr, ds)
     with pytest.raises(ConfigError, match="nothing says which episode"):
         update_lerobot(Dataset.open(dataset_of_two_codecs(tmp_path / "other")), [], lr)
 

@@ -98,7 +98,10 @@ export function renderClip() {
   $("t-range").textContent = `${c.start_frame}–${c.end_frame - 1} (end ${c.end_frame} excl., ${c.end_frame - c.start_frame} frames)`;
   renderSelected();
   const cmd = $("command");
-  if (document.activeElement !== cmd) cmd.value = c.command;
+  if (document.activeElement !== cmd) {
+    cmd.value = c.command;
+    $("vocab-warn").textContent = "";  // the warning was about the words typed, not this clip's
+  }
   const opts = [["", "(implied by the command)"], ...S.session.actions.map((a) => [a, a])];
   fillSelect($("action-override"), opts, "");
   $("implied").textContent = "…";
