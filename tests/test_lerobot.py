@@ -106,6 +106,28 @@ def test_mp4_copies_packets_and_keeps_the_frame_grid(tmp_path):
     assert (part.frames, got) == (24, list(range(12, 36)))
 
 
+def test_mp4_re_encodes_what_mp4_cannot_carry_by_copy(tmp_path):
+    import av
+
+    src = tmp_path / "annexb.avi"  # H.264 in AVI: Annex B packets, no avcC for MP4
+    with av.open(str(src), "w") as ct:
+        st = ct.add_stream("libx264", rate=15, options={"crf": "12"})
+        st.width, st.height, st.pix_fmt = 320, 240, "yuv420p"
+        for i in range(30):
+            f = av.VideoFrame.from_ndarray(cv2.cvtColor(index_frame(i), cv2.COLOR_BGR2RGB), format="rgb24")
+            f.pts, f.time_base = i, Fraction(1, 15)
+            ct.mux(st.encode(f))
+        ct.mux(st.encode(None))
+    w = write_mp4(src, tmp_path / "o.mp4", fps=15, start=4)
+    assert (w.frames, w.mode, w.info["video.codec"]) == (26, "encode", "h264")
+    assert frame_times(tmp_path / "o.mp4") == pytest.approx([k / 15 for k in range(26)], abs=1e-6)
+    cap = cv2.VideoCapture(str(tmp_path / "o.mp4"))
+    got = []
+    while (f := cap.read())[0]:
+        got.append(decode_index(f[1]))
+    assert got == list(range(4, 30))
+
+
 def test_image_stats_sample_the_frames_they_say(tmp_path):
     from v2c_data.lerobot.export import _image_sample
 
@@ -379,3 +401,71 @@ def test_timestamps_off_the_frame_grid_are_said_on_import(tmp_path):
     r = import_lerobot(tmp_path / "ds", lr)
     assert len(r.notes) == 1 and r.notes[0].startswith("episode 2: timestamps up to 5.0 ms off")
     assert r.clips.added == 4  # still imported: clips count frames
+
+
+def with_subtasks(lr: Path) -> None:
+    """Give the LeRobot-written copy in ``lr`` subtasks (LeRobot 0.4.4 reads ``subtask_index`` and
+    ``meta/subtasks.parquet``): episode 0 split into reach / lift, the others one subtask each."""
+    import pyarrow as pa
+
+    f = lr / "data/chunk-000/file-000.parquet"
+    t = pq.read_table(f)
+    ep, fi = t.column("episode_index").to_numpy(), t.column("frame_index").to_numpy()
+    sub = np.where(ep == 0, np.where(fi < 20, 0, 1), np.where(ep == 1, 2, 3)).astype(np.int64)
+    pq.write_table(t.append_column("subtask_index", pa.array(sub)), f)
+    texts = ["reach for the cup", "lift the cup", "work the drawer", "wipe the table"]
+    pd.DataFrame({"subtask_index": range(4)}, index=texts).to_parquet(lr / "meta/subtasks.parquet")
+    info = json.loads((lr / "meta/info.json").read_text())
+    info["features"]["subtask_index"] = {"dtype": "int64", "shape": [1], "names": None}
+    (lr / "meta/info.json").write_text(json.dumps(info, indent=4))
+
+
+def test_subtasks_become_the_clips_and_take_the_commands_back(tmp_path):
+    lr = tmp_path / "lr"
+    shutil.copytree(WRITTEN, lr)
+    with_subtasks(lr)
+    import_lerobot(tmp_path / "ds", lr)
+    ds = Dataset.open(tmp_path / "ds")
+    assert ds.meta["lerobot"]["language"] == "subtask_index"
+    got = sorted((c["video_id"], c["start_frame"], c["end_frame"], c["command"]) for c in ds.read("clips").to_pylist())
+    assert got[:2] == [("episode_000000", 0, 20, "reach for the cup"), ("episode_000000", 20, 40, "lift the cup")]
+    assert len(got) == 4  # episode 1's two tasks are one subtask
+    tasks_before, before = sha(lr / "meta/tasks.parquet"), pq.read_table(lr / "data/chunk-000/file-000.parquet")
+    cid = next(c["clip_id"] for c in ds.read("clips").to_pylist() if c["command"] == "lift the cup")
+    from v2c_data.annotate.ops import edit_clip
+
+    edit_clip(ds, cid, command="raise the cup", base_version=ds.current_version(), actor="a", reason="r")
+    update_lerobot(Dataset.open(tmp_path / "ds"), _ordered_rows(Dataset.open(tmp_path / "ds")), lr)
+    after = pq.read_table(lr / "data/chunk-000/file-000.parquet")
+    assert after.column("task_index").equals(before.column("task_index"))  # the tasks are not the commands here
+    assert sha(lr / "meta/tasks.parquet") == tasks_before
+    subs = pd.read_parquet(lr / "meta/subtasks.parquet")
+    changed = [
+        i
+        for i, (a, b) in enumerate(
+            zip(before.column("subtask_index").to_pylist(), after.column("subtask_index").to_pylist())
+        )
+        if a != b
+    ]
+    assert (
+        changed == list(range(20, 40)) and subs.iloc[after.column("subtask_index")[25].as_py()].name == "raise the cup"
+    )
+
+
+@pytest.mark.lerobot
+def test_lerobot_reads_the_subtasks_we_wrote_back(tmp_path):
+    py = _lerobot()
+    lr = tmp_path / "lr"
+    shutil.copytree(WRITTEN, lr)
+    with_subtasks(lr)
+    import_lerobot(tmp_path / "ds", lr)
+    ds = Dataset.open(tmp_path / "ds")
+    cid = next(c["clip_id"] for c in ds.read("clips").to_pylist() if c["command"] == "lift the cup")
+    from v2c_data.annotate.ops import edit_clip
+
+    edit_clip(ds, cid, command="raise the cup", base_version=ds.current_version(), actor="a", reason="r")
+    update_lerobot(Dataset.open(tmp_path / "ds"), _ordered_rows(Dataset.open(tmp_path / "ds")), lr)
+    exp = expectations(Dataset.open(tmp_path / "ds"), lr, tmp_path / "chk")
+    assert exp["language"] == "subtask_index" and exp["tasks"][25] == "raise the cup"
+    r = run_check(py, lr, exp, tmp_path / "chk")
+    assert r["problems"] == []

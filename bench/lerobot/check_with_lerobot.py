@@ -4,7 +4,7 @@
     python bench/lerobot/check_with_lerobot.py DIR EXPECT.json RESULT.json
 
 EXPECT: ``repo_id``, ``fps``, ``episodes``, ``frames``, ``tasks`` (each frame's task, by
-``index``), ``probes`` (``index``, ``key`` (the camera) and ``npy``: the RGB frame v2c-data decoded there,
+``index``; its subtask where ``language`` is ``subtask_index``), ``probes`` (``index``, ``key`` (the camera) and ``npy``: the RGB frame v2c-data decoded there,
 H x W x 3 uint8; in frame order), ``backend``. RESULT: ``problems`` (empty when all agree), the figures, versions, times.
 """
 
@@ -36,7 +36,9 @@ def main(root: Path, expect_path: Path, result_path: Path) -> int:
         problems.append(f"fps {ds.fps} != {exp['fps']}")
     if ds.num_episodes != exp["episodes"]:
         problems.append(f"episodes {ds.num_episodes} != {exp['episodes']}")
-    names = [ds.meta.tasks.iloc[int(i)].name for i in ds.hf_dataset["task_index"]]
+    column = exp.get("language", "task_index")  # subtask_index: the commands are the subtasks
+    texts = ds.meta.subtasks if column == "subtask_index" else ds.meta.tasks
+    names = [texts.iloc[int(i)].name for i in ds.hf_dataset[column]]
     order = [int(i) for i in ds.hf_dataset["index"]]
     tasks = [t for _, t in sorted(zip(order, names))]
     bad = [i for i, (a, b) in enumerate(zip(tasks, exp["tasks"])) if a != b]
@@ -50,8 +52,9 @@ def main(root: Path, expect_path: Path, result_path: Path) -> int:
         item = ds[p["index"]]
         key = p.get("key") or ds.meta.video_keys[0]
         got.append(item[key].permute(1, 2, 0).numpy().astype(np.float32) * 255.0)
-        if item["task"] != exp["tasks"][p["index"]]:
-            problems.append(f"index {p['index']}: task {item['task']!r} != {exp['tasks'][p['index']]!r}")
+        said = item["subtask" if column == "subtask_index" else "task"]
+        if said != exp["tasks"][p["index"]]:
+            problems.append(f"index {p['index']}: {column} {said!r} != {exp['tasks'][p['index']]!r}")
     decode_s = time.perf_counter() - t2
     for i, (g, r) in enumerate(zip(got, refs)):
         own = float(np.abs(g - r).mean())

@@ -70,7 +70,11 @@ def expectations(ds: Any, root: Path, work: Path, *, repo_id: str = "v2c/check",
             npy = work / f"{vid}_{f}.npy"
             np.save(npy, cv2.cvtColor(got[f], cv2.COLOR_BGR2RGB))
             probes.append({"index": ep["dataset_from_index"] + f, "npy": str(npy), "key": key})
+    v2c = json.loads((root / "meta/v2c.json").read_text()) if (root / "meta/v2c.json").exists() else {}
+    rec = ds.meta.get("lerobot") or {}
+    language = v2c.get("language") or (rec.get("language") if rec.get("source") else None) or "task_index"
     return {
+        "language": language,
         "repo_id": repo_id,
         "fps": info["fps"],
         "episodes": len(eps),
