@@ -37,7 +37,7 @@ request, as people work (the issue's paced targets); without it the users never 
 closed loop: the saturation run).
 
 Run: ``python bench/bench_serve.py [--clips 11000] [--users 20] [--seconds 60] [--think 3] [--kill] [--segment cut]``
-(the issue's size is the default, with ``--kill``).
+(the issue's size is the default, with ``--kill``); ``--tagged`` tags the dataset first, so every edit re-tags its new command (spaCy), as on a curated dataset.
 """
 from __future__ import annotations
 
@@ -185,7 +185,7 @@ class User(threading.Thread):
                 continue
             v = r.json()["version"]
             if self.role == "annotator":
-                value = f"righthand stir spatula {i}" if i % 2 else f"lefthand take spatula {i}"
+                value = (f"righthand {EDIT_VERBS[0]} spatula {i}" if i % 2 else f"lefthand {EDIT_VERBS[1]} spatula {i}")
                 body, path, kind = {"base_version": v, "command": value, "reason": "bench"}, "edit", "edit"
             else:
                 value = "accepted" if i % 3 else "rejected"
@@ -335,7 +335,7 @@ def single(ds: Path, work: dict[str, list[str]], n: int) -> None:
             u._timed("clip", lambda: u.c.get(f"/api/clip/{cid}"))
             v = u.c.get(f"/api/clip/{cid}").json()["version"]
             u._timed("edit", lambda: u.c.post(f"/api/clip/{cid}/edit", headers={"x-csrf-token": u.csrf},
-                                              json={"base_version": v, "command": f"lefthand open lid {i}",
+                                              json={"base_version": v, "command": f"lefthand {EDIT_VERBS[0]} lid {i}",
                                                     "reason": "baseline"}))
         for kind, xs in sorted(u.log["lat"].items()):
             print(f"RESULT serve_single_client_{kind}_ms {statistics.median(xs):.1f} ms")
@@ -354,6 +354,10 @@ def single(ds: Path, work: dict[str, list[str]], n: int) -> None:
     print(f"RESULT serve_team_layer_p95_ms {pct(ts, 0.95):.2f} ms")
 
 
+#: The verbs of the annotators' new commands (--tagged: a class of the tagged dataset).
+EDIT_VERBS = ["stir", "take"]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--clips", type=int, default=11000)
@@ -367,10 +371,18 @@ def main() -> None:
                          "0 (default): none, the saturation run")
     ap.add_argument("--segment", choices=("cut", "index", "none"), default="cut",
                     help="segment during the load: cut (--write-clips), index (no clip files), none")
+    ap.add_argument("--tagged", action="store_true",
+                    help="tag-actions (spaCy) the dataset first, as a curated dataset is: every edit's new "
+                         "command is then tagged (its verb 'carry', a class of the dataset)")
     a = ap.parse_args()
     print_machine()
     with tempfile.TemporaryDirectory() as tmp:
         ds, ids = build(Path(tmp), a.clips)
+        if a.tagged:
+            from v2c_data.actions.tag import tag_actions
+
+            tag_actions(ds, tagger="spacy")
+            EDIT_VERBS[:] = ["carry", "carry"]
         vids = sorted({r["video_id"] for r in Dataset.open(ds).read("clips").select(["video_id"]).to_pylist()})
         videos = write_videos(Path(tmp), vids, PER_VIDEO * 20)
         names, work = team(ds, ids, a.users)

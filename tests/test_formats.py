@@ -73,9 +73,10 @@ def test_builtin_formats_come_from_their_modules():
         "jsonl",
         "elan",
         "label-studio",
+        "lerobot",
         "hf",
         "via",
-    )  # the tools' formats (issue #16) after
+    )  # the tools' formats (issue #16) and LeRobot (#34) after
     assert all(f.description for f in annotations.REGISTRY.values())
     choices = cli.commands["import"].params
     fmt = next(p for p in choices if p.name == "fmt")
