@@ -116,24 +116,3 @@ def test_range_edit_marks_cut_file_and_features_stale_and_segment_redoes_it(tmp_
     r = _rows(ds)
     assert r[f"{V}_1"]["clip_status"] == "ok" and r[f"{V}_1"]["clip_frames"] == 18
     assert "stale-clip" not in {p.code for p in validate_dataset(ds.root).problems}
-
-
-def test_a_command_tagged_before_the_lock_is_tagged_again_when_the_tagging_changed(tmp_path):
-    """edit_clip tags a new command before it takes the lock (the slow part of an edit); the
-    tags are used under the lock only if dataset.json's tagging and the action classes are
-    still what they were tagged from."""
-    from v2c_data.annotate.consequences import PreTagged, pretag, tags_for
-
-    ds = _tagged(tmp_path)
-    pre = pretag(ds, "lefthand carry pot")
-    assert pre is not None and pre.tags["action"] == "carry"
-    assert tags_for(ds, "lefthand carry pot", pre) is pre.tags  # same inputs: no second tagging
-    stale = PreTagged("lefthand carry pot", {"action": "made up"}, ("other tagging", None))
-    assert tags_for(ds, "lefthand carry pot", stale)["action"] == "carry"  # tagged again
-    other = PreTagged("lefthand carry cup", {"action": "made up"}, pre.inputs)
-    assert tags_for(ds, "lefthand carry pot", other)["action"] == "carry"  # another command
-    (ds.root / "actions.parquet").touch()  # the classes file changed since: tagged again
-    assert tags_for(ds, "lefthand carry pot", PreTagged(pre.command, {"action": "x"}, pre.inputs))["action"] == "carry"
-    cid = _rows(ds).popitem()[0]
-    an.edit_clip(ds, cid, command="lefthand carry pot", base_version=an.current_version(ds), reason="r")
-    assert _rows(ds)[cid]["action"] == "carry" and _rows(ds)[cid]["verb"] == "carry"

@@ -3,8 +3,6 @@ a cut clip file made stale by changed frames."""
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
 from typing import Any
 
 from ..actions.tag import action_ids, derive_tags
@@ -30,45 +28,6 @@ def retag(ds: Dataset, commands: list[str]) -> dict[str, dict[str, Any]]:
     """Verb, action, action_id and pos_tags of each command, as tag-actions would set them
     (:func:`v2c_data.actions.tag.derive_tags`); empty when the dataset was never tagged."""
     return derive_tags(ds, commands)
-
-
-def _tagging_inputs(ds: Dataset) -> tuple[Any, ...]:
-    """What :func:`retag`'s answer depends on besides the command: the tagging parameters in
-    dataset.json (the lock re-reads it) and the action classes (actions.parquet)."""
-    actions = ds.root / "actions.parquet"
-    st = actions.stat() if actions.exists() else None
-    return (
-        json.dumps(ds.meta.get("tagging"), sort_keys=True, default=str),
-        (st.st_mtime_ns, st.st_size) if st else None,
-    )
-
-
-@dataclass(frozen=True)
-class PreTagged:
-    """A command's tags worked out before the dataset lock, and what they were worked out from."""
-
-    command: str
-    tags: dict[str, Any] | None
-    inputs: tuple[Any, ...]
-
-
-def pretag(ds: Dataset, command: str) -> PreTagged | None:
-    """Tag ``command`` (already normalised) outside the lock: tagging is most of an edit's work
-    (~17 ms of spaCy for a new command), and the lock is for the commit only. None when it
-    fails (the same call under the lock then raises the error where it belongs)."""
-    try:
-        inputs = _tagging_inputs(ds)
-        return PreTagged(command, retag(ds, [command]).get(command), inputs)
-    except Exception:  # noqa: BLE001 - redone under the lock, which reports it
-        return None
-
-
-def tags_for(ds: Dataset, command: str, pre: PreTagged | None) -> dict[str, Any] | None:
-    """``command``'s tags: ``pre``'s when it was worked out for this command from the tagging
-    inputs the dataset has now (checked under the lock), else tagged now."""
-    if pre is not None and pre.command == command and pre.inputs == _tagging_inputs(ds):
-        return pre.tags
-    return retag(ds, [command]).get(command)
 
 
 def range_consequences(old: dict[str, Any], new: dict[str, Any]) -> None:

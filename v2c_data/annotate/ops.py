@@ -22,7 +22,7 @@ from ..records import ADDED_FORMAT
 from ..journal import Change, EditResult, Live, live
 from .actor import resolve_actor
 from .conflicts import check_base
-from .consequences import PreTagged, checked_action, pretag, range_consequences, retag, tags_for
+from .consequences import checked_action, range_consequences, retag
 from .errors import EditRefused
 from .review import review_changes_for_edit
 from .rules import check_clip, frame, normalise_command
@@ -64,12 +64,10 @@ def _updates(clip_id: str, old: dict[str, Any], new: dict[str, Any], op: str) ->
     return [Change(clip_id, op, k, old.get(k), new.get(k)) for k in CONTENT if old.get(k) != new.get(k)]
 
 
-def _apply_command(
-    ds: Dataset, new: dict[str, Any], command: str, action: str | None, pre: PreTagged | None = None
-) -> None:
+def _apply_command(ds: Dataset, new: dict[str, Any], command: str, action: str | None) -> None:
     new["command"] = normalise_command(command, new["clip_id"])
     if action is None:
-        tags = tags_for(ds, new["command"], pre)
+        tags = retag(ds, [new["command"]]).get(new["command"])
         if tags:
             if tags.get("action") is not None and tags.get("action_id") is None:  # not a class: refused
                 raise EditRefused(
@@ -111,7 +109,6 @@ def edit_clip(
     ds, why, who = _begin(ds, reason, actor, clip_id)
     if start is None and end is None and command is None and action is None:
         raise EditRefused("nothing to change: give a start, end, command or action", clip_id)
-    pre = _pretagged(ds, command, action, clip_id)
     with ds.lock():
         lv = live(ds.root)
         old = _current(lv, clip_id)
@@ -121,7 +118,7 @@ def edit_clip(
         if end is not None:
             new["end_frame"] = frame(end, "end frame", clip_id)
         if command is not None:
-            _apply_command(ds, new, command, action, pre)
+            _apply_command(ds, new, command, action)
         if action is not None:
             new["action"], new["action_id"] = checked_action(
                 ds, checked_text(action, "action", clip_id=clip_id), clip_id
@@ -138,16 +135,6 @@ def edit_clip(
         if changes:
             changes += review_changes_for_edit(ds, clip_id, who, always=marks_fixed)
         return ds.commit(changes, command="edit", actor=who, reason=why, base_version=base_version)
-
-
-def _pretagged(ds: Dataset, command: str | None, action: str | None, clip_id: str) -> PreTagged | None:
-    """A new command's tags, worked out before the lock (:func:`consequences.pretag`)."""
-    if command is None or action is not None:
-        return None
-    try:
-        return pretag(ds, normalise_command(command, clip_id))
-    except EditRefused:
-        return None  # refused again, and reported, under the lock
 
 
 def plan_updates(ds: Dataset, lv: Live, updates: dict[str, dict[str, Any]], who: str) -> list[Change]:
