@@ -273,6 +273,37 @@ def test_export_by_recording_has_a_camera_key_per_camera(tmp_path):
         export_lerobot(Dataset.open(missing), _ordered_rows(Dataset.open(missing)), tmp_path / "x", cameras="recording")
 
 
+def test_an_interrupted_export_keeps_the_videos_it_wrote(tmp_path):
+    ds = Dataset.open(dataset_of_two_codecs(tmp_path))
+    out = tmp_path / "lr"
+    export_lerobot(ds, _ordered_rows(ds), out)
+    assert not (out / ".v2c-export-progress.json").exists()  # complete: nothing left to resume
+    first = out / "videos/observation.images.camera/chunk-000/file-000.mp4"
+    second = out / "videos/observation.images.camera/chunk-000/file-001.mp4"
+    # as if killed after the first video: its record kept, the second video and the meta not written
+    import v2c_data.lerobot.export as lx
+
+    rec = {"videos/observation.images.camera/chunk-000/file-000.mp4": {}}
+    shutil.rmtree(out / "meta")
+    shutil.rmtree(out / "data")
+    second.unlink()
+    src = {v: p for v, (p, _) in lx.video_paths(ds, ["P04_cam01_P04_tea"], None, "auto", "ch0").items()}
+    rec["videos/observation.images.camera/chunk-000/file-000.mp4"] = {
+        **lx._stamp(src["P04_cam01_P04_tea"], None),
+        "frames": 60,
+    }
+    (out / ".v2c-export-progress.json").write_text(json.dumps(rec))
+    kept = first.stat().st_mtime_ns
+    export_lerobot(ds, _ordered_rows(ds), out)
+    assert first.stat().st_mtime_ns == kept and second.exists()  # the first kept, the second written
+    assert json.loads((out / "meta/info.json").read_text())["total_frames"] == 130
+    os.utime(src["P04_cam01_P04_tea"], ns=(1, 1))  # the source changed since: written again
+    shutil.rmtree(out / "meta")
+    (out / ".v2c-export-progress.json").write_text(json.dumps({**rec, "x": 1}))
+    export_lerobot(ds, _ordered_rows(ds), out)
+    assert first.stat().st_mtime_ns != kept
+
+
 def _edit_on_the_page(ds: Path) -> None:
     """Three commands and one boundary, through the review app's own routes."""
     page = TestClient(

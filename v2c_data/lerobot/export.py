@@ -13,7 +13,9 @@ from LeRobot with subtasks gets its commands back there (:mod:`v2c_data.lerobot.
 ``meta/v2c.json`` records which video each episode is and which column carries the
 commands, and ``meta/v2c_clips.parquet`` each clip (id, frames, command, verb, action), so an
 import of the export keeps the clip ids. ``info.json``'s ``splits`` gives each split's
-episode range when every video's clips share one split.
+episode range when every video's clips share one split. An interrupted export resumes: the
+videos it wrote (listed in ``OUT/.v2c-export-progress.json`` with their source's size and
+time) are kept when run again, the rest written; the metadata is written last.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from ..errors import ConfigError, VideoError
 from ..features.plan import video_paths
 from ..progress import ProgressFn, reporter
 from ..records import ClipRecord
-from ..video.mp4 import write_mp4
+from ..video.mp4 import Mp4Written, mp4_video_info, on_grid, write_mp4
 from .episodes import CAMERA_MODES, per_recording, per_video
 from ..fsutil import atomic_write_with
 from .meta import (
@@ -48,6 +50,9 @@ from .meta import (
 )
 
 DEFAULT_CAMERA = "observation.images.camera"
+#: The videos an export has written so far (removed when it completes): a rerun of an
+#: interrupted export keeps them instead of copying them again.
+PROGRESS = ".v2c-export-progress.json"
 #: Frames sampled per episode for its image stats (evenly spaced, as LeRobot samples them).
 IMAGE_SAMPLES = 20
 #: Rows per data file: LeRobot's 100 MB a file, at the ~40 bytes a row of these five columns.
@@ -97,12 +102,18 @@ def export_lerobot(
     rep = reporter("export lerobot", progress, unit="videos")
     rep.start(len(all_videos))
     episodes, written, infos = [], [], {}
+    progress_file = out / PROGRESS
+    done = _progress(progress_file)
     for e, plan in enumerate(plans):
         chunk, file = chunk_file(e)
         paths, frames = {}, set()
         for key, vid in plan.cameras.items():
             path = out / VIDEO_PATH.format(video_key=key, chunk_index=chunk, file_index=file)
-            w = write_mp4(sources[vid][0], path, fps=fps, end=plan.frames)
+            w = _kept(done, out, path, sources[vid][0], fps, plan.frames)
+            if w is None:  # not written by an interrupted run of this export: write it
+                w = write_mp4(sources[vid][0], path, fps=fps, end=plan.frames)
+                done[str(path.relative_to(out))] = {**_stamp(sources[vid][0], plan.frames), "frames": w.frames}
+                write_json(progress_file, done)
             infos.setdefault(key, w.info)
             paths[key] = path
             frames.add(w.frames)
@@ -117,7 +128,37 @@ def export_lerobot(
     rep.finish()
     texts = _texts(episodes, by_video)
     written += _write_frames_and_meta(out, fps, infos, episodes, by_video, texts)
+    progress_file.unlink(missing_ok=True)  # complete: info.json now says so
     return written
+
+
+def _progress(path: Path) -> dict[str, Any]:
+    import json
+
+    try:
+        return json.loads(path.read_text()) if path.is_file() else {}
+    except ValueError:
+        return {}
+
+
+def _stamp(source: Path, end: int | None) -> dict[str, Any]:
+    st = source.stat()
+    return {"source": str(source.resolve()), "size": st.st_size, "mtime_ns": st.st_mtime_ns, "end": end}
+
+
+def _kept(done: dict[str, Any], out: Path, path: Path, source: Path, fps: int, end: int | None) -> Mp4Written | None:
+    """The video an interrupted run of this export already wrote to ``path`` from this very
+    source file (same size and time), complete; None when it must be written."""
+    rec = done.get(str(path.relative_to(out)))
+    if (
+        not rec
+        or not path.is_file()
+        or {k: rec.get(k) for k in ("source", "size", "mtime_ns", "end")} != _stamp(source, end)
+    ):
+        return None
+    if not on_grid(path, fps, rec["frames"]):
+        return None
+    return Mp4Written(rec["frames"], "kept", mp4_video_info(path))
 
 
 def _one_split(clips: list[ClipRecord]) -> str | None:
