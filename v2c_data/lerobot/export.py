@@ -106,7 +106,7 @@ def export_lerobot(
     done = _progress(progress_file)
     for e, plan in enumerate(plans):
         chunk, file = chunk_file(e)
-        paths, frames = {}, set()
+        paths, frames, images = {}, set(), {}
         for key, vid in plan.cameras.items():
             path = out / VIDEO_PATH.format(video_key=key, chunk_index=chunk, file_index=file)
             w = _kept(done, out, path, sources[vid][0], fps, plan.frames)
@@ -115,6 +115,7 @@ def export_lerobot(
                 done[str(path.relative_to(out))] = {**_stamp(sources[vid][0], plan.frames), "frames": w.frames}
                 write_json(progress_file, done)
             infos.setdefault(key, w.info)
+            images[key] = _image_sample(path, w.frames)  # here, so the progress bar covers it
             paths[key] = path
             frames.add(w.frames)
             written.append(path)
@@ -123,7 +124,7 @@ def export_lerobot(
             raise VideoError(f"episode of {plan.video_id}: its cameras hold {sorted(frames)} frames; they must agree")
         episodes.append(
             {"video_id": plan.video_id, "frames": frames.pop(), "video_chunk": chunk, "video_file": file,
-             "paths": paths, "cameras": plan.cameras}
+             "paths": paths, "cameras": plan.cameras, "images": images}
         )  # fmt: skip
     rep.finish()
     texts = _texts(episodes, by_video)
@@ -217,7 +218,6 @@ def _write_frames_and_meta(
         }
         for c, a in ep_cols.items():
             cols[c].append(a)
-        ep["images"] = {key: _image_sample(path, n) for key, path in ep["paths"].items()}
         dchunk, dfile = chunk_file(file_no)
         ep_rows.append(
             {
