@@ -64,7 +64,8 @@ def main(root: Path, expect_path: Path, result_path: Path) -> int:
             float(np.abs(g - refs[j]).mean()) for j in (i - 1, i + 1) if 0 <= j < len(refs) and refs[j].shape == r.shape
         ]
         diffs.append(own)
-        if own > exp.get("max_mean_abs_diff", 3.0) or (others and own >= min(others)):
+        # (a video that stands still has neighbours equal to the frame: only a clearly better one counts)
+        if own > exp.get("max_mean_abs_diff", 3.0) or (others and min(others) + 0.5 < own):
             problems.append(
                 f"index {probes[i]['index']}: frame differs from ours (mean |diff| {own:.2f}, nearest other {min(others) if others else None})"
             )
