@@ -500,3 +500,18 @@ def test_lerobot_reads_the_subtasks_we_wrote_back(tmp_path):
     assert exp["language"] == "subtask_index" and exp["tasks"][25] == "raise the cup"
     r = run_check(py, lr, exp, tmp_path / "chk")
     assert r["problems"] == []
+
+
+@pytest.mark.lerobot
+def test_the_lerobot_check_fails_when_a_frame_or_a_task_is_wrong(tmp_path):
+    py = _lerobot()
+    ds = Dataset.open(dataset_of_two_codecs(tmp_path))
+    out = tmp_path / "lr"
+    export_lerobot(ds, _ordered_rows(ds), out)
+    exp = expectations(ds, out, tmp_path / "chk")
+    exp["probes"][2]["index"] += 1  # LeRobot is asked for the frame after the one we decoded
+    exp["tasks"][5] = "something else"
+    r = run_check(py, out, exp, tmp_path / "chk")
+    assert any("frame differs" in p for p in r["problems"]) and any(
+        "1 frame(s) with another task" in p for p in r["problems"]
+    )
