@@ -36,7 +36,7 @@ from starlette.routing import BaseRoute, Route
 from ..review.principal import Principal
 from ..review.routes import PRINCIPAL_KEY, json_response, read_body
 from ..review.security import SAFE_METHODS, cookie_header, cookie_token
-from .live import LiveFeed, stream
+from .live import LiveFeed, resume_version, stream
 from .policy import check_request
 from .progress import team_progress
 from .service import TeamService
@@ -193,6 +193,7 @@ class _Events:
             send,
             receive,
             video=request.query_params.get("video"),
+            since=resume_version(request.headers.get("last-event-id"), request.query_params.get("since")),
             headers=[],  # the front door adds the security headers to every answer
             alive=lambda: store.lookup(cookie, touch=False) is not None,
         )

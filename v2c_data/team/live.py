@@ -8,6 +8,11 @@ and videos it touched and the fields it changed. A page subscribes for one video
 writer count (another server, a ``v2c-data edit`` in a terminal, ``segment``), because the
 poller reads the dataset, not the server's own requests.
 
+Nothing is missed across a reconnect: each ``change`` carries its version as the event
+``id``, and a stream opened with ``Last-Event-ID: V`` (what a browser's EventSource sends by
+itself when it reconnects, after a server restart too) or ``?since=V`` first replays every
+batch after version V from the log, then goes on live without a gap or a repeat.
+
 >>> changes([])
 []
 """
@@ -109,10 +114,12 @@ async def stream(
     video: str | None,
     alive: Callable[[], Any],
     headers: list[tuple[bytes, bytes]],
+    since: int | None = None,
 ) -> None:
     """Answer one ``/api/events`` request: a ``text/event-stream`` until the page goes away or
-    ``alive()`` (checked every few seconds, in a thread) says the session has ended."""
-    q = feed.subscribe()
+    ``alive()`` (checked every few seconds, in a thread) says the session has ended; with
+    ``since``, the batches after that version first (module docs)."""
+    q = feed.subscribe()  # before the replay is read: what commits meanwhile is queued, not lost
     gone = asyncio.ensure_future(_disconnected(receive))
     await send(
         {
@@ -128,7 +135,17 @@ async def stream(
     )
     try:
         hello = {"version": feed.version if feed.version is not None else an.current_version(feed.svc.ds)}
-        await _event(send, "hello", hello, retry=1000)
+        sent = -1  # the newest version sent: a queued batch at or below it was in the replay
+        if since is not None:
+            hello["since"] = since
+            replay = await run_in_threadpool(feed._since, since)
+            await _event(send, "hello", hello, retry=1000)
+            for m in replay:
+                sent = max(sent, m["version"])
+                if video is None or video in m["videos"]:
+                    await _event(send, "change", m, id=m["version"])
+        else:
+            await _event(send, "hello", hello, retry=1000)
         quiet = 0.0
         while not gone.done():
             try:
@@ -144,8 +161,10 @@ async def stream(
                 continue
             if m is None:  # the server is stopping (:meth:`LiveFeed.close`): the page reconnects
                 break
+            if m["version"] <= sent:
+                continue
             if video is None or video in m["videos"]:
-                await _event(send, "change", m)
+                await _event(send, "change", m, id=m["version"])
         if not gone.done():
             await send({"type": "http.response.body", "body": b"", "more_body": False})
     except OSError:  # the page went away mid-write
@@ -155,8 +174,10 @@ async def stream(
         gone.cancel()
 
 
-async def _event(send: Callable, name: str, data: dict[str, Any], retry: int | None = None) -> None:
-    head = f"retry: {retry}\n" if retry is not None else ""
+async def _event(
+    send: Callable, name: str, data: dict[str, Any], retry: int | None = None, id: int | None = None
+) -> None:
+    head = (f"retry: {retry}\n" if retry is not None else "") + (f"id: {id}\n" if id is not None else "")
     body = f"{head}event: {name}\ndata: {json.dumps(data)}\n\n".encode()
     await send({"type": "http.response.body", "body": body, "more_body": True})
 
@@ -166,4 +187,17 @@ async def _disconnected(receive: Callable) -> None:
         pass
 
 
-__all__ = ["LiveFeed", "stream", "changes"]
+def resume_version(last_event_id: str | None, since: str | None) -> int | None:
+    """The version a stream resumes after: the ``Last-Event-ID`` header (a reconnect: newer than
+    the URL's), else ``?since=V``; None for a new stream (or a value that is no version).
+
+    >>> resume_version("12", "3"), resume_version(None, "7"), resume_version("x", None)
+    (12, 7, None)
+    """
+    for v in (last_event_id, since):
+        if v is not None and v.strip().isdigit():
+            return int(v.strip())
+    return None
+
+
+__all__ = ["LiveFeed", "stream", "changes", "resume_version"]

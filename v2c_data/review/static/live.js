@@ -14,7 +14,11 @@ export function follow(videoId) {
   if (!S.session || !S.session.team || LIVE.video === videoId) return;
   if (LIVE.source) LIVE.source.close();
   LIVE.video = videoId;
-  const es = new EventSource(`/api/events?video=${encodeURIComponent(videoId)}`);
+  // since: the version the view on screen was read at, so a batch committed between that read
+  // and this subscription is not missed; after a drop (a server restart) EventSource sends
+  // Last-Event-ID by itself and the server replays from there.
+  const since = S.view && Number.isInteger(S.view.version) ? `&since=${S.view.version}` : "";
+  const es = new EventSource(`/api/events?video=${encodeURIComponent(videoId)}${since}`);
   LIVE.source = es;
   es.addEventListener("change", (ev) => onLiveChange(JSON.parse(ev.data)));
   es.addEventListener("bye", () => { es.close(); toLogin(); });
