@@ -200,11 +200,18 @@ class User(threading.Thread):
 
 
 def listen(base: str, cookies: httpx.Cookies, stop: threading.Event, arrivals: dict) -> None:
-    """Record when each batch arrives on the event stream (reconnecting after a restart)."""
+    """Record when each batch arrives on the event stream (reconnecting after a restart with
+    Last-Event-ID, as a browser's EventSource does, so the server replays what it missed)."""
+    last_id: str | None = None
     while not stop.is_set():
         try:
-            with httpx.Client(base_url=base, cookies=cookies, timeout=None) as c, c.stream("GET", "/api/events") as r:
+            headers = {"last-event-id": last_id} if last_id else {}
+            with httpx.Client(base_url=base, cookies=cookies, timeout=None) as c, c.stream(
+                "GET", "/api/events", headers=headers
+            ) as r:
                 for line in r.iter_lines():
+                    if line.startswith("id: "):
+                        last_id = line[4:]
                     if line.startswith("data: "):
                         arrivals.setdefault(json.loads(line[6:]).get("batch_id"), time.monotonic())
                     if stop.is_set():
