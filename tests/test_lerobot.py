@@ -48,6 +48,16 @@ from lerobot_check import expectations, lerobot_python, run_check  # noqa: E402
 HOST = "127.0.0.1:8124"
 
 
+def decoded(path: Path) -> list[int]:
+    """The index each frame of ``path`` shows (index-frame videos), decoded by OpenCV."""
+    cap = cv2.VideoCapture(str(path))
+    got = []
+    while (f := cap.read())[0]:
+        got.append(decode_index(f[1]))
+    cap.release()
+    return got
+
+
 def sha(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
@@ -99,10 +109,7 @@ def test_mp4_copies_packets_and_keeps_the_frame_grid(tmp_path):
     assert (w.frames, w.mode, w.info["video.codec"]) == (50, "copy", "h264")
     assert frame_times(tmp_path / "o.mp4") == pytest.approx([k / 15 for k in range(50)], abs=1e-6)
     part = write_mp4(tmp_path / "b.mp4", tmp_path / "p.mp4", fps=15, start=12, end=36)  # starts at a keyframe
-    cap = cv2.VideoCapture(str(tmp_path / "p.mp4"))
-    got = []
-    while (f := cap.read())[0]:
-        got.append(decode_index(f[1]))
+    got = decoded(tmp_path / "p.mp4")
     assert (part.frames, got) == (24, list(range(12, 36)))
 
 
@@ -121,10 +128,7 @@ def test_mp4_re_encodes_what_mp4_cannot_carry_by_copy(tmp_path):
     w = write_mp4(src, tmp_path / "o.mp4", fps=15, start=4)
     assert (w.frames, w.mode, w.info["video.codec"]) == (26, "encode", "h264")
     assert frame_times(tmp_path / "o.mp4") == pytest.approx([k / 15 for k in range(26)], abs=1e-6)
-    cap = cv2.VideoCapture(str(tmp_path / "o.mp4"))
-    got = []
-    while (f := cap.read())[0]:
-        got.append(decode_index(f[1]))
+    got = decoded(tmp_path / "o.mp4")
     assert got == list(range(4, 30))
 
 
@@ -206,10 +210,7 @@ def test_export_writes_episodes_tasks_and_copied_videos(tmp_path):
     assert (eps[1]["dataset_from_index"], eps[1]["dataset_to_index"]) == (60, 130)
     # both videos were copied (no re-encode): every decoded frame is the source's frame
     for e, n in ((0, 60), (1, 70)):
-        cap = cv2.VideoCapture(str(out / f"videos/observation.images.camera/chunk-000/file-00{e}.mp4"))
-        got = []
-        while (f := cap.read())[0]:
-            got.append(decode_index(f[1]))
+        got = decoded(out / f"videos/observation.images.camera/chunk-000/file-00{e}.mp4")
         assert got == list(range(n))
     clips = pq.read_table(out / "meta/v2c_clips.parquet").to_pylist()
     assert {c["clip_id"] for c in clips} == {c["clip_id"] for c in Dataset.open(ds).read("clips").to_pylist()}
@@ -261,10 +262,7 @@ def test_export_by_recording_has_a_camera_key_per_camera(tmp_path):
     assert text[:48] == ["righthand carry spatula"] * 30 + ["lefthand reach cup"] * 18
     assert text[48:] == [""] * 5 + ["bothhand stir tea"] * 35  # P04's clips are on cam02
     for key, first in (("cam01", 0), ("cam02", 100)):
-        cap = cv2.VideoCapture(str(out / f"videos/observation.images.{key}/chunk-000/file-000.mp4"))
-        got = []
-        while (f := cap.read())[0]:
-            got.append(decode_index(f[1]))
+        got = decoded(out / f"videos/observation.images.{key}/chunk-000/file-000.mp4")
         assert got == list(range(first, first + 48))
     eps = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").column_names
     assert "videos/observation.images.cam02/from_timestamp" in eps and "stats/observation.images.cam01/mean" in eps

@@ -8,7 +8,8 @@ import pytest
 from click.testing import CliRunner
 
 from v2c_data.annotate import agreement
-from v2c_data.annotate.segmetrics import frame_labels, levenshtein, segment_scores, segments
+from v2c_data.annotate.segmetrics import levenshtein, segment_scores, segments
+from v2c_data.annotations.segments import frame_labels
 from v2c_data.cli.main import cli
 from v2c_data.examples import example_dataset
 
@@ -48,7 +49,9 @@ def test_segments_merge_equal_neighbours_and_skip_background():
     assert segments(labels(("", 2), ("A", 3), ("A", 1), ("B", 2))) == [("A", 2, 6), ("B", 6, 8)]
     assert levenshtein("kitten", "sitting") == 3
     clips = [{"start_frame": 2, "end_frame": 5, "command": "x"}, {"start_frame": 5, "end_frame": 9, "command": "x"}]
-    assert segments(frame_labels(clips, 10, lambda c: c["command"])) == [("x", 2, 9)]
+    assert segments(frame_labels([(c["start_frame"], c["end_frame"], c["command"]) for c in clips], 10)) == [
+        ("x", 2, 9)
+    ]
     empty = segment_scores(["", ""], ["", ""])
     assert empty.f1(0.5) is None and empty.edit == 100.0 and empty.accuracy == 100.0
     with pytest.raises(ValueError, match="differ in length"):

@@ -36,7 +36,7 @@ def lerobot_python() -> str | None:
 def expectations(ds: Any, root: Path, work: Path, *, repo_id: str = "v2c/check", backend: str | None = None) -> dict:
     from v2c_data.annotations.export import _ordered_rows
     from v2c_data.features.plan import video_paths
-    from v2c_data.lerobot.export import frame_texts
+    from v2c_data.lerobot.meta import frame_texts, read_v2c_meta
     from v2c_data.lerobot.update import episode_map
     from v2c_data.video.reader import iter_frames
 
@@ -49,9 +49,8 @@ def expectations(ds: Any, root: Path, work: Path, *, repo_id: str = "v2c/check",
         key=lambda r: r["episode_index"],
     )  # fmt: skip
     videos = episode_map(ds, root)
-    cams = (
-        json.loads((root / "meta/v2c.json").read_text()).get("cameras", {}) if (root / "meta/v2c.json").exists() else {}
-    )
+    v2c = read_v2c_meta(root) or {}  # our export's record (episodes, cameras, language); None for LeRobot's own
+    cams = v2c.get("cameras", {})
     by_video: dict[str, list] = {}
     for r in _ordered_rows(ds):
         by_video.setdefault(r.video_id, []).append(r)
@@ -70,7 +69,6 @@ def expectations(ds: Any, root: Path, work: Path, *, repo_id: str = "v2c/check",
             npy = work / f"{vid}_{f}.npy"
             np.save(npy, cv2.cvtColor(got[f], cv2.COLOR_BGR2RGB))
             probes.append({"index": ep["dataset_from_index"] + f, "npy": str(npy), "key": key})
-    v2c = json.loads((root / "meta/v2c.json").read_text()) if (root / "meta/v2c.json").exists() else {}
     rec = ds.meta.get("lerobot") or {}
     language = v2c.get("language") or (rec.get("language") if rec.get("source") else None) or "task_index"
     return {

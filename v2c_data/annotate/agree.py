@@ -27,7 +27,8 @@ from ..actions.tag import actions_for_commands
 from ..annotations import FORMATS, parse_file
 from ..errors import ConfigError
 from .errors import EditRefused
-from .segmetrics import SegmentScores, frame_labels, segment_scores
+from ..annotations.segments import frame_labels
+from .segmetrics import SegmentScores, segment_scores
 from .versions import read_clips
 
 
@@ -215,7 +216,9 @@ def agreement(
         pairs = [(ca[i], cb[j], iou) for i, j, iou in match_clips(ca, cb, min_iou)]
         rep.videos[vid] = _measure(pairs, len(ca), len(cb))
         n = max([frames.get(vid, 0)] + [c["end_frame"] for c in ca + cb])
-        seg = segment_scores(frame_labels(ca, n, lambda c: c.get(label)), frame_labels(cb, n, lambda c: c.get(label)))
+        seg = segment_scores(
+            *(frame_labels(((c["start_frame"], c["end_frame"], c.get(label)) for c in cs), n) for cs in (ca, cb))
+        )
         rep.videos[vid].segmental = seg
         overall.add(seg)
         all_pairs += pairs

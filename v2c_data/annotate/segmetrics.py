@@ -27,7 +27,9 @@ TP 2, FP 2, FN 1: F1@50 = 57.14; Edit = 100·(1 − 1/4) = 75.0; accuracy 22/30 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
+
+from ..annotations.segments import runs
 
 #: The IoU thresholds the field reports F1 at.
 F1_THRESHOLDS = (0.10, 0.25, 0.50)
@@ -40,14 +42,7 @@ def segments(labels: Sequence[str]) -> list[tuple[str, int, int]]:
     >>> segments(["", "A", "A", "B", "", "B"])
     [('A', 1, 3), ('B', 3, 4), ('B', 5, 6)]
     """
-    out: list[tuple[str, int, int]] = []
-    start = 0
-    for i in range(1, len(labels) + 1):
-        if i == len(labels) or labels[i] != labels[start]:
-            if labels[start] != BACKGROUND:
-                out.append((labels[start], start, i))
-            start = i
-    return out
+    return [(label, a, b) for a, b, label in runs(labels) if label != BACKGROUND]
 
 
 def levenshtein(a: Sequence[Any], b: Sequence[Any]) -> int:
@@ -142,16 +137,4 @@ def segment_scores(pred: Sequence[str], ref: Sequence[str]) -> SegmentScores:
     return s
 
 
-def frame_labels(
-    clips: Sequence[dict[str, Any]], frames: int, label: Callable[[dict[str, Any]], str | None]
-) -> list[str]:
-    """Each of ``frames`` frames' label: ``label(clip)`` of the clip covering it, else background."""
-    out = [BACKGROUND] * frames
-    for c in clips:
-        v = label(c) or BACKGROUND
-        for i in range(max(0, c["start_frame"]), min(frames, c["end_frame"])):
-            out[i] = v
-    return out
-
-
-__all__ = ["segment_scores", "segments", "levenshtein", "frame_labels", "SegmentScores", "F1_THRESHOLDS"]
+__all__ = ["segment_scores", "segments", "levenshtein", "SegmentScores", "F1_THRESHOLDS"]

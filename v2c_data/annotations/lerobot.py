@@ -20,7 +20,7 @@ from typing import Any
 
 from ..errors import Location, V2CError
 from .common import AnnotationFormat, ParseOptions, ParseResult
-from .segments import Segment, segments_to_records
+from .segments import Segment, runs, segments_to_records
 
 INFO = "meta/info.json"
 TASKS = "meta/tasks.parquet"
@@ -127,21 +127,6 @@ def frame_language(src: LeRobotSource) -> dict[int, list[int]]:
         for e, i, v in zip(*(t.column(c).to_pylist() for c in ("episode_index", "frame_index", src.language))):
             out.setdefault(e, {})[i] = v
     return {e: [d[i] for i in sorted(d)] for e, d in out.items()}
-
-
-def runs(values: list[int]) -> list[tuple[int, int, int]]:
-    """``(start, end, value)`` of each run of equal values.
-
-    >>> runs([3, 3, 1, 1, 1, 3])
-    [(0, 2, 3), (2, 5, 1), (5, 6, 3)]
-    """
-    out: list[tuple[int, int, int]] = []
-    start = 0
-    for i in range(1, len(values) + 1):
-        if i == len(values) or values[i] != values[start]:
-            out.append((start, i, values[start]))
-            start = i
-    return out
 
 
 def parse_lerobot(path: Path, opts: ParseOptions) -> ParseResult:

@@ -17,13 +17,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable, Sequence, TypeVar
 
 from ..errors import ConfigError, Location
 from ..ids import id_problem, split_clip_id
 from ..records import ClipRecord
 from .common import INT64_MAX, AnnotationFormat, ParseOptions, ParseResult, check_ids, command_problem, make_record
 from .timecode import fps_problem
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -150,3 +152,34 @@ def agent_of(command: str) -> str:
 
 
 AGENTS = ("righthand", "lefthand", "bothhand", "body")
+
+
+def runs(values: Sequence[T]) -> list[tuple[int, int, T]]:
+    """``(start, end, value)`` of each run of equal values (end exclusive): per-frame labels as
+    segments (LeRobot's tasks on import, the segmentation metrics of ``agree``).
+
+    >>> runs([3, 3, 1, 1, 1, 3])
+    [(0, 2, 3), (2, 5, 1), (5, 6, 3)]
+    """
+    out: list[tuple[int, int, T]] = []
+    start = 0
+    for i in range(1, len(values) + 1):
+        if i == len(values) or values[i] != values[start]:
+            out.append((start, i, values[start]))
+            start = i
+    return out
+
+
+def frame_labels(spans: Iterable[tuple[int, int, str | None]], frames: int) -> list[str]:
+    """Each of ``frames`` frames' label: that of the ``(start, end, label)`` span covering it
+    (end exclusive, clamped to the frames), else ``""`` (no label: a gap, background): segments
+    as per-frame labels, the inverse of :func:`runs`.
+
+    >>> frame_labels([(1, 3, "wait"), (5, 9, "cut")], 6)
+    ['', 'wait', 'wait', '', '', 'cut']
+    """
+    out = [""] * frames
+    for start, end, label in spans:
+        for i in range(max(0, start), min(frames, end)):
+            out[i] = label or ""
+    return out

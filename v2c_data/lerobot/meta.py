@@ -19,6 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..fsutil import atomic_write_bytes, atomic_write_with
+from ..annotations.segments import frame_labels
 from ..records import ClipRecord
 
 CODEBASE_VERSION = "v3.0"
@@ -115,11 +116,7 @@ def frame_texts(clips: Sequence[ClipRecord], frames: int) -> list[str]:
     >>> frame_texts([c], 4)
     ['', 'wait', 'wait', '']
     """
-    out = [""] * frames
-    for c in clips:
-        for i in range(max(0, c.start_frame), min(frames, c.end_frame)):
-            out[i] = c.command
-    return out
+    return frame_labels(((c.start_frame, c.end_frame, c.command) for c in clips), frames)
 
 
 def read_v2c_meta(root: Path) -> dict[str, Any] | None:

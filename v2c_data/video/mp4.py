@@ -8,13 +8,10 @@ so the copied frames decode bit-identical to the source's; only a source the MP4
 or the cut code cannot carry (H.264 in AVI, raw video, FFV1, a variable frame rate) is
 re-encoded, with H.264 (``libx264``, CRF 17) or else MPEG-4 part 2.
 
->>> import tempfile, pathlib, cv2
->>> from v2c_data.synthetic.indexed import index_frame
->>> d = pathlib.Path(tempfile.mkdtemp())
->>> w = cv2.VideoWriter(str(d / "v.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 15, (320, 240))
->>> for i in range(20): _ = w.write(index_frame(i))
->>> w.release()
->>> r = write_mp4(d / "v.avi", d / "v.mp4", fps=15)
+>>> import tempfile
+>>> from v2c_data.synthetic.indexed import make_indexed
+>>> src = next(iter(make_indexed(tempfile.mkdtemp(), clips=(20,), tail=0).videos.values()))  # MJPG, 15 fps
+>>> r = write_mp4(src, src.with_suffix(".mp4"), fps=15)
 >>> r.frames, r.mode, r.info["video.codec"]
 (20, 'copy', 'mjpeg')
 """
