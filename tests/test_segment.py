@@ -233,7 +233,8 @@ def test_resume_after_sigkill_equals_uninterrupted(tmp_path):
         done_before = len(list((ds / ".v2c" / "segment").glob("*.json"))) if (ds / ".v2c").exists() else 0
         r = segment(ds, s.flat_root, write_clips=True)
         assert r.videos_done + r.videos_skipped == 6 and r.videos_skipped == done_before
-        assert (ds / "clips.parquet").read_bytes() == (tmp_path / "ref" / "clips.parquet").read_bytes()
+        got, want = ds / "clips.parquet", tmp_path / "ref" / "clips.parquet"
+        assert got.read_bytes() == want.read_bytes(), _parquet_difference(got, want)
         for f in (tmp_path / "ref" / "clips").rglob("*.avi"):
             g = ds / f.relative_to(tmp_path / "ref")
             assert np.array_equal(_read_all(f), _read_all(g))
@@ -276,3 +277,14 @@ def test_segment_without_clips_says_so(tmp_path):
     Dataset.create(tmp_path / "ds")
     p = run_cli("segment", tmp_path / "ds", "--videos", tmp_path / "videos")
     assert p.returncode == 1 and "no clips" in p.stderr
+
+
+def _parquet_difference(a: Path, b: Path) -> str:
+    """What differs between two Parquet files (rows, then key-value metadata), for a failure message."""
+    import pyarrow.parquet as pq
+
+    ra, rb = pq.read_table(a).to_pylist(), pq.read_table(b).to_pylist()
+    rows = [(x.get("clip_id"), k, x[k], y.get(k)) for x, y in zip(ra, rb) for k in x if x[k] != y.get(k)]
+    ma, mb = pq.read_metadata(a).metadata or {}, pq.read_metadata(b).metadata or {}
+    meta = {k: (ma.get(k), mb.get(k)) for k in set(ma) | set(mb) if ma.get(k) != mb.get(k)}
+    return f"rows {len(ra)} vs {len(rb)}, differing fields {rows[:5]}, differing metadata {meta}"
