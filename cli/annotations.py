@@ -13,7 +13,8 @@ from v2c_data.annotate.imports import import_with_updates
 from v2c_data import Dataset
 from v2c_data.annotations import FORMATS
 from v2c_data.annotations.export import EXPORT_FORMATS, export_dataset
-from v2c_data.annotations.proposed import left_out_note, proposed_count
+from v2c_data.annotations.proposed import left_out_note, proposed_count, tracks_left_out
+from v2c_data.annotations.tracks import tracks_note
 from v2c_data.annotations.tools import NOT_EXPORTED
 from v2c_data.annotations.importer import import_annotations
 from v2c_data.info import dataset_info
@@ -221,9 +222,10 @@ def export_cmd(dataset, fmt, out, features, version, media_url, playable, camera
         console.print(f"wrote {p}")
     if update and not written:
         console.print("nothing to update: the LeRobot dataset already has these commands")
-    left_out = left_out_note(proposed_count(Dataset.coerce(dataset)))
-    if left_out:
-        err_console.print(f"[yellow]not exported:[/] {escape(left_out)}", highlight=False)
+    ds = Dataset.coerce(dataset)
+    for left_out in (left_out_note(proposed_count(ds)), tracks_note(tracks_left_out(ds))):
+        if left_out:
+            err_console.print(f"[yellow]not exported:[/] {escape(left_out)}", highlight=False)
     for what in NOT_EXPORTED.get(fmt, ()) if not update else ():
         err_console.print(f"[yellow]not in a {fmt} export:[/] {escape(what)}", highlight=False)
 

@@ -10,6 +10,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from v2c_data.annotations.proposed import left_out_note
+from v2c_data.annotations.tracks import tracks_note
 from v2c_data.errors import ConfigError
 from v2c_data.report import REPORT_FORMATS, write_report
 from v2c_data.split import (
@@ -100,6 +101,8 @@ def split_cmd(dataset, ratio, seed, stratify, group, keep_released):
             highlight=False,
             soft_wrap=True,
         )
+    if r.tracks_left_out:
+        console.print(f"not split: {escape(tracks_note(r.tracks_left_out))}", highlight=False, soft_wrap=True)
 
 
 def _print_split(dataset: str, r: SplitResult) -> None:

@@ -47,7 +47,7 @@ def test_dataset_json_records_sources_with_sha256(tmp_path, iit_files):
 
     import_annotations(tmp_path / "ds", iit_files, "iit-v2c")
     meta = json.loads((tmp_path / "ds" / "dataset.json").read_text())
-    assert meta["schema_versions"]["clips"] == 2 and meta["tool_version"]
+    assert meta["schema_versions"]["clips"] == 3 and meta["tool_version"]
     shas = {s["file"]: s["sha256"] for s in meta["sources"]}
     assert shas["train.txt"] == hashlib.sha256(iit_files[0].read_bytes()).hexdigest()
 

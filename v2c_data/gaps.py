@@ -148,6 +148,7 @@ def create_in_gap(
     actor: str | None = None,
     reason: str = "created on a gap",
     action: str | None = None,
+    track: str | None = None,
 ) -> Any:
     """Add a clip ``[start, end)`` of ``video_id`` only where no clip is: one batch (``add_clip``).
 
@@ -156,11 +157,17 @@ def create_in_gap(
     gap meanwhile) raises :class:`~v2c_data.annotate.StaleEditError`, so two people never
     make overlapping clips; one that was there already raises ``EditRefused``. ``action``:
     the clip's action class when the command's verb implies none (as an edit's override).
+    ``track``: the annotator's track the clip is made in (a gap of that track; None: the
+    video's own clips).
     """
     ds = Dataset.coerce(dataset)
     with ds.lock():
-        rows = ds.read("clips").select(["clip_id", "video_id", "start_frame", "end_frame"]).to_pylist()
-        hit = [r for r in rows if r["video_id"] == video_id and r["start_frame"] < end and start < r["end_frame"]]
+        rows = ds.read("clips").select(["clip_id", "video_id", "start_frame", "end_frame", "track"]).to_pylist()
+        hit = [
+            r
+            for r in rows
+            if r["video_id"] == video_id and r["track"] == track and r["start_frame"] < end and start < r["end_frame"]
+        ]
         for r in hit:
             later = history(ds, r["clip_id"], since=int(base_version))
             if later:
@@ -189,4 +196,5 @@ def create_in_gap(
             base_version=int(base_version),
             actor=actor,
             reason=reason,
+            track=track,
         )

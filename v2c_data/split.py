@@ -61,6 +61,7 @@ import pyarrow.compute as pc
 
 from .actions.tag import recount_actions
 from .annotations.proposed import proposed_mask
+from .annotations.tracks import track_mask, track_rule
 from .dataset import Dataset
 from .errors import ConfigError
 from .schemas import get_schema
@@ -639,6 +640,7 @@ class SplitResult:
     warnings: list[str]
     summary: SplitSummary
     proposed_left_out: int = 0  # a run's proposals nobody accepted: not split (see annotations.proposed)
+    tracks_left_out: int = 0  # videos several people annotated that nobody adjudicated (annotations.tracks)
 
     @property
     def achieved_ratio(self) -> float | None:
@@ -697,11 +699,15 @@ def split_dataset(
     if clips.num_rows == 0:
         raise ConfigError(f"{ds.path('clips')}: no clips to split; import annotations first (v2c-data import)")
     proposal = proposed_mask(ds, clips)  # a run's proposals nobody accepted: not split, their split kept
+    rule = track_rule(clips)  # tracks of a video nobody adjudicated (or that has its own clips): the same
+    if rule.left_out:
+        proposal = pc.or_(proposal, track_mask(clips, rule))
     data = clips.filter(pc.invert(proposal))
     if data.num_rows == 0:
         raise ConfigError(
             f"{ds.path('clips')}: all {clips.num_rows} clips are proposals a run made that nobody "
-            "accepted yet (review status 'proposed'); accept or fix some first"
+            "accepted yet (review status 'proposed') or tracks of videos nobody adjudicated; "
+            "accept, fix or adjudicate some first"
         )
     if keep_released:
         new_split, msgs, params = _released(data), [], {"method": "released"}
@@ -741,7 +747,8 @@ def split_dataset(
         written=bool(changed),
         warnings=msgs,
         summary=summary,
-        proposed_left_out=clips.num_rows - data.num_rows,
+        proposed_left_out=clips.num_rows - data.num_rows - len(rule.left_out),
+        tracks_left_out=len(rule.videos_left_out),
     )
 
 

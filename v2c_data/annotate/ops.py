@@ -230,8 +230,13 @@ def add_clip(
     base_version: int | None = None,
     actor: str | None = None,
     reason: str,
+    track: str | None = None,
 ) -> EditResult:
-    """Add a clip of ``video_id`` (id ``<video_id>_<k>`` with the next free k unless given)."""
+    """Add a clip of ``video_id`` (id ``<video_id>_<k>`` with the next free k unless given).
+
+    ``track``: the annotator whose track of the video the clip belongs to (several people
+    annotating one video, see :mod:`v2c_data.annotations.tracks`); None for the video's own clips.
+    """
     ds, why, who = _begin(ds, reason, actor)
     with ds.lock():
         lv = live(ds.root)
@@ -262,6 +267,7 @@ def add_clip(
             line=lv.version + 1,
         ).to_row()
         row["released_split"] = None
+        row["track"] = track
         check_clip(lv, ds.root, row)
         _apply_command(ds, row, row["command"], action)
         if action is not None:
@@ -353,6 +359,12 @@ def merge_clips(
         ra, rb = _current(lv, a), _current(lv, b)
         if ra["video_id"] != rb["video_id"]:
             raise EditRefused(f"clips {a} and {b} are from different videos ({ra['video_id']}, {rb['video_id']})", a)
+        if ra.get("track") != rb.get("track"):
+            raise EditRefused(
+                f"clips {a} (track {ra.get('track') or 'none'}) and {b} (track {rb.get('track') or 'none'}) "
+                "belong to different annotators' tracks; only clips of one track merge",
+                a,
+            )
         if ra.get("split") != rb.get("split"):
             raise EditRefused(
                 f"clips {a} ({ra.get('split')}) and {b} ({rb.get('split')}) are in different splits; "
@@ -368,6 +380,7 @@ def merge_clips(
             r["clip_id"]
             for r in _video_rows(lv, ra["video_id"])
             if r["clip_id"] not in (a, b)
+            and r.get("track") == ra.get("track")
             and r["start_frame"] >= merged["start_frame"]
             and r["end_frame"] <= merged["end_frame"]
         ]

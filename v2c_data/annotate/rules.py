@@ -12,6 +12,7 @@ import pyarrow.compute as pc
 
 from ..annotations.common import INT64_MAX, check_ids, command_problem, markup_problem
 from ..dataset import read_parquet_checked
+from ..ids import id_problem
 from ..journal import Live
 from .errors import EditRefused
 from .text import MAX_COMMAND, checked_text
@@ -84,7 +85,8 @@ def check_clip(
     * what import refuses (ids, frames, command) and frames past the video's decodable ones
       (:func:`check_row`);
     * a video the dataset does not know (neither in videos.parquet nor holding a clip);
-    * an overlap with another clip of the video, unless the dataset already holds it: ``held``
+    * an overlap with another clip of the video (of the same track: each annotator's track of
+      a video is its own lane, and the video's own clips, track null, are another), unless the dataset already holds it: ``held``
       are the ranges the change replaces (an edited clip's old frames, a split or merged clip's),
       and an overlap one of them already had is kept; ``ignore`` are clips the change removes.
 
@@ -92,11 +94,18 @@ def check_clip(
     """
     check_row(row, root)
     cid, vid, s, e = row["clip_id"], row["video_id"], row["start_frame"], row["end_frame"]
+    track = row.get("track")
     with lv.lock:
         t = lv.table()
-        same = t.filter(pc.equal(t.column("video_id"), vid)).select(["clip_id", "start_frame", "end_frame"])
-        rows = same.to_pylist()
-    if not rows and vid not in known_videos(root):
+        same = t.filter(pc.equal(t.column("video_id"), vid))
+        if same.num_rows:
+            known = True
+            lane = same.column("track")  # each annotator's track is its own lane: no overlap within one
+            same = same.filter(pc.is_null(lane) if track is None else pc.equal(lane, track))
+        else:
+            known = False
+        rows = same.select(["clip_id", "start_frame", "end_frame"]).to_pylist()
+    if not known and vid not in known_videos(root):
         raise EditRefused(
             f"clip {cid}: video {vid!r} is not known to this dataset (no clip of it, not in "
             "videos.parquet); register it with `v2c-data add-videos` or import its annotations",
@@ -111,8 +120,8 @@ def check_clip(
             continue  # an overlap the dataset already holds (imported so): kept, not made
         raise EditRefused(
             f"clip {cid}: frames [{s}, {e}) overlap clip {o['clip_id']} [{o['start_frame']}, "
-            f"{o['end_frame']}) of video {vid}; clips of a video do not overlap (move that clip's "
-            "boundary first)",
+            f"{o['end_frame']}) of video {vid}{f' (track {track})' if track else ''}; clips of a video "
+            "do not overlap (move that clip's boundary first)",
             cid,
         )
 
@@ -123,6 +132,10 @@ def check_row(row: dict[str, Any], root: Path) -> None:
     bad = check_ids(cid, row["video_id"])
     if bad:
         raise EditRefused(f"clip {cid}: {bad}", cid)
+    if row.get("track") is not None:
+        bad = id_problem(row["track"], "track")
+        if bad:
+            raise EditRefused(f"clip {cid}: {bad}", cid)
     s = frame(row["start_frame"], "start frame", cid)
     e = frame(row["end_frame"], "end frame", cid)
     if s >= e:

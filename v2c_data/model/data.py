@@ -29,7 +29,7 @@ import numpy as np
 import pyarrow.compute as pc
 import torch
 
-from ..annotations.proposed import without_proposed
+from ..annotations.proposed import proposed_mask, without_proposed
 from ..dataset import Dataset
 from ..errors import ConfigError, FeatureError
 from ..features.store import FeatureStore
@@ -71,7 +71,8 @@ def load_clips(
     table = ds.read("clips").select(["clip_id", "command", "split", "action", "action_id"])
     if split is not None:
         table = table.filter(pc.equal(table.column("split"), split))
-    table, left_out = without_proposed(ds, table)
+    left_out = pc.sum(proposed_mask(ds, table).cast("int64")).as_py() or 0
+    table, _ = without_proposed(ds, table)  # the proposals, and tracks nobody adjudicated (train says so)
     t = table.to_pydict()
     rows = list(range(table.num_rows))
     missing = [t["clip_id"][i] for i in rows if t["clip_id"][i] not in store]

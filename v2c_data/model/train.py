@@ -48,7 +48,8 @@ import numpy as np
 import torch
 
 from .. import __version__
-from ..annotations.proposed import left_out_note
+from ..annotations.proposed import left_out_note, tracks_left_out
+from ..annotations.tracks import tracks_note
 from ..dataset import Dataset
 from ..constants import AMP_CHOICES, CHECKPOINT_DEFAULT, INIT_STATE_CHOICES, VAL_CHOICES, WORD_INPUT_CHOICES
 from ..errors import ConfigError, DatasetError
@@ -785,9 +786,11 @@ def _train(
         return done
     if resume and not old_conf:
         reporter("train-baseline", emit).note(f"no run {config.run_name} yet: starting it")
-    left_out = left_out_note(data.conf["clips"].get("proposed_left_out", 0))
-    if left_out:
-        reporter("train-baseline", emit).note(left_out)
+    notes = [left_out_note(data.conf["clips"].get("proposed_left_out", 0)), tracks_note(tracks_left_out(ds))]
+    left_out = "; ".join(n for n in notes if n)
+    for n in notes:
+        if n:
+            reporter("train-baseline", emit).note(n)
     st = _build(store, config, data, ckpt, device, run_dir)
     if st.precision is not None and st.precision.warning:
         reporter("train-baseline", emit).note(f"warning: {st.precision.warning}")
