@@ -12,10 +12,12 @@ from rich.markup import escape
 from rich.table import Table
 
 from v2c_data import annotate as an
+from v2c_data.annotate.consensus import adjudicate
 from v2c_data.dataset import Dataset
 from v2c_data.team.local import local_actor
 
 from .common import console, dataset_arg, kv_table
+from .consensus import print_track_agreement
 
 _ACTOR_HELP = (
     "Who makes the change (default: $V2C_ACTOR, else the login name). On a team dataset "
@@ -120,8 +122,13 @@ def edit_cmd(dataset, clip, start, end, command_text, action, why, actor, base_v
 @click.option("--command", "command_text", required=True, help="The clip's command.")
 @click.option("--split", default=None, help="Split (default: that of the clip before it in the video).")
 @click.option("--clip-id", default=None, help="Clip id (default: <video>_<next k>).")
+@click.option(
+    "--track",
+    default=None,
+    help="Add it to this annotator's track of the video (several people annotating one video; see agree --tracks).",
+)
 @edit_opts(base=False)
-def add_cmd(dataset, video_id, start, end, command_text, split, clip_id, why, actor, as_json):
+def add_cmd(dataset, video_id, start, end, command_text, split, clip_id, track, why, actor, as_json):
     """Add a clip to DATASET.
 
     \b
@@ -139,8 +146,34 @@ def add_cmd(dataset, video_id, start, end, command_text, split, clip_id, why, ac
         clip_id=clip_id,
         actor=actor,
         reason=why,
+        track=track,
     )
     _done(r, as_json, "added")
+
+
+@click.command("adjudicate")
+@dataset_arg()
+@click.argument("video")
+@click.option("--take", "take", required=True, help="The annotator whose track becomes the video's clips.")
+@edit_opts()
+def adjudicate_cmd(dataset, video, take, why, actor, base_version, as_json):
+    """Make one annotator's track of VIDEO the video's own clips (one audited batch; the tracks stay).
+
+    To take segments from several tracks, use the review page's adjudication (key J on a video
+    several people annotated), or :func:`v2c_data.annotate.consensus.adjudicate`.
+
+    \b
+    Example:
+      v2c-data agree mydata --tracks
+      v2c-data adjudicate mydata P03_cam01_P03_coffee --take ana --why "ana's boundaries are closer"
+    """
+    ds = Dataset.coerce(dataset)
+    rows = [r for r in an.read_clips(ds).to_pylist() if r["video_id"] == video and r.get("track") == take]
+    if not rows:
+        raise click.BadParameter(f"video {video} has no track {take!r}", param_hint="--take")
+    segs = [{k: r[k] for k in ("start_frame", "end_frame", "command")} | {"track": take} for r in rows]
+    r = adjudicate(ds, video, segs, base_version=_base(ds, base_version), actor=actor, reason=why)
+    _done(r, as_json, f"adjudicated {video} from {take}'s track")
 
 
 @click.command("delete")
@@ -481,7 +514,12 @@ def compact_cmd(dataset, as_json):
 
 @click.command("agree")
 @dataset_arg()
-@click.argument("other", type=click.Path(exists=True))
+@click.argument("other", type=click.Path(exists=True), required=False)
+@click.option(
+    "--tracks",
+    is_flag=True,
+    help="Compare the tracks of each video several people annotated (assign --overlap) instead of OTHER.",
+)
 @click.option("--format", "fmt", default=None, help="Format of OTHER when it is a file (default: from its suffix).")
 @click.option("--min-iou", type=float, default=0.5, show_default=True, help="Temporal IoU a matched pair needs.")
 @click.option("--version", "version", default=None, help="Compare DATASET as it was at this version or tag.")
@@ -493,8 +531,9 @@ def compact_cmd(dataset, as_json):
     help="What F1@k, Edit and frame accuracy compare frame by frame (auto: the action class when both have one).",
 )
 @json_opt
-def agree_cmd(dataset, other, fmt, min_iou, version, label, as_json):
-    """Agreement of DATASET with OTHER (another dataset or annotation file) on the same videos.
+def agree_cmd(dataset, other, tracks, fmt, min_iou, version, label, as_json):
+    """Agreement of DATASET with OTHER (another dataset or annotation file) on the same videos,
+    or, with --tracks, between the annotators of each video several people annotated.
 
     Clips are matched per video by temporal IoU; reported per video and overall: mean
     IoU, boundary error in frames, Cohen's kappa on actions, exact and BLEU agreement on
@@ -506,7 +545,14 @@ def agree_cmd(dataset, other, fmt, min_iou, version, label, as_json):
     Examples:
       v2c-data agree annotator_a/ annotator_b/
       v2c-data agree mydata second_pass/train.txt --min-iou 0.3 --json
+      v2c-data agree mydata --tracks
     """
+    if tracks:
+        if other is not None:
+            raise click.UsageError("--tracks compares the tracks inside DATASET: give no OTHER")
+        return print_track_agreement(dataset, min_iou=min_iou, version=version, label=label, as_json=as_json)
+    if other is None:
+        raise click.UsageError("give OTHER (a dataset or annotation file), or --tracks")
     rep = an.agreement(dataset, other, min_iou=min_iou, fmt=fmt, version=version, label=label)
     if as_json:
         click.echo(json.dumps(rep.to_json(), sort_keys=True))

@@ -45,6 +45,7 @@ COMMANDS = [
     ("annotate", "review_queue_cmd"),
     ("annotate", "compact_cmd"),
     ("annotate", "agree_cmd"),
+    ("annotate", "adjudicate_cmd"),
     ("review", "review_cmd"),
     ("review", "serve_media_cmd"),
     ("team", "users_cmd"),
