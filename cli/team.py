@@ -231,7 +231,9 @@ def serve_cmd(
 
 @click.command("assign")
 @dataset_arg()
-@click.option("--to", "to", required=True, metavar="NAME", help="The user who gets the work.")
+@click.option(
+    "--to", "to", required=True, metavar="NAME", help="The user who gets the work (with --overlap: several, a,b,c)."
+)
 @click.option(
     "--queue",
     "queue",
@@ -247,20 +249,36 @@ def serve_cmd(
     metavar="ID",
     help="Assign a whole video (its clips, and clips created in it later); repeatable.",
 )
+@click.option(
+    "--overlap",
+    type=int,
+    default=None,
+    metavar="K",
+    help="Give each video of the queue to K of the annotators named in --to (a,b,c), balanced; each "
+    "annotates it in their own track, and a reviewer adjudicates (agree --tracks shows how far they agree).",
+)
 @click.option("--by", default=None, help="Who assigns (written with the assignment). [default: $V2C_ACTOR, else login]")
-def assign_cmd(dataset, to, queue, videos, by):
+def assign_cmd(dataset, to, queue, videos, overlap, by):
     """Assign clips (a queue) and/or whole videos of DATASET to user NAME.
 
-    Assigning again moves the work to the new user.
+    Assigning again moves the work to the new user. With --overlap K, each video goes to K
+    of several annotators (--to a,b,c), each in their own track of it.
 
     \b
     Examples:
       v2c-data assign mydata --to bob --queue unreviewed,person:P03
       v2c-data assign mydata --to bob --video P03_cam01_P03_coffee
+      v2c-data assign mydata --queue unannotated --overlap 2 --to ana,ben,cleo
     """
-    from v2c_data.team.queue_assign import assign_queue
+    from v2c_data.team.queue_assign import assign_overlap_queue, assign_queue
 
     if queue is None and not videos:
         raise click.UsageError("give --queue SPEC and/or --video ID")
+    if overlap is not None:
+        names = [n.strip() for n in to.split(",") if n.strip()]
+        r = assign_overlap_queue(dataset, _db(dataset), names, overlap, spec=queue, videos=list(videos), by=by)
+        each = ", ".join(f"{escape(n)} {c}" for n, c in r["tracks"].items())
+        console.print(f"gave {r['videos']} video(s) to {overlap} annotators each: new tracks {each}", highlight=False)
+        return
     n = assign_queue(dataset, _db(dataset), to, spec=queue, videos=list(videos), by=by)
     console.print(f"assigned {n['clips']} clip(s) and {n['videos']} video(s) to [bold]{escape(to)}[/]", highlight=False)

@@ -44,7 +44,7 @@ def test_tracks_are_lanes_clips_of_one_track_do_not_overlap(ds):
     with pytest.raises(an.EditRefused, match=r"overlap clip w_2 .* \(track ana\)"):
         _add(ds, "w", "ana", [(9, 15, C)])
     with pytest.raises(an.EditRefused, match="track"):
-        _add(ds, "w", "../x", [(30, 35, C)])
+        an.add_clip(ds, video_id="w", start=30, end=35, command=C, track="ana\nben", actor="admin", reason="t")
     rows = {r["clip_id"]: r for r in an.read_clips(ds).to_pylist()}
     assert rows["w_2"]["track"] == "ana" and rows["w_3"]["track"] == "ben" and rows["w_1"]["track"] is None
     # a split keeps the track; a merge across tracks is refused; a merge within one track works

@@ -12,7 +12,6 @@ import pyarrow.compute as pc
 
 from ..annotations.common import INT64_MAX, check_ids, command_problem, markup_problem
 from ..dataset import read_parquet_checked
-from ..ids import id_problem
 from ..journal import Live
 from .errors import EditRefused
 from .text import MAX_COMMAND, checked_text
@@ -132,10 +131,9 @@ def check_row(row: dict[str, Any], root: Path) -> None:
     bad = check_ids(cid, row["video_id"])
     if bad:
         raise EditRefused(f"clip {cid}: {bad}", cid)
-    if row.get("track") is not None:
-        bad = id_problem(row["track"], "track")
-        if bad:
-            raise EditRefused(f"clip {cid}: {bad}", cid)
+    if row.get("track") is not None:  # a team member's name: one line of printable text, as an actor's
+        if checked_text(row["track"], "track", max_len=64, clip_id=cid) != row["track"] or not row["track"].strip():
+            raise EditRefused(f"clip {cid}: track {row['track']!r} is not a name (one line, no outer spaces)", cid)
     s = frame(row["start_frame"], "start frame", cid)
     e = frame(row["end_frame"], "end frame", cid)
     if s >= e:

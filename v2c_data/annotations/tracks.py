@@ -22,6 +22,7 @@ export (through :func:`v2c_data.annotations.proposed.without_proposed`):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Iterable
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -45,20 +46,22 @@ def track_rule(clips: pa.Table) -> TrackRule:
     if not tracked(clips):
         return TrackRule()
     t = clips.select(["clip_id", "video_id", "track"]).to_pydict()
+    return rule_of_rows(zip(t["clip_id"], t["video_id"], t["track"]))
+
+
+def rule_of_rows(rows: Iterable[tuple[str, str, str | None]]) -> TrackRule:
+    """The rule over ``(clip_id, video_id, track)`` triples (what :func:`track_rule` reads of a table)."""
+    rows = list(rows)
     own: set[str] = set()
     tracks: dict[str, set[str]] = {}
-    for vid, tr in zip(t["video_id"], t["track"]):
+    for _, vid, tr in rows:
         if tr is None:
             own.add(vid)
         else:
             tracks.setdefault(vid, set()).add(tr)
     unjudged = sorted(v for v, trs in tracks.items() if v not in own and len(trs) > 1)
     drop = set(unjudged)
-    left = {
-        cid
-        for cid, vid, tr in zip(t["clip_id"], t["video_id"], t["track"])
-        if tr is not None and (vid in own or vid in drop)
-    }
+    left = {cid for cid, vid, tr in rows if tr is not None and (vid in own or vid in drop)}
     return TrackRule(frozenset(left), unjudged)
 
 
@@ -93,4 +96,4 @@ def tracks_note(videos: int) -> str:
     )
 
 
-__all__ = ["TrackRule", "tracked", "track_rule", "track_mask", "tracks_of", "tracks_note"]
+__all__ = ["TrackRule", "tracked", "track_rule", "rule_of_rows", "track_mask", "tracks_of", "tracks_note"]

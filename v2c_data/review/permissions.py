@@ -13,7 +13,7 @@ Route(permission='edit', scope='clip')
 >>> ROUTES["video.create"].scope, ROUTES["team.progress"].permission
 ('video', 'assign')
 >>> sorted({r.permission for r in ROUTES.values()})[:4]
-['assign', 'comment', 'create', 'delete']
+['adjudicate', 'assign', 'comment', 'create']
 >>> route_target("clip.split", {"clip_id": "v_3"}), route_target("video.create", {"video_id": "v"})
 (('v_3', None), (None, 'v'))
 """
@@ -42,6 +42,8 @@ ROUTES: dict[str, Route] = {
     "clip.merge-next": Route("merge", "clip"),
     "clip.delete": Route("delete", "clip"),
     "video.create": Route("create", "video"),  # a new clip on a gap of the video
+    "video.submit": Route("submit", "video"),  # an annotator's track of the video is done
+    "video.adjudicate": Route("adjudicate", "video"),  # the tracks' result becomes the video's clips
     "implied-action": Route("view"),
     "prefetch": Route("view"),
     "logout": Route("view"),
@@ -54,6 +56,7 @@ ROUTES: dict[str, Route] = {
     "clip.model": Route("view", "clip"),
     "video.locate": Route("view", "video"),
     "video.gap-preview": Route("view", "video"),
+    "video.tracks": Route("adjudicate", "video"),  # every track of the video, stacked (reviewers)
     "vocabulary": Route("view"),
     "media": Route("view"),
     "events": Route("view"),

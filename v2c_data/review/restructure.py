@@ -124,6 +124,7 @@ def create(
         base_version=base_version,
         actor=svc.actor,
         reason="created on the review page",
+        track=svc.track_for(video_id),
     )
     return svc._written(res.clip_ids[0], res)
 

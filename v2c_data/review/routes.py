@@ -30,6 +30,7 @@ from ..errors import ConfigError, V2CError
 from ..hardware import usable_cores
 from .previews import PREVIEW_DIR
 from .principal import Principal, acting
+from .adjudication import routes as adjudication_routes  # tracks stacked, adjudicate, submit
 from .restructure import routes as restructure_routes  # create on a gap, split, merge, delete, locate, vocabulary
 from .service import ReviewService
 
@@ -289,6 +290,7 @@ def page_routes(svc: ReviewService) -> list[Any]:
         R("/api/prefetch", endpoint(prefetch), methods=["POST"], name="prefetch"),
         R("/media/{path:path}", endpoint(media), name="media"),
         *restructure_routes(svc, endpoint, _base, _int_or_none, _str_or_none, previews=previews),
+        *adjudication_routes(svc, endpoint, _base),
         Mount("/static", app=StaticFiles(directory=static_dir()), name="static"),
     ]
 

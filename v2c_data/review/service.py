@@ -39,7 +39,7 @@ from . import permissions
 from .principal import current_principal
 from .previews import DEFAULT_CONTEXT, Preview, ensure_preview, video_rows
 from .queues import QUEUES, QueueSpec, facet_counts, parse_queue, queue_counts, select
-from .state import FlagCache, State, StateCache
+from .state import FlagCache, State, StateCache, ViewCache
 from . import worklists
 
 CLIP_FIELDS = (
@@ -55,6 +55,7 @@ CLIP_FIELDS = (
     "camera",
     "activity",
     "clip_status",
+    "track",
 )
 #: Fields a stale-edit message shows (the others follow from them: verb, pos_tags, clip_status ...).
 SHOWN_FIELDS = ("start_frame", "end_frame", "command", "action", "status", "comment")
@@ -90,6 +91,7 @@ class ReviewService:
         self.context = int(context)
         self.default_queue = parse_queue(default_queue).text()
         self._states = StateCache(self.ds)
+        self._views = ViewCache()
         self._flags = FlagCache(self.ds)
         self._uncertain: tuple[int, frozenset[str]] | None = None
         self._uncertain_commands: tuple[tuple[int, int] | None, frozenset[str]] | None = None
@@ -119,8 +121,26 @@ class ReviewService:
 
     # -- reads -----------------------------------------------------------------------------
     def state(self) -> State:
-        """The current clips and review states (followed incrementally, see :mod:`.state`)."""
+        """The current clips and review states (followed incrementally, see :mod:`.state`): of a
+        video several people annotated, its data (the track rule's, :mod:`v2c_data.annotations.tracks`)."""
+        return self._views.get(self._states.get())
+
+    def full_state(self) -> State:
+        """Every clip, each track of every video included (what the adjudication view stacks)."""
         return self._states.get()
+
+    def track_for(self, video_id: str) -> str | None:
+        """The track a clip created on ``video_id`` now goes to (None: the video's own clips;
+        a team server answers the user's name on a video given to them among several)."""
+        return None
+
+    def track_holders(self, video_id: str) -> dict[str, float | None]:
+        """``name -> submitted_at`` of the people the video was given to (a team's; none here)."""
+        return {}
+
+    def submit_track(self, video_id: str) -> dict[str, Any]:
+        """An annotator's track of the video is done (a team server's; refused here)."""
+        raise ConfigError("only a team server's annotators submit tracks (v2c-data serve, assign --overlap)")
 
     def session(self) -> dict[str, Any]:
         """What the page needs once: dataset name, reviewer, actions, the default queue."""
@@ -175,7 +195,7 @@ class ReviewService:
 
     def uncertain_ids(self, st: State | None = None) -> frozenset[str]:
         """Clips whose command tag-actions flagged for review (the same list ``review-queue --uncertain`` uses)."""
-        st = st or self.state()
+        st = self.full_state()  # every clip: the set is shared by everyone's views
         if self._uncertain is None or self._uncertain[0] != st.version:  # once per version, not per request
             commands = self.uncertain_command_set()
             self._uncertain = (st.version, frozenset(r["clip_id"] for r in st.rows if r["command"] in commands))

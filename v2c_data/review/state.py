@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .. import annotate as an
+from ..annotations.tracks import rule_of_rows
 from ..annotations.validate import validate_dataset
 from ..dataset import Dataset
 from ..ids import split_clip_id
@@ -106,6 +107,48 @@ class StateCache:
             _order(st.by_video[vid])
         st.version = max([v] + [e.version for e in events])
         return True
+
+
+def track_view(base: State, name: str | None, held: frozenset[str], left_out: frozenset[str]) -> State:
+    """What one person works on when videos have tracks (several annotators, see
+    :mod:`v2c_data.annotations.tracks`): on the videos they hold a track of (``held``), only
+    their own track (clips whose ``track`` is ``name``); elsewhere the video's data, the clips
+    the track rule keeps (``left_out``: the clips it leaves out). Rows are shared with ``base``."""
+    rows = [r for r in base.rows if (r.get("track") == name if r["video_id"] in held else r["clip_id"] not in left_out)]
+    keep = {id(r) for r in rows}
+    by_video = {}
+    for vid, lst in base.by_video.items():
+        mine = [r for r in lst if id(r) in keep]
+        if mine:
+            by_video[vid] = mine
+    return State(base.version, rows, {r["clip_id"]: r for r in rows}, by_video, base.reviews)
+
+
+class ViewCache:
+    """:func:`track_view` of the newest state per person, made once per version; the base
+    state itself while no clip has a track (every dataset until ``assign --overlap``)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._version: int | None = None
+        self._left: frozenset[str] | None = None  # None: no clip has a track at this version
+        self._views: dict[tuple[str | None, frozenset[str]], State] = {}
+
+    def get(self, base: State, name: str | None = None, held: frozenset[str] = frozenset()) -> State:
+        with self._lock:
+            if self._version != base.version:
+                self._version, self._views = base.version, {}
+                if any(r.get("track") is not None for r in base.rows):
+                    self._left = rule_of_rows((r["clip_id"], r["video_id"], r.get("track")) for r in base.rows).left_out
+                else:
+                    self._left = None
+            if self._left is None and not held:
+                return base
+            key = (name, held)
+            view = self._views.get(key)
+            if view is None:
+                view = self._views[key] = track_view(base, name, held, self._left or frozenset())
+            return view
 
 
 class FlagCache:

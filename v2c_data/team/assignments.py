@@ -58,12 +58,13 @@ def _targets(db: TeamDB, user_id: int) -> tuple[set[str], set[str]]:
 
 
 def is_assigned(db: TeamDB, user_id: int, *, clip_id: str | None, video_id: str | None) -> bool:
-    """Whether the clip (or its video) is assigned to the user."""
+    """Whether the clip (or its video) is assigned to the user; a track of the video
+    (``assign --overlap``, :mod:`.tracks`) assigns the video, for the user's own track."""
     with db.read() as c:
         row = c.execute(
             "SELECT 1 FROM assignments WHERE user_id = ? AND ((kind = 'clip' AND target = ?) OR "
-            "(kind = 'video' AND target = ?))",
-            (user_id, clip_id, video_id),
+            "(kind = 'video' AND target = ?)) UNION ALL SELECT 1 FROM tracks WHERE user_id = ? AND video_id = ?",
+            (user_id, clip_id, video_id, user_id, video_id),
         ).fetchone()
     return row is not None
 

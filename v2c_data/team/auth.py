@@ -107,7 +107,7 @@ class SessionAuth:
     async def authorize(self, route: str, params: dict[str, str], principal: Principal) -> str | None:
         svc = self.svc
         return await run_in_threadpool(
-            check_request, svc.db, principal.session, route, params, svc.video_of, svc.next_of
+            check_request, svc.db, principal.session, route, params, svc.video_of, svc.next_of, svc.track_of
         )
 
     async def shutdown(self) -> None:

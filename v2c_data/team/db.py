@@ -25,7 +25,7 @@ from typing import Iterator
 from .errors import TeamError
 
 DB_FILE = "team.sqlite"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: tracks (videos given to several annotators, assign --overlap)
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -62,6 +62,15 @@ CREATE TABLE IF NOT EXISTS assignments (
   PRIMARY KEY (kind, target)
 );
 CREATE INDEX IF NOT EXISTS assignments_user ON assignments(user_id);
+CREATE TABLE IF NOT EXISTS tracks (
+  video_id TEXT NOT NULL,
+  user_id INTEGER NOT NULL REFERENCES users(id) ON DELETE CASCADE,
+  assigned_at REAL NOT NULL,
+  assigned_by TEXT NOT NULL,
+  submitted_at REAL,
+  PRIMARY KEY (video_id, user_id)
+);
+CREATE INDEX IF NOT EXISTS tracks_user ON tracks(user_id);
 """
 
 

@@ -19,6 +19,7 @@ from .assignments import is_assigned
 from .db import TeamDB
 from .roles import allowed, needs_assignment, refusal
 from .sessions import Session
+from .tracks import user_tracks
 
 SAFE = ("GET", "HEAD")
 
@@ -30,13 +31,15 @@ def check_request(
     params: Mapping[str, str],
     video_of: Callable[[str], str | None],
     next_of: Callable[[str], str | None] = lambda clip: None,
+    track_of: Callable[[str], str | None] = lambda clip: None,
 ) -> str | None:
     """None when the session's user may use the route named ``route`` (with path parameters
     ``params``), else the reason for a 403.
 
     ``video_of`` maps a clip id to its video id (None for an unknown clip); ``next_of`` to
     the next clip of its video (None for the last), which a merge changes too, so an
-    annotator's merge needs both clips assigned.
+    annotator's merge needs both clips assigned; ``track_of`` to the clip's track (None: the
+    video's own clips): an annotator changes only their own track of a video given to several.
     """
     rule = ROUTES.get(route)
     if rule is None:
@@ -53,6 +56,11 @@ def check_request(
         if not is_assigned(db, session.user.id, clip_id=clip, video_id=vid):
             what = f"clip {clip}" if clip is not None else f"video {video}"
             return f"{what} is not assigned to {session.user.name}; ask an admin to assign it"
+        track = track_of(clip) if clip is not None else None
+        mine = session.user.name
+        if clip is not None and track != mine and (track is not None or vid in user_tracks(db, session.user.id)):
+            whose = f"{track}'s track" if track is not None else "the video's own clips, not your track"
+            return f"clip {clip} is in {whose} of video {vid}; you change only your own track"
         nxt = next_of(clip) if perm == "merge" and clip is not None else None
         if nxt is not None and not is_assigned(db, session.user.id, clip_id=nxt, video_id=video_of(nxt)):
             return (

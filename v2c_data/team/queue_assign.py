@@ -8,6 +8,7 @@ the base install.
 from __future__ import annotations
 
 import os
+from typing import Any
 
 from .. import annotate as an
 from ..dataset import Dataset
@@ -15,6 +16,7 @@ from ..review.service import ReviewService
 from .assignments import assign
 from .db import TeamDB
 from .errors import TeamError
+from .tracks import assign_overlap
 
 
 def assign_queue(
@@ -54,4 +56,47 @@ def assign_queue(
     return {"clips": len(ids), "videos": len(set(videos))}
 
 
-__all__ = ["assign_queue"]
+def queue_videos(ds: Dataset, spec: str | None, videos: list[str]) -> list[str]:
+    """The videos of queue ``spec`` (its clips' and its gaps' videos, in queue order) and ``videos``;
+    an unknown video is refused."""
+    svc = ReviewService(ds)
+    try:
+        q = svc.queue(spec) if spec is not None else {"ids": []}
+        gaps = q.get("gaps") or {}
+        st = svc.full_state()
+        out = [gaps[i]["video_id"] if i in gaps else st.by_id[i]["video_id"] for i in q["ids"]]
+        known = set(st.by_video)
+        if ds.has("videos"):
+            known |= set(ds.read("videos").column("video_id").to_pylist())
+    finally:
+        svc.close()
+    unknown = [v for v in videos if v not in known]
+    if unknown:
+        raise TeamError(
+            f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else "")
+        )
+    return list(dict.fromkeys(out + list(videos)))
+
+
+def assign_overlap_queue(
+    dataset: Dataset | str | os.PathLike,
+    db: TeamDB,
+    names: list[str],
+    k: int,
+    *,
+    spec: str | None = None,
+    videos: list[str] | None = None,
+    by: str | None = None,
+) -> dict[str, Any]:
+    """Give every video of queue ``spec`` (and ``videos``) to ``k`` of ``names``, balanced
+    (:func:`.tracks.assign_overlap`): each works on their own track of it. Returns
+    ``{"videos": n, "tracks": {name: new tracks}}``."""
+    ds = Dataset.coerce(dataset)
+    vids = queue_videos(ds, spec, list(videos or []))
+    if not vids:
+        raise TeamError(f"{ds.root}: the queue {spec!r} holds no video; nothing to assign")
+    new = assign_overlap(db, vids, names, k, by=an.resolve_actor(by))
+    return {"videos": len(vids), "tracks": new}
+
+
+__all__ = ["assign_queue", "assign_overlap_queue", "queue_videos"]

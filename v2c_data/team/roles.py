@@ -4,12 +4,14 @@
   assigned to them (a clip, or a whole video); undo their own batches. Cannot accept, reject or comment.
 - **reviewer**: accept, reject and comment on any clip, and edit any clip (an edit by a
   reviewer marks the clip ``fixed``: changed at review); undo their own batches.
+- annotators **submit** their track of a video given to several people (``assign --overlap``);
+  reviewers **adjudicate** between the tracks.
 - **admin**: everything, including managing users and assignment, and undoing anyone's batch.
 
 >>> allowed("annotator", "review"), allowed("reviewer", "review"), needs_assignment("annotator", "edit")
 (False, True, True)
 >>> sorted(PERMISSIONS["reviewer"])
-['comment', 'edit', 'review', 'undo', 'view']
+['adjudicate', 'comment', 'edit', 'review', 'undo', 'view']
 """
 
 from __future__ import annotations
@@ -18,14 +20,29 @@ from .errors import TeamError
 
 ROLES = ("annotator", "reviewer", "admin")
 #: Every permission a request can need (the page gets the user's subset from /api/session).
-ALL = ("view", "edit", "create", "split", "merge", "delete", "review", "comment", "undo", "undo_any", "users", "assign")
+ALL = (
+    "view",
+    "edit",
+    "create",
+    "split",
+    "merge",
+    "delete",
+    "review",
+    "comment",
+    "undo",
+    "undo_any",
+    "users",
+    "assign",
+    "submit",
+    "adjudicate",
+)
 PERMISSIONS: dict[str, frozenset[str]] = {
-    "annotator": frozenset({"view", "edit", "create", "split", "merge", "delete", "undo"}),
-    "reviewer": frozenset({"view", "edit", "review", "comment", "undo"}),
+    "annotator": frozenset({"view", "edit", "create", "split", "merge", "delete", "undo", "submit"}),
+    "reviewer": frozenset({"view", "edit", "review", "comment", "undo", "adjudicate"}),
     "admin": frozenset(ALL),
 }
 #: Permissions an annotator holds only for the clips (and videos) assigned to them.
-_ASSIGNED_ONLY = {"annotator": frozenset({"edit", "create", "split", "merge", "delete", "undo"})}
+_ASSIGNED_ONLY = {"annotator": frozenset({"edit", "create", "split", "merge", "delete", "undo", "submit"})}
 #: Why a role lacks a permission, in the words a 403 answer gives.
 REASONS = {
     "review": "only reviewers and admins accept or reject clips",
@@ -37,6 +54,8 @@ REASONS = {
     "users": "only admins manage users",
     "assign": "only admins assign work",
     "undo_any": "only admins undo someone else's change",
+    "submit": "only annotators submit their track of a video given to several people",
+    "adjudicate": "only reviewers and admins adjudicate between annotators' tracks",
 }
 
 

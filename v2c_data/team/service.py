@@ -35,6 +35,7 @@ from ..dataset import Dataset
 from ..review.restructure import next_clip
 from ..review.permissions import PAGE_WRITES, ROUTES
 from ..review.principal import Principal, acting, current_principal
+from ..review.state import State
 from ..review.service import ReviewService
 from .assignments import assigned_clips
 from .db import TeamDB
@@ -42,6 +43,7 @@ from .errors import AccessDenied
 from .policy import check_request
 from .roles import ALL, PERMISSIONS, allowed, refusal
 from .sessions import Session
+from .tracks import holders, submit, user_tracks
 from .users import list_users
 from .queue_assign import assign_queue  # noqa: F401 (kept importable from here)
 
@@ -90,6 +92,38 @@ class TeamService(ReviewService):
         """The logged-in user's name (what the audit log records as the actor); a team has no default."""
         return current().user.name
 
+    def state(self) -> State:
+        """The review state as the logged-in user works on it: on a video given to several people
+        (``assign --overlap``) that they hold a track of, only their own track; else the data."""
+        p = current_principal()
+        base = self.full_state()
+        if p is None or p.session is None:
+            return self._views.get(base)
+        u = p.session.user
+        return self._views.get(base, u.name, frozenset(user_tracks(self.db, u.id)))
+
+    def track_for(self, video_id: str) -> str | None:
+        """The user's name on a video they hold a track of: what they create there is their track's."""
+        s = current()
+        return s.user.name if video_id in user_tracks(self.db, s.user.id) else None
+
+    def track_holders(self, video_id: str) -> dict[str, float | None]:
+        return holders(self.db, video_id)
+
+    def submit_track(self, video_id: str) -> dict[str, Any]:
+        """Mark the user's track of ``video_id`` done; says who has and has not submitted yet."""
+        s = current()
+        if not submit(self.db, s.user.id, video_id):
+            raise AccessDenied(
+                f"video {video_id} was not given to {s.user.name} among several people (assign --overlap)"
+            )
+        h = holders(self.db, video_id)
+        return {"video_id": video_id, "holders": h, "all_submitted": all(v is not None for v in h.values())}
+
+    def track_of(self, clip_id: str) -> str | None:
+        """The track of ``clip_id`` (None: the video's own clips, or an unknown clip)."""
+        return (self.full_state().by_id.get(clip_id) or {}).get("track")
+
     def session(self) -> dict[str, Any]:
         """The review page's session, plus the user, their role, permissions (and, for the ones
         the role lacks, the reason the server would give: ``refusals``) and CSRF token."""
@@ -124,14 +158,14 @@ class TeamService(ReviewService):
             if rule.scope == "clip" and clip_id is None:
                 continue
             params = {"clip_id": clip_id} if rule.scope == "clip" else {"video_id": video_id}
-            why = check_request(self.db, s, name, params, self.video_of, self.next_of)
+            why = check_request(self.db, s, name, params, self.video_of, self.next_of, self.track_of)
             if why is not None:
                 out[rule.permission] = why
         return out
 
     def video_of(self, clip_id: str) -> str | None:
         """The video of ``clip_id`` (None for an unknown clip)."""
-        return (self.state().by_id.get(clip_id) or {}).get("video_id")
+        return (self.full_state().by_id.get(clip_id) or {}).get("video_id")
 
     def next_of(self, clip_id: str) -> str | None:
         """The clip the page's merge-next would join ``clip_id`` with (None for the last)."""

@@ -91,6 +91,8 @@ export function renderClip() {
   $("s-video").textContent = c.video_id;
   $("s-command").textContent = c.command;
   $("s-action").textContent = c.action ?? "(not tagged)";
+  // on a video several people annotate: whose track this clip is (the page shows only its own)
+  $("s-track").textContent = c.track ?? ""; $("s-track").hidden = $("s-track-k").hidden = !c.track;
   const st = $("s-status");
   st.textContent = r.status;
   st.className = `v badge st-${r.status}`;

@@ -1,4 +1,5 @@
 // Navigation and the keyboard: every key of the help overlay; the fields' own keys.
+import { ADJ_KEYS, onTracksKey, openTracks, submitTrack } from "./adjudicate.js";
 import { setSave, showError } from "./api.js";
 import { openClip, renderSelected } from "./clip.js";
 import { complete } from "./completion.js";
@@ -48,6 +49,7 @@ export function onKey(e) {
     if (e.key === "Escape") { t.blur(); e.preventDefault(); }
     return;
   }
+  if (onTracksKey(e)) return;  // the tracks of a video are open: their keys first
   if (e.ctrlKey || e.metaKey) return;
   const k = e.key;
   const done = () => e.preventDefault();
@@ -81,6 +83,8 @@ export function onKey(e) {
     case "c": case "C": if (!S.view.gap) $("comment").focus(); return done();
     case "u": case "U": if (!S.view.gap) undoLast(); return done();
     case "f": case "F": $("queue-status").focus(); return done();
+    case "t": case "T": openTracks(); return done();
+    case "y": case "Y": submitTrack(); return done();
     case "?": $("overlay").hidden = false; return done();
     default: return undefined;
   }
@@ -115,7 +119,7 @@ export function wireFields() {
     });
   }
   const keys = $("keys");
-  for (const [k, what] of KEYS) {
+  for (const [k, what] of [...KEYS, ...ADJ_KEYS]) {
     const tr = keys.insertRow(); tr.insertCell().textContent = k; tr.insertCell().textContent = what;
   }
   attachDrag($("tl-video"), "video");

@@ -23,9 +23,11 @@ export function whyNot(perm) {
 // Keys (and the help rows, and the controls marked data-route) name the route they call; its
 // permission is the server's one permission table (/api/session's routes), never a copy here.
 export const KEY_ROUTES = { a: "clip.review", r: "clip.review", c: "clip.comment", n: "video.create", s: "clip.split",
-                            m: "clip.merge-next", delete: "clip.delete", u: "clip.undo" };
+                            m: "clip.merge-next", delete: "clip.delete", u: "clip.undo", t: "video.tracks",
+                            y: "video.submit" };
 export const KEY_ROW_ROUTES = { "A / R": "clip.review", "C": "clip.comment", "[ / ] on a gap": "video.create",
-                                "N": "video.create", "S": "clip.split", "M": "clip.merge-next", "Delete": "clip.delete" };
+                                "N": "video.create", "S": "clip.split", "M": "clip.merge-next", "Delete": "clip.delete",
+                                "T": "video.tracks", "Y": "video.submit" };
 
 export function permOf(route) {
   const r = S.session && S.session.routes && S.session.routes[route];
