@@ -71,7 +71,9 @@ def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
         result = rev.eval_on_selector_all(".adj-row:last-child .adj-seg", "els => els.map(e => e.textContent)")
         assert result == [TAKE, POUR]
         kb.press("Enter")
-        rev.wait_for_function("() => document.getElementById('adjudicate').hidden", timeout=20000)
+        rev.wait_for_function(
+            "() => document.getElementById('t-save').textContent.startsWith('adjudicated')", timeout=20000
+        )
         assert "adjudicated" in text(rev, "#t-save"), text(rev, "#t-save")
         assert rev.errors == [] and ana.errors == []
     finally:

@@ -148,10 +148,8 @@ def track_agreement(
             seg = segment_scores(lab[a], lab[b])
             rep.pairs[(vid, a, b)] = Pair(_measure(pairs, len(per[a]), len(per[b])), seg, _verb_match(pairs))
             rep.overall.add(seg)
-            for who, other in ((a, b), (b, a)):
-                rep.annotators.setdefault(who, {}).setdefault("others", SegmentScores()).add(
-                    segment_scores(lab[who], lab[other])
-                )
+            for who, scores in ((a, seg), (b, segment_scores(lab[b], lab[a]))):  # a against b is the pair's own
+                rep.annotators.setdefault(who, {}).setdefault("others", SegmentScores()).add(scores)
         if ADJUDICATED in per:
             for who in names:
                 rep.annotators.setdefault(who, {}).setdefault("adjudicated", SegmentScores()).add(

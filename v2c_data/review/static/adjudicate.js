@@ -105,9 +105,9 @@ async function commit() {
   try {
     const r = await api("POST", `/api/video/${encodeURIComponent(vid)}/adjudicate`, { segments: ADJ.result, base_version: ADJ.data.version });
     ADJ.data = r;
-    setSave(`adjudicated ${vid}: ${r.own.length} clip(s), version ${r.version}`);
     $("adjudicate").hidden = true;
     if (r.own.length) await openClip(r.own[0].clip_id);
+    setSave(`adjudicated ${vid}: ${r.own.length} clip(s), version ${r.version}`);  // last: the page is there
   } catch (e) {
     showError(e.status === 409 ? `the tracks changed since they were opened (${e.message}); press T again` : e.message);
   }
