@@ -315,4 +315,14 @@ def info_cmd(dataset, as_json):
         (f"team: {escape(name)}", counts({k: v for k, v in p.items() if k != "role"}) + f" ({p['role']})")
         for name, p in info.team.items()
     ]
+    c = info.consensus
+    if c:  # several annotators per video (assign --overlap)
+        o = c["overall"]
+        rows.append(
+            (
+                "consensus",
+                f"videos_with_tracks={c['videos_with_tracks']}, waiting={c['waiting']}, "
+                f"F1@50={o['f1@50']}, Edit={o['edit']} (agree --tracks for more)",
+            )
+        )
     console.print(kv_table(f"dataset {info.name}", rows))

@@ -1,6 +1,6 @@
 """Adjudication on the page, in Chromium: a reviewer opens the tracks of a video two annotators
-annotated (T), takes a whole track (Shift+2), a segment of the other (1) and a command (Alt+1),
-and commits (Enter); the video's clips are then exactly that, in one batch by the reviewer.
+annotated (T), takes a whole track (Shift+2), a segment of the other (1), a command (Alt+1)
+and a boundary (← to it, then ]), and commits (Enter); the video's clips are then exactly that, in one batch by the reviewer.
 An annotator's T says why not; the page shows whose track a clip is."""
 
 from __future__ import annotations
@@ -67,9 +67,12 @@ def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
         kb.press("ArrowRight"), kb.press("ArrowRight")  # 20, then 30: inside the result's second segment
         assert "cursor frame 30;" in text(rev, "#adj-cursor")
         kb.press("Alt+Digit1")  # that segment takes ana's command there
+        kb.press("ArrowLeft")  # to ben's boundary at 20
+        kb.press("]")  # the result's first segment ends there (the second follows)
+        assert "cursor frame 20;" in text(rev, "#adj-cursor")
         rev.screenshot(path=str(SHOTS / "adjudicate.png"))
-        result = rev.eval_on_selector_all(".adj-row:last-child .adj-seg", "els => els.map(e => e.textContent)")
-        assert result == [TAKE, POUR]
+        result = rev.eval_on_selector_all(".adj-row:last-child .adj-seg", "els => els.map(e => e.title)")
+        assert result == [f"0–20 {TAKE} (from ana)", f"20–{end} {POUR} (from ben)"]
         kb.press("Enter")
         rev.wait_for_function(
             "() => document.getElementById('t-save').textContent.startsWith('adjudicated')", timeout=20000
@@ -79,6 +82,6 @@ def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
     finally:
         srv.stop()
     own = [c for c in an.read_clips(team_ds).to_pylist() if c["video_id"] == V and c.get("track") is None]
-    assert [(c["start_frame"], c["end_frame"], c["command"]) for c in own] == [(0, 30, TAKE), (30, end, POUR)]
+    assert [(c["start_frame"], c["end_frame"], c["command"]) for c in own] == [(0, 20, TAKE), (20, end, POUR)]
     batch = [e for e in an.history(team_ds) if e.command == "adjudicate"]
     assert {e.actor for e in batch} == {"rita"} and {e.reason for e in batch} == {"adjudicated from tracks ana, ben"}

@@ -135,3 +135,8 @@ def test_two_annotators_a_reviewer_and_the_adjudicated_clips(team):
     j = json.loads(CliRunner().invoke(cli, ["agree", str(team), "--tracks", "--json"]).output)
     assert j["annotators"]["ben"]["adjudicated"]["edit"] == pytest.approx(100.0)
     assert j["annotators"]["ana"]["others"]["f1@50"] == pytest.approx(57.1429, abs=1e-3)
+    info = json.loads(CliRunner().invoke(cli, ["info", str(team), "--json"]).output)
+    c = info["consensus"]
+    assert (c["videos_with_tracks"], c["waiting"]) == (1, 0)
+    assert c["annotators"]["ana"]["f1@50_others"] == pytest.approx(57.1429, abs=1e-3)
+    assert info["team"]["ben"]["f1@50_adjudicated"] == pytest.approx(100.0) and info["team"]["ben"]["tracks"] == 1

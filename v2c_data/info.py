@@ -18,6 +18,7 @@ from .dataset import Dataset
 from .annotate import current_version, review_progress, tags
 from .gaps import unannotated_summary
 from .team.progress import team_progress
+from .annotate.consensus import consensus_summary
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,7 @@ class DatasetInfo:
     tags: list[str] = field(default_factory=list)  # named versions
     review: dict[str, Any] = field(default_factory=dict)  # clips per review status, reviewed share
     team: dict[str, Any] = field(default_factory=dict)  # per-person progress (v2c_data.team.progress)
+    consensus: dict[str, Any] = field(default_factory=dict)  # tracks: agreement, adjudication (annotate.consensus)
     unannotated: dict[str, int] = field(default_factory=dict)  # videos without clips, gaps, their frames
 
     def to_dict(self) -> dict[str, Any]:
@@ -89,5 +91,6 @@ def _annotation_info(ds: Dataset) -> dict[str, Any]:
         "version": current_version(ds),
         "tags": sorted(tags(ds)),
         "team": team_progress(ds),
+        "consensus": consensus_summary(ds),  # several annotators per video: agreement, adjudication
         "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "proposed", "reviewed_share")},
     }

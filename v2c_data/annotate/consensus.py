@@ -158,6 +158,43 @@ def track_agreement(
     return rep
 
 
+def consensus_summary(dataset: Dataset | str | os.PathLike, rep: TrackReport | None = None) -> dict[str, Any]:
+    """What ``info`` says of the tracks: videos with tracks, adjudicated, waiting (two or more
+    tracks, none adjudicated), the overall figures, and per annotator F1@50 and Edit against
+    the others and against the adjudicated clips. Empty when no clip has a track."""
+    ds = Dataset.coerce(dataset)
+    clips = ds.read("clips").select(["track"])
+    if clips.column("track").null_count == clips.num_rows:
+        return {}
+    rep = rep or track_agreement(ds)
+    waiting = [v for v, d in rep.videos.items() if len(d["tracks"]) > 1 and not d["adjudicated"]]
+    return {
+        "videos_with_tracks": len(rep.videos),
+        "adjudicated": sum(d["adjudicated"] for d in rep.videos.values()),
+        "waiting": len(waiting),
+        "overall": rep.overall.to_json(),
+        "annotators": annotator_figures(rep),
+        "lowest_agreement": [v for v, _ in rep.disagreement() if v in waiting][:10],
+    }
+
+
+def annotator_figures(rep: TrackReport) -> dict[str, dict[str, Any]]:
+    """``name -> {tracks, f1@50_others, edit_others, f1@50_adjudicated, edit_adjudicated}`` of a report."""
+    out: dict[str, dict[str, Any]] = {}
+    held: dict[str, int] = defaultdict(int)
+    for d in rep.videos.values():
+        for t in d["tracks"]:
+            held[t] += 1
+    for name in sorted(held):
+        parts = rep.annotators.get(name, {})
+        row: dict[str, Any] = {"tracks": held[name]}
+        for part in ("others", "adjudicated"):
+            j = parts[part].to_json() if part in parts else {}
+            row[f"f1@50_{part}"], row[f"edit_{part}"] = j.get("f1@50"), j.get("edit")
+        out[name] = row
+    return out
+
+
 def adjudicate(
     dataset: Dataset | str | os.PathLike,
     video_id: str,
@@ -244,4 +281,12 @@ def adjudicate(
         return ds.commit(changes, command="adjudicate", actor=who, reason=why, base_version=base_version)
 
 
-__all__ = ["ADJUDICATED", "Pair", "TrackReport", "track_agreement", "adjudicate"]
+__all__ = [
+    "ADJUDICATED",
+    "Pair",
+    "TrackReport",
+    "track_agreement",
+    "adjudicate",
+    "consensus_summary",
+    "annotator_figures",
+]

@@ -31,6 +31,7 @@ from datetime import datetime
 from typing import Any
 
 from .. import annotate as an
+from ..annotate.consensus import annotator_figures, track_agreement
 from ..dataset import Dataset
 from .assignments import assigned_clips
 from .db import TeamDB
@@ -82,7 +83,16 @@ def team_progress(dataset: Dataset | str | os.PathLike) -> dict[str, dict[str, A
             "rejected": sum(r.get("status") == "rejected" for r in by_me),
             "median_seconds_per_clip": _median_gap(list(batches[u.name].values())),
         }
+    if clips and ds.read("clips").column("track").null_count < len(clips):
+        # several annotators per video: each one's agreement with the others and with the result
+        figures = annotator_figures(track_agreement(ds))
+        for name, row in out.items():
+            f = figures.get(name, {})
+            row.update(tracks=f.get("tracks", 0), **{k: f.get(k) for k in AGREEMENT_COLUMNS})
     return out
 
 
-__all__ = ["team_progress"]
+#: The agreement figures a person's row gains when videos have tracks (annotate.consensus).
+AGREEMENT_COLUMNS = ("f1@50_others", "edit_others", "f1@50_adjudicated", "edit_adjudicated")
+
+__all__ = ["team_progress", "AGREEMENT_COLUMNS"]

@@ -15,6 +15,7 @@ export const ADJ_KEYS = [
   ["Alt+1 … 9", "the result's segment at the cursor takes track N's command there"],
   ["← / → (tracks open)", "cursor to the previous / next boundary of any track"],
   [", / .", "cursor one frame back / forward"],
+  ["[ / ] (tracks open)", "the result's segment at the cursor starts / the one before it ends at the cursor (take a boundary: ← / → to a track's, then [ or ])"],
   ["Backspace", "drop the result's segment at the cursor"],
   ["Enter (tracks open)", "commit the result as the video's clips (one batch)"],
   ["Esc", "close the tracks"],
@@ -63,6 +64,26 @@ function take(seg, name) {
   ADJ.result = out.sort((a, b) => a.start_frame - b.start_frame);
 }
 
+// "[": the result segment at (or next after) the cursor starts at the cursor; "]": the one
+// before the cursor ends there. A neighbour that touched the moved boundary follows it, one
+// that would overlap gives way: segments never overlap.
+function moveBoundary(which) {
+  const f = ADJ.cursor, R = ADJ.result;
+  const i = which === "start" ? R.findIndex((r) => r.end_frame > f) : R.findLastIndex((r) => r.start_frame < f);
+  if (i < 0) { setSave(`no segment of the result ${which === "start" ? "at or after" : "before"} frame ${f}`); return; }
+  const r = R[i];
+  if (which === "start") {
+    const old = r.start_frame, p = R[i - 1];
+    r.start_frame = f;
+    if (p && (p.end_frame === old || p.end_frame > f)) p.end_frame = f;
+  } else {
+    const old = r.end_frame, n = R[i + 1];
+    r.end_frame = f;
+    if (n && (n.start_frame === old || n.start_frame < f)) n.start_frame = f;
+  }
+  ADJ.result = R.filter((x) => x.end_frame > x.start_frame);
+}
+
 function boundaries() {
   const b = new Set([0, ADJ.data.frames]);
   for (const n of ADJ.names) for (const c of ADJ.data.tracks[n]) { b.add(c.start_frame); b.add(c.end_frame); }
@@ -93,6 +114,7 @@ export function onTracksKey(e) {
     case "ArrowLeft": { const b = boundaries().reverse().find((f) => f < ADJ.cursor); if (b !== undefined) ADJ.cursor = b; return done(); }
     case ",": ADJ.cursor = Math.max(0, ADJ.cursor - 1); return done();
     case ".": ADJ.cursor = Math.min(ADJ.data.frames - 1, ADJ.cursor + 1); return done();
+    case "[": case "]": moveBoundary(e.key === "[" ? "start" : "end"); return done();
     case "Backspace": ADJ.result = ADJ.result.filter((r) => r !== at(ADJ.result, ADJ.cursor)); return done();
     case "Enter": commit(); e.preventDefault(); return true;
     default: e.preventDefault(); return true;  // the page's other keys wait while the tracks are open

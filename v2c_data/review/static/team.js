@@ -77,7 +77,7 @@ export function applyRole(sess) {
 }
 
 export const TEAM_COLUMNS = ["role", "assigned", "annotated", "annotated_accepted", "annotated_rejected", "reviewed",
-                      "accepted", "rejected", "median_seconds_per_clip"];
+                      "accepted", "rejected", "median_seconds_per_clip", "tracks", "f1@50_others", "f1@50_adjudicated"];
 
 export async function showTeam() {
   try {
@@ -87,7 +87,10 @@ export async function showTeam() {
     for (const [name, row] of Object.entries(p)) {
       const tr = tb.insertRow();
       tr.insertCell().textContent = name;
-      for (const k of TEAM_COLUMNS) tr.insertCell().textContent = row[k] ?? "–";
+      for (const k of TEAM_COLUMNS) {
+        const v = row[k];
+        tr.insertCell().textContent = typeof v === "number" && k.startsWith("f1@") ? v.toFixed(1) : (v ?? "–");
+      }
     }
     $("team-overlay").hidden = false;
   } catch (e) { showError(`team progress: ${e.message}`); }
