@@ -94,6 +94,11 @@ def test_two_annotators_a_reviewer_and_the_adjudicated_clips(team):
         assert post(rita, sr, "/api/video/v/submit", {}).status_code == 403
         r = post(ben, sb, "/api/video/v/submit", {})
         assert r.json()["all_submitted"] is True and set(r.json()["holders"]) == {"ana", "ben"}
+        # the reviewer's queue of videos to adjudicate, lowest agreement first: v, as a whole-video gap
+        q = rita.get("/api/queue?spec=tracks").json()
+        assert q["ids"] == ["gap:v:0"] and q["gaps"]["gap:v:0"]["end"] == 30
+        assert q["agreement"]["v"] == pytest.approx(57.1429, abs=1e-3) and q["queue_counts"]["tracks"] == 1
+        assert ["tracks", "videos to adjudicate (lowest agreement first)"] in q["queues"]
         # the reviewer's stacked view: both tracks, where they differ, the worked F1@50 and Edit
         t = rita.get("/api/video/v/tracks").json()
         assert sorted(t["tracks"]) == ["ana", "ben"] and not t["own"]
@@ -123,6 +128,7 @@ def test_two_annotators_a_reviewer_and_the_adjudicated_clips(team):
             (s["start_frame"], s["end_frame"], s["command"]) for s in segs
         ]
         assert {c["clip_id"] for c in own} <= set(rita.get("/api/queue?spec=all").json()["ids"])
+        assert rita.get("/api/queue?spec=tracks").json()["ids"] == []  # nothing waits any more
     finally:
         srv.stop()
     # in the log: one batch by rita naming the tracks; the data is now the adjudicated clips

@@ -94,6 +94,7 @@ class ReviewService:
         self._views = ViewCache()
         self._flags = FlagCache(self.ds)
         self._uncertain: tuple[int, frozenset[str]] | None = None
+        self._waiting: tuple[int, list[tuple[str, float]]] | None = None
         self._uncertain_commands: tuple[tuple[int, int] | None, frozenset[str]] | None = None
         self._tagger: Tagger | None = None
         self._tagger_error: str | None = None
@@ -160,6 +161,8 @@ class ReviewService:
         The ``unannotated`` queue holds gaps: its ``ids`` are ``gap:VIDEO:START`` and ``gaps``
         maps each to its frames (see :mod:`.worklists`).
         """
+        if (spec or "").strip() == worklists.TRACKS_QUEUE:
+            return self._tracks_queue()
         q = parse_queue(spec)
         if q.unannotated:
             q = worklists.gap_spec(q)  # the clip terms do not apply to frames without clips
@@ -177,10 +180,30 @@ class ReviewService:
             "tags": sorted(an.tags(self.ds)),
             "version": st.version,
         }
+        waiting = self.waiting_videos()
+        if waiting:
+            out["queues"].append([worklists.TRACKS_QUEUE, "videos to adjudicate (lowest agreement first)"])
+            out["queue_counts"][worklists.TRACKS_QUEUE] = len(waiting)
         if gaps is not None:
             out.update({k: v for k, v in gaps.items() if k != "count"})
         elif q.disagreement:
             out.update(worklists.disagreement(self.ds, st, q, sets))
+        return out
+
+    def waiting_videos(self) -> list[tuple[str, float]]:
+        """Videos whose tracks wait for adjudication, lowest agreement first (once per version)."""
+        st = self.full_state()
+        if self._waiting is None or self._waiting[0] != st.version:
+            tracked = any(r.get("track") is not None for r in st.rows)
+            lengths = {v: self._video_frames(v) for v in st.by_video} if tracked else {}
+            self._waiting = (st.version, worklists.waiting_videos(st.rows, lengths) if tracked else [])
+        return self._waiting[1]
+
+    def _tracks_queue(self) -> dict[str, Any]:
+        out = self.queue("all")
+        st = self.state()
+        t = worklists.tracks_queue(self.waiting_videos(), st, {v: self._video_frames(v) for v, _ in self.waiting_videos()})
+        out.update(t, spec=worklists.TRACKS_QUEUE, menu=worklists.TRACKS_QUEUE)
         return out
 
     def _sets(self, q: QueueSpec, st: State) -> dict[str, set[str] | None]:

@@ -1,4 +1,4 @@
-"""The page's two queues that are not clip filters: ``unannotated`` and ``disagreement:RUN``.
+"""The page's queues that are not clip filters: ``unannotated``, ``disagreement:RUN`` and ``tracks``.
 
 - ``unannotated``: videos without clips and the gaps between clips, longest first (the
   list ``review-queue --unannotated`` prints). Its items are gaps, not clips: each has an
@@ -9,7 +9,10 @@
   annotation disagree most first (``review-queue --disagreement RUN``), with the other
   terms applied as to any clip queue.
 
-Both are offered in the queue menu with their counts: ``unannotated`` always, one
+- ``tracks``: videos several people annotated whose tracks wait for adjudication, lowest
+  agreement (F1@50 of the worst pair) first; a reviewer opens one and presses T.
+
+The first two are offered in the queue menu with their counts: ``unannotated`` always, one
 ``disagreement`` entry per run that has a comparison.
 
 >>> gap_id({"video_id": "P03_cam01_P03_coffee", "start": 165})
@@ -19,13 +22,16 @@ Both are offered in the queue menu with their counts: ``unannotated`` always, on
 from __future__ import annotations
 
 from collections import Counter
+from itertools import combinations
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import pyarrow.parquet as pq
 
 from ..gaps import unannotated_queue, video_lengths
-from ..ids import parse_video_id
+from ..ids import parse_video_id, split_clip_id
+from ..annotate.segmetrics import segment_scores
+from ..annotations.segments import frame_labels
 from ..propose.disagree import comparison_path, compared_runs, disagreement_key
 from .previews import video_rows
 from .queues import FACETS, QueueSpec, facet_counts, matches
@@ -110,6 +116,51 @@ def disagreement(ds: Any, st: Any, q: QueueSpec, sets: Mapping[str, Any]) -> dic
     }
 
 
+#: The queue of videos several people annotated that wait for adjudication, lowest agreement first.
+TRACKS_QUEUE = "tracks"
+
+
+def waiting_videos(rows: Sequence[Mapping[str, Any]], lengths: Mapping[str, int | None]) -> list[tuple[str, float]]:
+    """Videos with two or more tracks whose tracks are newer than their own clips (none, or
+    made before the newest track clip: clip ids are never reused, so a higher ``k`` is newer),
+    as ``(video, lowest F1@50 of a pair of its tracks)``, lowest first. ``rows``: every clip."""
+    per: dict[str, dict[str, list[Mapping[str, Any]]]] = {}
+    newest: dict[str, list[int]] = {}
+    for r in rows:
+        tr = r.get("track")
+        per.setdefault(r["video_id"], {}).setdefault(tr or "", []).append(r)
+        p = split_clip_id(r["clip_id"])
+        k = p[1] if p is not None and p[0] == r["video_id"] else -1
+        slot = newest.setdefault(r["video_id"], [-1, -1])  # [own, tracks]
+        slot[bool(tr)] = max(slot[bool(tr)], k)
+    out = []
+    for vid, lanes in per.items():
+        names = sorted(t for t in lanes if t)
+        if len(names) < 2 or newest[vid][0] > newest[vid][1]:
+            continue
+        n = max([lengths.get(vid) or 0] + [r["end_frame"] for cs in lanes.values() for r in cs])
+        lab = {t: frame_labels(((r["start_frame"], r["end_frame"], r["command"]) for r in lanes[t]), n) for t in names}
+        low = min(segment_scores(lab[a], lab[b]).f1(0.5) or 0.0 for a, b in combinations(names, 2))
+        out.append((vid, low))
+    return sorted(out, key=lambda x: (x[1], x[0]))
+
+
+def tracks_queue(waiting: list[tuple[str, float]], st: Any, lengths: Mapping[str, int | None]) -> dict[str, Any]:
+    """The ``tracks`` queue for the page: an item per waiting video (its first clip in the
+    viewer's state, else the whole video as a gap), ``gaps`` for those, ``agreement`` per video."""
+    ids, gaps = [], {}
+    for vid, _ in waiting:
+        mine = st.by_video.get(vid)
+        if mine:
+            ids.append(mine[0]["clip_id"])
+            continue
+        n = max([lengths.get(vid) or 0] + [0])
+        g = {"video_id": vid, "start": 0, "end": n, "whole_video": True, "frames": n, "kind": "video"}
+        ids.append(gap_id(g))
+        gaps[gap_id(g)] = g
+    return {"ids": ids, "gaps": gaps, "agreement": {v: round(f, 4) for v, f in waiting}}
+
+
 def menu(
     ds: Any, st: Any, q: QueueSpec, changed: set[str] | None, gaps: Mapping[str, Any] | None = None
 ) -> tuple[list[list[str]], dict[str, int]]:
@@ -128,4 +179,15 @@ def menu(
     return entries, counts
 
 
-__all__ = ["gap_id", "gap_spec", "unannotated", "disagreement", "disagreement_rows", "menu", "GAP_FIELDS"]
+__all__ = [
+    "gap_id",
+    "gap_spec",
+    "unannotated",
+    "disagreement",
+    "disagreement_rows",
+    "menu",
+    "GAP_FIELDS",
+    "TRACKS_QUEUE",
+    "waiting_videos",
+    "tracks_queue",
+]
