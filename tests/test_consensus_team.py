@@ -25,6 +25,7 @@ from team_helpers import PASSWORD, login, post, start_team, weak_hashing
 
 weak_hashing()
 A, B, C = "righthand take cup", "righthand pour milk", "lefthand stir coffee"
+TAKE2 = "righthand take mug"
 BEN = [(0, 10, A), (10, 20, B), (20, 30, A)]
 ANA = [(0, 8, A), (8, 22, B), (22, 25, C), (26, 30, A)]
 
@@ -66,8 +67,23 @@ def test_two_annotators_a_reviewer_and_the_adjudicated_clips(team):
         # each annotator's gap queue is their own track's: the whole video at first
         gaps = ana.get("/api/queue?spec=unannotated").json()
         assert any(g["video_id"] == "v" and (g["start"], g["end"]) == (0, 30) for g in gaps["gaps"].values())
+        v0 = ana.get("/api/queue?spec=all").json()["version"]
         ana_ids = _create(ana, sa, "v", ANA)
         ben_ids = _create(ben, sb, "v", BEN)  # overlaps ana's clips: another track
+        # ana's event stream of the video tells her of her own batches, never of ben's track
+        vz = ana.get("/api/queue?spec=all").json()["version"]
+        r = post(ana, sa, f"/api/clip/{ana_ids[0]}/edit", {"base_version": vz, "command": TAKE2})
+        r = post(ana, sa, f"/api/clip/{ana_ids[0]}/edit", {"base_version": r.json()["version"], "command": A})
+        assert r.status_code == 200, r.text  # and back: the metrics below are of the commands as made
+        heard = []
+        with ana.stream("GET", f"/api/events?video=v&since={v0}") as ev:
+            for line in ev.iter_lines():
+                if line.startswith("data: ") and '"clips"' in line:
+                    m = json.loads(line[6:])
+                    heard += m["clips"]
+                    if m["version"] == r.json()["version"]:
+                        break
+        assert set(heard) == set(ana_ids) and not set(heard) & set(ben_ids)
         # ben's gaps are his own, so the whole of v is covered for him, though ana left 25-26 open
         ben_gaps = ben.get("/api/queue?spec=unannotated").json()["gaps"].values()
         assert not [g for g in ben_gaps if g["video_id"] == "v"]

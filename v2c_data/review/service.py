@@ -202,7 +202,9 @@ class ReviewService:
     def _tracks_queue(self) -> dict[str, Any]:
         out = self.queue("all")
         st = self.state()
-        t = worklists.tracks_queue(self.waiting_videos(), st, {v: self._video_frames(v) for v, _ in self.waiting_videos()})
+        t = worklists.tracks_queue(
+            self.waiting_videos(), st, {v: self._video_frames(v) for v, _ in self.waiting_videos()}
+        )
         out.update(t, spec=worklists.TRACKS_QUEUE, menu=worklists.TRACKS_QUEUE)
         return out
 

@@ -38,6 +38,7 @@ from ..review.routes import PRINCIPAL_KEY, json_response, read_body
 from ..review.security import SAFE_METHODS, cookie_header, cookie_token
 from .live import LiveFeed, resume_version, stream
 from .policy import check_request
+from .tracks import user_tracks
 from .progress import team_progress
 from .service import TeamService
 from .sessions import SessionStore, csrf_ok
@@ -196,7 +197,22 @@ class _Events:
             since=resume_version(request.headers.get("last-event-id"), request.query_params.get("since")),
             headers=[],  # the front door adds the security headers to every answer
             alive=lambda: store.lookup(cookie, touch=False) is not None,
+            visible=self._visible(principal),
         )
+
+    def _visible(self, principal: Principal) -> Any:
+        """Whether a batch may be told to this person: not when every clip it touched is another
+        annotator's track of a video they hold a track of (they work blind to the others)."""
+        svc, user = self.auth.svc, principal.session.user
+
+        def visible(m: dict[str, Any]) -> bool:
+            held = user_tracks(svc.db, user.id)
+            if not held or not set(m["videos"]) & set(held):
+                return True
+            rows = svc.full_state().by_id
+            return any((rows.get(c) or {}).get("track") in (None, user.name) for c in m["clips"])
+
+        return visible
 
 
 def _html(status: int, body: bytes, headers: dict[str, str] | None = None) -> Response:

@@ -102,7 +102,7 @@ class LiveFeed:
                         q.put_nowait(m)
 
     def _since(self, version: int) -> list[dict[str, Any]]:
-        st = self.svc.state()
+        st = self.svc.full_state()
         return changes(an.history(self.svc.ds, since=version), lambda c: (st.by_id.get(c) or {}).get("video_id"))
 
 
@@ -115,10 +115,12 @@ async def stream(
     alive: Callable[[], Any],
     headers: list[tuple[bytes, bytes]],
     since: int | None = None,
+    visible: Callable[[dict[str, Any]], bool] = lambda m: True,
 ) -> None:
     """Answer one ``/api/events`` request: a ``text/event-stream`` until the page goes away or
     ``alive()`` (checked every few seconds, in a thread) says the session has ended; with
-    ``since``, the batches after that version first (module docs)."""
+    ``since``, the batches after that version first (module docs). ``visible``: whether this
+    person may hear of a batch (an annotator does not hear of another's track of a video)."""
     q = feed.subscribe()  # before the replay is read: what commits meanwhile is queued, not lost
     gone = asyncio.ensure_future(_disconnected(receive))
     await send(
@@ -142,7 +144,7 @@ async def stream(
             await _event(send, "hello", hello, retry=1000)
             for m in replay:
                 sent = max(sent, m["version"])
-                if video is None or video in m["videos"]:
+                if (video is None or video in m["videos"]) and visible(m):
                     await _event(send, "change", m, id=m["version"])
         else:
             await _event(send, "hello", hello, retry=1000)
@@ -163,7 +165,7 @@ async def stream(
                 break
             if m["version"] <= sent:
                 continue
-            if video is None or video in m["videos"]:
+            if (video is None or video in m["videos"]) and visible(m):
                 await _event(send, "change", m, id=m["version"])
         if not gone.done():
             await send({"type": "http.response.body", "body": b"", "more_body": False})
