@@ -36,12 +36,13 @@ from ..annotations.common import make_record
 from ..annotations.segments import frame_labels
 from ..dataset import Dataset
 from ..errors import ConfigError
+from ..ids import split_clip_id
 from ..journal import Change, EditResult, live
 from ..records import ADDED_FORMAT
 from .actor import resolve_actor
 from .agree import Agreement, _measure, _video_frames, match_clips
 from .errors import EditRefused, StaleEditError
-from .conflicts import _checked_base
+from .conflicts import STAGE_FIELDS, _checked_base
 from .consequences import checked_action
 from .ops import _apply_command
 from .review import _review_change
@@ -225,20 +226,6 @@ def adjudicate(
         if not rows:
             raise EditRefused(f"video {video_id!r} has no clips and no tracks to adjudicate", None)
         tracks = sorted({r["track"] for r in rows if r.get("track")})
-        base = _checked_base(lv, None, base_version)
-        mine = {r["clip_id"] for r in rows}
-        later = [e for e in lv.events_since(base) if e.clip_id in mine]
-        if later:
-            e = later[-1]
-            raise StaleEditError(
-                e.clip_id,
-                e.field or "clip",
-                base_version=base,
-                current_version=e.version,
-                yours=None,
-                theirs=e.new,
-                changed_by=e.actor,
-            )
         own = [r for r in rows if r.get("track") is None]
         split = next((r.get("split") for r in rows if r.get("split") is not None), None)
         taken = [s.get("track") for s in segments if s.get("track")]
@@ -248,15 +235,23 @@ def adjudicate(
         why = reason or f"adjudicated from tracks {', '.join(tracks) or 'none'}"
         why = checked_text(why, "reason")
         ids = lv.fresh_clip_ids(video_id, len(segments))
-        ordered = sorted(segments, key=lambda s: (int(s["start_frame"]), int(s["end_frame"])))
+        checked = []
+        for i, seg in enumerate(segments):
+            missing = [k for k in ("start_frame", "end_frame", "command") if k not in seg]
+            if missing:
+                raise EditRefused(f"video {video_id}: segment {i + 1} has no {', '.join(missing)}", None)
+            checked.append(
+                (frame(seg["start_frame"], "start frame", None), frame(seg["end_frame"], "end frame", None), seg)
+            )
+        checked.sort(key=lambda x: (x[0], x[1]))
         changes = [Change(r["clip_id"], "delete", None, r, None) for r in own]
         made: list[dict[str, Any]] = []
-        for cid, seg in zip(ids, ordered):
+        for cid, (start, end, seg) in zip(ids, checked):
             row = make_record(
                 clip_id=cid,
                 video_id=video_id,
-                start=frame(seg["start_frame"], "start frame", cid),
-                end=frame(seg["end_frame"], "end frame", cid),
+                start=start,
+                end=end,
                 command=seg["command"],
                 split=split,
                 fmt=ADDED_FORMAT,
@@ -278,6 +273,30 @@ def adjudicate(
             made.append(row)
             changes.append(Change(cid, "create", None, None, row))
             changes += _review_change(cid, None, "accepted", who, None)
+        base = _checked_base(lv, None, base_version)
+        mine = {r["clip_id"] for r in rows}
+
+        def of_video(cid: str) -> bool:  # a clip of the video now, or one deleted since (its id says)
+            return cid in mine or (split_clip_id(cid) or ("",))[0] == video_id
+
+        # what the reviewer looked at changed: a clip of the video made, removed or moved, a command
+        # (a stage's derived fields and reviews do not count, as for any edit: see .conflicts)
+        later = [
+            e
+            for e in lv.events_since(base)
+            if of_video(e.clip_id) and not e.is_review and (e.field is None or e.field not in STAGE_FIELDS)
+        ]
+        if later:
+            e = later[-1]
+            raise StaleEditError(  # no field: the adjudication is of the whole video
+                e.clip_id,
+                None,
+                base_version=base,
+                current_version=e.version,
+                yours=None,
+                theirs=e.new,
+                changed_by=e.actor,
+            )
         return ds.commit(changes, command="adjudicate", actor=who, reason=why, base_version=base_version)
 
 
