@@ -148,3 +148,18 @@ def test_adjudication_is_one_batch_the_tracks_stay_and_revert_undoes_it(ds):
     assert [(c["start_frame"], c["end_frame"]) for c in own] == [(0, 10), (10, 20), (20, 30)]
     res = CliRunner().invoke(cli, ["adjudicate", str(ds), "v", "--take", "zed", "--why", "x"])
     assert res.exit_code != 0 and "no track 'zed'" in res.output
+
+
+def test_an_import_and_a_table_commit_keep_the_tracks(ds, tmp_path):
+    _add(ds, "v", "ana", ANA)
+    _add(ds, "v", "ben", BEN)
+    before = {r["clip_id"]: r["track"] for r in an.read_clips(ds).to_pylist()}
+    f = tmp_path / "train.txt"
+    f.write_text("z_1\n0 9\nwait\n\n")  # another video's annotations, imported into the same dataset
+    from v2c_data.annotations.importer import import_annotations
+
+    import_annotations(ds, [f], "iit-v2c")
+    after = {r["clip_id"]: r["track"] for r in an.read_clips(ds).to_pylist()}
+    assert {k: v for k, v in after.items() if k in before} == before and after["z_1"] is None
+    split_dataset(ds, ratio=0.5, seed=2)  # a stage's table commit
+    assert {k: v for k, v in ((r["clip_id"], r["track"]) for r in an.read_clips(ds).to_pylist()) if k in before} == before

@@ -60,6 +60,7 @@ class ClipRecord:
     action: str | None = None
     action_id: int | None = None
     pos_tags: str | None = None
+    track: str | None = None  # whose annotation, when several people annotate the video; None: the video's own
 
     @classmethod
     def columns(cls) -> tuple[str, ...]:
