@@ -236,3 +236,18 @@ def test_function_level_imports_only_for_optional_or_heavy_dependencies():
     bad = {m for m, _, targets in lazy if not any(heavy(t, set()) for t in targets)}
     assert not bad - LAZY_PENDING, f"import these at the top of the module: {sorted(bad - LAZY_PENDING)}"
     assert not LAZY_PENDING - bad, f"fixed, remove from LAZY_PENDING: {sorted(LAZY_PENDING - bad)}"
+
+
+def test_the_wheel_lists_every_package():
+    """pyproject.toml names the packages one by one (cli/ and schemas/ are mapped in): a package
+    directory missing there is missing from a non-editable install (``pip install .``), which
+    then cannot import v2c_data at all. journal, lerobot and propose were missing once."""
+    import tomllib
+
+    conf = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(conf["packages"])
+    on_disk = {
+        ".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "v2c_data").rglob("__init__.py")
+    } | {"v2c_data.cli", "v2c_data._schemas"}
+    assert on_disk - listed == set(), f"add to [tool.setuptools] packages: {sorted(on_disk - listed)}"
+    assert listed - on_disk == set()

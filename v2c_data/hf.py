@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .annotations.proposed import without_proposed
 from .card import PAPER_CITATION, card_markdown, card_stats, render_card_figures
 from .annotations.common import annotated_end
 from .dataset import Dataset
@@ -146,7 +147,8 @@ def export_hf(
     tmp.mkdir(parents=True)
     classes = class_names(ds)
     by_split: dict[str, list[dict[str, Any]]] = {}
-    for r in sorted(ds.read("clips").to_pylist(), key=lambda r: r["clip_id"]):
+    # what is data only: no run's proposal nobody accepted, no track nobody adjudicated (as every export)
+    for r in sorted(without_proposed(ds, ds.read("clips"))[0].to_pylist(), key=lambda r: r["clip_id"]):
         by_split.setdefault(_split_name(r.get("split")), []).append(r)
     parts, info = {}, {"clips": False}
     for name, rows in sorted(by_split.items()):
