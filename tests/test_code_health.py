@@ -246,8 +246,9 @@ def test_the_wheel_lists_every_package():
 
     conf = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     listed = set(conf["packages"])
-    on_disk = {
-        ".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "v2c_data").rglob("__init__.py")
-    } | {"v2c_data.cli", "v2c_data._schemas"}
+    on_disk = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "v2c_data").rglob("__init__.py")} | {
+        "v2c_data.cli",
+        "v2c_data._schemas",
+    }
     assert on_disk - listed == set(), f"add to [tool.setuptools] packages: {sorted(on_disk - listed)}"
     assert listed - on_disk == set()

@@ -73,6 +73,13 @@ def test_which_clips_are_data_and_the_counts_said(ds, tmp_path):
     out = export_dataset(ds, "jsonl", tmp_path / "exp")
     exported = [json.loads(x)["clip_id"] for p in out if p.suffix == ".jsonl" for x in p.read_text().splitlines()]
     assert sorted(exported) == ["u_1", "w_1"]
+    import pyarrow.parquet as pq
+
+    export_dataset(ds, "hf", tmp_path / "hf")  # the HF export once read every clip, proposals too
+    hf_ids = [
+        c for p in sorted((tmp_path / "hf").rglob("*.parquet")) for c in pq.read_table(p).column("clip_id").to_pylist()
+    ]
+    assert sorted(hf_ids) == ["u_1", "w_1"]
     res = CliRunner().invoke(cli, ["export", str(ds), "--format", "jsonl", "--out", str(tmp_path / "e2")])
     assert res.exit_code == 0 and "1 video(s) annotated by several people" in res.output
 
@@ -162,4 +169,6 @@ def test_an_import_and_a_table_commit_keep_the_tracks(ds, tmp_path):
     after = {r["clip_id"]: r["track"] for r in an.read_clips(ds).to_pylist()}
     assert {k: v for k, v in after.items() if k in before} == before and after["z_1"] is None
     split_dataset(ds, ratio=0.5, seed=2)  # a stage's table commit
-    assert {k: v for k, v in ((r["clip_id"], r["track"]) for r in an.read_clips(ds).to_pylist()) if k in before} == before
+    assert {
+        k: v for k, v in ((r["clip_id"], r["track"]) for r in an.read_clips(ds).to_pylist()) if k in before
+    } == before
