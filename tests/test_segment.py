@@ -11,6 +11,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from conftest import read_video_frames, run_cli, write_iit
@@ -239,6 +240,28 @@ def test_resume_after_sigkill_equals_uninterrupted(tmp_path):
             g = ds / f.relative_to(tmp_path / "ref")
             assert np.array_equal(_read_all(f), _read_all(g))
         assert not list(ds.rglob("*.incomplete*"))
+
+
+def test_a_resumed_run_with_nothing_left_makes_a_stale_snapshot_current(tmp_path):
+    """A killed run's last commit can reach the log but not clips.parquet (killed between the
+    append and the rename); when the run that resumes has nothing left to commit, the file was
+    left one version behind (the resume-after-SIGKILL test saw its version tag differ by a byte)."""
+    from v2c_data import annotate as an
+    from v2c_data.journal.snapshot import snapshot_version
+
+    s = make_synthetic(tmp_path / "raw", n_videos=2, clips_per_video=3, min_len=30, max_len=40, layouts=("flat",))
+    ds = tmp_path / "ds"
+    import_annotations(ds, s.annotation_files, "iit-v2c")
+    segment(ds, s.flat_root)
+    stale = (ds / "clips.parquet").read_bytes()
+    cid = an.read_clips(ds).column("clip_id")[0].as_py()
+    an.edit_clip(ds, cid, command="righthand take cup", base_version=an.current_version(ds), actor="a", reason="r")
+    (ds / "clips.parquet").write_bytes(stale)  # as a writer killed before the rename leaves it
+    assert snapshot_version(ds / "clips.parquet") < an.current_version(ds)
+    r = segment(ds, s.flat_root)
+    assert r.videos_skipped == 2 and r.videos_done == 0  # nothing to redo, nothing to commit
+    assert snapshot_version(ds / "clips.parquet") == an.current_version(ds)
+    assert pq.read_table(ds / "clips.parquet").equals(Dataset.open(ds).read("clips"))
 
 
 def test_reimport_and_export_after_clamping(tmp_path):

@@ -53,11 +53,16 @@ def commit_changes(
 ) -> EditResult:
     """Append ``changes`` as one batch and make the snapshot files current (caller holds the lock).
 
-    Returns the new version (the old one, with 0 events, when ``changes`` is empty).
+    Returns the new version (the old one, with 0 events, when ``changes`` is empty; the files
+    are made current then too).
     """
     views = {name: live(root, name) for name in LOGGED}
     head = read_head(root)
     if not changes:
+        # nothing to log, but a snapshot a killed writer left behind the log is brought up to date
+        # here too: a stage whose last commit has nothing left to change still leaves current files
+        if _COALESCING.get(str(Path(root).resolve())) is None:
+            write_current_files(root, views)
         return EditResult(head.version, None, 0, [])
     _check_no_reused_id(views["clips"], changes)
     batch_id, events = stamp(changes, head, command=command, actor=actor, reason=reason, base_version=base_version)

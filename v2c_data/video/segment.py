@@ -522,6 +522,9 @@ def segment(
         if not run.todo:
             break  # every video is done for the clips as they are now
         _run_videos(run, worker, run.result.jobs, video_timeout, runner, ray_address, decode_workers)
+    # A run that resumes after a kill may have nothing left to commit, while the killed run's last
+    # commit reached the log but not clips.parquet: an empty commit makes the file current.
+    ds.commit([], command="segment", actor=default_actor())
     run.result.wrote_manifests = _write_manifests(ds, jobs_list, run, root, opts)
     run.report.finish(metrics={"frames_decoded": run.result.frames_decoded})
     run.summarise()
