@@ -1,4 +1,5 @@
-"""Adjudication on the page, in Chromium: a reviewer opens the tracks of a video two annotators
+"""Two annotators and a reviewer through the team server: the annotators make and submit their
+tracks over HTTP (their page's create); in Chromium, a reviewer opens the tracks of a video two annotators
 annotated (T), takes a whole track (Shift+2), a segment of the other (1), a command (Alt+1)
 and a boundary (← to it, then ]), and commits (Enter); the video's clips are then exactly that, in one batch by the reviewer.
 An annotator's T says why not; the page shows whose track a clip is."""
@@ -16,7 +17,7 @@ from v2c_data.team.tracks import assign_overlap
 from v2c_data.team.users import add_user
 
 from review_helpers import make_review_dataset
-from team_helpers import start_team, weak_hashing
+from team_helpers import PASSWORD, login, post, start_team, weak_hashing
 from test_review_browser import browser  # noqa: F401  (the one Chromium fixture of the page tests)
 from test_team_browser import logged_in, text
 
@@ -32,13 +33,19 @@ def team_ds(tmp_path_factory) -> Path:
     ds = make_review_dataset(tmp_path_factory.mktemp("consensus-browser"), tag=False)
     db = TeamDB(ds)
     for name, role in (("ana", "annotator"), ("ben", "annotator"), ("rita", "reviewer")):
-        add_user(db, name, role, "correct horse 1")
+        add_user(db, name, role, PASSWORD)
     assign_overlap(db, [V], ["ana", "ben"], 2, by="admin")
-    end = max(c["end_frame"] for c in an.read_clips(ds).to_pylist() if c["video_id"] == V)
-    for who, cuts in (("ana", [(0, 30, TAKE), (30, end, POUR)]), ("ben", [(0, 20, TAKE), (20, end, STIR)])):
-        for s, e, cmd in cuts:
-            an.add_clip(ds, video_id=V, start=s, end=e, command=cmd, track=who, actor=who, reason="annotated")
     return ds
+
+
+def _annotate_over_http(base: str, who: str, cuts) -> None:
+    """An annotator's track made through the server (their page's create), then submitted."""
+    c, sess = login(base, who)
+    for s, e, cmd in cuts:
+        v = c.get("/api/queue?spec=all").json()["version"]
+        r = post(c, sess, f"/api/video/{V}/create", {"start": s, "end": e, "command": cmd, "base_version": v})
+        assert r.status_code == 200, r.text
+    assert post(c, sess, f"/api/video/{V}/submit", {}).status_code == 200
 
 
 def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
@@ -46,6 +53,8 @@ def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
     end = max(c["end_frame"] for c in an.read_clips(team_ds).to_pylist() if c["video_id"] == V)
     srv = start_team(team_ds)
     try:
+        _annotate_over_http(srv.base, "ana", [(0, 30, TAKE), (30, end, POUR)])
+        _annotate_over_http(srv.base, "ben", [(0, 20, TAKE), (20, end, STIR)])
         ana_clip = next(c["clip_id"] for c in an.read_clips(team_ds).to_pylist() if c.get("track") == "ana")
         ana = logged_in(browser, srv.base, "ana", ana_clip)
         assert text(ana, "#s-track") == "ana" and ana.is_visible("#s-track")
@@ -57,7 +66,7 @@ def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
         kb.press("t")
         rev.wait_for_selector("#adjudicate:not([hidden])")
         names = rev.eval_on_selector_all(".adj-name", "els => els.map(e => e.textContent)")
-        assert names == ["1 ana …", "2 ben …", "result"]  # … : not submitted yet
+        assert names == ["1 ana ✓", "2 ben ✓", "result"]  # ✓: submitted
         assert rev.locator(".adj-differ").count() >= 2  # 20-30 differ (take / stir), and 30-end (pour / stir)
         kb.press("Shift+Digit2")  # ben's track whole
         for _ in range(6):
