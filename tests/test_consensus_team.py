@@ -18,6 +18,7 @@ from v2c_data.cli.main import cli
 from v2c_data.examples import example_dataset
 from v2c_data.schemas import get_schema
 from v2c_data.team.db import TeamDB
+from v2c_data.team.queue_assign import assign_queue
 from v2c_data.team.tracks import holders
 from v2c_data.team.users import add_user
 
@@ -36,7 +37,13 @@ def team(tmp_path) -> Path:
     rows = [{"video_id": v, "status": "ok", "frames_decodable": n} for v, n in (("w", 40), ("v", 30))]
     Dataset.open(root).write("videos", get_schema("videos").table_from_rows(rows))
     db = TeamDB(root)
-    for name, role in (("ada", "admin"), ("ana", "annotator"), ("ben", "annotator"), ("rita", "reviewer")):
+    for name, role in (
+        ("ada", "admin"),
+        ("ana", "annotator"),
+        ("ben", "annotator"),
+        ("rita", "reviewer"),
+        ("carl", "annotator"),
+    ):
         add_user(db, name, role, PASSWORD)
     r = CliRunner().invoke(
         cli,
@@ -94,14 +101,31 @@ def test_two_annotators_a_reviewer_and_the_adjudicated_clips(team):
         r = post(ana, sa, "/api/video/v/create", {"start": 24, "end": 26, "command": A, "base_version": v})
         assert r.status_code == 422 and "overlap" in r.json()["error"]
         # ana does not see ben's track, cannot change it, cannot see the stacked tracks
-        assert ana.get(f"/api/clip/{ben_ids[0]}").status_code == 404
+        for path in ("/api/clip/{}", "/api/clip/{}/history", "/api/preview/{}", "/api/clip/{}/model"):
+            assert ana.get(path.format(ben_ids[0])).status_code == 403, path  # no route shows ben's track to ana
+        assert not ana.get(f"/api/clip/{ana_ids[0]}").json()["flags"]  # tracks overlap: no warning
         mine = ana.get("/api/queue?spec=all").json()["ids"]
         assert set(ana_ids) <= set(mine) and not set(ben_ids) & set(mine) and "w_1" in mine
         r = post(ana, sa, f"/api/clip/{ben_ids[0]}/edit", {"base_version": v, "command": C})
-        assert r.status_code == 403 and "ben's track" in r.json()["error"]
+        assert r.status_code == 403 and "not in your track" in r.json()["error"]
         assert ana.get("/api/video/v/tracks").status_code == 403
         view = ana.get(f"/api/clip/{ana_ids[0]}").json()
         assert view["clip"]["track"] == "ana" and [n["clip_id"] for n in view["neighbours"]] == ana_ids
+        # blind: ben is not prompted with ana's words; carl, given the video plainly, cannot add clips
+        # of its own to it (they would stand in for the tracks) and has no gap of it to fill
+        objects = [w for w, _ in ben.get("/api/vocabulary").json()["objects"]]
+        assert "cup" in objects and "coffee" not in objects  # "lefthand stir coffee" is ana's alone
+        assign_queue(team, TeamDB(team), "carl", videos=["v"], by="ada")
+        carl, sc = login(srv.base, "carl")
+        assert not [g for g in carl.get("/api/queue?spec=unannotated").json()["gaps"].values() if g["video_id"] == "v"]
+        r = post(carl, sc, "/api/video/v/create", {"start": 25, "end": 26, "command": A, "base_version": vz + 2})
+        assert r.status_code == 422 and "given to ana, ben" in r.json()["error"]
+        assert "tracks" not in ana.get("/api/queue?spec=all").json()["queue_counts"]  # no agreement shown to her
+        # a reviewer does not change an annotator's track (only adjudicates); the video's data is not it yet
+        r = post(rita, sr, f"/api/clip/{ana_ids[1]}/edit", {"base_version": vz + 2, "command": C})
+        assert r.status_code == 403 and "ana's track" in r.json()["error"]
+        res = CliRunner().invoke(cli, ["validate", str(team)], env={"COLUMNS": "200"})
+        assert res.exit_code == 0 and res.output.strip().endswith("valid") and "overlap" not in res.output, res.output
         # the reviewer's queue holds the data: not the two unadjudicated tracks
         assert not (set(ana_ids) | set(ben_ids)) & set(rita.get("/api/queue?spec=all").json()["ids"])
         # submitting: one, then both

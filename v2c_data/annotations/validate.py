@@ -81,10 +81,12 @@ def validate_dataset(
     records = [ClipRecord.from_row(c) for c in clips]
     seen: dict[str, str] = {}
     per_video: dict[str, list[ClipRecord]] = {}
+    lanes: dict[tuple[str, str | None], list[ClipRecord]] = {}
     for c in records:
         _check_clip(c, seen, videos, add)
         per_video.setdefault(c.video_id, []).append(c)
-    for vid, cs in per_video.items():
+        lanes.setdefault((c.video_id, c.track), []).append(c)  # each annotator's track is its own lane
+    for (vid, _), cs in lanes.items():
         _check_overlaps(vid, cs, add)
     for c in records:
         if c.clip_path is not None:

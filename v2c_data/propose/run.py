@@ -185,8 +185,8 @@ class _Job:
 def _fit_tracks(job: _Job, fit_videos: int, proposed: set[str]) -> list[Track]:
     """The annotated videos the detectors learn from (clips a run proposed are not truth)."""
     per: dict[str, list[tuple[int, int]]] = {}
-    for r in job.ds.read("clips").select(["clip_id", "video_id", "start_frame", "end_frame"]).to_pylist():
-        if r["clip_id"] not in proposed:
+    for r in job.ds.read("clips").select(["clip_id", "video_id", "start_frame", "end_frame", "track"]).to_pylist():
+        if r["clip_id"] not in proposed and r["track"] is None:  # an annotator's track overlaps the others
             per.setdefault(r["video_id"], []).append((r["start_frame"], r["end_frame"]))
     vids = [v for v in sorted(per) if len(per[v]) >= 2 and job.lengths.get(v) and job.paths.get(v, (None,))[0]]
     return [Track(v, np.zeros(0), np.zeros((0, 1)), sorted(per[v])) for v in vids[:fit_videos]]
@@ -233,6 +233,9 @@ def propose(
                 f"{ds.root}: no indexed, readable video {', '.join(unknown[:5])} (add-videos registers one)"
             )
     gaps = find_gaps(ds, videos=videos, min_frames=min_frames or 2 * every)
+    # a video several people annotate is theirs: a proposal in it would stand in for their tracks
+    tracked = {r["video_id"] for r in ds.read("clips").select(["video_id", "track"]).to_pylist() if r["track"]}
+    gaps = [g for g in gaps if g.video_id not in tracked]
     res = ProposeResult(name, f"model:{name}", frame_set_name(pr.conf["train"]["features"], every))
     res.gaps = len(gaps)
     proposed = proposed_ids(ds)

@@ -35,10 +35,13 @@ from .service import ReviewService
 GAP_WINDOW = 600
 
 
-def vocabulary(ds: Dataset) -> dict[str, Any]:
-    """The dataset's words for completion: agents, verbs, objects (most frequent first, with counts)."""
+def vocabulary(ds: Dataset, commands: list[str] | None = None) -> dict[str, Any]:
+    """The dataset's words for completion: agents, verbs, objects (most frequent first, with counts).
+
+    ``commands``: the commands to count (the page gives those of its user's view: an annotator
+    working blind on a video is not prompted with another annotator's words); default, every clip's."""
     agents, verbs, objects = Counter(), Counter(), Counter()
-    for cmd in ds.read("clips").column("command").to_pylist():
+    for cmd in ds.read("clips").column("command").to_pylist() if commands is None else commands:
         words = cmd.split()
         verb = simple_verb(cmd) or ""
         vw = verb.split()
@@ -228,7 +231,7 @@ def routes(
         return dict(request.query_params)
 
     def r_vocab(request: Any, body: dict) -> Any:
-        return vocabulary(svc.ds)
+        return vocabulary(svc.ds, [r["command"] for r in svc.state().rows])
 
     def r_locate(request: Any, body: dict) -> Any:
         return locate(svc, request.path_params["video_id"], need_int(q(request), "frame"))

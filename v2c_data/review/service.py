@@ -95,6 +95,7 @@ class ReviewService:
         self._flags = FlagCache(self.ds)
         self._uncertain: tuple[int, frozenset[str]] | None = None
         self._waiting: tuple[int, list[tuple[str, float]]] | None = None
+        self._tracks: tuple[int, dict[str, set[str]]] | None = None
         self._uncertain_commands: tuple[tuple[int, int] | None, frozenset[str]] | None = None
         self._tagger: Tagger | None = None
         self._tagger_error: str | None = None
@@ -132,8 +133,31 @@ class ReviewService:
 
     def track_for(self, video_id: str) -> str | None:
         """The track a clip created on ``video_id`` now goes to (None: the video's own clips;
-        a team server answers the user's name on a video given to them among several)."""
+        a team server answers the user's name on a video given to them among several).
+        Refused on a video with tracks: a clip of its own would stand in for the tracks
+        (they are adjudicated, T, not added to)."""
+        names = self.tracks_now().get(video_id)
+        if names:
+            raise an.EditRefused(
+                f"video {video_id} is annotated by several people ({', '.join(sorted(names))}), each in "
+                "their own track: adjudicate it (T on the page) rather than add clips of its own"
+            )
         return None
+
+    def tracks_now(self) -> dict[str, set[str]]:
+        """``video -> names of its tracks`` (every clip, once per version)."""
+        st = self.full_state()
+        if self._tracks is None or self._tracks[0] != st.version:
+            out: dict[str, set[str]] = {}
+            for r in st.rows:
+                if r.get("track") is not None:
+                    out.setdefault(r["video_id"], set()).add(r["track"])
+            self._tracks = (st.version, out)
+        return self._tracks[1]
+
+    def gap_skip(self) -> frozenset[str]:
+        """Videos whose gaps the ``unannotated`` queue leaves out: those with tracks."""
+        return frozenset(self.tracks_now())
 
     def track_holders(self, video_id: str) -> dict[str, float | None]:
         """``name -> submitted_at`` of the people the video was given to (a team's; none here)."""
@@ -168,8 +192,9 @@ class ReviewService:
             q = worklists.gap_spec(q)  # the clip terms do not apply to frames without clips
         st = self.state()
         sets = self._sets(q, st)
-        gaps = worklists.unannotated(self.ds, st.rows, q) if q.unannotated else None
-        extra, extra_counts = worklists.menu(self.ds, st, q, sets["changed"], gaps)
+        skip = self.gap_skip()
+        gaps = worklists.unannotated(self.ds, st.rows, q, skip) if q.unannotated else None
+        extra, extra_counts = worklists.menu(self.ds, st, q, sets["changed"], gaps, skip)
         out = {
             "spec": q.text(),
             "menu": q.menu,

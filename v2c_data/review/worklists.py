@@ -59,13 +59,16 @@ def gap_spec(q: QueueSpec) -> QueueSpec:
     return QueueSpec(fields={k: v for k, v in q.fields.items() if k in GAP_FIELDS}, unannotated=True)
 
 
-def unannotated(ds: Any, rows: Sequence[Mapping[str, Any]], q: QueueSpec) -> dict[str, Any]:
+def unannotated(
+    ds: Any, rows: Sequence[Mapping[str, Any]], q: QueueSpec, skip: frozenset[str] = frozenset()
+) -> dict[str, Any]:
     """The ``unannotated`` queue for the page: ``ids``, ``gaps`` (id -> gap), ``facets``, ``count``.
 
-    ``rows``: the page's current clip rows (nothing is read again but ``videos.parquet``, cached).
+    ``rows``: the page's current clip rows (nothing is read again but ``videos.parquet``, cached);
+    ``skip``: videos whose gaps are not the viewer's to fill (given to several annotators).
     """
     lengths = video_lengths(ds, video_rows(ds).values())
-    items = unannotated_queue(ds, clips=list(rows), lengths=lengths)
+    items = [g for g in unannotated_queue(ds, clips=list(rows), lengths=lengths) if g["video_id"] not in skip]
     keep = gap_spec(q).fields
     counts: dict[str, Counter] = {f: Counter() for f in (*FACETS, "status")}
     out = []
@@ -162,13 +165,18 @@ def tracks_queue(waiting: list[tuple[str, float]], st: Any, lengths: Mapping[str
 
 
 def menu(
-    ds: Any, st: Any, q: QueueSpec, changed: set[str] | None, gaps: Mapping[str, Any] | None = None
+    ds: Any,
+    st: Any,
+    q: QueueSpec,
+    changed: set[str] | None,
+    gaps: Mapping[str, Any] | None = None,
+    skip: frozenset[str] = frozenset(),
 ) -> tuple[list[list[str]], dict[str, int]]:
     """The extra queue-menu entries (``unannotated``, a ``disagreement:RUN`` per compared run)
     and their counts, with ``q``'s other terms kept as the clip queues' counts keep them.
     ``st``: the page's state; ``gaps``: :func:`unannotated` of ``q`` when the caller has it."""
     entries = [["unannotated", "unannotated videos and gaps"]]
-    counts = {"unannotated": (gaps or unannotated(ds, st.rows, q))["count"]}
+    counts = {"unannotated": (gaps or unannotated(ds, st.rows, q, skip))["count"]}
     rest = QueueSpec(fields=q.fields, since=q.since)
     plain = not rest.fields and rest.since is None  # every compared clip that still exists counts
     for run in compared_runs(ds):

@@ -51,22 +51,43 @@ def check_request(
     if not allowed(role, perm):
         return refusal(role, perm)
     clip, video = route_target(route, params)
+    blind = _blind(db, session, clip, video_of, track_of, write=perm not in ("view", "adjudicate"))
+    if blind is not None:
+        return blind
     if (clip is not None or video is not None) and needs_assignment(role, perm):
         vid = video if video is not None else video_of(clip or "")
         if not is_assigned(db, session.user.id, clip_id=clip, video_id=vid):
             what = f"clip {clip}" if clip is not None else f"video {video}"
             return f"{what} is not assigned to {session.user.name}; ask an admin to assign it"
-        track = track_of(clip) if clip is not None else None
-        mine = session.user.name
-        if clip is not None and track != mine and (track is not None or vid in user_tracks(db, session.user.id)):
-            whose = f"{track}'s track" if track is not None else "the video's own clips, not your track"
-            return f"clip {clip} is in {whose} of video {vid}; you change only your own track"
         nxt = next_of(clip) if perm == "merge" and clip is not None else None
         if nxt is not None and not is_assigned(db, session.user.id, clip_id=nxt, video_id=video_of(nxt)):
             return (
                 f"clip {nxt}, which a merge of {clip} with the next clip changes too, is not assigned to "
                 f"{session.user.name}; ask an admin to assign it"
             )
+    return None
+
+
+def _blind(
+    db: TeamDB,
+    session: Session,
+    clip: str | None,
+    video_of: Callable[[str], str | None],
+    track_of: Callable[[str], str | None],
+    *,
+    write: bool,
+) -> str | None:
+    """Several people annotating one video work blind to each other: on a video they hold a
+    track of, a person reads and changes only their own track (not another's, not the video's
+    own clips), by any route; and nobody but an admin changes a clip of someone's track."""
+    if clip is None:
+        return None
+    track, me = track_of(clip), session.user.name
+    vid = video_of(clip)
+    if vid is not None and track != me and vid in user_tracks(db, session.user.id):
+        return f"clip {clip} is not in your track of video {vid}: the others' work stays hidden until adjudication"
+    if write and track is not None and track != me and session.user.role != "admin":
+        return f"clip {clip} is in {track}'s track of video {vid}: it changes only by {track}, or by adjudication"
     return None
 
 

@@ -43,7 +43,7 @@ from .errors import AccessDenied
 from .policy import check_request
 from .roles import ALL, PERMISSIONS, allowed, refusal
 from .sessions import Session
-from .tracks import holders, submit, user_tracks
+from .tracks import holders, submit, tracked_videos, user_tracks
 from .users import list_users
 from .queue_assign import assign_queue  # noqa: F401 (kept importable from here)
 
@@ -103,9 +103,31 @@ class TeamService(ReviewService):
         return self._views.get(base, u.name, frozenset(user_tracks(self.db, u.id)))
 
     def track_for(self, video_id: str) -> str | None:
-        """The user's name on a video they hold a track of: what they create there is their track's."""
+        """The user's name on a video they hold a track of: what they create there is their track's.
+        On a video given to others among several, refused (it is theirs to annotate, then adjudicated)."""
         s = current()
-        return s.user.name if video_id in user_tracks(self.db, s.user.id) else None
+        if video_id in user_tracks(self.db, s.user.id):
+            return s.user.name
+        given = holders(self.db, video_id)
+        if given:
+            raise an.EditRefused(
+                f"video {video_id} is given to {', '.join(given)} to annotate, each in their own track; "
+                "it gets clips of its own by adjudication (T on the page)"
+            )
+        return super().track_for(video_id)
+
+    def gap_skip(self) -> frozenset[str]:
+        """The videos with tracks or given to several people, except the user's own."""
+        s = current_principal()
+        mine = set(user_tracks(self.db, s.session.user.id)) if s is not None and s.session is not None else set()
+        return frozenset((set(self.tracks_now()) | set(tracked_videos(self.db))) - mine)
+
+    def waiting_videos(self) -> list[tuple[str, float]]:
+        """The videos to adjudicate: for those who adjudicate (an annotator is not shown the agreement)."""
+        s = current_principal()
+        if s is not None and s.session is not None and not allowed(s.session.user.role, "adjudicate"):
+            return []
+        return super().waiting_videos()
 
     def track_holders(self, video_id: str) -> dict[str, float | None]:
         return holders(self.db, video_id)

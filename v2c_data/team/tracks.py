@@ -50,7 +50,7 @@ def assign_overlap(db: TeamDB, videos: Iterable[str], names: list[str], k: int, 
         new = {u.name: 0 for u in users}
         for vid in dict.fromkeys(videos):
             have = {r[0] for r in c.execute("SELECT user_id FROM tracks WHERE video_id = ?", (vid,))}
-            need = k - len(have & set(load))
+            need = k - len(have)  # every holder counts, named in --to this time or not
             order = sorted((u for u in users if u.id not in have), key=lambda u: (load[u.id], users.index(u)))
             for u in order[: max(0, need)]:
                 c.execute(
