@@ -77,6 +77,11 @@ def test_two_annotators_a_reviewer_and_the_adjudicated_clips(team):
         v0 = ana.get("/api/queue?spec=all").json()["version"]
         ana_ids = _create(ana, sa, "v", ANA)
         ben_ids = _create(ben, sb, "v", BEN)  # overlaps ana's clips: another track
+        bv = ben.get("/api/queue?spec=all").json()["version"]  # ben splits a clip and merges it back
+        r = post(ben, sb, f"/api/clip/{ben_ids[2]}/split", {"at": 25, "base_version": bv})
+        assert r.status_code == 200, r.text
+        r = post(ben, sb, f"/api/clip/{ben_ids[2]}/merge-next", {"base_version": r.json()["version"]})
+        assert r.status_code == 200, r.text
         # ana's event stream of the video tells her of her own batches, never of ben's track
         vz = ana.get("/api/queue?spec=all").json()["version"]
         r = post(ana, sa, f"/api/clip/{ana_ids[0]}/edit", {"base_version": vz, "command": TAKE2})

@@ -39,6 +39,7 @@ from ..review.security import SAFE_METHODS, cookie_header, cookie_token
 from .live import LiveFeed, resume_version, stream
 from .policy import check_request
 from .tracks import user_tracks
+from ..ids import split_clip_id
 from .progress import team_progress
 from .service import TeamService
 from .sessions import SessionStore, csrf_ok
@@ -206,11 +207,13 @@ class _Events:
         svc, user = self.auth.svc, principal.session.user
 
         def visible(m: dict[str, Any]) -> bool:
-            held = user_tracks(svc.db, user.id)
+            held = user_tracks(svc.db, user.id)  # one indexed query; the message itself names the tracks
             if not held or not set(m["videos"]) & set(held):
                 return True
-            rows = svc.full_state().by_id
-            return any((rows.get(c) or {}).get("track") in (None, user.name) for c in m["clips"])
+            tracks = m.get("tracks") or {}
+            return any(tracks.get(c) == user.name for c in m["clips"]) or any(
+                c not in tracks and (split_clip_id(c) or ("",))[0] not in held for c in m["clips"]
+            )
 
         return visible
 

@@ -32,8 +32,14 @@ INTERVAL = 0.25  # seconds between looks at the dataset's version
 KEEPALIVE = 15.0  # seconds: a comment line keeps proxies from closing a quiet stream
 
 
-def changes(events: list[Any], video_of: Callable[[str], str | None] = lambda c: None) -> list[dict[str, Any]]:
-    """One message per batch of ``events`` (in order): version, batch, actor, clips, videos, fields."""
+def changes(
+    events: list[Any],
+    video_of: Callable[[str], str | None] = lambda c: None,
+    track_of: Callable[[str], str | None] = lambda c: None,
+) -> list[dict[str, Any]]:
+    """One message per batch of ``events`` (in order): version, batch, actor, clips, videos,
+    fields, and ``tracks`` (clip -> its track, for the clips of an annotator's track: from the
+    created or deleted row itself, else ``track_of``), by which a stream stays blind (auth.py)."""
     out: dict[str, dict[str, Any]] = {}
     for e in events:
         m = out.setdefault(
@@ -46,9 +52,14 @@ def changes(events: list[Any], video_of: Callable[[str], str | None] = lambda c:
                 "clips": [],
                 "videos": [],
                 "fields": [],
+                "tracks": {},
             },
         )
         m["version"] = max(m["version"], e.version)
+        row = e.new if isinstance(e.new, dict) else e.old if isinstance(e.old, dict) else None
+        track = row.get("track") if row is not None and not e.is_review else track_of(e.clip_id)
+        if track is not None:
+            m["tracks"][e.clip_id] = track
         vid = video_of(e.clip_id) or (split_clip_id(e.clip_id) or (None,))[0]
         for key, value in (("clips", e.clip_id), ("videos", vid), ("fields", e.field)):
             if value is not None and value not in m[key]:
@@ -103,7 +114,11 @@ class LiveFeed:
 
     def _since(self, version: int) -> list[dict[str, Any]]:
         st = self.svc.full_state()
-        return changes(an.history(self.svc.ds, since=version), lambda c: (st.by_id.get(c) or {}).get("video_id"))
+        return changes(
+            an.history(self.svc.ds, since=version),
+            lambda c: (st.by_id.get(c) or {}).get("video_id"),
+            lambda c: (st.by_id.get(c) or {}).get("track"),
+        )
 
 
 async def stream(
