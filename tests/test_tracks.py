@@ -172,3 +172,22 @@ def test_an_import_and_a_table_commit_keep_the_tracks(ds, tmp_path):
     assert {
         k: v for k, v in ((r["clip_id"], r["track"]) for r in an.read_clips(ds).to_pylist()) if k in before
     } == before
+
+
+def test_one_track_of_a_video_given_to_several_is_work_in_progress(ds):
+    from v2c_data.annotations.tracks import OVERLAP_KEY
+    from v2c_data.team.db import TeamDB
+    from v2c_data.team.queue_assign import assign_overlap_queue
+    from v2c_data.team.users import add_user
+
+    db = TeamDB(ds)
+    for n in ("ana", "ben"):
+        add_user(db, n, "annotator", "pa55word pa55")
+    r = assign_overlap_queue(ds, db, ["ana", "ben"], 2, videos=["v"], by="admin")
+    assert r == {"videos": 1, "tracks": {"ana": 1, "ben": 1}}
+    assert Dataset.open(ds).meta[OVERLAP_KEY] == ["v"]
+    _add(ds, "v", "ana", ANA[:2])  # ana has started; ben has not
+    d = Dataset.open(ds)
+    kept = without_proposed(d, d.read("clips"))[0].column("clip_id").to_pylist()
+    assert kept == ["w_1"] and tracks_left_out(d) == 1  # her half is not the video's data
+    assert split_dataset(ds, ratio=0.5, seed=1).tracks_left_out == 1

@@ -61,7 +61,7 @@ import pyarrow.compute as pc
 
 from .actions.tag import recount_actions
 from .annotations.proposed import proposed_mask
-from .annotations.tracks import track_mask, track_rule
+from .annotations.tracks import overlap_videos, track_mask, track_rule
 from .dataset import Dataset
 from .errors import ConfigError
 from .schemas import get_schema
@@ -699,7 +699,9 @@ def split_dataset(
     if clips.num_rows == 0:
         raise ConfigError(f"{ds.path('clips')}: no clips to split; import annotations first (v2c-data import)")
     proposal = proposed_mask(ds, clips)  # a run's proposals nobody accepted: not split, their split kept
-    rule = track_rule(clips)  # tracks of a video nobody adjudicated (or that has its own clips): the same
+    rule = track_rule(
+        clips, overlap_videos(ds.meta)
+    )  # tracks of a video nobody adjudicated (or that has its own clips): the same
     if rule.left_out:
         proposal = pc.or_(proposal, track_mask(clips, rule))
     data = clips.filter(pc.invert(proposal))

@@ -24,7 +24,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from ..dataset import Dataset
-from .tracks import TrackRule, track_mask, track_rule
+from .tracks import TrackRule, overlap_videos, track_mask, track_rule
 
 #: The review status of a clip a run proposed that no person accepted or edited yet.
 PROPOSED = "proposed"
@@ -48,7 +48,7 @@ def proposed_mask(ds: Dataset, clips: pa.Table) -> pa.Array:
 def dataset_track_rule(ds: Dataset) -> TrackRule:
     """The track rule (:mod:`.tracks`) over all the dataset's clips: a video's tracks are
     judged on the whole video, whatever part of the clips a caller holds."""
-    return track_rule(ds.read("clips").select(["clip_id", "video_id", "track"]))
+    return track_rule(ds.read("clips").select(["clip_id", "video_id", "track"]), overlap_videos(ds.meta))
 
 
 def data_mask(ds: Dataset, clips: pa.Table) -> pa.Array:

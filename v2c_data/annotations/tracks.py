@@ -7,7 +7,8 @@ reviewer adjudicated from the tracks. What is data of a video, for ``split``, tr
 export (through :func:`v2c_data.annotations.proposed.without_proposed`):
 
 * its clips without a track, when it has any (the tracks are then only kept for agreement);
-* else its only track, when one person annotated it;
+* else its only track, when one person annotated it (and it was not given to several people:
+  then that track is one person's work in progress);
 * else nothing: two or more tracks nobody adjudicated are left out, and counted.
 
 >>> import pyarrow as pa
@@ -41,15 +42,26 @@ def tracked(clips: pa.Table) -> bool:
     return "track" in clips.column_names and clips.column("track").null_count < clips.num_rows
 
 
-def track_rule(clips: pa.Table) -> TrackRule:
-    """Apply the module's rule to ``clips`` (a table with ``clip_id``, ``video_id``, ``track``)."""
+#: dataset.json's list of the videos given to several annotators (``assign --overlap``): one
+#: track of such a video is one person's work in progress, not the video's data.
+OVERLAP_KEY = "overlap_videos"
+
+
+def overlap_videos(meta: dict) -> frozenset[str]:
+    """The videos ``assign --overlap`` gave to several people, from a dataset's ``meta``."""
+    return frozenset(meta.get(OVERLAP_KEY) or ())
+
+
+def track_rule(clips: pa.Table, overlap: frozenset[str] = frozenset()) -> TrackRule:
+    """Apply the module's rule to ``clips`` (a table with ``clip_id``, ``video_id``, ``track``);
+    ``overlap``: videos given to several people, whose single track is no data either."""
     if not tracked(clips):
         return TrackRule()
     t = clips.select(["clip_id", "video_id", "track"]).to_pydict()
-    return rule_of_rows(zip(t["clip_id"], t["video_id"], t["track"]))
+    return rule_of_rows(zip(t["clip_id"], t["video_id"], t["track"]), overlap)
 
 
-def rule_of_rows(rows: Iterable[tuple[str, str, str | None]]) -> TrackRule:
+def rule_of_rows(rows: Iterable[tuple[str, str, str | None]], overlap: frozenset[str] = frozenset()) -> TrackRule:
     """The rule over ``(clip_id, video_id, track)`` triples (what :func:`track_rule` reads of a table)."""
     rows = list(rows)
     own: set[str] = set()
@@ -59,7 +71,7 @@ def rule_of_rows(rows: Iterable[tuple[str, str, str | None]]) -> TrackRule:
             own.add(vid)
         else:
             tracks.setdefault(vid, set()).add(tr)
-    unjudged = sorted(v for v, trs in tracks.items() if v not in own and len(trs) > 1)
+    unjudged = sorted(v for v, trs in tracks.items() if v not in own and (len(trs) > 1 or v in overlap))
     drop = set(unjudged)
     left = {cid for cid, vid, tr in rows if tr is not None and (vid in own or vid in drop)}
     return TrackRule(frozenset(left), unjudged)
@@ -96,4 +108,14 @@ def tracks_note(videos: int) -> str:
     )
 
 
-__all__ = ["TrackRule", "tracked", "track_rule", "rule_of_rows", "track_mask", "tracks_of", "tracks_note"]
+__all__ = [
+    "TrackRule",
+    "OVERLAP_KEY",
+    "overlap_videos",
+    "tracked",
+    "track_rule",
+    "rule_of_rows",
+    "track_mask",
+    "tracks_of",
+    "tracks_note",
+]

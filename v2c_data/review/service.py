@@ -31,6 +31,7 @@ from ..actions.cache import TagCache
 from ..actions.tag import CACHE_FILE, GARBAGE, REVIEW_FILE, actions_for_commands
 from ..actions.taggers import Tagger, get_tagger
 from ..actions.verbs import extract_verbs, normalize_command
+from ..annotations.tracks import overlap_videos
 from ..dataset import Dataset
 from ..fsutil import pop_process_lock_wait, push_process_lock_wait
 from ..journal.commit import coalesce_snapshot_writes, flush_coalesced
@@ -125,7 +126,11 @@ class ReviewService:
     def state(self) -> State:
         """The current clips and review states (followed incrementally, see :mod:`.state`): of a
         video several people annotated, its data (the track rule's, :mod:`v2c_data.annotations.tracks`)."""
-        return self._views.get(self._states.get())
+        return self._views.get(self._states.get(), overlap=self.overlap())
+
+    def overlap(self) -> frozenset[str]:
+        """The videos given to several people (dataset.json; a team server adds its database's)."""
+        return overlap_videos(self.ds.meta)
 
     def full_state(self) -> State:
         """Every clip, each track of every video included (what the adjudication view stacks)."""

@@ -130,16 +130,24 @@ class ViewCache:
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._version: int | None = None
+        self._version: tuple[int, frozenset[str]] | None = None
         self._left: frozenset[str] | None = None  # None: no clip has a track at this version
         self._views: dict[tuple[str | None, frozenset[str]], State] = {}
 
-    def get(self, base: State, name: str | None = None, held: frozenset[str] = frozenset()) -> State:
+    def get(
+        self,
+        base: State,
+        name: str | None = None,
+        held: frozenset[str] = frozenset(),
+        overlap: frozenset[str] = frozenset(),
+    ) -> State:
+        """``overlap``: the videos given to several people (their single track is no data)."""
         with self._lock:
-            if self._version != base.version:
-                self._version, self._views = base.version, {}
+            if self._version != (base.version, overlap):
+                self._version, self._views = (base.version, overlap), {}
                 if any(r.get("track") is not None for r in base.rows):
-                    self._left = rule_of_rows((r["clip_id"], r["video_id"], r.get("track")) for r in base.rows).left_out
+                    rows = ((r["clip_id"], r["video_id"], r.get("track")) for r in base.rows)
+                    self._left = rule_of_rows(rows, overlap).left_out
                 else:
                     self._left = None
             if self._left is None and not held:

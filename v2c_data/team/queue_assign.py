@@ -11,6 +11,7 @@ import os
 from typing import Any
 
 from .. import annotate as an
+from ..annotations.tracks import OVERLAP_KEY, overlap_videos
 from ..dataset import Dataset
 from ..review.service import ReviewService
 from .assignments import assign
@@ -96,6 +97,9 @@ def assign_overlap_queue(
     if not vids:
         raise TeamError(f"{ds.root}: the queue {spec!r} holds no video; nothing to assign")
     new = assign_overlap(db, vids, names, k, by=an.resolve_actor(by))
+    with ds.lock():  # the stages read it here: one track of such a video is work in progress, no data
+        ds.meta[OVERLAP_KEY] = sorted(overlap_videos(ds.meta) | set(vids))
+        ds.save_meta()
     return {"videos": len(vids), "tracks": new}
 
 

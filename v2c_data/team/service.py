@@ -98,9 +98,13 @@ class TeamService(ReviewService):
         p = current_principal()
         base = self.full_state()
         if p is None or p.session is None:
-            return self._views.get(base)
+            return self._views.get(base, overlap=self.overlap())
         u = p.session.user
-        return self._views.get(base, u.name, frozenset(user_tracks(self.db, u.id)))
+        return self._views.get(base, u.name, frozenset(user_tracks(self.db, u.id)), self.overlap())
+
+    def overlap(self) -> frozenset[str]:
+        """The videos given to several people: the team database's (current while the server runs)."""
+        return super().overlap() | frozenset(tracked_videos(self.db))
 
     def track_for(self, video_id: str) -> str | None:
         """The user's name on a video they hold a track of: what they create there is their track's.
