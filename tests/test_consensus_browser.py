@@ -81,7 +81,7 @@ def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
         assert "cursor frame 20;" in text(rev, "#adj-cursor")
         rev.screenshot(path=str(SHOTS / "adjudicate.png"))
         result = rev.eval_on_selector_all(".adj-row:last-child .adj-seg", "els => els.map(e => e.title)")
-        assert result == [f"0–20 {TAKE} (from ana)", f"20–{end} {POUR} (from ben)"]
+        assert result == [f"0–20 {TAKE} (from ana)", f"20–{end} {POUR} (from ana)"]  # its command is ana's
         kb.press("Enter")
         rev.wait_for_function(
             "() => document.getElementById('t-save').textContent.startsWith('adjudicated')", timeout=20000

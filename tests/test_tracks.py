@@ -80,6 +80,9 @@ def test_which_clips_are_data_and_the_counts_said(ds, tmp_path):
         c for p in sorted((tmp_path / "hf").rglob("*.parquet")) for c in pq.read_table(p).column("clip_id").to_pylist()
     ]
     assert sorted(hf_ids) == ["u_1", "w_1"]
+    from v2c_data.report import report_stats
+
+    assert report_stats(d).to_dict()["clips"] == 2  # the report and the HF card count the data too
     res = CliRunner().invoke(cli, ["export", str(ds), "--format", "jsonl", "--out", str(tmp_path / "e2")])
     assert res.exit_code == 0 and "1 video(s) annotated by several people" in res.output
 

@@ -34,6 +34,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from .annotations.proposed import without_proposed
 from . import __version__
 from .dataset import Dataset
 from .errors import ConfigError
@@ -74,8 +75,8 @@ def _garbage_names(ds: Dataset) -> set[str]:
 def _load(source: Dataset | str | os.PathLike | pa.Table | Any) -> tuple[pa.Table, str | None, set[str]]:
     if isinstance(source, (str, os.PathLike)):
         source = Dataset.open(source)
-    if isinstance(source, Dataset):
-        return source.read("clips"), source.meta.get("name"), _garbage_names(source)
+    if isinstance(source, Dataset):  # its data: no proposal nobody accepted, no unadjudicated track
+        return without_proposed(source, source.read("clips"))[0], source.meta.get("name"), _garbage_names(source)
     if isinstance(source, pa.Table):
         return source, None, {GARBAGE}
     try:

@@ -28,6 +28,7 @@ from ..annotations import FORMATS, parse_file
 from ..errors import ConfigError
 from .errors import EditRefused
 from ..annotations.segments import frame_labels
+from ..annotations.tracks import overlap_videos, track_rule
 from .segmetrics import SegmentScores, segment_scores
 from .versions import read_clips
 
@@ -192,7 +193,9 @@ def agreement(
     if not 0.0 <= min_iou <= 1.0:
         raise ConfigError(f"min_iou must be within 0..1, not {min_iou}")
     ds = Dataset.coerce(dataset)
-    a_rows = read_clips(ds, version).to_pylist()
+    table = read_clips(ds, version)
+    rule = track_rule(table, overlap_videos(ds.meta))  # a video's tracks: only what is its data (agree --tracks
+    a_rows = [r for r in table.to_pylist() if r["clip_id"] not in rule.left_out]  # compares the tracks)
     b_rows, b_actions = load_other(other, fmt)
     rep = AgreementReport(Agreement(), min_iou=min_iou)
     if not b_actions and ds.meta.get("tagging") and b_rows:

@@ -228,6 +228,8 @@ def adjudicate(
         tracks = sorted({r["track"] for r in rows if r.get("track")})
         own = [r for r in rows if r.get("track") is None]
         split = next((r.get("split") for r in rows if r.get("split") is not None), None)
+        # the video's released split stays (split --keep-released): from its own clips, else a track's
+        released = next((r["released_split"] for r in own + rows if r.get("released_split") is not None), None)
         taken = [s.get("track") for s in segments if s.get("track")]
         unknown = sorted(set(taken) - set(tracks))
         if unknown:
@@ -258,7 +260,7 @@ def adjudicate(
                 file=f"{ADDED_FORMAT}:{who}",
                 line=lv.version + 1,
             ).to_row()
-            row.update(released_split=None, track=None)
+            row.update(released_split=released, track=None)
             _apply_command(ds, row, row["command"], seg.get("action"))
             if seg.get("action"):
                 row["action"], row["action_id"] = checked_action(ds, seg["action"], cid)

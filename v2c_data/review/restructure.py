@@ -59,11 +59,20 @@ def vocabulary(ds: Dataset, commands: list[str] | None = None) -> dict[str, Any]
     return {"agents": ranked(agents), "verbs": ranked(verbs), "objects": ranked(objects)}
 
 
+def _frames(svc: ReviewService, video_id: str) -> int | None:
+    """The video's frames; for a video known only from its tracks (no videos.parquet), their end."""
+    n = svc._video_frames(video_id)
+    if n is None:
+        ends = [r["end_frame"] for r in svc.full_state().by_video.get(video_id, [])]
+        n = max(ends) if ends else None
+    return n
+
+
 def locate(svc: ReviewService, video_id: str, frame: int) -> dict[str, Any]:
     """The clip of ``video_id`` covering ``frame``, or else the gap around it (with the video's clips)."""
     st = svc.state()
     clips = st.by_video.get(video_id, [])
-    frames = svc._video_frames(video_id)
+    frames = _frames(svc, video_id)
     if not clips and frames is None:
         raise ConfigError(f"no video {video_id!r} in this dataset (add-videos registers one)")
     for r in clips:
@@ -90,7 +99,7 @@ def gap_preview(svc: ReviewService, video_id: str, start: int, end: int, frame: 
     before any work (it would cost seconds and megabytes for anyone asking)."""
     st = svc.state()
     clips = st.by_video.get(video_id, [])
-    frames = svc._video_frames(video_id)
+    frames = _frames(svc, video_id)
     if not clips and frames is None:
         raise ConfigError(f"no video {video_id!r} in this dataset (add-videos registers one)")
     gaps = clip_gaps([(r["start_frame"], r["end_frame"]) for r in clips], frames, video_id)

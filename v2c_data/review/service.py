@@ -232,9 +232,12 @@ class ReviewService:
     def _tracks_queue(self) -> dict[str, Any]:
         out = self.queue("all")
         st = self.state()
-        t = worklists.tracks_queue(
-            self.waiting_videos(), st, {v: self._video_frames(v) for v, _ in self.waiting_videos()}
-        )
+        full = self.full_state().by_video
+        lengths = {  # a video known only from its tracks (no videos.parquet): their end
+            v: self._video_frames(v) or max([r["end_frame"] for r in full.get(v, [])] or [0])
+            for v, _ in self.waiting_videos()
+        }
+        t = worklists.tracks_queue(self.waiting_videos(), st, lengths)
         out.update(t, spec=worklists.TRACKS_QUEUE, menu=worklists.TRACKS_QUEUE)
         return out
 

@@ -54,7 +54,8 @@ def unassign(db: TeamDB, *, clips: Iterable[str] = (), videos: Iterable[str] = (
 def _targets(db: TeamDB, user_id: int) -> tuple[set[str], set[str]]:
     with db.read() as c:
         rows = c.execute("SELECT kind, target FROM assignments WHERE user_id = ?", (user_id,)).fetchall()
-    return {t for k, t in rows if k == "clip"}, {t for k, t in rows if k == "video"}
+        tracks = {r[0] for r in c.execute("SELECT video_id FROM tracks WHERE user_id = ?", (user_id,))}
+    return {t for k, t in rows if k == "clip"}, {t for k, t in rows if k == "video"} | tracks
 
 
 def is_assigned(db: TeamDB, user_id: int, *, clip_id: str | None, video_id: str | None) -> bool:

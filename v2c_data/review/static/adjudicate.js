@@ -91,7 +91,7 @@ function boundaries() {
 }
 
 export function onTracksKey(e) {
-  if (!isOpen()) return false;
+  if (!isOpen() || e.ctrlKey || e.metaKey) return false;  // the browser's own shortcuts stay
   const done = () => { e.preventDefault(); render(); return true; };
   const digit = /^Digit([1-9])$/.exec(e.code);
   if (digit) {
@@ -102,7 +102,7 @@ export function onTracksKey(e) {
     const s = at(segs, ADJ.cursor);
     if (e.altKey) {
       const r = at(ADJ.result, ADJ.cursor);
-      if (r && s) r.command = s.command; else setSave("nothing at the cursor to take a command from / into");
+      if (r && s) { r.command = s.command; r.track = name; } else setSave("nothing at the cursor to take a command from / into");
       return done();
     }
     if (s) take(s, name); else setSave(`${name} has no segment at frame ${ADJ.cursor}`);
@@ -110,10 +110,11 @@ export function onTracksKey(e) {
   }
   switch (e.key) {
     case "Escape": $("adjudicate").hidden = true; e.preventDefault(); return true;
-    case "ArrowRight": { const b = boundaries().find((f) => f > ADJ.cursor); if (b !== undefined) ADJ.cursor = Math.min(b, ADJ.data.frames - 1); return done(); }
+    // the cursor reaches the video's end too (frames): a boundary, where "]" ends the last segment
+    case "ArrowRight": { const b = boundaries().find((f) => f > ADJ.cursor); if (b !== undefined) ADJ.cursor = b; return done(); }
     case "ArrowLeft": { const b = boundaries().reverse().find((f) => f < ADJ.cursor); if (b !== undefined) ADJ.cursor = b; return done(); }
     case ",": ADJ.cursor = Math.max(0, ADJ.cursor - 1); return done();
-    case ".": ADJ.cursor = Math.min(ADJ.data.frames - 1, ADJ.cursor + 1); return done();
+    case ".": ADJ.cursor = Math.min(ADJ.data.frames, ADJ.cursor + 1); return done();
     case "[": case "]": moveBoundary(e.key === "[" ? "start" : "end"); return done();
     case "Backspace": ADJ.result = ADJ.result.filter((r) => r !== at(ADJ.result, ADJ.cursor)); return done();
     case "Enter": commit(); e.preventDefault(); return true;
@@ -166,7 +167,7 @@ function render() {
       lane.appendChild(m);
     }
     const cur = document.createElement("div"); cur.className = "adj-cursor";
-    cur.style.left = `${(100 * (ADJ.cursor + 0.5)) / n}%`;
+    cur.style.left = `${Math.min(100, (100 * (ADJ.cursor + 0.5)) / n)}%`;
     lane.appendChild(cur);
   }
   const pairs = d.pairs.map((p) => `${p.a} / ${p.b}: F1@50 ${fmt(p["f1@50"])}, Edit ${fmt(p.edit)}, frames ${fmt(p.frame_accuracy)}`);
