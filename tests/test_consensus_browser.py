@@ -68,6 +68,10 @@ def test_reviewer_adjudicates_with_keys(browser, team_ds):  # noqa: F811
         names = rev.eval_on_selector_all(".adj-name", "els => els.map(e => e.textContent)")
         assert names == ["1 ana ✓", "2 ben ✓", "result"]  # ✓: submitted
         assert rev.locator(".adj-differ").count() >= 2  # 20-30 differ (take / stir), and 30-end (pour / stir)
+        # by hand, ben the reference: ana's take 0-30 meets ben's take 0-20 at IoU 2/3 (a hit at 0.5),
+        # her pour finds no pour (a false positive), his stir is missed: P = R = 1/2, F1@50 50.0;
+        # the orders take-pour and take-stir are one substitution of two apart: Edit 50.0
+        assert "ana / ben: F1@50 50.0, Edit 50.0" in text(rev, "#adj-agree")
         kb.press("Shift+Digit2")  # ben's track whole
         for _ in range(6):
             kb.press("ArrowLeft")  # back to frame 0, boundary by boundary
