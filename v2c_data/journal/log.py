@@ -97,14 +97,30 @@ def _batch_line(path: Path, line: bytes) -> dict[str, Any]:
         raise DatasetError(f"{path}: unreadable log line ({e}); the log was edited by hand?") from None
 
 
+#: ``active.jsonl`` path -> ((inode, size, mtime), its head): a server asks for the version many
+#: times a request, and reading the file's last line (and parsing it) each time was a sixth of
+#: a busy server's time. An append changes the size; a seal makes a new file (a new inode).
+_HEADS: dict[str, tuple[tuple[int, int, int], Head]] = {}
+
+
 def read_head(root: Path) -> Head:
     """Version and last sequence number of the log (0, 0 for an empty log)."""
     active = log_dir(root) / ACTIVE
-    if active.exists():
+    try:
+        st = active.stat()
+    except FileNotFoundError:
+        st = None
+    if st is not None:
+        key = (st.st_ino, st.st_size, st.st_mtime_ns)
+        hit = _HEADS.get(str(active))
+        if hit is not None and hit[0] == key:
+            return hit[1]
         line = _last_line(active)
         if line:
             b = _batch_line(active, line)
-            return Head(int(b["version"]), int(b["first_seq"]) + int(b["n"]) - 1)
+            head = Head(int(b["version"]), int(b["first_seq"]) + int(b["n"]) - 1)
+            _HEADS[str(active)] = (key, head)
+            return head
     segs = _segments(root)
     if not segs:
         return Head(0, 0)

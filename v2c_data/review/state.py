@@ -65,7 +65,9 @@ class StateCache:
         v = an.current_version(self.ds)
         with self._lock:
             st = self._state
-            if st is not None and st.version == v:
+            # newer than the version read is as good: another thread applied the batches after it
+            # meanwhile (a stale reader used to force a full rebuild: a third of a busy server's time)
+            if st is not None and st.version >= v:
                 return st
             if st is None or not self._apply_since(st, v):
                 self._state = self._build(v)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import secrets
 import sqlite3
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -83,6 +84,7 @@ class TeamDB:
             raise TeamError(f"{root}: no such dataset directory")
         self.path = root / DB_FILE
         self._ready = False
+        self._local = threading.local()
 
     def _connect(self) -> sqlite3.Connection:
         c = sqlite3.connect(self.path, timeout=10, isolation_level=None)
@@ -109,12 +111,13 @@ class TeamDB:
 
     @contextmanager
     def read(self) -> Iterator[sqlite3.Connection]:
-        """A connection for reads (each statement sees a consistent snapshot)."""
-        c = self._connect()
-        try:
-            yield c
-        finally:
-            c.close()
+        """A connection for reads (each statement sees a consistent snapshot: autocommit, no
+        transaction left open). One per thread, kept: a server checks a request's session and
+        assignment with several reads, and opening a connection for each cost more than the read."""
+        c = getattr(self._local, "conn", None)
+        if c is None:
+            c = self._local.conn = self._connect()
+        yield c
 
     @contextmanager
     def write(self) -> Iterator[sqlite3.Connection]:

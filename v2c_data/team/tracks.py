@@ -21,8 +21,9 @@ tracks so far (ties: in the order named).
 
 from __future__ import annotations
 
+import threading
 import time
-from typing import Iterable
+from typing import Any, Iterable
 
 from .db import TeamDB
 from .errors import TeamError
@@ -59,6 +60,7 @@ def assign_overlap(db: TeamDB, videos: Iterable[str], names: list[str], k: int, 
                 )
                 load[u.id] += 1
                 new[u.name] += 1
+    forget(db)
     return new
 
 
@@ -73,25 +75,60 @@ def holders(db: TeamDB, video_id: str) -> dict[str, float | None]:
     return {r[0]: r[1] for r in rows}
 
 
+#: How long a server keeps an answer of :func:`user_tracks` / :func:`tracked_videos`: a request
+#: asks several times (its route's check, the user's view, the gaps), and each ask was a new
+#: SQLite connection. An ``assign --overlap`` run while the server is up applies within this.
+CACHE_S = 2.0
+_CACHE: dict[tuple[str, Any], tuple[float, Any]] = {}
+_CACHE_LOCK = threading.Lock()
+
+
+def _cached(db: TeamDB, key: Any, read: Any) -> Any:
+    k = (str(db.path), key)
+    now = time.monotonic()
+    with _CACHE_LOCK:
+        hit = _CACHE.get(k)
+        if hit is not None and now - hit[0] < CACHE_S:
+            return hit[1]
+    value = read()
+    with _CACHE_LOCK:
+        _CACHE[k] = (now, value)
+    return value
+
+
+def forget(db: TeamDB) -> None:
+    """Drop the cached answers of ``db`` (this process changed its tracks)."""
+    with _CACHE_LOCK:
+        for k in [k for k in _CACHE if k[0] == str(db.path)]:
+            del _CACHE[k]
+
+
 def user_tracks(db: TeamDB, user_id: int) -> dict[str, float | None]:
-    """``video_id -> submitted_at`` of the videos the user holds a track of."""
-    with db.read() as c:
-        return {
-            r[0]: r[1] for r in c.execute("SELECT video_id, submitted_at FROM tracks WHERE user_id = ?", (user_id,))
-        }
+    """``video_id -> submitted_at`` of the videos the user holds a track of (see :data:`CACHE_S`)."""
+
+    def read() -> dict[str, float | None]:
+        with db.read() as c:
+            q = "SELECT video_id, submitted_at FROM tracks WHERE user_id = ?"
+            return {r[0]: r[1] for r in c.execute(q, (user_id,))}
+
+    return dict(_cached(db, ("user", user_id), read))
 
 
 def tracked_videos(db: TeamDB) -> dict[str, dict[str, float | None]]:
-    """``video_id -> {name: submitted_at}`` of every video given to several people."""
-    with db.read() as c:
-        rows = c.execute(
-            "SELECT t.video_id, u.name, t.submitted_at FROM tracks t JOIN users u ON u.id = t.user_id "
-            "ORDER BY t.assigned_at, t.rowid"
-        ).fetchall()
-    out: dict[str, dict[str, float | None]] = {}
-    for vid, name, at in rows:
-        out.setdefault(vid, {})[name] = at
-    return out
+    """``video_id -> {name: submitted_at}`` of every video given to several people (see :data:`CACHE_S`)."""
+
+    def read() -> dict[str, dict[str, float | None]]:
+        with db.read() as c:
+            rows = c.execute(
+                "SELECT t.video_id, u.name, t.submitted_at FROM tracks t JOIN users u ON u.id = t.user_id "
+                "ORDER BY t.assigned_at, t.rowid"
+            ).fetchall()
+        out: dict[str, dict[str, float | None]] = {}
+        for vid, name, at in rows:
+            out.setdefault(vid, {})[name] = at
+        return out
+
+    return {v: dict(h) for v, h in _cached(db, "all", read).items()}
 
 
 def submit(db: TeamDB, user_id: int, video_id: str) -> bool:
@@ -101,7 +138,9 @@ def submit(db: TeamDB, user_id: int, video_id: str) -> bool:
             "UPDATE tracks SET submitted_at = COALESCE(submitted_at, ?) WHERE user_id = ? AND video_id = ?",
             (time.time(), user_id, video_id),
         )
-        return cur.rowcount > 0
+        done = cur.rowcount > 0
+    forget(db)
+    return done
 
 
 def all_submitted(db: TeamDB, video_id: str) -> bool:
