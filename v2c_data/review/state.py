@@ -32,6 +32,7 @@ from ..annotations.tracks import rule_of_rows
 from ..annotations.validate import validate_dataset
 from ..dataset import Dataset
 from ..ids import split_clip_id
+from ..journal import live
 
 #: More events than this since the last look: reading the dataset again is as cheap.
 MAX_INCREMENTAL = 2000
@@ -89,7 +90,13 @@ class StateCache:
         """Apply the events after ``st.version`` in place; False when a rebuild is needed."""
         if v < st.version or v - st.version > MAX_INCREMENTAL:
             return False
-        events = an.history(self.ds, since=st.version)
+        # the process's in-memory log (refreshed from disk when another writer appended), not a
+        # read and parse of the whole active log file per version: a busy server's largest cost
+        events = sorted(
+            live(self.ds.root, "clips").events_since(st.version)
+            + live(self.ds.root, "reviews").events_since(st.version),
+            key=lambda e: e.seq,
+        )
         if len(events) > MAX_INCREMENTAL or any(e.kind != "set" for e in events):
             return False
         if any(e.clip_id not in st.by_id for e in events):
