@@ -120,6 +120,15 @@ def _verb_match(pairs: list[tuple[dict, dict, float]]) -> float | None:
     return sum(x == y for x, y in both) / len(both) if both else None
 
 
+def lane_labels(lanes: dict[str, list[dict[str, Any]]], frames: int, label: str = "command") -> dict[str, list]:
+    """Each track's frame-wise labels over ``frames`` frames (``label``: command or action),
+    what the segment metrics compare (:func:`.segmetrics.segment_scores`)."""
+    return {
+        t: frame_labels(((c["start_frame"], c["end_frame"], c.get(label)) for c in cs), frames)
+        for t, cs in lanes.items()
+    }
+
+
 def track_agreement(
     dataset: Dataset | str | os.PathLike, *, min_iou: float = 0.5, label: str = "command", version: Any = None
 ) -> TrackReport:
@@ -141,9 +150,7 @@ def track_agreement(
             continue
         rep.videos[vid] = {"tracks": names, "adjudicated": ADJUDICATED in per}
         n = max([frames.get(vid, 0)] + [c["end_frame"] for cs in per.values() for c in cs])
-        lab = {
-            t: frame_labels(((c["start_frame"], c["end_frame"], c.get(label)) for c in cs), n) for t, cs in per.items()
-        }
+        lab = lane_labels(per, n, label)
         for a, b in combinations(names, 2):
             pairs = [(per[a][i], per[b][j], iou) for i, j, iou in match_clips(per[a], per[b], min_iou)]
             seg = segment_scores(lab[a], lab[b])
@@ -310,4 +317,5 @@ __all__ = [
     "adjudicate",
     "consensus_summary",
     "annotator_figures",
+    "lane_labels",
 ]

@@ -85,15 +85,6 @@ def track_mask(clips: pa.Table, rule: TrackRule) -> pa.Array:
     return pc.is_in(col, value_set=pa.array(sorted(rule.left_out), pa.string()))
 
 
-def tracks_of(clips: pa.Table, video_id: str) -> dict[str, list[dict]]:
-    """``track -> its clips`` (ordered by start) of one video; the video's own clips under ``""``."""
-    rows = clips.filter(pc.equal(clips.column("video_id"), video_id)).to_pylist()
-    out: dict[str, list[dict]] = {}
-    for r in sorted(rows, key=lambda r: (r["start_frame"], r["end_frame"], r["clip_id"])):
-        out.setdefault(r.get("track") or "", []).append(r)
-    return out
-
-
 def tracks_note(videos: int) -> str:
     """The one line a stage prints for the videos it left out ('' for none).
 
@@ -116,6 +107,5 @@ __all__ = [
     "track_rule",
     "rule_of_rows",
     "track_mask",
-    "tracks_of",
     "tracks_note",
 ]

@@ -20,9 +20,8 @@ from typing import Any, Callable
 
 from starlette.routing import Route
 
-from ..annotate.consensus import adjudicate
+from ..annotate.consensus import adjudicate, lane_labels
 from ..annotate.segmetrics import segment_scores
-from ..annotations.segments import frame_labels
 from ..errors import ConfigError
 from .service import ReviewService
 
@@ -55,9 +54,7 @@ def video_tracks(svc: ReviewService, video_id: str) -> dict[str, Any]:
         c = {k: r.get(k) for k in FIELDS}
         (tracks.setdefault(r["track"], []) if r.get("track") is not None else own).append(c)
     n = max([svc._video_frames(video_id) or 0] + [r["end_frame"] for r in rows])
-    labels = {
-        t: frame_labels(((c["start_frame"], c["end_frame"], c["command"]) for c in cs), n) for t, cs in tracks.items()
-    }
+    labels = lane_labels(tracks, n)
     pairs = []
     for a, b in combinations(sorted(tracks), 2):
         pairs.append({"a": a, "b": b, **segment_scores(labels[a], labels[b]).to_json()})

@@ -31,7 +31,7 @@ import pyarrow.parquet as pq
 from ..gaps import unannotated_queue, video_lengths
 from ..ids import parse_video_id, split_clip_id
 from ..annotate.segmetrics import segment_scores
-from ..annotations.segments import frame_labels
+from ..annotate.consensus import lane_labels
 from ..propose.disagree import comparison_path, compared_runs, disagreement_key
 from .previews import video_rows
 from .queues import FACETS, QueueSpec, facet_counts, matches
@@ -142,7 +142,7 @@ def waiting_videos(rows: Sequence[Mapping[str, Any]], lengths: Mapping[str, int 
         if len(names) < 2 or newest[vid][0] > newest[vid][1]:
             continue
         n = max([lengths.get(vid) or 0] + [r["end_frame"] for cs in lanes.values() for r in cs])
-        lab = {t: frame_labels(((r["start_frame"], r["end_frame"], r["command"]) for r in lanes[t]), n) for t in names}
+        lab = lane_labels({t: lanes[t] for t in names}, n)
         low = min(segment_scores(lab[a], lab[b]).f1(0.5) or 0.0 for a, b in combinations(names, 2))
         out.append((vid, low))
     return sorted(out, key=lambda x: (x[1], x[0]))

@@ -20,6 +20,29 @@ from .errors import TeamError
 from .tracks import assign_overlap
 
 
+def _read_queue(ds: Dataset, spec: str | None, by: str | None = None) -> tuple[dict[str, Any], Any, set[str]]:
+    """Queue ``spec`` as the review service gives it (``{"ids": []}`` for none), every clip's
+    state, and the video ids the dataset knows (its clips' and videos.parquet's)."""
+    svc = ReviewService(ds, actor=by)
+    try:
+        q = svc.queue(spec) if spec is not None else {"ids": []}
+        st = svc.full_state()
+    finally:
+        svc.close()
+    known = set(st.by_video)
+    if ds.has("videos"):
+        known |= set(ds.read("videos").column("video_id").to_pylist())
+    return q, st, known
+
+
+def _refuse_unknown(ds: Dataset, videos: list[str], known: set[str]) -> None:
+    unknown = [v for v in videos if v not in known]
+    if unknown:
+        raise TeamError(
+            f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else "")
+        )
+
+
 def assign_queue(
     dataset: Dataset | str | os.PathLike,
     db: TeamDB,
@@ -36,23 +59,11 @@ def assign_queue(
     refused before anything is written.
     """
     ds = Dataset.coerce(dataset)
-    svc = ReviewService(ds, actor=by)
-    videos = list(videos or [])
-    try:
-        q = svc.queue(spec) if spec is not None else {"ids": []}
-        gaps = q.get("gaps") or {}
-        ids = [i for i in q["ids"] if i not in gaps]
-        videos += [gaps[i]["video_id"] for i in q["ids"] if i in gaps]
-        known = set(svc.state().by_video)
-        if ds.has("videos"):
-            known |= set(ds.read("videos").column("video_id").to_pylist())
-    finally:
-        svc.close()
-    unknown = [v for v in videos if v not in known]
-    if unknown:
-        raise TeamError(
-            f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else "")
-        )
+    q, _, known = _read_queue(ds, spec, by)
+    gaps = q.get("gaps") or {}
+    ids = [i for i in q["ids"] if i not in gaps]
+    videos = list(videos or []) + [gaps[i]["video_id"] for i in q["ids"] if i in gaps]
+    _refuse_unknown(ds, videos, known)
     assign(db, name, clips=ids, videos=videos, by=an.resolve_actor(by))
     return {"clips": len(ids), "videos": len(set(videos))}
 
@@ -60,22 +71,10 @@ def assign_queue(
 def queue_videos(ds: Dataset, spec: str | None, videos: list[str]) -> list[str]:
     """The videos of queue ``spec`` (its clips' and its gaps' videos, in queue order) and ``videos``;
     an unknown video is refused."""
-    svc = ReviewService(ds)
-    try:
-        q = svc.queue(spec) if spec is not None else {"ids": []}
-        gaps = q.get("gaps") or {}
-        st = svc.full_state()
-        out = [gaps[i]["video_id"] if i in gaps else st.by_id[i]["video_id"] for i in q["ids"]]
-        known = set(st.by_video)
-        if ds.has("videos"):
-            known |= set(ds.read("videos").column("video_id").to_pylist())
-    finally:
-        svc.close()
-    unknown = [v for v in videos if v not in known]
-    if unknown:
-        raise TeamError(
-            f"{ds.root}: no video {unknown[0]!r}" + (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else "")
-        )
+    q, st, known = _read_queue(ds, spec)
+    gaps = q.get("gaps") or {}
+    out = [gaps[i]["video_id"] if i in gaps else st.by_id[i]["video_id"] for i in q["ids"]]
+    _refuse_unknown(ds, videos, known)
     return list(dict.fromkeys(out + list(videos)))
 
 

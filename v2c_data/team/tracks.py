@@ -143,10 +143,4 @@ def submit(db: TeamDB, user_id: int, video_id: str) -> bool:
     return done
 
 
-def all_submitted(db: TeamDB, video_id: str) -> bool:
-    """Whether every holder of the video's tracks has submitted (False for a video with none)."""
-    h = holders(db, video_id)
-    return bool(h) and all(at is not None for at in h.values())
-
-
-__all__ = ["assign_overlap", "holders", "user_tracks", "tracked_videos", "submit", "all_submitted"]
+__all__ = ["assign_overlap", "holders", "user_tracks", "tracked_videos", "submit"]
