@@ -18,7 +18,8 @@ from .dataset import Dataset
 from .annotate import current_version, review_progress, tags
 from .gaps import unannotated_summary
 from .team.progress import team_progress
-from .annotate.consensus import consensus_summary
+from .annotate.consensus import consensus_summary, track_agreement
+from .annotations.tracks import tracked
 
 
 @dataclass(frozen=True)
@@ -87,10 +88,11 @@ def dataset_info(dataset: Dataset | str | os.PathLike) -> DatasetInfo:
 def _annotation_info(ds: Dataset) -> dict[str, Any]:
     """Version, tags and review progress from the annotation log (:mod:`v2c_data.annotate`)."""
     p = review_progress(ds)
+    rep = track_agreement(ds) if tracked(ds.read("clips").select(["track"])) else None  # once, for both
     return {
         "version": current_version(ds),
         "tags": sorted(tags(ds)),
-        "team": team_progress(ds),
-        "consensus": consensus_summary(ds),  # several annotators per video: agreement, adjudication
+        "team": team_progress(ds, rep),
+        "consensus": consensus_summary(ds, rep),  # several annotators per video: agreement, adjudication
         "review": {k: p[k] for k in ("unreviewed", "accepted", "rejected", "fixed", "proposed", "reviewed_share")},
     }

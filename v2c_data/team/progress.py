@@ -31,7 +31,7 @@ from datetime import datetime
 from typing import Any
 
 from .. import annotate as an
-from ..annotate.consensus import annotator_figures, track_agreement
+from ..annotate.consensus import TrackReport, annotator_figures, track_agreement
 from ..dataset import Dataset
 from .assignments import assigned_clips
 from .db import TeamDB
@@ -48,8 +48,12 @@ def _median_gap(batches: list[tuple[float, str]]) -> float | None:
     return round(statistics.median(gaps), 2) if gaps else None
 
 
-def team_progress(dataset: Dataset | str | os.PathLike) -> dict[str, dict[str, Any]]:
-    """``user name -> counts`` (see the module docs); empty when the dataset has no team database."""
+def team_progress(
+    dataset: Dataset | str | os.PathLike, agreement: TrackReport | None = None
+) -> dict[str, dict[str, Any]]:
+    """``user name -> counts`` (see the module docs); empty when the dataset has no team database.
+    ``agreement``: the dataset's :func:`~v2c_data.annotate.consensus.track_agreement`, when the
+    caller has it (``info`` does), so it is computed once."""
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     db = TeamDB(ds.root)
     if not db.exists():
@@ -85,7 +89,7 @@ def team_progress(dataset: Dataset | str | os.PathLike) -> dict[str, dict[str, A
         }
     if clips and ds.read("clips").column("track").null_count < len(clips):
         # several annotators per video: each one's agreement with the others and with the result
-        figures = annotator_figures(track_agreement(ds))
+        figures = annotator_figures(agreement or track_agreement(ds))
         for name, row in out.items():
             f = figures.get(name, {})
             row.update(tracks=f.get("tracks", 0), **{k: f.get(k) for k in AGREEMENT_COLUMNS})
