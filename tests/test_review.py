@@ -282,6 +282,7 @@ def test_validate_flags_are_checked_one_at_a_time(tmp_path):
     ds = tmp_path / "ds"
     cache = FlagCache(Dataset.open(ds))
     cache.REST = 0.0  # no rest between checks here (test_background_checks_rest_between_runs has it)
+    cache.MIN_GAP = 0.0
     cache.get(an.current_version(ds), wait=True)
     peak = 0
     for i in range(12):
@@ -369,6 +370,7 @@ def test_background_checks_look_again_only_at_the_videos_edits_touched(tmp_path)
     markup("v0_3")
     cache = FlagCache(ds)
     cache.REST = 0.0
+    cache.MIN_GAP = 0.0
     first = cache.get(an.current_version(ds), wait=True)[1]
     assert cache.full_checks == 1 and set(first) == {"v0_3"}
     markup("v4_7")  # another video

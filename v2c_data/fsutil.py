@@ -57,6 +57,9 @@ def _close_locks_in_child() -> None:
             os.close(fd)
     _HELD_LOCKS.clear()
     _HELD_PATHS.clear()
+    global _THREAD_LOCKS_GUARD
+    _THREAD_LOCKS_GUARD = threading.Lock()  # the parent's threads' locks are not the child's
+    _THREAD_LOCKS.clear()
 
 
 os.register_at_fork(after_in_child=_close_locks_in_child)
@@ -146,12 +149,29 @@ def _acquire(fd: int, directory: str | os.PathLike, wait: bool, deadline: float)
             if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
                 raise
         if time.monotonic() >= deadline:
-            held = f" (waited {lock_wait_seconds():g} s)" if wait else ""
-            raise DatasetError(
-                f"{directory}: another v2c-data command is writing this dataset{held}; wait for it to finish"
-            ) from None
+            raise _busy(directory, wait) from None
         time.sleep(pause)
         pause = min(pause * 2, 0.02)
+
+
+#: one in-process lock per dataset directory, taken before ``flock``: the threads of one
+#: process (a server's requests) queue on it and the next one runs the moment the commit
+#: before it ends, instead of each polling ``flock`` with growing sleeps
+_THREAD_LOCKS: dict[str, threading.Lock] = {}
+_THREAD_LOCKS_GUARD = threading.Lock()
+
+
+def _thread_lock(real: str) -> threading.Lock:
+    with _THREAD_LOCKS_GUARD:
+        lk = _THREAD_LOCKS.get(real)
+        if lk is None:
+            lk = _THREAD_LOCKS[real] = threading.Lock()
+        return lk
+
+
+def _busy(directory: str | os.PathLike, wait: bool) -> DatasetError:
+    held = f" (waited {lock_wait_seconds():g} s)" if wait else ""
+    return DatasetError(f"{directory}: another v2c-data command is writing this dataset{held}; wait for it to finish")
 
 
 @contextlib.contextmanager
@@ -161,11 +181,21 @@ def dataset_lock(directory: str | os.PathLike, wait: bool = False) -> Iterator[N
     Uses ``flock`` on ``.v2c.lock``: the kernel releases it when the holder dies, so a
     killed process never leaves the dataset locked. Without ``wait`` a second writer
     stops at once with a clear message; with it, it waits up to :func:`lock_wait_seconds`.
+    The threads of one process queue on an in-process lock first (woken at once when the
+    holder is done); ``flock`` then orders the process among the others.
     """
-    path = Path(directory) / ".v2c.lock"
-    key = _held_key(directory)
+    real = os.path.realpath(directory)
+    key = f"{real}:{threading.get_ident()}"
     deadline = time.monotonic() + (lock_wait_seconds() if wait else 0.0)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    mine = _thread_lock(real)
+    got = mine.acquire(timeout=max(0.0, deadline - time.monotonic())) if wait else mine.acquire(blocking=False)
+    if not got:
+        raise _busy(directory, wait)
+    try:
+        fd = os.open(os.path.join(real, ".v2c.lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    except BaseException:
+        mine.release()
+        raise
     try:
         _acquire(fd, directory, wait, deadline)
         os.ftruncate(fd, 0)
@@ -179,3 +209,4 @@ def dataset_lock(directory: str | os.PathLike, wait: bool = False) -> Iterator[N
         with contextlib.suppress(OSError):
             fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
+        mine.release()

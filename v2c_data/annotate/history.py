@@ -6,6 +6,7 @@ import os
 
 from ..dataset import Dataset
 from ..journal import Event, read_events, resolve_version
+from ..journal.live import events_after
 
 
 def history(
@@ -22,7 +23,10 @@ def history(
     """
     ds = Dataset.coerce(ds)
     after = resolve_version(ds.root, since) if since is not None else 0
-    events = read_events(ds.root, after=after, clip_id=clip_id)
+    # a process that follows the dataset (a server) has the recent events in memory already
+    events = events_after(ds.root, after, clip_id)
+    if events is None:
+        events = read_events(ds.root, after=after, clip_id=clip_id)
     if batch is not None:
         events = [e for e in events if e.batch_id == batch]
     return events

@@ -10,6 +10,7 @@ dataset directory and manifest per process (:func:`live`).
 
 from __future__ import annotations
 
+import bisect
 import json
 import os
 import threading
@@ -33,19 +34,20 @@ RELOAD_EVENTS = 50_000
 INDEX_AFTER = 8
 
 
-def _stat(p: Path) -> tuple | None:
+def _stat(p: str | Path) -> tuple | None:
     try:
-        st = p.stat()
+        st = os.stat(p)
     except FileNotFoundError:
         return None
     return (st.st_mtime_ns, st.st_size, st.st_ino)
 
 
 def _segment_names(root: Path) -> tuple[str, ...]:
-    d = log_dir(root)
-    if not d.is_dir():
+    try:
+        names = os.listdir(os.path.join(root, "log"))
+    except (FileNotFoundError, NotADirectoryError):
         return ()
-    return tuple(sorted(n for n in os.listdir(d) if n.startswith("seg-")))
+    return tuple(sorted(n for n in names if n.startswith("seg-")))
 
 
 class Live:
@@ -60,20 +62,22 @@ class Live:
         self.version = 0  # the log version the table is at
         self.start_version = 0  # events after this one are kept in ``by_clip``
         self.by_clip: dict[str, list[Event]] = {}
+        #: the same events in log order, and their versions (for :meth:`events_since` of all clips)
+        self._ordered: list[Event] = []
+        self._versions: list[int] = []
         #: every clip id deleted in the log (``clips``): with the current ids, the ids ever used
         self.retired: set[str] = set()
         self.changed_at = 0  # the last version that changed this manifest (as far as this view knows)
         self._pos: dict[str, int] | None = None
         self._lookups = 0
         self._active: tuple[int | None, int] = (None, 0)  # (inode, bytes read) of active.jsonl
+        # the files :meth:`_signature` looks at, as strings: a server asks many times a request
+        self._snap_path = str(snapshot_path(self.root, self.name))
+        self._active_path = str(log_dir(self.root) / ACTIVE)
 
     # -- following the files ------------------------------------------------------------
     def _signature(self) -> tuple:
-        return (
-            _stat(snapshot_path(self.root, self.name)),
-            _segment_names(self.root),
-            _stat(log_dir(self.root) / ACTIVE),
-        )
+        return (_stat(self._snap_path), _segment_names(self.root), _stat(self._active_path))
 
     def refresh(self) -> "Live":
         """Catch up with the files (cheap when nothing changed: three ``stat`` calls)."""
@@ -94,6 +98,7 @@ class Live:
         table, snap = read_snapshot(self.root, self.name)
         self._table, self.version, self.start_version, self.changed_at = table, snap, snap, snap
         self.by_clip, self._pos, self._active = {}, None, (None, 0)
+        self._ordered, self._versions = [], []
         self.retired = self._retired_at(snap)
         head = read_head(self.root).version
         self._apply(self._new_events(head))
@@ -185,12 +190,19 @@ class Live:
                     self._pos[cid] = i
         for e in mine:
             self.by_clip.setdefault(e.clip_id, []).append(e)
+            self._ordered.append(e)
+            self._versions.append(e.version)
             if e.kind == "delete" and self.name == "clips":
                 self.retired.add(e.clip_id)
 
     def committed(self, events: list[Event], version: int) -> None:
-        """This process appended ``events`` as ``version`` (holding the lock): apply them."""
+        """This process appended ``events`` as ``version`` (holding the lock): apply them.
+
+        Another thread of this process may have read them from the log already (a reader
+        refreshing between the append and this call): they are not applied twice."""
         with self.lock:
+            if version <= self.version:
+                return
             self._apply(events)
             self.version = version
 
@@ -249,9 +261,7 @@ class Live:
             if clip_id is not None:
                 mine = [e for e in self.by_clip.get(clip_id, ()) if e.version > base_version]
             else:
-                mine = sorted(
-                    (e for evs in self.by_clip.values() for e in evs if e.version > base_version), key=lambda e: e.seq
-                )
+                mine = self._ordered[bisect.bisect_right(self._versions, base_version) :]
             if base_version >= self.start_version:
                 return mine
             review = self.name == "reviews"
@@ -263,9 +273,24 @@ class Live:
             return older + mine
 
 
+_RESOLVED: dict[str, str] = {}
+
+
+def _resolved(root: Path | str) -> str:
+    """``root`` resolved, remembered for absolute paths (a server resolves its dataset's
+    path many times a request; a relative path depends on the working directory)."""
+    s = os.fspath(root)
+    got = _RESOLVED.get(s)
+    if got is None:
+        got = str(Path(s).resolve())
+        if os.path.isabs(s):
+            _RESOLVED[s] = got
+    return got
+
+
 def live(root: Path, name: str = "clips") -> Live:
     """The process's :class:`Live` for ``root``/``name``, refreshed from disk."""
-    key = (str(Path(root).resolve()), name)
+    key = (_resolved(root), name)
     with _GUARD:
         lv = _LIVE.get(key)
         if lv is None:
@@ -273,8 +298,30 @@ def live(root: Path, name: str = "clips") -> Live:
     return lv.refresh()
 
 
+def loaded(root: Path, name: str = "clips") -> Live | None:
+    """The process's :class:`Live` for ``root``/``name`` when one was made already (refreshed),
+    else None: for answers that the events in memory make cheaper, and that a short-lived
+    process should read from the log instead of loading the whole table for."""
+    with _GUARD:
+        lv = _LIVE.get((_resolved(root), name))
+    return lv.refresh() if lv is not None else None
+
+
+def events_after(root: Path, version: int, clip_id: str | None = None) -> list[Event] | None:
+    """Every event after ``version`` (of one clip, or all), in log order, from this process's
+    views of ``clips`` and ``reviews`` (what :func:`~v2c_data.journal.read_events` reads from
+    the log, without parsing it); None when this process holds no such views, or they were
+    loaded after ``version`` (the log has the older events)."""
+    clips, reviews = loaded(root, "clips"), loaded(root, "reviews")
+    if clips is None or reviews is None or version < max(clips.start_version, reviews.start_version):
+        return None
+    out = clips.events_since(version, clip_id) + reviews.events_since(version, clip_id)
+    out.sort(key=lambda e: e.seq)
+    return out
+
+
 def forget(root: Path | None = None) -> None:
     """Drop the in-memory views (of ``root``, or all): the next use reads the files again."""
     with _GUARD:
-        for key in [k for k in _LIVE if root is None or k[0] == str(Path(root).resolve())]:
+        for key in [k for k in _LIVE if root is None or k[0] == _resolved(root)]:
             del _LIVE[key]

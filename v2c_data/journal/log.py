@@ -105,21 +105,22 @@ _HEADS: dict[str, tuple[tuple[int, int, int], Head]] = {}
 
 def read_head(root: Path) -> Head:
     """Version and last sequence number of the log (0, 0 for an empty log)."""
-    active = log_dir(root) / ACTIVE
+    path = os.path.join(root, "log", ACTIVE)
     try:
-        st = active.stat()
+        st = os.stat(path)
     except FileNotFoundError:
         st = None
     if st is not None:
         key = (st.st_ino, st.st_size, st.st_mtime_ns)
-        hit = _HEADS.get(str(active))
+        hit = _HEADS.get(path)
         if hit is not None and hit[0] == key:
             return hit[1]
+        active = Path(path)
         line = _last_line(active)
         if line:
             b = _batch_line(active, line)
             head = Head(int(b["version"]), int(b["first_seq"]) + int(b["n"]) - 1)
-            _HEADS[str(active)] = (key, head)
+            _HEADS[path] = (key, head)
             return head
     segs = _segments(root)
     if not segs:

@@ -96,7 +96,6 @@ class ReviewService:
         self._flags = FlagCache(self.ds)
         self._uncertain: tuple[int, frozenset[str]] | None = None
         self._waiting: tuple[int, list[tuple[str, float]]] | None = None
-        self._tracks: tuple[int, dict[str, set[str]]] | None = None
         self._uncertain_commands: tuple[tuple[int, int] | None, frozenset[str]] | None = None
         self._tagger: Tagger | None = None
         self._tagger_error: str | None = None
@@ -151,14 +150,7 @@ class ReviewService:
 
     def tracks_now(self) -> dict[str, set[str]]:
         """``video -> names of its tracks`` (every clip, once per version)."""
-        st = self.full_state()
-        if self._tracks is None or self._tracks[0] != st.version:
-            out: dict[str, set[str]] = {}
-            for r in st.rows:
-                if r.get("track") is not None:
-                    out.setdefault(r["video_id"], set()).add(r["track"])
-            self._tracks = (st.version, out)
-        return self._tracks[1]
+        return self.full_state().tracks
 
     def gap_skip(self) -> frozenset[str]:
         """Videos whose gaps the ``unannotated`` queue leaves out: those with tracks."""
@@ -224,7 +216,7 @@ class ReviewService:
         """Videos whose tracks wait for adjudication, lowest agreement first (once per version)."""
         st = self.full_state()
         if self._waiting is None or self._waiting[0] != st.version:
-            tracked = any(r.get("track") is not None for r in st.rows)
+            tracked = bool(st.tracks)
             lengths = {v: self._video_frames(v) for v in st.by_video} if tracked else {}
             self._waiting = (st.version, worklists.waiting_videos(st.rows, lengths) if tracked else [])
         return self._waiting[1]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from .. import annotate as an
@@ -47,6 +47,18 @@ class State:
     by_id: dict[str, dict[str, Any]]
     by_video: dict[str, list[dict[str, Any]]]
     reviews: dict[str, dict[str, Any]]
+    #: ``video -> names of its tracks`` (several annotators, :mod:`v2c_data.annotations.tracks`);
+    #: empty while no clip has a track. Kept by :class:`StateCache` so that no request scans
+    #: every row for it per version
+    tracks: dict[str, set[str]] = field(default_factory=dict)
+
+
+def _tracks(rows: list[dict[str, Any]]) -> dict[str, set[str]]:
+    out: dict[str, set[str]] = {}
+    for r in rows:
+        if r.get("track") is not None:
+            out.setdefault(r["video_id"], set()).add(r["track"])
+    return out
 
 
 def _order(lst: list[dict[str, Any]]) -> None:
@@ -84,7 +96,7 @@ class StateCache:
             by_video.setdefault(r["video_id"], []).append(r)
         for lst in by_video.values():
             _order(lst)
-        return State(v, clips, {r["clip_id"]: r for r in clips}, by_video, reviews)
+        return State(v, clips, {r["clip_id"]: r for r in clips}, by_video, reviews, _tracks(clips))
 
     def _apply_since(self, st: State, v: int) -> bool:
         """Apply the events after ``st.version`` in place; False when a rebuild is needed."""
@@ -97,8 +109,8 @@ class StateCache:
             + live(self.ds.root, "reviews").events_since(st.version),
             key=lambda e: e.seq,
         )
-        if len(events) > MAX_INCREMENTAL or any(e.kind != "set" for e in events):
-            return False
+        if len(events) > MAX_INCREMENTAL or any(e.kind != "set" or e.field == "track" for e in events):
+            return False  # a clip made, deleted or moved to another track: read again
         if any(e.clip_id not in st.by_id for e in events):
             return False
         moved: set[str] = set()
@@ -130,7 +142,7 @@ def track_view(base: State, name: str | None, held: frozenset[str], left_out: fr
         mine = [r for r in lst if id(r) in keep]
         if mine:
             by_video[vid] = mine
-    return State(base.version, rows, {r["clip_id"]: r for r in rows}, by_video, base.reviews)
+    return State(base.version, rows, {r["clip_id"]: r for r in rows}, by_video, base.reviews, base.tracks)
 
 
 class ViewCache:
@@ -154,7 +166,7 @@ class ViewCache:
         with self._lock:
             if self._version != (base.version, overlap):
                 self._version, self._views = (base.version, overlap), {}
-                if any(r.get("track") is not None for r in base.rows):
+                if base.tracks:
                     rows = ((r["clip_id"], r["video_id"], r.get("track")) for r in base.rows)
                     self._left = rule_of_rows(rows, overlap).left_out
                 else:
@@ -174,11 +186,15 @@ class FlagCache:
     one check at a time (a run of commits, e.g. ``segment``'s one per video, does not start a
     check per version; the first request after a check ends starts the next, of the newest).
     A check of 11,000 clips takes ~0.5 s of the one Python thread that also answers the page,
-    so after a check of ``d`` seconds the next waits until ``REST * d`` have passed: under a
-    stream of edits the checks take at most a third of the process, not all of it."""
+    so after a check of ``d`` seconds the next waits until ``REST * d`` have passed (and at least
+    :data:`MIN_GAP` s): under a stream of edits the checks take at most a third of the process,
+    not all of it (on a saturated server, a few percent)."""
 
     #: rest between background checks, in multiples of the last check's duration
     REST = 2.0
+    #: and at least this many seconds between background checks: a flag on the page may lag an
+    #: edit by about this much (under 50 writes a second the checks had taken 15 % of the server)
+    MIN_GAP = 1.0
     #: seconds after which a check is a full one again (clip files on disk are not in the log)
     FULL_EVERY = 60.0
 
@@ -235,7 +251,7 @@ class FlagCache:
             self._finished(version, None)  # the waiters try themselves
             raise
         t1 = time.monotonic()
-        self._next_at = t1 + self.REST * (t1 - t0)
+        self._next_at = t1 + max(self.MIN_GAP, self.REST * (t1 - t0))
         if touched is None:
             self.full_checks += 1
             self._full_at = t1

@@ -32,6 +32,7 @@ def check_request(
     video_of: Callable[[str], str | None],
     next_of: Callable[[str], str | None] = lambda clip: None,
     track_of: Callable[[str], str | None] = lambda clip: None,
+    assigned: Callable[[int, str | None, str | None], bool] | None = None,
 ) -> str | None:
     """None when the session's user may use the route named ``route`` (with path parameters
     ``params``), else the reason for a 403.
@@ -40,6 +41,8 @@ def check_request(
     the next clip of its video (None for the last), which a merge changes too, so an
     annotator's merge needs both clips assigned; ``track_of`` to the clip's track (None: the
     video's own clips): an annotator changes only their own track of a video given to several.
+    ``assigned(user_id, clip_id, video_id)`` answers the assignment (default: the team database,
+    :func:`~v2c_data.team.assignments.is_assigned`; one page view asks it the same many times).
     """
     rule = ROUTES.get(route)
     if rule is None:
@@ -47,6 +50,8 @@ def check_request(
     perm = rule.permission
     if perm == PUBLIC:
         return None
+    if assigned is None:
+        assigned = lambda uid, clip, vid: is_assigned(db, uid, clip_id=clip, video_id=vid)  # noqa: E731
     role = session.user.role
     if not allowed(role, perm):
         return refusal(role, perm)
@@ -56,11 +61,11 @@ def check_request(
         return blind
     if (clip is not None or video is not None) and needs_assignment(role, perm):
         vid = video if video is not None else video_of(clip or "")
-        if not is_assigned(db, session.user.id, clip_id=clip, video_id=vid):
+        if not assigned(session.user.id, clip, vid):
             what = f"clip {clip}" if clip is not None else f"video {video}"
             return f"{what} is not assigned to {session.user.name}; ask an admin to assign it"
         nxt = next_of(clip) if perm == "merge" and clip is not None else None
-        if nxt is not None and not is_assigned(db, session.user.id, clip_id=nxt, video_id=video_of(nxt)):
+        if nxt is not None and not assigned(session.user.id, nxt, video_of(nxt)):
             return (
                 f"clip {nxt}, which a merge of {clip} with the next clip changes too, is not assigned to "
                 f"{session.user.name}; ask an admin to assign it"

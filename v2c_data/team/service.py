@@ -26,6 +26,7 @@ and CSRF token, lets people undo only their own batches (admins anyone's), marks
 
 from __future__ import annotations
 
+import functools
 import os
 from contextlib import contextmanager
 from typing import Any, Iterator
@@ -37,7 +38,7 @@ from ..review.permissions import PAGE_WRITES, ROUTES
 from ..review.principal import Principal, acting, current_principal
 from ..review.state import State
 from ..review.service import ReviewService
-from .assignments import assigned_clips
+from .assignments import assigned_clips, is_assigned
 from .db import TeamDB
 from .errors import AccessDenied
 from .policy import check_request
@@ -179,12 +180,18 @@ class TeamService(ReviewService):
         :func:`~v2c_data.team.policy.check_request`, the check every request passes."""
         s = current()
         out = {}
+        # one state and one answer per question for all the page's routes (they ask the same)
+        st = self.full_state()
+        video_of = functools.cache(lambda c: (st.by_id.get(c) or {}).get("video_id"))
+        track_of = functools.cache(lambda c: (st.by_id.get(c) or {}).get("track"))
+        next_of = functools.cache(self.next_of)
+        assigned = functools.cache(lambda uid, c, v: is_assigned(self.db, uid, clip_id=c, video_id=v))
         for name in PAGE_WRITES:
             rule = ROUTES[name]
             if rule.scope == "clip" and clip_id is None:
                 continue
             params = {"clip_id": clip_id} if rule.scope == "clip" else {"video_id": video_id}
-            why = check_request(self.db, s, name, params, self.video_of, self.next_of, self.track_of)
+            why = check_request(self.db, s, name, params, video_of, next_of, track_of, assigned)
             if why is not None:
                 out[rule.permission] = why
         return out
