@@ -194,7 +194,7 @@ class User(threading.Thread):
                                                       headers={"x-csrf-token": self.csrf}))
             if r is not None and r.status_code == 200:
                 self.log["acks"].append((time.monotonic(), kind, cid, r.json()["clip"]["command"] if kind == "edit"
-                                         else value, r.json()["batch_id"]))
+                                         else value, r.json()["batch_id"], r.json()["version"]))
             elif r is not None:
                 self.log["refused"].append((kind, r.status_code, r.text[:200]))
 
@@ -226,16 +226,26 @@ def verify(ds: Path, acks: list) -> tuple[int, int]:
     per_batch: dict[str, set[int]] = {}
     for e in events:
         per_batch.setdefault(e.batch_id, set()).add(e.seq)
-    lost = sum(1 for a in acks if a[4] not in per_batch)
+    missing = [a for a in acks if a[4] not in per_batch]
+    for a in missing[:5]:
+        print(f"LOST: acknowledged {a[1]} of {a[2]} ({a[3]!r}), batch {a[4]}: not in the log", flush=True)
+    lost = len(missing)
     batches = [a[4] for a in acks]
     dup = len(batches) - len(set(batches))
     clips = {r["clip_id"]: r for r in Dataset.open(ds).read("clips").to_pylist()}
     reviews = {r["clip_id"]: r for r in an.read_reviews(ds).to_pylist()}
     last: dict[tuple[str, str], str] = {}
-    for _, kind, cid, value, _ in sorted(acks):
+    seen_at: dict[tuple[str, str], tuple[str, int]] = {}
+    version_of = {e.batch_id: e.version for e in events}
+    for _, kind, cid, value, batch, answered in sorted(acks):
         last[(kind, cid)] = value
+        seen_at[(kind, cid)] = (batch, answered)
     for (kind, cid), value in last.items():
         now = clips[cid]["command"] if kind == "edit" else (reviews.get(cid) or {}).get("status")
+        if now != value:
+            batch, answered = seen_at[(kind, cid)]
+            print(f"LOST: the last acknowledged {kind} of {cid} set {value!r}; the files say {now!r} (batch "
+                  f"{batch} of version {version_of.get(batch)}, answered with the view of version {answered})", flush=True)
         lost += now != value
     return lost, dup
 
@@ -384,6 +394,8 @@ def main() -> None:
     a = ap.parse_args()
     print_machine()
     with tempfile.TemporaryDirectory() as tmp:
+        if os.environ.get("BENCH_KEEP"):
+            tmp = tempfile.mkdtemp(); print("KEEP", tmp)
         ds, ids = build(Path(tmp), a.clips)
         if a.tagged:
             from v2c_data.actions.tag import tag_actions
@@ -399,7 +411,7 @@ def main() -> None:
                                       think=a.think)
         lost, dup = verify(ds, log["acks"])
         cut = sum(bool(r.get("clip_path")) for r in Dataset.open(ds).read("clips").to_pylist())
-    delays = [(arrivals[b] - t) * 1000 for t, kind, _, _, b in log["acks"] if b in arrivals]
+    delays = [(arrivals[b] - t) * 1000 for t, kind, _, _, b, _ in log["acks"] if b in arrivals]
     n_req = sum(len(v) for v in log["lat"].values())
     paced = f"think time mean {a.think:g} s" if a.think else "no think time (saturation)"
     print(f"{a.users} users ({paced}), {a.clips} clips, {elapsed:.1f} s, {n_req} requests, {len(log['errors'])} "

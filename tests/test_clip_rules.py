@@ -181,3 +181,30 @@ def test_a_person_review_accepts_rejects_or_comments_never_proposes(tmp_path):
     assert (row["status"], row["comment"]) == ("rejected", "start is at 241")
     export_dataset(ds, "csv", tmp_path / "out")
     assert cid in (tmp_path / "out" / "clips.csv").read_text()
+
+
+def test_an_undo_that_would_break_a_clip_rule_is_refused_and_changes_nothing():
+    """Found by the replay property test: the end of a clip moved out, then its start moved past
+    the old end; undoing the first edit would have left the clip with its start after its end.
+    An undo is checked as an edit is; an undo that would overlap a newer clip is refused too."""
+    from v2c_data.examples import example_dataset
+
+    root = example_dataset("v_1\n0 10\nwait\n\n")
+    v = an.current_version(root)
+    widen = an.edit_clip(root, "v_1", end=40, base_version=v, actor="a", reason="end out")
+    an.edit_clip(root, "v_1", start=30, base_version=v + 1, actor="a", reason="start past the old end")
+    before = an.current_version(root)
+    with pytest.raises(EditRefused, match=f"batch {widen.batch_id} is not undone: .*start frame 30 is not before"):
+        an.undo_batch(root, widen.batch_id)  # [30, 10): refused
+    assert an.current_version(root) == before
+    assert validate_dataset(root).count("error") == 0
+
+    root = example_dataset("v_1\n0 10\nwait\n\nv_2\n10 20\nwait\n\n")
+    v = an.current_version(root)
+    gone = an.delete_clip(root, "v_2", base_version=v, actor="a", reason="d")
+    an.add_clip(root, video_id="v", start=12, end=18, command="wait", actor="a", reason="a newer clip")
+    after = an.current_version(root)
+    with pytest.raises(EditRefused, match="overlap"):
+        an.undo_batch(root, gone.batch_id)  # v_2 [10, 20) would overlap the newer [12, 18)
+    assert an.current_version(root) == after
+    assert validate_dataset(root).count("error") == 0

@@ -128,8 +128,12 @@ def test_create_on_a_gap_split_and_merge_take_fresh_ids(tmp_path):
     assert {e.clip_id for e in an.history(ds, f"{V}_9")} == {f"{V}_9"} and len(
         {e.batch_id for e in an.history(ds, f"{V}_9")}
     ) == 1
-    # undoing the delete brings the same clip back, under its own id, with its history
+    # undoing the delete brings the same clip back, under its own id, with its history; not while
+    # the clip made on its frames since is there (an undo keeps the clip rules, as an edit does)
     batch = [e for e in an.history(ds, f"{V}_7") if e.kind == "delete"][0].batch_id
+    with pytest.raises(an.EditRefused, match="overlap"):
+        an.undo_batch(ds, batch, reason="was fine")
+    an.delete_clip(ds, f"{V}_8", base_version=an.current_version(ds), reason="made on the wrong frames")
     an.undo_batch(ds, batch, reason="was fine")
     assert f"{V}_7" in ids(ds) and review_of(ds, f"{V}_7")["status"] == "rejected"
 

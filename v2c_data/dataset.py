@@ -26,6 +26,7 @@ import pyarrow as pa
 from . import __version__
 from .errors import ConfigError, DatasetError
 from .fsutil import atomic_write_bytes, dataset_lock, holds_lock, sha256_file
+from .journal.group import in_committer
 from .journal.log import default_actor
 from .journal.snapshot import write_snapshot
 
@@ -298,6 +299,8 @@ class Dataset:
         :func:`v2c_data.fsutil.lock_wait_seconds`; ``wait=False`` refuses at once instead.
         """
         if holds_lock(self.root):
+            if in_committer():  # the committer holds the lock for a group: each write reads dataset.json
+                self.meta = Dataset.open(self.root).meta
             yield self
             return
         with dataset_lock(self.root, wait=wait):

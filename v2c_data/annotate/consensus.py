@@ -39,6 +39,7 @@ from ..errors import ConfigError
 from ..ids import split_clip_id
 from ..journal import Change, EditResult, live
 from ..records import ADDED_FORMAT
+from ..journal.group import queued
 from .actor import resolve_actor
 from .agree import Agreement, _measure, _video_frames, match_clips
 from .errors import EditRefused, StaleEditError
@@ -203,6 +204,7 @@ def annotator_figures(rep: TrackReport) -> dict[str, dict[str, Any]]:
     return out
 
 
+@queued
 def adjudicate(
     dataset: Dataset | str | os.PathLike,
     video_id: str,

@@ -20,6 +20,7 @@ from ..dataset import Dataset
 from ..ids import split_clip_id
 from ..records import ADDED_FORMAT
 from ..journal import Change, EditResult, Live, live
+from ..journal.group import queued
 from .actor import resolve_actor
 from .conflicts import check_base
 from .consequences import checked_action, range_consequences, retag
@@ -79,6 +80,7 @@ def _apply_command(ds: Dataset, new: dict[str, Any], command: str, action: str |
             new.update(tags)
 
 
+@queued
 def edit_clip(
     ds: Dataset | str | os.PathLike,
     clip_id: str,
@@ -217,6 +219,7 @@ def _neighbour(lv: Live, video_id: str, start: int) -> dict[str, Any] | None:
     return max(before, key=lambda r: (r["start_frame"], r["clip_id"])) if before else None
 
 
+@queued
 def add_clip(
     ds: Dataset | str | os.PathLike,
     *,
@@ -279,6 +282,7 @@ def add_clip(
         )
 
 
+@queued
 def delete_clip(
     ds: Dataset | str | os.PathLike, clip_id: str, *, base_version: int | None, actor: str | None = None, reason: str
 ) -> EditResult:
@@ -297,6 +301,7 @@ def delete_clip(
         )
 
 
+@queued
 def split_clip(
     ds: Dataset | str | os.PathLike,
     clip_id: str,
@@ -344,6 +349,7 @@ def split_clip(
         return ds.commit(changes, command="split-clip", actor=who, reason=why, base_version=base_version)
 
 
+@queued
 def merge_clips(
     ds: Dataset | str | os.PathLike, a: str, b: str, *, base_version: int | None, actor: str | None = None, reason: str
 ) -> EditResult:

@@ -10,12 +10,15 @@ import os
 from typing import Any
 
 from ..dataset import Dataset
-from ..journal import Change, EditResult, live, read_events, resolve_version, state_at, table_changes
+from ..journal import Change, EditResult, Live, live, read_events, resolve_version, state_at, table_changes
+from ..journal.group import queued
 from .actor import resolve_actor
 from .errors import EditRefused, StaleEditError
+from .rules import check_clip
 from .text import checked_text
 
 
+@queued
 def undo_batch(
     ds: Dataset | str | os.PathLike, batch_id: str, *, actor: str | None = None, reason: str = "undo"
 ) -> EditResult:
@@ -62,7 +65,45 @@ def undo_batch(
                         theirs="exists again",
                     )
                 changes.append(Change(e.clip_id, "review" if e.is_review else "revert", None, None, e.old))
+        _check_undone(ds, clips, batch_id, changes)
         return ds.commit(changes, command="revert", actor=who, reason=f"{why} (batch {batch_id})", base_version=head)
+
+
+def _check_undone(ds: Dataset, clips: Live, batch_id: str, changes: list[Change]) -> None:
+    """Refuse an undo whose clips would break the clip rules (an edit does, an undo must too):
+    a start moved since past the end it restores, a restored clip overlapping a newer one."""
+    after: dict[str, dict[str, Any] | None] = {}
+    for c in changes:
+        if c.operation == "review":
+            continue
+        if c.field is None:
+            after[c.clip_id] = dict(c.new) if c.new is not None else None
+        else:
+            row = after.get(c.clip_id) or dict(clips.row(c.clip_id) or {})
+            row[c.field] = c.new
+            after[c.clip_id] = row
+    kept = {cid: r for cid, r in after.items() if r is not None}
+    for cid, row in kept.items():
+        old = clips.row(cid)
+        try:
+            check_clip(
+                clips,
+                ds.root,
+                row,
+                held=[(old["start_frame"], old["end_frame"])] if old else [],
+                ignore=[c for c in after if c != cid],
+            )
+            for other, o in kept.items():  # the clips this undo changes, in their new places
+                if (
+                    other != cid
+                    and o["video_id"] == row["video_id"]
+                    and o.get("track") == row.get("track")
+                    and o["start_frame"] < row["end_frame"]
+                    and row["start_frame"] < o["end_frame"]
+                ):
+                    raise EditRefused(f"clip {cid} would overlap clip {other}, also restored", cid)
+        except EditRefused as e:
+            raise EditRefused(f"batch {batch_id} is not undone: {e}", cid) from None
 
 
 def revert(

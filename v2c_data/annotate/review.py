@@ -22,6 +22,7 @@ import pyarrow.compute as pc
 from ..actions.tag import REVIEW_FILE
 from ..dataset import Dataset
 from ..journal import REVIEW_OPERATION, Change, EditResult, live
+from ..journal.group import queued
 from .actor import resolve_actor
 from .conflicts import check_base
 from .errors import EditRefused
@@ -55,6 +56,7 @@ def review_changes_for_edit(ds: Dataset, clip_id: str, actor: str, *, always: bo
     return _review_change(clip_id, old, "fixed", actor, (old or {}).get("comment"))
 
 
+@queued
 def set_review(
     ds: Dataset | str | os.PathLike,
     clip_id: str,

@@ -11,11 +11,12 @@ dataset directory and manifest per process (:func:`live`).
 from __future__ import annotations
 
 import bisect
+import contextlib
 import json
 import os
 import threading
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -255,6 +256,13 @@ class Live:
             top = max(ks, default=0)
             return [f"{video_id}_{top + 1 + i}" for i in range(n)]
 
+    def since(self, base_version: int) -> tuple[list[Event], int]:
+        """This manifest's events after ``base_version`` and the version they reach, read together
+        (a commit applied meanwhile is in both or in neither): a follower that labels what it
+        applied with this version never skips a batch."""
+        with self.lock:
+            return self.events_since(base_version), self.version
+
     def events_since(self, base_version: int, clip_id: str | None = None) -> list[Event]:
         """This manifest's events after ``base_version`` (of one clip, or all), in log order."""
         with self.lock:
@@ -288,6 +296,9 @@ def _resolved(root: Path | str) -> str:
     return got
 
 
+_TRUSTED = threading.local()  # .roots: the datasets whose views this thread need not refresh
+
+
 def live(root: Path, name: str = "clips") -> Live:
     """The process's :class:`Live` for ``root``/``name``, refreshed from disk."""
     key = (_resolved(root), name)
@@ -295,7 +306,29 @@ def live(root: Path, name: str = "clips") -> Live:
         lv = _LIVE.get(key)
         if lv is None:
             lv = _LIVE[key] = Live(Path(root), name)
+    if key[0] in getattr(_TRUSTED, "roots", ()):
+        return lv  # current: this thread is the only writer, and its commits update the view
     return lv.refresh()
+
+
+@contextlib.contextmanager
+def sole_writer(root: Path) -> Iterator[None]:
+    """While this thread holds the dataset lock for a run of its own commits (a group commit,
+    :mod:`.group`), its views of ``root`` are refreshed once, then trusted: no other writer can
+    append meanwhile, and each commit of this thread applies itself to them. A write of the
+    group then costs no ``stat`` of the log's files per view it reads (each one a wait for the
+    interpreter lock on a busy server)."""
+    key = _resolved(root)
+    for name in ("clips", "reviews"):
+        live(root, name)
+    roots = getattr(_TRUSTED, "roots", None)
+    if roots is None:
+        roots = _TRUSTED.roots = set()
+    roots.add(key)
+    try:
+        yield
+    finally:
+        roots.discard(key)
 
 
 def loaded(root: Path, name: str = "clips") -> Live | None:

@@ -16,14 +16,16 @@ it and the next writer cuts it off. Events are never rewritten; sealing only ren
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import getpass
 import json
 import os
+import threading
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -238,6 +240,7 @@ def _repair_active(path: Path) -> None:
 
 def seal_active(root: Path) -> None:
     """Rename ``active.jsonl`` to ``seg-<first>.jsonl`` (atomic; events are not rewritten)."""
+    sync_deferred()  # what was appended is durable before it is sealed
     active = log_dir(root) / ACTIVE
     _repair_active(active)
     if not active.exists() or active.stat().st_size == 0:
@@ -336,11 +339,58 @@ def append_batch(root: Path, events: list[Event]) -> None:
         while data:
             n = os.write(fd, data)
             data = data[n:]
-        os.fsync(fd)
+        if _defer_fsync(fd):
+            fd = -1  # synced, and closed, by sync_deferred with the others of its group
+        else:
+            os.fsync(fd)
     finally:
-        os.close(fd)
+        if fd >= 0:
+            os.close(fd)
     if created:
         _fsync_dir(d)
+
+
+# -- group commit: one fsync for the batches a thread appends in a row ------------------------
+_DEFERRED = threading.local()  # .fds: open descriptors of appended, not yet synced, log files
+
+
+@contextlib.contextmanager
+def deferred_fsync() -> Iterator[None]:
+    """In this thread, batches appended meanwhile share one ``fsync`` at the end (group commit,
+    :mod:`.group`): the caller holds the dataset lock throughout and acknowledges none of them
+    before this block has ended. A seal or a snapshot written meanwhile syncs first, so neither
+    ever runs ahead of the durable log."""
+    _DEFERRED.fds = []
+    try:
+        yield
+    finally:
+        try:
+            sync_deferred()
+        finally:
+            _DEFERRED.fds = None
+
+
+def _defer_fsync(fd: int) -> bool:
+    fds = getattr(_DEFERRED, "fds", None)
+    if fds is None:
+        return False
+    fds.append(fd)
+    return True
+
+
+def sync_deferred() -> None:
+    """``fsync`` (and close) what this thread appended since it last synced (a no-op outside
+    :func:`deferred_fsync`). The first sync of a run flushes the file: the later ones are cheap."""
+    fds = getattr(_DEFERRED, "fds", None)
+    if not fds:
+        return
+    _DEFERRED.fds = []
+    try:
+        for fd in fds:
+            os.fsync(fd)
+    finally:
+        for fd in fds:
+            os.close(fd)
 
 
 def _write_parquet_segment(path: Path, events: list[Event]) -> None:

@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 from ..parquet import read_parquet_checked, write_parquet_checked
 from ..errors import SchemaError
 from ..schemas import META_LOG_VERSION, get_schema
+from .log import sync_deferred
 
 #: The manifests kept as snapshot + log (the one list of them): every commit rewrites their files.
 LOGGED = ("clips", "reviews")
@@ -87,6 +88,7 @@ def write_snapshot(
 ) -> pa.Table:
     """Write ``table`` atomically as the snapshot of ``name`` at ``version`` (``retired``: the
     deleted clip ids up to that version, recorded in a ``clips`` snapshot)."""
+    sync_deferred()  # never ahead of the durable log (group commit, :mod:`.group`)
     sch = get_schema(name)
     meta = {**(sch.arrow.metadata or {}), META_LOG_VERSION: str(version).encode()}
     if name == "clips":

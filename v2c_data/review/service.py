@@ -35,6 +35,7 @@ from ..annotations.tracks import overlap_videos
 from ..dataset import Dataset
 from ..fsutil import pop_process_lock_wait, push_process_lock_wait
 from ..journal.commit import coalesce_snapshot_writes, flush_coalesced
+from ..journal.group import group_commits, stop_group_commits
 from ..errors import ClipNotFound, ConfigError, V2CError
 from . import permissions
 from .principal import current_principal
@@ -117,6 +118,7 @@ class ReviewService:
         the log (an edit is acknowledged once logged; the files follow within 0.5 s), and the
         warm-up (:meth:`warm_up`), waited for, so the first page does not pay for it."""
         coalesce_snapshot_writes(self.ds.root)
+        group_commits(self.ds.root)  # the people's writes run in one thread, many per lock and fsync
         push_process_lock_wait(SERVER_LOCK_WAIT_S)  # a person's write waits behind a stage's commits
         self._started = True
         self.warm_up(wait=True)
@@ -535,6 +537,7 @@ class ReviewService:
     def close(self) -> None:
         """Stop the preview worker and write the snapshot files a coalescing server has pending."""
         self._prefetch.shutdown(wait=False, cancel_futures=True)
+        stop_group_commits(self.ds.root)
         flush_coalesced()
         if self._started:
             pop_process_lock_wait(SERVER_LOCK_WAIT_S)

@@ -88,15 +88,19 @@ class StateCache:
 
     def _build(self, v: int) -> State:
         self.rebuilds += 1
-        clips = self.ds.read("clips").to_pylist()
-        reviews = {r["clip_id"]: r for r in an.read_reviews(self.ds).to_pylist()}
+        # each table with the version it is at (read together), labelled with the older: what a
+        # commit logged meanwhile but not yet applied is applied by the next look (never skipped)
+        clips_t, at_c = self.ds.read_versioned("clips")
+        reviews_t, at_r = self.ds.read_versioned("reviews")
+        clips = clips_t.to_pylist()
+        reviews = {r["clip_id"]: r for r in reviews_t.to_pylist()}
         by_video: dict[str, list[dict[str, Any]]] = {}
         for r in clips:
             r["status"] = (reviews.get(r["clip_id"]) or {}).get("status") or "unreviewed"
             by_video.setdefault(r["video_id"], []).append(r)
         for lst in by_video.values():
             _order(lst)
-        return State(v, clips, {r["clip_id"]: r for r in clips}, by_video, reviews, _tracks(clips))
+        return State(min(at_c, at_r), clips, {r["clip_id"]: r for r in clips}, by_video, reviews, _tracks(clips))
 
     def _apply_since(self, st: State, v: int) -> bool:
         """Apply the events after ``st.version`` in place; False when a rebuild is needed."""
@@ -104,11 +108,9 @@ class StateCache:
             return False
         # the process's in-memory log (refreshed from disk when another writer appended), not a
         # read and parse of the whole active log file per version: a busy server's largest cost
-        events = sorted(
-            live(self.ds.root, "clips").events_since(st.version)
-            + live(self.ds.root, "reviews").events_since(st.version),
-            key=lambda e: e.seq,
-        )
+        clips, at_c = live(self.ds.root, "clips").since(st.version)
+        reviews, at_r = live(self.ds.root, "reviews").since(st.version)
+        events = sorted(clips + reviews, key=lambda e: e.seq)
         if len(events) > MAX_INCREMENTAL or any(e.kind != "set" or e.field == "track" for e in events):
             return False  # a clip made, deleted or moved to another track: read again
         if any(e.clip_id not in st.by_id for e in events):
@@ -126,7 +128,9 @@ class StateCache:
                     moved.add(row["video_id"])
         for vid in moved:
             _order(st.by_video[vid])
-        st.version = max([v] + [e.version for e in events])
+        # the version both views had reached when their events were read, not ``v`` (read from the
+        # log before): a batch logged but not yet applied to them is applied next time, not skipped
+        st.version = max(st.version, min(at_c, at_r))
         return True
 
 
