@@ -300,14 +300,27 @@ class Dataset:
         """
         if holds_lock(self.root):
             if in_committer():  # the committer holds the lock for a group: each write reads dataset.json
-                self.meta = Dataset.open(self.root).meta
+                self._reread_meta()
             yield self
             return
         with dataset_lock(self.root, wait=wait):
             # Another command may have changed dataset.json since this object read it:
             # work from the current file so its changes are not written back over.
-            self.meta = Dataset.open(self.root).meta
+            self._reread_meta()
             yield self
+
+    def _reread_meta(self) -> None:
+        """Work from dataset.json as it is now (another command may have changed it since this
+        object read it), read again only when the file changed (a server's every write asks)."""
+        try:
+            st = os.stat(self.root / "dataset.json")
+            key: tuple | None = (st.st_ino, st.st_size, st.st_mtime_ns)
+        except OSError:
+            key = None
+        if key is not None and key == getattr(self, "_meta_key", None):
+            return
+        self.meta = Dataset.open(self.root).meta
+        self._meta_key = key  # taken before the read: a change made meanwhile is read next time
 
     def _writable(self) -> None:
         if self.version is not None:

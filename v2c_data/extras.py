@@ -10,7 +10,7 @@ through :func:`require` (or lets the import fail: the command line turns a
 >>> install_hint("team")
 "pip install -c constraints.txt -e '.[team]'"
 >>> EXTRA_MODULES["team"]
-('starlette', 'uvicorn', 'argon2')
+('starlette', 'uvicorn', 'uvloop', 'httptools', 'argon2')
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from .errors import ConfigError
 #: extra -> the top-level modules it brings (what its packages are imported as). Kept equal to
 #: pyproject.toml's optional dependencies by tests/test_base_install.py.
 EXTRA_MODULES: dict[str, tuple[str, ...]] = {
-    "review": ("starlette", "uvicorn"),
-    "team": ("starlette", "uvicorn", "argon2"),
+    "review": ("starlette", "uvicorn", "uvloop", "httptools"),
+    "team": ("starlette", "uvicorn", "uvloop", "httptools", "argon2"),
     "hf": ("datasets",),
     "duckdb": ("duckdb",),
     "ray": ("ray",),
@@ -39,6 +39,9 @@ EXTRAS: dict[str, tuple[str, str]] = {
     "starlette": ("review", "the review page (v2c-data review, serve)"),
     "uvicorn": ("review", "the review page (v2c-data review, serve)"),
     "argon2": ("team", "the team server's password hashing (v2c-data serve, users add)"),
+    # uvicorn uses these when they are there (and asyncio and h11 when not): never required
+    "uvloop": ("review", "the servers' fast event loop (v2c-data review, serve)"),
+    "httptools": ("review", "the servers' fast HTTP parser (v2c-data review, serve)"),
 }
 
 

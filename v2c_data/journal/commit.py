@@ -34,7 +34,7 @@ from ..errors import DatasetError, StaleEditError
 from ..fsutil import dataset_lock
 from ..schemas import get_schema
 from .events import REVIEW_OPERATION, Change, EditResult
-from .live import Live, live
+from .live import Live, _resolved, live
 from .log import BULK_EVENTS, active_size, append_batch, read_head, seal_active, stamp
 from .snapshot import LOGGED, snapshot_path, snapshot_version, write_snapshot
 
@@ -61,7 +61,7 @@ def commit_changes(
     if not changes:
         # nothing to log, but a snapshot a killed writer left behind the log is brought up to date
         # here too: a stage whose last commit has nothing left to change still leaves current files
-        if _COALESCING.get(str(Path(root).resolve())) is None:
+        if _COALESCING.get(_resolved(root)) is None:
             write_current_files(root, views)
         return EditResult(head.version, None, 0, [])
     _check_no_reused_id(views["clips"], changes)
@@ -70,7 +70,7 @@ def commit_changes(
     version = head.version + 1
     for lv in views.values():
         lv.committed(events, version)
-    flusher = _COALESCING.get(str(Path(root).resolve()))
+    flusher = _COALESCING.get(_resolved(root))
     if flusher is not None:
         flusher.poke()  # acknowledged once logged; the files follow within the flusher's delay
     else:
@@ -149,7 +149,7 @@ def coalesce_snapshot_writes(root: Path, delay: float = 0.5) -> None:
     rewrite) after the last edit; the process flushes them at exit too. Readers through
     :class:`v2c_data.Dataset` see every edit at once (they follow the log).
     """
-    key = str(Path(root).resolve())
+    key = _resolved(root)
     if key not in _COALESCING:
         _COALESCING[key] = _Flusher(Path(root), delay)
 

@@ -107,10 +107,19 @@ class SessionAuth:
         return None
 
     async def authorize(self, route: str, params: dict[str, str], principal: Principal) -> str | None:
+        return await run_in_threadpool(self._check, route, params, principal)
+
+    def _check(self, route: str, params: dict[str, str], principal: Principal) -> str | None:
         svc = self.svc
-        return await run_in_threadpool(
-            check_request, svc.db, principal.session, route, params, svc.video_of, svc.next_of, svc.track_of
-        )
+        st = svc.full_state()  # one state for the check's questions (each used to look at the log)
+
+        def video_of(c: str) -> str | None:
+            return (st.by_id.get(c) or {}).get("video_id")
+
+        def track_of(c: str) -> str | None:
+            return (st.by_id.get(c) or {}).get("track")
+
+        return check_request(svc.db, principal.session, route, params, video_of, svc.next_of, track_of)
 
     async def shutdown(self) -> None:
         await self.feed.close()
