@@ -348,7 +348,14 @@ def events_after(root: Path, version: int, clip_id: str | None = None) -> list[E
     clips, reviews = loaded(root, "clips"), loaded(root, "reviews")
     if clips is None or reviews is None or version < max(clips.start_version, reviews.start_version):
         return None
-    out = clips.events_since(version, clip_id) + reviews.events_since(version, clip_id)
+    with clips.lock:
+        ours, at_c = clips.events_since(version, clip_id), clips.version
+    with reviews.lock:
+        theirs, at_r = reviews.events_since(version, clip_id), reviews.version
+    # the two views were read one after the other: keep what both had reached, a prefix of the
+    # log with no batch missing (a batch the later one already has is read the next time)
+    upto = min(at_c, at_r)
+    out = [e for e in ours + theirs if e.version <= upto]
     out.sort(key=lambda e: e.seq)
     return out
 
