@@ -256,13 +256,6 @@ class Live:
             top = max(ks, default=0)
             return [f"{video_id}_{top + 1 + i}" for i in range(n)]
 
-    def since(self, base_version: int) -> tuple[list[Event], int]:
-        """This manifest's events after ``base_version`` and the version they reach, read together
-        (a commit applied meanwhile is in both or in neither): a follower that labels what it
-        applied with this version never skips a batch."""
-        with self.lock:
-            return self.events_since(base_version), self.version
-
     def events_since(self, base_version: int, clip_id: str | None = None) -> list[Event]:
         """This manifest's events after ``base_version`` (of one clip, or all), in log order."""
         with self.lock:
@@ -348,16 +341,23 @@ def events_after(root: Path, version: int, clip_id: str | None = None) -> list[E
     clips, reviews = loaded(root, "clips"), loaded(root, "reviews")
     if clips is None or reviews is None or version < max(clips.start_version, reviews.start_version):
         return None
+    return both_since(clips, reviews, version, clip_id)[0]
+
+
+def both_since(clips: Live, reviews: Live, version: int, clip_id: str | None = None) -> tuple[list[Event], int]:
+    """The events of both views after ``version`` (of one clip, or all) in log order, and the
+    version they reach: a prefix of the log with no batch missing. The two views are read one
+    after the other, so only what both had reached is kept (a batch the later one already has
+    is read the next time); a follower that labels what it applied with the returned version
+    never skips a batch."""
     with clips.lock:
         ours, at_c = clips.events_since(version, clip_id), clips.version
     with reviews.lock:
         theirs, at_r = reviews.events_since(version, clip_id), reviews.version
-    # the two views were read one after the other: keep what both had reached, a prefix of the
-    # log with no batch missing (a batch the later one already has is read the next time)
     upto = min(at_c, at_r)
     out = [e for e in ours + theirs if e.version <= upto]
     out.sort(key=lambda e: e.seq)
-    return out
+    return out, upto
 
 
 def forget(root: Path | None = None) -> None:

@@ -33,6 +33,7 @@ from ..annotations.validate import validate_dataset
 from ..dataset import Dataset
 from ..ids import split_clip_id
 from ..journal import live
+from ..journal.live import both_since
 
 #: More events than this since the last look: reading the dataset again is as cheap.
 MAX_INCREMENTAL = 2000
@@ -83,10 +84,10 @@ class StateCache:
             if st is not None and st.version >= v:
                 return st
             if st is None or not self._apply_since(st, v):
-                self._state = self._build(v)
+                self._state = self._build()
             return self._state
 
-    def _build(self, v: int) -> State:
+    def _build(self) -> State:
         self.rebuilds += 1
         # each table with the version it is at (read together), labelled with the older: what a
         # commit logged meanwhile but not yet applied is applied by the next look (never skipped)
@@ -108,9 +109,7 @@ class StateCache:
             return False
         # the process's in-memory log (refreshed from disk when another writer appended), not a
         # read and parse of the whole active log file per version: a busy server's largest cost
-        clips, at_c = live(self.ds.root, "clips").since(st.version)
-        reviews, at_r = live(self.ds.root, "reviews").since(st.version)
-        events = sorted(clips + reviews, key=lambda e: e.seq)
+        events, upto = both_since(live(self.ds.root, "clips"), live(self.ds.root, "reviews"), st.version)
         if len(events) > MAX_INCREMENTAL or any(e.kind != "set" or e.field == "track" for e in events):
             return False  # a clip made, deleted or moved to another track: read again
         if any(e.clip_id not in st.by_id for e in events):
@@ -130,7 +129,7 @@ class StateCache:
             _order(st.by_video[vid])
         # the version both views had reached when their events were read, not ``v`` (read from the
         # log before): a batch logged but not yet applied to them is applied next time, not skipped
-        st.version = max(st.version, min(at_c, at_r))
+        st.version = max(st.version, upto)
         return True
 
 
