@@ -19,7 +19,9 @@ Measured:
 - ``serve_acknowledged``, ``serve_lost``, ``serve_duplicated``: every acknowledged write
   is looked up afterwards: its batch in the log exactly once, and the last acknowledged
   value of each clip in ``clips.parquet`` / the review states. Goal: 0 lost, 0 duplicated.
-- ``serve_requests_per_s``;
+- ``serve_requests_per_s`` and ``serve_server_cpu_per_request_ms`` (the server process's CPU
+  time over the load per request; steadier between runs than the rates, which move with
+  whatever shares the cores; not with ``--kill``);
 - the baseline, first (``--single N``): one client alone, ``serve_single_client_clip_ms`` /
   ``_edit_ms`` (median of N), and ``serve_team_layer_p50_ms`` / ``_p95_ms``: the team
   layer's own work per request (session lookup and role / assignment check in SQLite).
@@ -296,6 +298,7 @@ def load(ds: Path, names, work, seconds: float, kill: bool,
     threading.Thread(target=listen, args=(base, watcher.cookies, heard, arrivals), daemon=True).start()
     time.sleep(1.0)
     t0 = time.monotonic()
+    cpu0 = cpu_seconds(proc.pid)
     for u in users:
         u.start()
     seg = segment_run()
@@ -307,6 +310,8 @@ def load(ds: Path, names, work, seconds: float, kill: bool,
         print(f"killed the server after {log['killed_at'] - t0:.1f} s; restarting", flush=True)
         proc, _ = start(ds, port)
     time.sleep(max(0.0, seconds - (time.monotonic() - t0)))
+    if "killed_at" not in log:  # the server's own CPU over the load (a restarted one's start-up would blur it)
+        log["server_cpu_s"] = cpu_seconds(proc.pid) - cpu0
     stop.set()
     for u in users:
         u.join(30)
@@ -317,6 +322,12 @@ def load(ds: Path, names, work, seconds: float, kill: bool,
     proc.send_signal(signal.SIGTERM)
     proc.wait(30)
     return log, arrivals, elapsed
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def finish_segment(seg: subprocess.Popen | None, t0: float, elapsed: float) -> dict | None:
@@ -426,6 +437,8 @@ def main() -> None:
     print(f"RESULT serve_live_delay_p50_ms {statistics.median(delays) if delays else float('nan'):.1f} ms")
     print(f"RESULT serve_live_delay_p95_ms {pct(delays, 0.95):.1f} ms")
     print(f"RESULT serve_requests_per_s {n_req / elapsed:.1f} 1/s")
+    if "server_cpu_s" in log:  # steadier than the rates, which move with what shares the cores
+        print(f"RESULT serve_server_cpu_per_request_ms {log['server_cpu_s'] * 1000 / max(1, n_req):.2f} ms")
     print(f"RESULT serve_acknowledged {len(log['acks'])} writes")
     print(f"RESULT serve_lost {lost} writes")
     print(f"RESULT serve_duplicated {dup} writes")

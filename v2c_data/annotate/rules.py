@@ -94,6 +94,14 @@ def check_clip(
     check_row(row, root)
     cid, vid, s, e = row["clip_id"], row["video_id"], row["start_frame"], row["end_frame"]
     track = row.get("track")
+    held = list(held)
+    if any(hs <= s and e <= he for hs, he in held):
+        now = lv.row(cid)
+        if now is not None and now["video_id"] == vid:
+            # within frames the change replaces (an edit of the command alone, a shrunk clip):
+            # whatever it overlaps, one of those ranges overlapped already, and is kept (below);
+            # the video holds this clip, so it is known. No scan of the video's clips.
+            return
     with lv.lock:
         t = lv.table()
         same = t.filter(pc.equal(t.column("video_id"), vid))
@@ -111,7 +119,6 @@ def check_clip(
             cid,
         )
     skip = {cid, *ignore}
-    held = list(held)
     for o in rows:
         if o["clip_id"] in skip or not (o["start_frame"] < e and s < o["end_frame"]):
             continue

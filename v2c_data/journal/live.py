@@ -33,6 +33,9 @@ _GUARD = threading.Lock()
 RELOAD_EVENTS = 50_000
 #: row lookups answered by a scan before the clip-id index is built
 INDEX_AFTER = 8
+#: rows kept as dicts once read (a write reads its clip's row two or three times; reading
+#: one row out of the table costs about 0.1 ms): at most this many, then the cache starts over
+ROW_CACHE = 4096
 
 
 def _stat(p: str | Path) -> tuple | None:
@@ -70,6 +73,7 @@ class Live:
         self.retired: set[str] = set()
         self.changed_at = 0  # the last version that changed this manifest (as far as this view knows)
         self._pos: dict[str, int] | None = None
+        self._rows: dict[str, dict[str, Any]] = {}  # clip id -> its row as read (see :meth:`row`)
         self._lookups = 0
         self._active: tuple[int | None, int] = (None, 0)  # (inode, bytes read) of active.jsonl
         # the files :meth:`_signature` looks at, as strings: a server asks many times a request
@@ -98,7 +102,7 @@ class Live:
     def _load(self) -> None:
         table, snap = read_snapshot(self.root, self.name)
         self._table, self.version, self.start_version, self.changed_at = table, snap, snap, snap
-        self.by_clip, self._pos, self._active = {}, None, (None, 0)
+        self.by_clip, self._pos, self._active, self._rows = {}, None, (None, 0), {}
         self._ordered, self._versions = [], []
         self.retired = self._retired_at(snap)
         head = read_head(self.root).version
@@ -181,7 +185,7 @@ class Live:
         if not mine:
             return
         old_n = self._table.num_rows
-        self._table = apply_events(self._table, mine, self.name)
+        self._table = apply_events(self._table, mine, self.name, index=self._pos)
         self.changed_at = mine[-1].version
         if self._pos is not None:
             if any(e.kind == "delete" for e in mine):
@@ -189,6 +193,8 @@ class Live:
             else:
                 for i, cid in enumerate(self._table.column(0).slice(old_n).to_pylist(), start=old_n):
                     self._pos[cid] = i
+        for e in mine:
+            self._rows.pop(e.clip_id, None)
         for e in mine:
             self.by_clip.setdefault(e.clip_id, []).append(e)
             self._ordered.append(e)
@@ -222,18 +228,28 @@ class Live:
             return self._table
 
     def row(self, clip_id: str) -> dict[str, Any] | None:
-        """The current row of one clip (None when it does not exist)."""
+        """The current row of one clip (None when it does not exist): a new dict, the caller's to change."""
         with self.lock:
+            got = self._rows.get(clip_id)
+            if got is not None:
+                return dict(got)
             if self._pos is None and self._lookups < INDEX_AFTER:
                 # a short-lived process (one CLI edit) finds its row by a scan (ms at 1M clips)
                 # instead of paying for a full id index (about 1 s at 1M clips)
                 self._lookups += 1
                 p = pc.index(self._table.column(0), clip_id).as_py()
-                return self._table.slice(p, 1).to_pylist()[0] if p >= 0 else None
-            if self._pos is None:
-                self._pos = {c: i for i, c in enumerate(self._table.column(0).to_pylist())}
-            p = self._pos.get(clip_id)
-            return self._table.slice(p, 1).to_pylist()[0] if p is not None else None
+                p = p if p >= 0 else None
+            else:
+                if self._pos is None:
+                    self._pos = {c: i for i, c in enumerate(self._table.column(0).to_pylist())}
+                p = self._pos.get(clip_id)
+            if p is None:
+                return None
+            got = self._table.slice(p, 1).to_pylist()[0]
+            if len(self._rows) >= ROW_CACHE:
+                self._rows.clear()
+            self._rows[clip_id] = got
+            return dict(got)
 
     def used(self, clip_id: str) -> bool:
         """Whether ``clip_id`` names a clip now or named one that was deleted (ids are never reused)."""
