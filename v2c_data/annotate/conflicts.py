@@ -77,9 +77,10 @@ def check_base(
     ``review`` any change of what a reviewer sees (:data:`SEEN_FIELDS`) or of the review.
     """
     base = _checked_base(lv, clip_id, base_version)
-    row = lv.row(clip_id)
+    since = lv.events_since(base, clip_id)
+    row = lv.row(clip_id) if since else None  # only a change since the base needs the row
     fields = frozenset(SEEN_FIELDS) if review else (None if whole_clip else frozenset(wanted))
-    later = _conflicting(lv.events_since(base, clip_id), fields, row, wanted)
+    later = _conflicting(since, fields, row, wanted)
     if review:
         later += live(ds.root, "reviews").events_since(base, clip_id)
         later.sort(key=lambda e: e.seq)

@@ -86,7 +86,7 @@ def set_review(
         comment = checked_text(comment, "comment", clip_id=clip_id, allow_empty=True) or None
     with ds.lock():
         lv = live(ds.root)
-        if lv.row(clip_id) is None:
+        if not lv.has(clip_id):
             raise EditRefused(f"unknown clip {clip_id!r}", clip_id)
         check_base(ds, lv, clip_id, base_version, {"status": status}, review=True)
         old = live(ds.root, "reviews").row(clip_id)

@@ -251,6 +251,15 @@ class Live:
             self._rows[clip_id] = got
             return dict(got)
 
+    def has(self, clip_id: str) -> bool:
+        """Whether ``clip_id`` names a clip now (the row is not read)."""
+        with self.lock:
+            if clip_id in self._rows:
+                return True
+            if self._pos is not None:
+                return clip_id in self._pos
+        return self.row(clip_id) is not None
+
     def used(self, clip_id: str) -> bool:
         """Whether ``clip_id`` names a clip now or named one that was deleted (ids are never reused)."""
         with self.lock:

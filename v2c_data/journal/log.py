@@ -339,6 +339,9 @@ def append_batch(root: Path, events: list[Event]) -> None:
         while data:
             n = os.write(fd, data)
             data = data[n:]
+        st = os.fstat(fd)
+        # the next read_head of this file is then answered without reading its last line back
+        _HEADS[str(path)] = ((st.st_ino, st.st_size, st.st_mtime_ns), Head(e0.version, events[-1].seq))
         if _defer_fsync(fd):
             fd = -1  # synced, and closed, by sync_deferred with the others of its group
         else:
