@@ -126,6 +126,37 @@ def test_idle_session_expires(team_ds):
         srv.stop()
 
 
+def test_a_session_read_without_writing_hands_the_writes_it_owes_to_lookup(tmp_path):
+    """peek (what the server asks on its event loop) never writes: a session due to be
+    touched, or expired, is left to lookup; a removed user's session is gone at once."""
+    from v2c_data.team import sessions as sm
+
+    db = TeamDB(tmp_path)
+    store = sm.SessionStore(db, idle=60)
+    cookie, made = store.create(add_user(db, "peeker", "annotator", PASSWORD))
+    assert store.peek(cookie) == (made, False)
+    assert store.peek(cookie + "0") == (None, False) and store.peek(None) == (None, False)
+
+    def last_seen() -> float:
+        with db.read() as c:
+            return c.execute("SELECT last_seen FROM sessions WHERE id_hash = ?", (made.id_hash,)).fetchone()[0]
+
+    with db.write() as c:  # 20 s without a request: the idle clock is due to be restarted
+        c.execute("UPDATE sessions SET last_seen = last_seen - 20 WHERE id_hash = ?", (made.id_hash,))
+    before = last_seen()
+    assert store.peek(cookie) == (None, True) and last_seen() == before  # peek wrote nothing
+    assert store.lookup(cookie) == made and last_seen() > before + 19  # lookup touched it
+    assert store.peek(cookie) == (made, False)
+    with db.write() as c:  # past the idle time: expired
+        c.execute("UPDATE sessions SET last_seen = last_seen - 120 WHERE id_hash = ?", (made.id_hash,))
+    assert store.peek(cookie) == (None, True)
+    assert store.lookup(cookie) is None and store.peek(cookie) == (None, False)  # deleted
+    cookie, made = store.create(set_role(db, "peeker", "reviewer"))
+    assert store.peek(cookie)[0].user.role == "reviewer"
+    remove_user(db, "peeker")
+    assert store.peek(cookie) == (None, False)
+
+
 def test_csrf_and_origin_are_checked_on_every_write(server, team_ds):
     c, s = login(server.base, "ann")
     other, s2 = login(server.base, "bob")

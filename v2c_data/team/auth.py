@@ -94,7 +94,10 @@ class SessionAuth:
         ]
 
     async def authenticate(self, request: Request) -> Principal | Response:
-        session = await run_in_threadpool(self.store.lookup, self._cookie_value(request))
+        cookie = self._cookie_value(request)
+        session, write = self.store.peek(cookie)  # on the loop: a worker thread's hand-over cost more
+        if write:
+            session = await run_in_threadpool(self.store.lookup, cookie)
         if session is None:
             if request.url.path.startswith("/api/") or request.method not in SAFE_METHODS:
                 return json_response({"error": "not logged in (or the session expired)", "login": "/login"}, 401)

@@ -84,9 +84,30 @@ class SessionStore:
 
     def lookup(self, cookie: str | None, *, touch: bool = True) -> Session | None:
         """The live session a cookie names (its idle clock restarted unless ``touch`` is False), or None."""
+        found, write = self._read(cookie, touch)
+        if write == "end":
+            with self.db.write() as c:
+                c.execute("DELETE FROM sessions WHERE id_hash = ?", (found.id_hash,))
+            return None
+        if write == "touch":
+            with self.db.write() as c:
+                c.execute("UPDATE sessions SET last_seen = ? WHERE id_hash = ?", (time.time(), found.id_hash))
+        return found
+
+    def peek(self, cookie: str | None) -> tuple[Session | None, bool]:
+        """The session a cookie names, read without writing: ``(session or None, write)``, where
+        ``write`` says :meth:`lookup` must run instead (the session is to be touched, or it
+        expired and is to be deleted). One indexed read of the database (WAL: it never waits
+        for a writer): a server answers most requests with it on its event loop, without
+        handing each to a worker thread first."""
+        found, write = self._read(cookie, True)
+        return (found if write is None else None), write is not None
+
+    def _read(self, cookie: str | None, touch: bool) -> tuple[Session | None, str | None]:
+        """The session a cookie names and the write its lookup owes: None, "touch" or "end"."""
         sid = self._unsign(cookie)
         if sid is None:
-            return None
+            return None, None
         h, now = _id_hash(sid), time.time()
         with self.db.read() as c:
             row = c.execute(
@@ -95,16 +116,14 @@ class SessionStore:
                 (h,),
             ).fetchone()
         if row is None:
-            return None
-        if row["last_seen"] < now - self.idle or row["created_at"] < now - self.max_age:
-            with self.db.write() as c:
-                c.execute("DELETE FROM sessions WHERE id_hash = ?", (h,))
-            return None
-        if touch and now - row["last_seen"] > min(TOUCH_EVERY, self.idle / 4):
-            with self.db.write() as c:
-                c.execute("UPDATE sessions SET last_seen = ? WHERE id_hash = ?", (now, h))
+            return None, None
         user = User(int(row["id"]), row["name"], row["role"], float(row["uc"]))
-        return Session(h, user, row["csrf"], float(row["created_at"]))
+        session = Session(h, user, row["csrf"], float(row["created_at"]))
+        if row["last_seen"] < now - self.idle or row["created_at"] < now - self.max_age:
+            return session, "end"
+        if touch and now - row["last_seen"] > min(TOUCH_EVERY, self.idle / 4):
+            return session, "touch"
+        return session, None
 
     def end(self, cookie: str | None) -> None:
         """Log out: the session a cookie names is deleted (nothing happens for an unknown one)."""
