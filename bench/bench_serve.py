@@ -16,7 +16,7 @@ Measured:
   kind with no answer within the client's 30 s (not in the percentiles);
 - ``serve_live_delay_p50_ms`` / ``_p95_ms``: from an edit's acknowledgement to its batch
   arriving on the event stream (negative when the event beat the HTTP answer);
-- ``serve_acknowledged``, ``serve_lost``, ``serve_duplicated``: every acknowledged write
+- ``serve_acknowledged`` (and ``serve_writes_per_s``), ``serve_refused``, ``serve_lost``, ``serve_duplicated``: every acknowledged write
   is looked up afterwards: its batch in the log exactly once, and the last acknowledged
   value of each clip in ``clips.parquet`` / the review states. Goal: 0 lost, 0 duplicated.
 - ``serve_requests_per_s`` and ``serve_server_cpu_per_request_ms`` (the server process's CPU
@@ -37,6 +37,12 @@ share of the load it ran through (1.0: the whole load).
 With ``--think SECONDS`` every user waits an exponential think time of that mean before each
 request, as people work (the issue's paced targets); without it the users never pause (a
 closed loop: the saturation run).
+
+With ``--peer label-studio`` the same team and mix then run against Label Studio 1.23.2 (its
+own virtualenv, ``bench/label_studio/make_venv.sh``, made when missing; started as its users
+start it: ``label-studio start``, see ``bench/label_studio/peer.py``), printed as
+``serve_peer_*`` and side by side with ours (``serve_vs_peer_*_ratio``: how many times better
+ours is). The peer runs without segment and without ``--kill``.
 
 Run: ``python bench/bench_serve.py [--clips 11000] [--users 20] [--seconds 60] [--think 3] [--kill] [--segment cut]``
 (the issue's size is the default, with ``--kill``); ``--tagged`` tags the dataset first, so every edit re-tags its new command (spaCy), as on a curated dataset.
@@ -399,6 +405,9 @@ def main() -> None:
                          "0 (default): none, the saturation run")
     ap.add_argument("--segment", choices=("cut", "index", "none"), default="cut",
                     help="segment during the load: cut (--write-clips), index (no clip files), none")
+    ap.add_argument("--peer", choices=("none", "label-studio"), default="none",
+                    help="afterwards, the same team and mix against Label Studio 1.23.2 in its own virtualenv "
+                         "(bench/label_studio/make_venv.sh, made when missing), and the two side by side")
     ap.add_argument("--tagged", action="store_true",
                     help="tag-actions (spaCy) the dataset first, as a curated dataset is: every edit's new "
                          "command is then tagged (its verb 'carry', a class of the dataset)")
@@ -406,7 +415,8 @@ def main() -> None:
     print_machine()
     with tempfile.TemporaryDirectory() as tmp:
         if os.environ.get("BENCH_KEEP"):
-            tmp = tempfile.mkdtemp(); print("KEEP", tmp)
+            tmp = tempfile.mkdtemp()
+            print("KEEP", tmp)
         ds, ids = build(Path(tmp), a.clips)
         if a.tagged:
             from v2c_data.actions.tag import tag_actions
@@ -423,24 +433,15 @@ def main() -> None:
         lost, dup = verify(ds, log["acks"])
         cut = sum(bool(r.get("clip_path")) for r in Dataset.open(ds).read("clips").to_pylist())
     delays = [(arrivals[b] - t) * 1000 for t, kind, _, _, b, _ in log["acks"] if b in arrivals]
-    n_req = sum(len(v) for v in log["lat"].values())
     paced = f"think time mean {a.think:g} s" if a.think else "no think time (saturation)"
-    print(f"{a.users} users ({paced}), {a.clips} clips, {elapsed:.1f} s, {n_req} requests, {len(log['errors'])} "
-          f"connection errors, {len(log['refused'])} refused writes, {len(delays)}/{len(log['acks'])} "
-          f"writes seen on the event stream")
-    timeouts = log.get("timeouts", [])
-    for kind in sorted(set(log["lat"]) | set(timeouts)):
-        xs = log["lat"].get(kind, [])
-        print(f"RESULT serve_{kind}_p50_ms {statistics.median(xs) if xs else float('nan'):.1f} ms")
-        print(f"RESULT serve_{kind}_p95_ms {pct(xs, 0.95):.1f} ms")
-        print(f"RESULT serve_{kind}_timeouts {timeouts.count(kind)} requests (no answer in 30 s)")
+    print(f"{a.users} users ({paced}), {a.clips} clips, {elapsed:.1f} s, {n_requests(log)} requests, "
+          f"{len(log['errors'])} connection errors, {len(log['refused'])} refused writes, "
+          f"{len(delays)}/{len(log['acks'])} writes seen on the event stream")
+    ours = figures("serve", log, elapsed, lost)
     print(f"RESULT serve_live_delay_p50_ms {statistics.median(delays) if delays else float('nan'):.1f} ms")
     print(f"RESULT serve_live_delay_p95_ms {pct(delays, 0.95):.1f} ms")
-    print(f"RESULT serve_requests_per_s {n_req / elapsed:.1f} 1/s")
     if "server_cpu_s" in log:  # steadier than the rates, which move with what shares the cores
-        print(f"RESULT serve_server_cpu_per_request_ms {log['server_cpu_s'] * 1000 / max(1, n_req):.2f} ms")
-    print(f"RESULT serve_acknowledged {len(log['acks'])} writes")
-    print(f"RESULT serve_lost {lost} writes")
+        print(f"RESULT serve_server_cpu_per_request_ms {log['server_cpu_s'] * 1000 / max(1, n_requests(log)):.2f} ms")
     print(f"RESULT serve_duplicated {dup} writes")
     if "killed_at" in log:
         after = sum(1 for t, *_ in log["acks"] if t > log["killed_at"])
@@ -449,6 +450,53 @@ def main() -> None:
     report_segment(log.get("segment"), cut)
     if log["refused"]:
         print("first refusals:", log["refused"][:3])
+    if a.peer == "label-studio":
+        peer_run(a, names, work, ids, ours)
+
+
+def n_requests(log: dict) -> int:
+    return sum(len(v) for v in log["lat"].values())
+
+
+def figures(prefix: str, log: dict, elapsed: float, lost: int) -> dict[str, float]:
+    """Print (and return) a run's per-kind latencies, counts and rates as RESULT lines."""
+    out: dict[str, float] = {}
+    timeouts = log.get("timeouts", [])
+    for kind in sorted(set(log["lat"]) | set(timeouts)):
+        xs = log["lat"].get(kind, [])
+        out[f"{kind}_p50_ms"] = statistics.median(xs) if xs else float("nan")
+        out[f"{kind}_p95_ms"] = pct(xs, 0.95)
+        print(f"RESULT {prefix}_{kind}_p50_ms {out[f'{kind}_p50_ms']:.1f} ms")
+        print(f"RESULT {prefix}_{kind}_p95_ms {out[f'{kind}_p95_ms']:.1f} ms")
+        print(f"RESULT {prefix}_{kind}_requests {len(xs)} requests")
+        print(f"RESULT {prefix}_{kind}_timeouts {timeouts.count(kind)} requests (no answer in 30 s)")
+    out["requests_per_s"] = n_requests(log) / elapsed
+    out["writes_per_s"] = len(log["acks"]) / elapsed
+    print(f"RESULT {prefix}_requests_per_s {out['requests_per_s']:.1f} 1/s")
+    print(f"RESULT {prefix}_writes_per_s {out['writes_per_s']:.1f} 1/s")
+    print(f"RESULT {prefix}_acknowledged {len(log['acks'])} writes")
+    print(f"RESULT {prefix}_refused {len(log['refused'])} writes")
+    print(f"RESULT {prefix}_lost {lost} writes")
+    return out
+
+
+def peer_run(a: argparse.Namespace, names, work, ids: list[str], ours: dict[str, float]) -> None:
+    """The same team and mix against Label Studio (bench/label_studio/peer.py), then the two side by side."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "label_studio"))
+    from peer import run_peer
+
+    print(f"peer: Label Studio 1.23.2, {a.users} users, {len(ids)} clips, {a.seconds:g} s, the same mix "
+          "(no segment and no kill: it has neither a stage nor a log to restart from)", flush=True)
+    log = run_peer(User, names, work, ids, a.seconds, a.think, free_port(), PASSWORD, "righthand carry spatula")
+    theirs = figures("serve_peer", log, log["elapsed"], log["lost"])
+    print(f"{'':<22}{'ours':>12}{'Label Studio':>14}{'ratio':>9}")
+    for key in ("clip_p50_ms", "clip_p95_ms", "edit_p50_ms", "edit_p95_ms", "review_p50_ms", "review_p95_ms",
+                "requests_per_s", "writes_per_s"):
+        o, t = ours.get(key, float("nan")), theirs.get(key, float("nan"))
+        # ratio: how many times better ours is (their latency / ours; our rate / theirs)
+        ratio = (o / t if key.endswith("_per_s") else t / o) if o and t else float("nan")
+        print(f"{key:<22}{o:>12.1f}{t:>14.1f}{ratio:>8.1f}x")
+        print(f"RESULT serve_vs_peer_{key}_ratio {ratio:.1f} x")
 
 
 def report_segment(seg: dict | None, cut: int) -> None:

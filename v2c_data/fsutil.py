@@ -40,8 +40,9 @@ _HELD_LOCKS: set[int] = set()
 _HELD_PATHS: set[str] = set()  # "dataset dir:thread" of the locks this process holds
 
 
-def _held_key(directory: str | os.PathLike) -> str:
-    return f"{os.path.realpath(directory)}:{threading.get_ident()}"
+def _held_key(directory: str | os.PathLike, real: str | None = None) -> str:
+    """The key of this thread's holding of ``directory`` (``real``: its real path, when known)."""
+    return f"{real if real is not None else os.path.realpath(directory)}:{threading.get_ident()}"
 
 
 def holds_lock(directory: str | os.PathLike) -> bool:
@@ -185,7 +186,7 @@ def dataset_lock(directory: str | os.PathLike, wait: bool = False) -> Iterator[N
     holder is done); ``flock`` then orders the process among the others.
     """
     real = os.path.realpath(directory)
-    key = f"{real}:{threading.get_ident()}"
+    key = _held_key(directory, real)
     deadline = time.monotonic() + (lock_wait_seconds() if wait else 0.0)
     mine = _thread_lock(real)
     got = mine.acquire(timeout=max(0.0, deadline - time.monotonic())) if wait else mine.acquire(blocking=False)

@@ -383,13 +383,16 @@ def _defer_fsync(fd: int) -> bool:
 
 def sync_deferred() -> None:
     """``fsync`` (and close) what this thread appended since it last synced (a no-op outside
-    :func:`deferred_fsync`). The first sync of a run flushes the file: the later ones are cheap."""
+    :func:`deferred_fsync`). One ``fsync`` per file: the descriptors of a group are all of
+    ``active.jsonl`` (a seal syncs first), and an fsync makes all of a file's writes durable,
+    whichever descriptor made them."""
     fds = getattr(_DEFERRED, "fds", None)
     if not fds:
         return
     _DEFERRED.fds = []
     try:
-        for fd in fds:
+        last_of = {os.fstat(fd).st_ino: fd for fd in fds}
+        for fd in last_of.values():
             os.fsync(fd)
     finally:
         for fd in fds:

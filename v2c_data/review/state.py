@@ -53,6 +53,14 @@ class State:
     #: every row for it per version
     tracks: dict[str, set[str]] = field(default_factory=dict)
 
+    def video_of(self, clip_id: str) -> str | None:
+        """The video of ``clip_id`` (None for an unknown clip)."""
+        return (self.by_id.get(clip_id) or {}).get("video_id")
+
+    def track_of(self, clip_id: str) -> str | None:
+        """The track of ``clip_id`` (None: the video's own clips, or an unknown clip)."""
+        return (self.by_id.get(clip_id) or {}).get("track")
+
 
 def _tracks(rows: list[dict[str, Any]]) -> dict[str, set[str]]:
     out: dict[str, set[str]] = {}

@@ -115,14 +115,7 @@ class SessionAuth:
     def _check(self, route: str, params: dict[str, str], principal: Principal) -> str | None:
         svc = self.svc
         st = svc.full_state()  # one state for the check's questions (each used to look at the log)
-
-        def video_of(c: str) -> str | None:
-            return (st.by_id.get(c) or {}).get("video_id")
-
-        def track_of(c: str) -> str | None:
-            return (st.by_id.get(c) or {}).get("track")
-
-        return check_request(svc.db, principal.session, route, params, video_of, svc.next_of, track_of)
+        return check_request(svc.db, principal.session, route, params, st.video_of, svc.next_of, st.track_of)
 
     async def shutdown(self) -> None:
         await self.feed.close()

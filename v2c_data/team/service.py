@@ -149,7 +149,7 @@ class TeamService(ReviewService):
 
     def track_of(self, clip_id: str) -> str | None:
         """The track of ``clip_id`` (None: the video's own clips, or an unknown clip)."""
-        return (self.full_state().by_id.get(clip_id) or {}).get("track")
+        return self.full_state().track_of(clip_id)
 
     def session(self) -> dict[str, Any]:
         """The review page's session, plus the user, their role, permissions (and, for the ones
@@ -182,8 +182,7 @@ class TeamService(ReviewService):
         out = {}
         # one state and one answer per question for all the page's routes (they ask the same)
         st = self.full_state()
-        video_of = functools.cache(lambda c: (st.by_id.get(c) or {}).get("video_id"))
-        track_of = functools.cache(lambda c: (st.by_id.get(c) or {}).get("track"))
+        video_of, track_of = functools.cache(st.video_of), functools.cache(st.track_of)
         next_of = functools.cache(self.next_of)
         assigned = functools.cache(lambda uid, c, v: is_assigned(self.db, uid, clip_id=c, video_id=v))
         for name in PAGE_WRITES:
@@ -198,7 +197,7 @@ class TeamService(ReviewService):
 
     def video_of(self, clip_id: str) -> str | None:
         """The video of ``clip_id`` (None for an unknown clip)."""
-        return (self.full_state().by_id.get(clip_id) or {}).get("video_id")
+        return self.full_state().video_of(clip_id)
 
     def next_of(self, clip_id: str) -> str | None:
         """The clip the page's merge-next would join ``clip_id`` with (None for the last)."""
