@@ -489,13 +489,16 @@ def peer_run(a: argparse.Namespace, names, work, ids: list[str], ours: dict[str,
           "(no segment and no kill: it has neither a stage nor a log to restart from)", flush=True)
     log = run_peer(User, names, work, ids, a.seconds, a.think, free_port(), PASSWORD, "righthand carry spatula")
     theirs = figures("serve_peer", log, log["elapsed"], log["lost"])
-    print(f"{'':<22}{'ours':>12}{'Label Studio':>14}{'ratio':>9}")
+    rows = []
     for key in ("clip_p50_ms", "clip_p95_ms", "edit_p50_ms", "edit_p95_ms", "review_p50_ms", "review_p95_ms",
                 "requests_per_s", "writes_per_s"):
         o, t = ours.get(key, float("nan")), theirs.get(key, float("nan"))
         # ratio: how many times better ours is (their latency / ours; our rate / theirs)
-        ratio = (o / t if key.endswith("_per_s") else t / o) if o and t else float("nan")
+        rows.append((key, o, t, (o / t if key.endswith("_per_s") else t / o) if o and t else float("nan")))
+    print(f"{'':<22}{'ours':>12}{'Label Studio':>14}{'ratio':>9}")
+    for key, o, t, ratio in rows:
         print(f"{key:<22}{o:>12.1f}{t:>14.1f}{ratio:>8.1f}x")
+    for key, _, _, ratio in rows:
         print(f"RESULT serve_vs_peer_{key}_ratio {ratio:.1f} x")
 
 
