@@ -252,3 +252,17 @@ def test_the_wheel_lists_every_package():
     }
     assert on_disk - listed == set(), f"add to [tool.setuptools] packages: {sorted(on_disk - listed)}"
     assert listed - on_disk == set()
+
+
+def test_the_servers_load_without_the_model_code():
+    """A restarted server answers once it has loaded: importing torch (through the proposal
+    worklists) once cost it 1.9 s of its 3 s, and each request waiting on the restart as long."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, v2c_data.cli.main, v2c_data.review.server, v2c_data.team.server; "
+        "print(sorted(m for m in ('torch', 'torchvision') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

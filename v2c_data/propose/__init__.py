@@ -9,7 +9,18 @@ learnt boundary model, segment precision / recall / F1), ``run.py`` (the command
 
 from __future__ import annotations
 
+from typing import Any
+
 from .boundaries import METHODS, segment_scores
-from .run import ProposeResult, propose
 
 __all__ = ["propose", "ProposeResult", "METHODS", "segment_scores"]
+
+
+def __getattr__(name: str) -> Any:
+    # the command (and the model code, torch, under it) loads when asked for: the review
+    # server imports this package's light parts, and its restart should not wait for torch
+    if name in ("propose", "ProposeResult"):
+        from . import run
+
+        return getattr(run, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,7 +16,7 @@ import contextlib
 import io
 import os
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 import pyarrow as pa
@@ -28,9 +28,11 @@ from ..dataset import Dataset
 from ..errors import ConfigError
 from ..fsutil import atomic_write_with
 from ..ids import id_problem
-from ..model.predict import Predictor, load_predictor
 from ..constants import CHECKPOINT_DEFAULT
-from .run import check_run, run_dir_for
+from .runs import run_dir_for
+
+if TYPE_CHECKING:  # the model code (torch) is imported by compare_run alone: the review server needs none
+    from ..model.predict import Predictor
 
 FILE = "disagreement.parquet"
 
@@ -109,6 +111,9 @@ def compare_run(
 ) -> Path:
     """Write ``runs/<run>/disagreement.parquet`` for the dataset's clips as they are now; returns its path."""
     ds = Dataset.coerce(dataset)
+    from ..model.predict import load_predictor
+    from .run import check_run
+
     rdir = run_dir_for(ds, run)
     pr = load_predictor(rdir, checkpoint, device)
     check_run(ds, pr, rdir.name)

@@ -45,6 +45,7 @@ from ..model.predict import Predictor, load_predictor, store_backbone, video_fea
 from ..progress import ProgressFn, reporter
 from ..records import PROPOSED_FORMAT
 from .boundaries import METHODS, Detector, Track, choose_detector
+from .runs import run_dir_for
 from .frames import ensure_frame_features, frame_set_name, frame_settings, read_frame_features
 
 #: share of the dataset's command words the run must know (below: a run of another dataset)
@@ -65,14 +66,6 @@ class ProposeResult:
     proposed: list[str] = field(default_factory=list)  # new clip ids
     skipped: list[tuple[str, str]] = field(default_factory=list)  # (video id, why)
     seconds: float = 0.0
-
-
-def run_dir_for(ds: Dataset, run: str | os.PathLike) -> Path:
-    """``DS/runs/<run>`` (or a run folder given as a path); it must belong to ``ds``."""
-    d = ds.run_dir(run)
-    if d.resolve().parent.parent != ds.root.resolve():
-        raise ConfigError(f"run {d} belongs to another dataset ({d.resolve().parent.parent}); train one on {ds.root}")
-    return d
 
 
 def check_run(ds: Dataset, pr: Predictor, run: str) -> None:
