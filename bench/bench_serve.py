@@ -180,7 +180,10 @@ class User(threading.Thread):
             self.log["errors"].append(kind)
             time.sleep(0.2)  # the server is restarting
             return None
-        self.log["lat"].setdefault(kind, []).append((time.perf_counter() - t0) * 1000)
+        t1 = time.perf_counter()
+        self.log["lat"].setdefault(kind, []).append((t1 - t0) * 1000)
+        # when it ran (monotonic): with --kill, the requests that waited on the restart are told apart
+        self.log.setdefault("spans", {}).setdefault(kind, []).append((time.monotonic() - (t1 - t0), time.monotonic()))
         return r
 
     def run(self) -> None:
@@ -315,6 +318,8 @@ def load(ds: Path, names, work, seconds: float, kill: bool,
         log["killed_at"] = time.monotonic()
         print(f"killed the server after {log['killed_at'] - t0:.1f} s; restarting", flush=True)
         proc, _ = start(ds, port)
+        log["ready_at"] = time.monotonic()
+        print(f"the restarted server answered {log['ready_at'] - log['killed_at']:.1f} s after the kill", flush=True)
     time.sleep(max(0.0, seconds - (time.monotonic() - t0)))
     if "killed_at" not in log:  # the server's own CPU over the load (a restarted one's start-up would blur it)
         log["server_cpu_s"] = cpu_seconds(proc.pid) - cpu0
@@ -444,6 +449,7 @@ def main() -> None:
         print(f"RESULT serve_server_cpu_per_request_ms {log['server_cpu_s'] * 1000 / max(1, n_requests(log)):.2f} ms")
     print(f"RESULT serve_duplicated {dup} writes")
     if "killed_at" in log:
+        restart_split(log)
         after = sum(1 for t, *_ in log["acks"] if t > log["killed_at"])
         print(f"{after} writes acknowledged after the restart (the sessions outlived the server)")
         print(f"RESULT serve_acknowledged_after_restart {after} writes")
@@ -452,6 +458,20 @@ def main() -> None:
         print("first refusals:", log["refused"][:3])
     if a.peer == "label-studio":
         peer_run(a, names, work, ids, ours)
+
+
+def restart_split(log: dict) -> None:
+    """With --kill: the requests in flight between the kill and the restarted server's first
+    answer waited on the restart (an outage, however quick the server): how many, how long, and
+    each kind's percentiles over the other requests, the server's own latency."""
+    k, ready = log["killed_at"], log["ready_at"]
+    print(f"RESULT serve_restart_s {ready - k:.2f} s (from the SIGKILL to the restarted server's first answer)")
+    for kind, spans in sorted(log.get("spans", {}).items()):
+        lat = log["lat"][kind]
+        waited = [x for x, (t0, t1) in zip(lat, spans) if t0 < ready and t1 > k]
+        rest = [x for x, (t0, t1) in zip(lat, spans) if not (t0 < ready and t1 > k)]
+        print(f"RESULT serve_{kind}_waited_on_restart {len(waited)} requests (longest {max(waited, default=0):.0f} ms)")
+        print(f"RESULT serve_{kind}_p95_ms_outside_restart {pct(rest, 0.95):.1f} ms")
 
 
 def n_requests(log: dict) -> int:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 
+import pyarrow.parquet as pq
 import pytest
 
 from v2c_data import annotate as an
@@ -205,3 +206,50 @@ def test_a_write_made_under_its_callers_own_lock_runs_there_and_does_not_wait_fo
         assert done[0].clip_ids == ["v_2"]
     finally:
         stop_group_commits(root)
+
+
+def test_the_snapshot_flusher_writes_its_files_while_others_commit(monkeypatch):
+    """A server rewrites clips.parquet behind the log without holding the dataset lock while
+    it writes (at 100,000 clips that write set the edit p95): another writer commits meanwhile,
+    the file put in place is the version read under the lock, and a newer one is never replaced."""
+    from v2c_data.journal import snapshot as snap_mod
+    from v2c_data.journal.live import _resolved, live as view
+
+    root = example_dataset(_clips(4))
+    v0 = an.current_version(root)
+    commit_mod.coalesce_snapshot_writes(root, delay=3600)  # acknowledged once logged; flushed by hand below
+    try:
+        an.edit_clip(root, "v_1", command="lefthand open lid", base_version=v0, reason="r")
+        real_stage, during = snap_mod.stage_snapshot, []
+
+        def stage_while_another_commits(r, name, table, version, retired=None):
+            path = real_stage(r, name, table, version, retired)
+            if name == "clips" and not during:  # the lock is free: a writer in another process gets it
+                _commit_elsewhere(
+                    root, f"an.edit_clip(root, 'v_2', command='lefthand pour milk', base_version={v0 + 1}, reason='r')"
+                )
+                during.append(version)
+            return path
+
+        monkeypatch.setattr(commit_mod, "stage_snapshot", stage_while_another_commits)
+        flusher = commit_mod._COALESCING[_resolved(root)]
+        flusher.flush()
+        assert during == [v0 + 1]
+        # the other process wrote its own snapshot, at v0 + 2: the staged (older) one was dropped
+        assert snap_mod.snapshot_version(snap_mod.snapshot_path(root, "clips")) == v0 + 2
+        assert not list(root.glob(".*staged*"))
+        t = Dataset.open(root).read("clips").to_pylist()
+        assert {r["clip_id"]: r["command"] for r in t}["v_1"] == "lefthand open lid"
+        assert {r["clip_id"]: r["command"] for r in t}["v_2"] == "lefthand pour milk"
+        # this process's view read the other commit before the files were put in place
+        assert view(root).row("v_2")["command"] == "lefthand pour milk"
+        an.edit_clip(root, "v_3", command="wait", base_version=v0 + 2, reason="r")
+        monkeypatch.setattr(commit_mod, "stage_snapshot", real_stage)
+        flusher.flush()  # nothing newer on disk: the staged file goes in place
+        assert snap_mod.snapshot_version(snap_mod.snapshot_path(root, "clips")) == v0 + 3
+        outside = pq.read_table(root / "clips.parquet").to_pylist()
+        assert {r["clip_id"]: r["command"] for r in outside}["v_3"] == "wait"  # a reader of the file alone
+    finally:
+        flusher = commit_mod._COALESCING.pop(_resolved(root), None)
+        if flusher is not None:
+            flusher.stop = True

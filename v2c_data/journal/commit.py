@@ -36,7 +36,7 @@ from ..schemas import get_schema
 from .events import REVIEW_OPERATION, Change, EditResult
 from .live import Live, _resolved, live
 from .log import BULK_EVENTS, active_size, append_batch, read_head, seal_active, stamp
-from .snapshot import LOGGED, snapshot_path, snapshot_version, write_snapshot
+from .snapshot import LOGGED, install_snapshot, snapshot_path, snapshot_version, stage_snapshot, write_snapshot
 
 #: seal active.jsonl into a log segment once it is larger than this (bytes; about 5,000
 #: edits), so a process that starts reads at most that much JSON; V2C_COMPACT_BYTES overrides
@@ -130,12 +130,26 @@ class _Flusher:
             self.flush()
 
     def flush(self) -> None:
+        """Rewrite the files behind their tables. The lock is held to read what to write (the
+        log is durable up to it there) and to put it in place, not while the files are written:
+        a 100,000-row snapshot took long enough to set a busy server's edit p95."""
         self.due.clear()
         with dataset_lock(self.root, wait=True):
             views = {name: live(self.root, name) for name in LOGGED}
-            write_current_files(self.root, views)
+            todo = [
+                (name, lv.table(), lv.version, set(lv.retired))
+                for name, lv in views.items()
+                if _file_behind(self.root, lv)
+            ]
+        staged = [
+            (name, version, stage_snapshot(self.root, name, t, version, retired)) for name, t, version, retired in todo
+        ]
+        with dataset_lock(self.root, wait=True):
+            views = {name: live(self.root, name) for name in LOGGED}  # another writer's commits are read first
+            for name, version, path in staged:
+                install_snapshot(self.root, name, path, version)
             for lv in views.values():
-                lv.resync()
+                lv.resync()  # the snapshot files changed, by this process, under the lock
 
 
 _COALESCING: dict[str, _Flusher] = {}

@@ -7,6 +7,8 @@ files are what any outside reader (pandas, DuckDB, polars, ``datasets``) should 
 from __future__ import annotations
 
 import json
+import os
+import threading
 from pathlib import Path
 from typing import Iterable
 
@@ -89,10 +91,38 @@ def write_snapshot(
     """Write ``table`` atomically as the snapshot of ``name`` at ``version`` (``retired``: the
     deleted clip ids up to that version, recorded in a ``clips`` snapshot)."""
     sync_deferred()  # never ahead of the durable log (group commit, :mod:`.group`)
-    sch = get_schema(name)
-    meta = {**(sch.arrow.metadata or {}), META_LOG_VERSION: str(version).encode()}
-    if name == "clips":
-        meta[META_RETIRED] = json.dumps(sorted(retired or ())).encode()
     # write_parquet_checked conforms the table and sets the metadata: once is enough.
     # keys are unique by construction: checked when a table is committed, kept by replay
-    return write_parquet_checked(snapshot_path(root, name), table, name, metadata=meta, check_keys=False)
+    return write_parquet_checked(
+        snapshot_path(root, name), table, name, metadata=_meta(name, version, retired), check_keys=False
+    )
+
+
+def _meta(name: str, version: int, retired: Iterable[str] | None) -> dict[bytes, bytes]:
+    meta = {**(get_schema(name).arrow.metadata or {}), META_LOG_VERSION: str(version).encode()}
+    if name == "clips":
+        meta[META_RETIRED] = json.dumps(sorted(retired or ())).encode()
+    return meta
+
+
+def stage_snapshot(root: Path, name: str, table: pa.Table, version: int, retired: Iterable[str] | None = None) -> Path:
+    """Write the snapshot of ``name`` at ``version`` beside the real one (durable, not yet in
+    place) without holding the dataset lock: what takes time (a 100,000-row file) is done while
+    others commit. The caller has read ``table`` and ``version`` under the lock, where the log
+    up to ``version`` is durable; :func:`install_snapshot` puts it in place, under the lock."""
+    final = snapshot_path(root, name)
+    staged = final.with_name(f".{final.name}.{os.getpid()}.{threading.get_ident()}.staged.parquet")
+    write_parquet_checked(staged, table, name, metadata=_meta(name, version, retired), check_keys=False)
+    return staged
+
+
+def install_snapshot(root: Path, name: str, staged: Path, version: int) -> bool:
+    """Under the dataset lock: the staged snapshot replaces the real one, unless that one is
+    at ``version`` or newer already (another writer rewrote it meanwhile); the staged file is
+    gone either way. Whether it was put in place."""
+    final = snapshot_path(root, name)
+    if final.exists() and snapshot_version(final) >= version:
+        staged.unlink(missing_ok=True)
+        return False
+    os.replace(staged, final)
+    return True
