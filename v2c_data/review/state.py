@@ -220,6 +220,7 @@ class FlagCache:
         self.full_checks = 0  # of them, over every clip (the others: the videos edits touched)
         self._full_at = 0.0
         self._video_of: dict[str, str] = {}
+        self._columns: tuple[Any, Any] | None = None  # the clip id and video id columns _video_of was made of
         self._signature: tuple[Any, ...] = ()
 
     def get(self, version: int, *, wait: bool = False) -> tuple[int, dict[str, list[str]]]:
@@ -249,7 +250,7 @@ class FlagCache:
         t0 = time.monotonic()
         try:
             # read before the check: a change made while it runs is in the next check's events
-            video_of, signature = self._clip_videos(), self._inputs()
+            (video_of, columns), signature = self._clip_videos(), self._inputs()
             plan = self._plan(video_of, signature)
             touched = plan[0] if plan is not None else None
             for p in validate_dataset(self.ds, only_videos=touched).problems:
@@ -266,7 +267,7 @@ class FlagCache:
         if touched is None:
             self.full_checks += 1
             self._full_at = t1
-        self._video_of, self._signature = video_of, signature
+        self._video_of, self._columns, self._signature = video_of, columns, signature
         return self._finished(version, out)
 
     def _plan(
@@ -288,9 +289,16 @@ class FlagCache:
                     touched.add(vid)
         return touched, res[1], video_of
 
-    def _clip_videos(self) -> dict[str, str]:
-        t = self.ds.read("clips").select(["clip_id", "video_id"])
-        return dict(zip(t.column("clip_id").to_pylist(), t.column("video_id").to_pylist()))
+    def _clip_videos(self) -> tuple[dict[str, str], tuple[Any, Any]]:
+        """``clip id -> video id`` now, and the two columns it is made of: the last check's map
+        again while they are unchanged (edits change other columns; at 100,000 clips building
+        the map took ~0.1 s of every check)."""
+        t = self.ds.read("clips")
+        cols = (t.column("clip_id"), t.column("video_id"))
+        last = self._columns
+        if last is not None and last[0].equals(cols[0]) and last[1].equals(cols[1]):
+            return self._video_of, cols
+        return dict(zip(cols[0].to_pylist(), cols[1].to_pylist())), cols
 
     def _inputs(self) -> tuple[Any, ...]:
         """What the checks read besides the logged clips: a change there means a full check."""
