@@ -159,10 +159,19 @@ class User(threading.Thread):
         self.base, self.name, self.role, self.clips, self.stop, self.log = base, name, role, clips, stop, log
         self.think = think  # mean seconds between a user's requests (exponential); 0: none (saturation)
         self.rng = random.Random(name)
+        self.last_status: dict[str, str] = {}  # a reviewer's last status set per clip
         self.c = httpx.Client(base_url=base, headers={"origin": base}, timeout=30)
         r = self.c.post("/login", data={"username": name, "password": PASSWORD})
         assert r.status_code == 303, r.text
         self.csrf = self.c.get("/api/session").json()["csrf"]
+
+    def review_status(self, cid: str, i: int) -> str:
+        """2 accepts : 1 reject; a clip seen again gets the other status (the same one again
+        would change nothing: no batch to find in the log)."""
+        last = self.last_status.get(cid)
+        value = ("rejected" if last == "accepted" else "accepted") if last else ("accepted" if i % 3 else "rejected")
+        self.last_status[cid] = value
+        return value
 
     def _pause(self) -> None:
         if self.think > 0:
@@ -199,7 +208,7 @@ class User(threading.Thread):
                 value = (f"righthand {EDIT_VERBS[0]} spatula {i}" if i % 2 else f"lefthand {EDIT_VERBS[1]} spatula {i}")
                 body, path, kind = {"base_version": v, "command": value, "reason": "bench"}, "edit", "edit"
             else:
-                value = "accepted" if i % 3 else "rejected"
+                value = self.review_status(cid, i)
                 body, path, kind = {"base_version": v, "status": value}, "review", "review"
             r = self._timed(kind, lambda: self.c.post(f"/api/clip/{cid}/{path}", json=body,
                                                       headers={"x-csrf-token": self.csrf}))
@@ -237,11 +246,15 @@ def verify(ds: Path, acks: list) -> tuple[int, int]:
     per_batch: dict[str, set[int]] = {}
     for e in events:
         per_batch.setdefault(e.batch_id, set()).add(e.seq)
-    missing = [a for a in acks if a[4] not in per_batch]
+    noop = [a for a in acks if a[4] is None]  # acknowledged, nothing to change: no batch (the value is checked below)
+    if noop:
+        print(f"{len(noop)} acknowledged writes changed nothing (no batch); their values are checked all the same")
+    acks_b = [a for a in acks if a[4] is not None]
+    missing = [a for a in acks_b if a[4] not in per_batch]
     for a in missing[:5]:
         print(f"LOST: acknowledged {a[1]} of {a[2]} ({a[3]!r}), batch {a[4]}: not in the log", flush=True)
     lost = len(missing)
-    batches = [a[4] for a in acks]
+    batches = [a[4] for a in acks_b]
     dup = len(batches) - len(set(batches))
     clips = {r["clip_id"]: r for r in Dataset.open(ds).read("clips").to_pylist()}
     reviews = {r["clip_id"]: r for r in an.read_reviews(ds).to_pylist()}

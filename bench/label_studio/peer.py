@@ -176,6 +176,7 @@ def make_user_class(base_user: type) -> type:
             import random
 
             self.rng = random.Random(name)
+            self.last_status: dict[str, str] = {}
             self.c = httpx.Client(base_url=base, headers={"authorization": f"Token {token}"}, timeout=30)
 
         def run(self) -> None:
@@ -191,7 +192,7 @@ def make_user_class(base_user: type) -> type:
                     value = f"righthand stir spatula {i}" if i % 2 else f"lefthand take spatula {i}"
                     body, kind = {"result": result(value)}, "edit"
                 else:
-                    value = "accepted" if i % 3 else "rejected"
+                    value = self.review_status(cid, i)
                     body, kind = {"result": result(self.original, value)}, "review"
                 r = self._timed(kind, lambda: self.c.patch(f"/api/annotations/{ann}", json=body))
                 if r is not None and r.status_code == 200:
