@@ -257,3 +257,27 @@ def test_older_clips_manifest_reads_with_the_new_column_empty(tmp_path):
     assert back.column("clip_write_mode").null_count == back.num_rows
     assert back.column("clip_frames").to_pylist() == t.column("clip_frames").to_pylist()
     assert isinstance(back, pa.Table)
+
+
+def test_a_counted_clip_file_is_counted_again_once_rewritten(tmp_path):
+    """The checks remember a clip file's frame count while the file is unchanged; a file
+    rewritten in place of it (a rename, as segment and cut write) is counted again."""
+    from v2c_data.errors import VideoError
+    from v2c_data.video.cut import clip_file_frames_once
+
+    def write(path: Path, n: int) -> None:
+        w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (32, 24))
+        for i in range(n):
+            w.write(np.full((24, 32, 3), i * 20 % 256, np.uint8))
+        w.release()
+
+    clip = tmp_path / "c.avi"
+    write(clip, 5)
+    assert clip_file_frames_once(clip) == clip_file_frames(clip) == 5
+    assert clip_file_frames_once(clip) == 5
+    write(tmp_path / "new.avi", 9)
+    (tmp_path / "new.avi").replace(clip)
+    assert clip_file_frames_once(clip) == 9
+    clip.unlink()
+    with pytest.raises(VideoError, match="c.avi"):
+        clip_file_frames_once(clip)

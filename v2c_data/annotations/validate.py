@@ -23,7 +23,7 @@ from ..errors import SchemaError, VideoError
 from ..ids import id_problem, split_clip_id
 from ..records import ClipRecord
 from .common import markup_problem
-from ..video.cut import WRITE_MODES, clip_file_frames
+from ..video.cut import WRITE_MODES, clip_file_frames_once
 
 
 @dataclass(frozen=True)
@@ -170,7 +170,7 @@ def _check_clip_file(ds: Dataset, c: ClipRecord, add: Callable[[Problem], None])
         err("clip-file", f"clip file {c.clip_path} is missing (or outside the dataset)")
         return
     try:
-        n = clip_file_frames(p)
+        n = clip_file_frames_once(p)
     except VideoError as e:
         err("clip-file", str(e))
         return

@@ -140,6 +140,30 @@ def clip_file_frames(path: str | os.PathLike) -> int:
         raise VideoError(f"{path}: cannot be read as a video: {e}") from None
 
 
+#: (path, inode, size, mtime) -> frames counted: a server's checks count each file once
+_COUNTED: dict[tuple[str, int, int, int], int] = {}
+_COUNTED_MAX = 500_000
+
+
+def clip_file_frames_once(path: str | os.PathLike) -> int:
+    """:func:`clip_file_frames`, remembered in this process while the file is unchanged (same
+    inode, size and mtime: a clip file is rewritten by a rename, a new inode). The review
+    server checks every cut clip file each minute, and the videos a stage touches more often:
+    at 11,000 clips, counting packets again took seconds of its interpreter."""
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise VideoError(f"{path}: cannot be read as a video: {e.strerror or e}") from None
+    key = (os.fspath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    n = _COUNTED.get(key)
+    if n is None:
+        n = clip_file_frames(path)
+        if len(_COUNTED) >= _COUNTED_MAX:
+            _COUNTED.clear()
+        _COUNTED[key] = n
+    return n
+
+
 def _encoder_name(codec: str) -> str | None:
     import av
 
@@ -541,6 +565,7 @@ __all__ = [
     "CutResult",
     "CutUnsupported",
     "clip_file_frames",
+    "clip_file_frames_once",
     "clip_suffix",
     "cut_clips",
     "cut_support",
