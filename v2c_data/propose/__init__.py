@@ -4,7 +4,7 @@
 ``proposed``; :func:`disagreement` compares the run with the clips that exist. Modules:
 ``frames.py`` (whole-video features every K frames), ``boundaries.py`` (change points and a
 learnt boundary model, segment precision / recall / F1), ``run.py`` (the command),
-``disagree.py`` (the ``disagreement`` queue).
+``disagree.py`` (the ``disagreement`` queue), ``runs.py`` (which folder a run means).
 """
 
 from __future__ import annotations
