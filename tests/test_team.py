@@ -624,19 +624,26 @@ def test_queues_mine_and_annotated(server, team_ds):
 
 
 def test_event_stream_ends_with_its_session(server, team_ds):
+    """The stream ends with "bye" once its session does. The batches the previous tests logged
+    just before it opened may come first (the server's one poller looks every 0.25 s, and the
+    hello names the version it had seen): none is newer than the dataset was at the open."""
     db = TeamDB(team_ds)
     add_user(db, "brief", "reviewer", PASSWORD)
     c, _ = login(server.base, "brief")
-    names = []
+    names, ids = [], []
+    opened_at = _version(team_ds)
     with c.stream("GET", "/api/events", params={"video": "v"}, timeout=20) as r:
         for line in r.iter_lines():
+            if line.startswith("id: "):
+                ids.append(int(line[4:]))
             if line.startswith("event: "):
                 names.append(line[7:])
                 if names == ["hello"]:
                     remove_user(db, "brief")
             if "bye" in names:
                 break
-    assert names == ["hello", "bye"]
+    assert names[0] == "hello" and names[-1] == "bye"
+    assert set(names[1:-1]) <= {"change"} and all(v <= opened_at for v in ids), (names, ids, opened_at)
 
 
 def test_the_page_is_told_what_the_user_may_not_do(server, team_ds):
