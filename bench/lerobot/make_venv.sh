@@ -7,13 +7,4 @@
 # without them the check uses LeRobot's pyav backend.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-venv="${1:-${V2C_LEROBOT_VENV:-$HOME/.cache/v2c-data/lerobot-venv}}"
-stamp="$venv/.v2c-requirements"
-if [ -x "$venv/bin/python" ] && cmp -s "$here/requirements.txt" "$stamp"; then
-  echo "$venv/bin/python"; exit 0
-fi
-rm -rf "$venv"
-python3 -m venv "$venv" >&2
-"$venv/bin/pip" install -q -r "$here/requirements.txt" >&2
-cp "$here/requirements.txt" "$stamp"
-echo "$venv/bin/python"
+exec "$here/../make_venv.sh" "$here/requirements.txt" "${1:-${V2C_LEROBOT_VENV:-$HOME/.cache/v2c-data/lerobot-venv}}" bin/python
